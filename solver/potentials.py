@@ -1,0 +1,319 @@
+"""Single-layer velocity of force densities on closed curves (physics.md, "Velocity of every
+membrane point"):
+
+    u(x) = (1/4π) Σ_curves ∮ G(x, y)·f(y) ds(y),       G = G0 + R  (channel)  or  G0 (unbounded).
+
+Three quadratures, each spectrally accurate for smooth curves and densities:
+
+- **self** (targets = the curve's own nodes): the ``−ln r`` part of ``G0`` by Kress's product
+  quadrature (Kress, *Linear Integral Equations*, §12.3): ``ln(4 sin²((t−τ)/2))`` integrated
+  exactly against the density's trigonometric interpolant, the rest (``−½ ln(r²/4sin²)``,
+  ``r r/r²``, the channel's ``R``) smooth and summed by the trapezoid rule with their diagonal
+  limits (``−ln|X′|``, ``t t``, ``R(x, x)``);
+- **far** (other curves' nodes, grid points): the trapezoid rule on the N nodes;
+- **near** (targets closer than ``β·ds`` to a curve, inside or outside, with ``β = ln(1/tol)/2π``):
+  the free-space part is recomputed on the curve and density Fourier-upsampled by a power of two
+  ``m ≥ β·ds/d`` (``d`` the target's distance to the curve), so the trapezoid error
+  ``~ e^{−2π d m/ds}`` stays below ``tol``. ``R`` is smooth away from the walls and keeps the
+  N-node rule (a curve within ~ds of a wall would need the same for the images: not done).
+
+Operators come as dense matrices (for implicit solves; rows and columns interleaved, index
+``2k + component``) and as matrix-free products; ``tests/test_potentials.py`` checks that they
+agree and that both converge spectrally.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from .curve import Curve, fourier_resample
+from .greens import DEFAULT_TOL, channel_kernel, is_unbounded, kernels
+
+__all__ = ["Kernel", "kress_log_weights", "self_matrix", "interaction_matrix",
+           "single_layer_matrix", "single_layer_apply", "induced_velocity", "NEAR_TOL",
+           "MAX_UPSAMPLE"]
+
+NEAR_TOL = 1e-8
+"""Target accuracy of the near-singular correction (sets β and hence which targets are near)."""
+MAX_UPSAMPLE = 128
+"""Largest upsampling factor: accuracy holds down to ``d ≈ β·ds/MAX_UPSAMPLE`` (~0.02 ds)."""
+_DISTANCE_REFINE = 16  # distances to a curve are measured on its 16× upsampled nodes
+
+
+@dataclass(frozen=True)
+class Kernel:
+    """The Green's function of one scene: unbounded (``W=None``) or a channel of width ``W``."""
+
+    W: float | None = None
+    tol: float = DEFAULT_TOL
+
+    def __post_init__(self):
+        if is_unbounded(self.W):
+            object.__setattr__(self, "W", None)
+
+    @property
+    def channel(self):
+        return None if self.W is None else channel_kernel(self.W, self.tol)
+
+    def sum(self, targets, sources, weights, out, regular_only=False):
+        """``out += Σ_j K(x_i, y_j) w_j`` with K = G (or R = G − G0 if ``regular_only``)."""
+        ck = self.channel
+        if ck is None:
+            if not regular_only:
+                kernels.free_sum(targets, sources, weights, out)
+            return out
+        kernels.channel_sum(targets, sources, weights, ck.W, *ck.args, regular_only, out)
+        return out
+
+    def matrix(self, targets, sources, regular_only=False):
+        """``(2M, 2N)`` matrix of K(x_i, y_j) (0 on coincident points)."""
+        out = np.zeros((2 * len(targets), 2 * len(sources)))
+        ck = self.channel
+        if ck is None:
+            if not regular_only:
+                kernels.free_matrix(targets, sources, out)
+            return out
+        kernels.channel_matrix(targets, sources, ck.W, *ck.args, regular_only, out)
+        return out
+
+
+def _as_kernel(W) -> Kernel:
+    return W if isinstance(W, Kernel) else Kernel(W)
+
+
+@lru_cache(maxsize=64)
+def kress_log_weights(N: int) -> np.ndarray:
+    """``R[k]``: ``∫₀^{2π} ln(4 sin²((θ_i − τ)/2)) φ(τ) dτ ≈ Σ_j R[(i − j) mod N] φ(θ_j)``.
+
+    Exact for trigonometric polynomials of degree < N/2, using ``ln 4sin²(t/2) = −2 Σ cos(mt)/m``;
+    for even N the Nyquist mode enters with half weight, as in the interpolant.
+    """
+    t = 2.0 * np.pi * np.arange(N) / N
+    m = np.arange(1, (N - 1) // 2 + 1)
+    R = -(4.0 * np.pi / N) * (np.cos(np.outer(t, m)) / m).sum(axis=1)
+    if N % 2 == 0:
+        R -= (4.0 * np.pi / N**2) * np.cos(0.5 * N * t)
+    return R
+
+
+def _circulant(c: np.ndarray) -> np.ndarray:
+    N = len(c)
+    idx = (np.arange(N)[:, None] - np.arange(N)[None, :]) % N
+    return c[idx]
+
+
+def self_matrix(curve: Curve, W=None) -> np.ndarray:
+    """``(2N, 2N)`` matrix ``S`` with ``u = S f`` the curve's own velocity at its nodes."""
+    kern = _as_kernel(W)
+    N = curve.N
+    x = curve.nodes
+    r = x[:, None, :] - x[None, :, :]
+    r2 = (r**2).sum(-1)
+    dth = 2.0 * np.pi * (np.arange(N)[:, None] - np.arange(N)[None, :]) / N
+    four_sin2 = 4.0 * np.sin(0.5 * dth) ** 2
+    np.fill_diagonal(r2, 1.0)
+    np.fill_diagonal(four_sin2, 1.0)
+    L = np.log(r2 / four_sin2)
+    np.fill_diagonal(L, 2.0 * np.log(curve.speed))
+    rr = r[..., :, None] * r[..., None, :] / r2[..., None, None]
+    t = curve.tangent
+    rr[np.arange(N), np.arange(N)] = t[:, :, None] * t[:, None, :]
+    h = 2.0 * np.pi / N
+    scalar = -0.5 * _circulant(kress_log_weights(N)) - 0.5 * h * L
+    blocks = scalar[..., None, None] * np.eye(2) + h * rr          # (N, N, 2, 2)
+    blocks *= curve.speed[None, :, None, None]
+    S = blocks.transpose(0, 2, 1, 3).reshape(2 * N, 2 * N)
+    if kern.W is not None:
+        Rm = kern.matrix(x, x, regular_only=True)
+        S += Rm * np.repeat(curve.ds, 2)[None, :]
+    return S / (4.0 * np.pi)
+
+
+# ---- near-singular correction ----------------------------------------------------------------
+
+def _beta(tol: float) -> float:
+    return math.log(1.0 / tol) / (2.0 * math.pi)
+
+
+def _near_levels(targets: np.ndarray, curve: Curve, tol: float) -> np.ndarray:
+    """Upsampling factor (1 = none) for each target, from its distance to ``curve``."""
+    M = len(targets)
+    levels = np.ones(M, dtype=np.int64)
+    if M == 0:
+        return levels
+    h = float(curve.ds.max())
+    reach = _beta(tol) * h
+    lo, hi = curve.nodes.min(0) - reach, curve.nodes.max(0) + reach
+    box = np.all((targets >= lo) & (targets <= hi), axis=1)
+    cand = np.flatnonzero(box)
+    if cand.size == 0:
+        return levels
+    d = np.empty(cand.size)
+    fine = _upsampled(curve, _DISTANCE_REFINE).nodes
+    kernels.min_distance(np.ascontiguousarray(targets[cand]), fine, d)
+    m = reach / np.maximum(d, 1e-300)
+    near = m > 1.0
+    m = np.minimum(2.0 ** np.ceil(np.log2(np.maximum(m, 1.0))), MAX_UPSAMPLE)
+    levels[cand[near]] = m[near].astype(np.int64)
+    return levels
+
+
+def _upsampled(curve: Curve, m: int) -> Curve:
+    cache = curve.__dict__.setdefault("_pairflow_upsampled", {})
+    if m not in cache:
+        cache[m] = curve.resample(m * curve.N)
+    return cache[m]
+
+
+def _near_correction_apply(targets, curve, f, tol, out):
+    """Add ``(1/4π)[Σ_fine − Σ_coarse] G0 f ds`` for the targets that need it."""
+    levels = _near_levels(targets, curve, tol)
+    coarse_w = f * curve.ds[:, None]
+    for m in np.unique(levels[levels > 1]):
+        sel = np.flatnonzero(levels == m)
+        fine = _upsampled(curve, int(m))
+        wf = fourier_resample(f, fine.N) * fine.ds[:, None]
+        corr = np.zeros((sel.size, 2))
+        t = np.ascontiguousarray(targets[sel])
+        kernels.free_sum(t, fine.nodes, wf, corr)
+        corr_c = np.zeros((sel.size, 2))
+        kernels.free_sum(t, curve.nodes, coarse_w, corr_c)
+        out[sel] += (corr - corr_c) / (4.0 * np.pi)
+
+
+@lru_cache(maxsize=64)
+def _resample_matrix(N: int, M: int) -> np.ndarray:
+    """``(M, N)`` matrix of Fourier interpolation from N to M equispaced samples."""
+    return fourier_resample(np.eye(N), M, axis=0)
+
+
+def _near_correction_matrix(targets, curve, tol, A):
+    """Add the near correction's rows to the ``(2M, 2N)`` interaction matrix ``A``."""
+    levels = _near_levels(targets, curve, tol)
+    N = curve.N
+    for m in np.unique(levels[levels > 1]):
+        sel = np.flatnonzero(levels == m)
+        fine = _upsampled(curve, int(m))
+        t = np.ascontiguousarray(targets[sel])
+        Gf = np.zeros((2 * sel.size, 2 * fine.N))
+        kernels.free_matrix(t, fine.nodes, Gf)
+        Gf *= np.repeat(fine.ds, 2)[None, :]
+        P = _resample_matrix(N, fine.N)
+        corr = (Gf.reshape(2 * sel.size, fine.N, 2) .transpose(0, 2, 1) @ P).transpose(0, 2, 1)
+        corr = corr.reshape(2 * sel.size, 2 * N)
+        Gc = np.zeros((2 * sel.size, 2 * N))
+        kernels.free_matrix(t, curve.nodes, Gc)
+        corr -= Gc * np.repeat(curve.ds, 2)[None, :]
+        rows = (2 * sel[:, None] + np.arange(2)).ravel()
+        A[rows] += corr / (4.0 * np.pi)
+
+
+# ---- public operators ------------------------------------------------------------------------
+
+def interaction_matrix(targets: np.ndarray, curve: Curve, W=None, tol: float = NEAR_TOL):
+    """``(2M, 2N)`` matrix of the velocity at ``targets`` due to a density on ``curve``.
+
+    Targets must not be the curve's own nodes (use ``self_matrix``)."""
+    kern = _as_kernel(W)
+    targets = np.ascontiguousarray(targets, dtype=float)
+    A = kern.matrix(targets, curve.nodes) * np.repeat(curve.ds, 2)[None, :] / (4.0 * np.pi)
+    _near_correction_matrix(targets, curve, tol, A)
+    return A
+
+
+def single_layer_matrix(curves: list[Curve], W=None, tol: float = NEAR_TOL) -> np.ndarray:
+    """The full ``(2ΣN, 2ΣN)`` operator: self blocks on the diagonal, interactions elsewhere."""
+    kern = _as_kernel(W)
+    sizes = [2 * c.N for c in curves]
+    off = np.concatenate([[0], np.cumsum(sizes)])
+    A = np.zeros((off[-1], off[-1]))
+    for i, ci in enumerate(curves):
+        for j, cj in enumerate(curves):
+            blk = self_matrix(ci, kern) if i == j else interaction_matrix(ci.nodes, cj, kern, tol)
+            A[off[i]:off[i + 1], off[j]:off[j + 1]] = blk
+    return A
+
+
+def _check_densities(curves, densities):
+    if len(curves) != len(densities):
+        raise ValueError(f"got {len(densities)} densities for {len(curves)} curves")
+    out = []
+    for c, f in zip(curves, densities):
+        f = np.ascontiguousarray(f, dtype=float)
+        if f.shape != (c.N, 2):
+            raise ValueError(f"a density has shape {f.shape}, its curve needs ({c.N}, 2)")
+        if not np.all(np.isfinite(f)):
+            raise ValueError("a force density holds NaN or inf values")
+        out.append(f)
+    return out
+
+
+def induced_velocity(targets, curves: list[Curve], densities, W=None,
+                     tol: float = NEAR_TOL) -> np.ndarray:
+    """``(1/4π) Σ ∮ G(x, y)·f(y) ds(y)`` at arbitrary ``targets`` (M, 2), matrix-free.
+
+    Targets may be anywhere in the channel, inside particles or close to membranes (near
+    correction); for the curves' own nodes use ``single_layer_apply``.
+    """
+    kern = _as_kernel(W)
+    targets = np.ascontiguousarray(np.asarray(targets, dtype=float).reshape(-1, 2))
+    densities = _check_densities(curves, densities)
+    u = np.zeros_like(targets)
+    for c, f in zip(curves, densities):
+        kern.sum(targets, c.nodes, f * c.ds[:, None], u)
+    u /= 4.0 * np.pi
+    for c, f in zip(curves, densities):
+        _near_correction_apply(targets, c, f, tol, u)
+    return u
+
+
+def single_layer_apply(curves: list[Curve], densities, W=None, tol: float = NEAR_TOL):
+    """Velocity at every curve's nodes, matrix-free (list of (N_i, 2) arrays).
+
+    The same numbers as ``single_layer_matrix(curves, W) @ concat(f)`` without forming it: the self
+    part is the Kress rule applied directly, the rest kernel sums plus near corrections.
+    """
+    kern = _as_kernel(W)
+    densities = _check_densities(curves, densities)
+    out = []
+    for i, (ci, fi) in enumerate(zip(curves, densities)):
+        u = _self_apply(ci, fi, kern)
+        for j, (cj, fj) in enumerate(zip(curves, densities)):
+            if i != j:
+                v = np.zeros((ci.N, 2))
+                kern.sum(ci.nodes, cj.nodes, fj * cj.ds[:, None], v)
+                u += v / (4.0 * np.pi)
+                _near_correction_apply(ci.nodes, cj, fj, tol, u)
+        out.append(u)
+    return out
+
+
+def _self_apply(curve: Curve, f: np.ndarray, kern: Kernel) -> np.ndarray:
+    """Self velocity at the nodes: the Kress log part by FFT, the smooth parts by kernel sums."""
+    N = curve.N
+    phi = f * curve.speed[:, None]
+    # −½ Σ_j R[i−j] φ_j is a circular convolution
+    Rh = np.fft.rfft(kress_log_weights(N))
+    u = -0.5 * np.fft.irfft(Rh[:, None] * np.fft.rfft(phi, axis=0), n=N, axis=0)
+    # G0 on the nodes without the diagonal, then remove its ln r and put back the smooth
+    # −½ ln(r²/4sin²) with the diagonal limits (the same terms as self_matrix)
+    h = 2.0 * np.pi / N
+    v = np.zeros((N, 2))
+    kernels.free_sum(curve.nodes, curve.nodes, phi * h, v)
+    dth = 2.0 * np.pi * np.arange(N) / N
+    log_sin = np.log(np.where(np.arange(N) == 0, 1.0, 4.0 * np.sin(0.5 * dth) ** 2))
+    # −ln r = −½ln(r²/4sin²) − ½ln 4sin²: free_sum already has −ln r = −½ ln r², so add back
+    # +½ ln 4sin² (convolution, 0 on the diagonal) and the diagonal terms
+    u += v + 0.5 * h * np.fft.irfft(np.fft.rfft(log_sin)[:, None] * np.fft.rfft(phi, axis=0), n=N,
+                                    axis=0)
+    t = curve.tangent
+    u += h * (-np.log(curve.speed)[:, None] * phi + t * (t * phi).sum(1, keepdims=True))
+    u /= 4.0 * np.pi
+    if kern.W is not None:
+        r = np.zeros((N, 2))
+        kern.sum(curve.nodes, curve.nodes, f * curve.ds[:, None], r, regular_only=True)
+        u += r / (4.0 * np.pi)
+    return u
