@@ -13,8 +13,8 @@ Three quadratures, each spectrally accurate for smooth curves and densities:
 - **far** (other curves' nodes, grid points): the trapezoid rule on the N nodes;
 - **near** (targets closer than ``β·ds`` to a curve, inside or outside, with ``β = ln(1/tol)/2π``):
   the free-space part is recomputed on the curve and density Fourier-upsampled by a power of two
-  ``m ≥ β·ds/d`` (``d`` the target's distance to the curve), so the trapezoid error
-  ``~ e^{−2π d m/ds}`` stays below ``tol``. ``R`` is smooth away from the walls and keeps the
+  ``m ≥ 2β·ds/d`` (``d`` the target's distance to the curve), so the trapezoid error
+  ``~ e^{−2π d m/ds}`` stays below ``tol`` (the factor 2 is ``NEAR_SAFETY``). ``R`` is smooth away from the walls and keeps the
   N-node rule (a curve within ~ds of a wall would need the same for the images: not done).
 
 Operators come as dense matrices (for implicit solves; rows and columns interleaved, index
@@ -34,12 +34,16 @@ from .greens import DEFAULT_TOL, channel_kernel, is_unbounded, kernels
 
 __all__ = ["Kernel", "kress_log_weights", "self_matrix", "interaction_matrix",
            "single_layer_matrix", "single_layer_apply", "induced_velocity", "NEAR_TOL",
-           "MAX_UPSAMPLE"]
+           "NEAR_SAFETY", "MAX_UPSAMPLE"]
 
 NEAR_TOL = 1e-8
 """Target accuracy of the near-singular correction (sets β and hence which targets are near)."""
-MAX_UPSAMPLE = 128
-"""Largest upsampling factor: accuracy holds down to ``d ≈ β·ds/MAX_UPSAMPLE`` (~0.02 ds)."""
+NEAR_SAFETY = 2.0
+"""Factor on the upsampling estimate ``β·ds/d``: that estimate takes the parameter-space distance
+of the kernel's singularity as ``d/|X′|``, which curves with strong high modes (a five-lobed star)
+violate by a factor up to ~2 (measured: 3e-5 instead of 1e-8 without it)."""
+MAX_UPSAMPLE = 256
+"""Largest upsampling factor: accuracy holds down to ``d ≈ 2β·ds/MAX_UPSAMPLE`` (~0.02 ds)."""
 _DISTANCE_REFINE = 16  # distances to a curve are measured on its 16× upsampled nodes
 
 
@@ -145,7 +149,7 @@ def _near_levels(targets: np.ndarray, curve: Curve, tol: float) -> np.ndarray:
     if M == 0:
         return levels
     h = float(curve.ds.max())
-    reach = _beta(tol) * h
+    reach = NEAR_SAFETY * _beta(tol) * h
     lo, hi = curve.nodes.min(0) - reach, curve.nodes.max(0) + reach
     box = np.all((targets >= lo) & (targets <= hi), axis=1)
     cand = np.flatnonzero(box)

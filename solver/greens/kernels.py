@@ -13,7 +13,8 @@ import math
 import numpy as np
 from numba import njit
 
-_JIT = dict(cache=True, nogil=True, fastmath=False)
+# error_model="numpy": IEEE inf/nan instead of a Python ZeroDivisionError check in every loop
+_JIT = dict(cache=True, nogil=True, fastmath=False, error_model="numpy")
 
 
 @njit(inline="always", **_JIT)
