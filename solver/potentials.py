@@ -69,8 +69,19 @@ class Kernel:
             if not regular_only:
                 kernels.free_sum(targets, sources, weights, out)
             return out
-        kernels.channel_sum(targets, sources, weights, ck.W, *ck.args, regular_only, out)
+        order = np.argsort(sources[:, 0], kind="stable")
+        kernels.channel_sum(targets, np.ascontiguousarray(sources[order]),
+                            np.ascontiguousarray(weights[order]), ck.W, *ck.args, regular_only, out)
         return out
+
+    def separated(self, a: Curve, b: Curve) -> bool:
+        """True if every pair between the two curves lies beyond the decay cut-off (G = 0)."""
+        ck = self.channel
+        if ck is None:
+            return False
+        reach = ck.xcut * ck.W
+        return bool(a.nodes[:, 0].min() - b.nodes[:, 0].max() > reach
+                    or b.nodes[:, 0].min() - a.nodes[:, 0].max() > reach)
 
     def matrix(self, targets, sources, regular_only=False):
         """``(2M, 2N)`` matrix of K(x_i, y_j) (0 on coincident points)."""
@@ -236,8 +247,10 @@ def single_layer_matrix(curves: list[Curve], W=None, tol: float = NEAR_TOL) -> n
     A = np.zeros((off[-1], off[-1]))
     for i, ci in enumerate(curves):
         for j, cj in enumerate(curves):
-            blk = self_matrix(ci, kern) if i == j else interaction_matrix(ci.nodes, cj, kern, tol)
-            A[off[i]:off[i + 1], off[j]:off[j + 1]] = blk
+            if i == j:
+                A[off[i]:off[i + 1], off[j]:off[j + 1]] = self_matrix(ci, kern)
+            elif not kern.separated(ci, cj):  # far blocks of a train stay zero
+                A[off[i]:off[i + 1], off[j]:off[j + 1]] = interaction_matrix(ci.nodes, cj, kern, tol)
     return A
 
 
@@ -286,7 +299,7 @@ def single_layer_apply(curves: list[Curve], densities, W=None, tol: float = NEAR
     for i, (ci, fi) in enumerate(zip(curves, densities)):
         u = _self_apply(ci, fi, kern)
         for j, (cj, fj) in enumerate(zip(curves, densities)):
-            if i != j:
+            if i != j and not kern.separated(ci, cj):
                 v = np.zeros((ci.N, 2))
                 kern.sum(ci.nodes, cj.nodes, fj * cj.ds[:, None], v)
                 u += v / (4.0 * np.pi)

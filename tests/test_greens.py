@@ -213,6 +213,11 @@ def test_numba_sums_match_numpy_reference():
     from solver.greens import channel_kernel
     ck = channel_kernel(W)
     out = np.zeros((30, 2))
+    o = np.argsort(s[:, 0])
+    s, w = s[o], w[o]
+    G, G0 = G[:, o], G0[:, o]
+    ref = np.einsum("ijab,jb->ia", G, w)
+    ref0 = np.einsum("ijab,jb->ia", G0, w)
     kernels.channel_sum(t, s, w, W, *ck.args, False, out)
     assert np.abs(out - ref).max() < 1e-8 * np.abs(ref).max()
     out = np.zeros((30, 2))

@@ -46,13 +46,30 @@ def _top_image(X, x2, s):
 
 @njit(inline="always", **_JIT)
 def _lagrange(t, p, w):
-    """Weights of the degree p−1 Lagrange interpolant on nodes 0..p−1 at local coordinate t."""
+    """Weights of the degree p−1 Lagrange interpolant on nodes 0..p−1 at local coordinate t
+    (barycentric form: one division per node instead of p)."""
+    prod = 1.0
+    hit = -1
+    for l in range(p):
+        d = t - l
+        if d == 0.0:
+            hit = l
+        else:
+            prod *= d
+    if hit >= 0:
+        for m in range(p):
+            w[m] = 0.0
+        w[hit] = 1.0
+        return
+    # c_m = 1/Π_{l≠m}(m − l) = (−1)^{p−1−m} / (m! (p−1−m)!)
+    fact = 1.0
+    for l in range(1, p):
+        fact *= l
+    c = ((-1.0) ** (p - 1)) / fact  # m = 0
     for m in range(p):
-        v = 1.0
-        for l in range(p):
-            if l != m:
-                v *= (t - l) / (m - l)
-        w[m] = v
+        w[m] = prod * c / (t - m)
+        # c_{m+1} / c_m = −(p−1−m)/(m+1)
+        c *= -(p - 1 - m) / (m + 1.0)
 
 
 @njit(inline="always", **_JIT)
@@ -95,14 +112,22 @@ def regular_unit(X, x2, s, values, x0, y0, hx, hy, p, wbuf):
     r3 = 0.0
     for i in range(p):
         for j in range(p):
-            wij = wx[i] * wa[j]
+            # contract the contiguous (s, component) run first, then weight it once
+            a0 = 0.0
+            a1 = 0.0
+            a2 = 0.0
+            a3 = 0.0
             for k in range(p):
-                w = wij * wb[k]
-                v = values[ix + i, ia + j, ib + k]
-                r0 += w * v[0]
-                r1 += w * v[1]
-                r2 += w * v[2]
-                r3 += w * v[3]
+                w = wb[k]
+                a0 += w * values[ix + i, ia + j, ib + k, 0]
+                a1 += w * values[ix + i, ia + j, ib + k, 1]
+                a2 += w * values[ix + i, ia + j, ib + k, 2]
+                a3 += w * values[ix + i, ia + j, ib + k, 3]
+            wij = wx[i] * wa[j]
+            r0 += wij * a0
+            r1 += wij * a1
+            r2 += wij * a2
+            r3 += wij * a3
     return t11 + b11 + r0, t12 - b12 + sg * r1, t21 - b21 + sg * r2, t22 + b22 + r3
 
 
@@ -172,18 +197,23 @@ def free_sum(tx, sx, w, out):
 
 @njit(**_JIT)
 def channel_sum(tx, sx, w, W, xcut, values, x0, y0, hx, hy, p, regular_only, out):
-    """``out[i] += Σ_j G(tx_i, sx_j)·w_j`` (``R = G − G0`` only if ``regular_only``)."""
+    """``out[i] += Σ_j G(tx_i, sx_j)·w_j`` (``R = G − G0`` only if ``regular_only``).
+
+    Sources must be sorted by x1: each target visits only the window ``|x1 − y1| ≤ xcut·W``, so a
+    long train costs time linear in its length.
+    """
     wbuf = np.empty(3 * p)
     inv = 1.0 / W
     lnW = math.log(W)  # R_W = R_1(x/W, y/W) + ln W·I; G0 in unit coordinates carries it already
+    reach = xcut * W
     for i in range(tx.shape[0]):
         u0 = 0.0
         u1 = 0.0
         x2 = tx[i, 1] * inv
-        for j in range(sx.shape[0]):
+        j0 = np.searchsorted(sx[:, 0], tx[i, 0] - reach)
+        j1 = np.searchsorted(sx[:, 0], tx[i, 0] + reach, side="right")
+        for j in range(j0, j1):
             X = (tx[i, 0] - sx[j, 0]) * inv
-            if abs(X) > xcut:
-                continue
             s = sx[j, 1] * inv
             r11, r12, r21, r22 = regular_unit(X, x2, s, values, x0, y0, hx, hy, p, wbuf)
             if regular_only:

@@ -1,0 +1,1 @@
+"""pairflow explorer: Panel/Bokeh pages showing the solver's flows, and the ``pairflow`` command."""

@@ -1,0 +1,69 @@
+"""The ``pairflow`` command line: ``pairflow serve`` starts the explorer."""
+from __future__ import annotations
+
+import argparse
+from collections.abc import Sequence
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``pairflow`` and its subcommands."""
+    parser = argparse.ArgumentParser(
+        prog="pairflow",
+        description="Soft particles pairing in Poiseuille flow between two walls.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    serve = sub.add_parser("serve", help="serve the explorer in the browser")
+    serve.add_argument("--port", type=int, default=5006, help="port to listen on (default: 5006)")
+    serve.add_argument(
+        "--address", default="localhost", help="address to listen on (default: localhost)"
+    )
+    serve.add_argument(
+        "--allow-websocket-origin",
+        action="append",
+        default=None,
+        metavar="HOST[:PORT]",
+        dest="origins",
+        help="host the browser may connect from (repeatable; default: localhost:PORT and "
+        "127.0.0.1:PORT)",
+    )
+    serve.add_argument(
+        "--show",
+        action=argparse.BooleanOptionalAction,
+        default=False,
+        help="open a browser tab once the server runs (default: --no-show)",
+    )
+    return parser
+
+
+def websocket_origins(port: int, origins: Sequence[str] | None) -> list[str]:
+    """The websocket origins to allow: those given, or the two local names of ``port``."""
+    if origins:
+        return list(origins)
+    return [f"localhost:{port}", f"127.0.0.1:{port}"]
+
+
+def serve(port: int, address: str, origins: Sequence[str] | None, show: bool) -> None:
+    """Serve :func:`app.preview.create_app` until interrupted (``/liveness`` for health checks)."""
+    # Imported here so that parsing (and ``--help``) stays fast and needs no compiled kernels.
+    import panel as pn
+
+    from app.preview import create_app
+
+    pn.serve(
+        {"/": create_app},
+        port=port,
+        address=address,
+        websocket_origin=websocket_origins(port, origins),
+        show=show,
+        title="pairflow",
+        liveness=True,
+    )
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``pairflow`` console script; returns the exit status."""
+    args = build_parser().parse_args(argv)
+    if args.command == "serve":
+        serve(args.port, args.address, args.origins, args.show)
+    return 0

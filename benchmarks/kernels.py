@@ -1,0 +1,254 @@
+"""Kernel benchmark: channel vs free-space Stokeslet throughput, and error against cost for each
+quadrature (self, near-singular, the remainder table).
+
+    python benchmarks/kernels.py [--quick] [--out benchmarks/results/kernels.json]
+
+Every figure is measured in this run, side by side (medians of repeats), and written to the JSON
+file with the machine's thread settings. Numba kernels are single-threaded.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import resource
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from solver import potentials as P  # noqa: E402
+from solver.curve import Curve, fourier_eval, fourier_resample  # noqa: E402
+from solver.greens import (channel_green_reference, channel_kernel, decay_cutoff,  # noqa: E402
+                           kernels)
+from solver.greens.table import compute_table  # noqa: E402
+
+
+def median_time(fn, repeats=5):
+    fn()  # compile / warm caches
+    ts = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        ts.append(time.perf_counter() - t0)
+    return float(np.median(ts))
+
+
+def random_pairs(rng, W, M, margin=1e-3):
+    lo, hi = -W / 2 + margin * W, W / 2 - margin * W
+    x = np.c_[rng.uniform(-2 * W, 2 * W, M), rng.uniform(lo, hi, M)]
+    y = np.c_[rng.uniform(-W / 2, W / 2, M), rng.uniform(lo, hi, M)]
+    return x, y
+
+
+def throughput(M, repeats):
+    """Pairs per second of G0 and of the channel G on the same pairs (all within the cut-off)."""
+    rng = np.random.default_rng(0)
+    W = 6.0
+    x, y = random_pairs(rng, W, M)
+    out = np.empty((M, 2, 2))
+    ck = channel_kernel(W)
+    t_free = median_time(lambda: kernels.free_pairs(x, y, out), repeats)
+    t_chan = median_time(lambda: kernels.channel_pairs(x, y, W, *ck.args, False, out), repeats)
+    t_reg = median_time(lambda: kernels.channel_pairs(x, y, W, *ck.args, True, out), repeats)
+    return {
+        "pairs": M,
+        "free_space_per_s": M / t_free,
+        "channel_per_s": M / t_chan,
+        "free_space_ns_per_pair": 1e9 * t_free / M,
+        "channel_ns_per_pair": 1e9 * t_chan / M,
+        "wall_correction_ns_per_pair": 1e9 * t_reg / M,
+        "ratio_channel_over_free": t_chan / t_free,
+        "ratio_wall_correction_over_free": t_reg / t_free,
+    }
+
+
+def table_tradeoff(quick):
+    """Error of the fast path against the reference, and its cost, for table spacings/orders."""
+    rng = np.random.default_rng(1)
+    cases = []
+    sets = []
+    for W in (1.5, 6.0, 200.0):
+        x, y = random_pairs(rng, W, 150 if quick else 400)
+        q = len(x) // 4  # a quarter of the pairs near the same wall, a quarter close together
+        x[:q, 1] = W / 2 - 1e-3 * W * rng.uniform(1, 5, q)
+        y[:q, 1] = W / 2 - 1e-3 * W * rng.uniform(1, 5, q)
+        y[q:2 * q] = x[q:2 * q] + rng.normal(0, 0.02 * W, (q, 2))
+        y[q:2 * q, 1] = np.clip(y[q:2 * q, 1], -0.499 * W, 0.499 * W)
+        sets.append((W, x, y, channel_green_reference(x, y, W)))
+    variants = [(1 / 32, 8), (1 / 48, 6)] if quick else [(1 / 32, 8), (1 / 32, 6), (1 / 48, 6),
+                                                          (1 / 24, 8), (1 / 64, 4)]
+    xb, yb = random_pairs(np.random.default_rng(2), 6.0, 100_000)
+    ob = np.empty((len(xb), 2, 2))
+    for h, p in variants:
+        t0 = time.perf_counter()
+        tab = compute_table(hx=h, hy=h, order=p)
+        build = time.perf_counter() - t0
+        args = (decay_cutoff(), tab.values, tab.x0, tab.y0, tab.hx, tab.hy, tab.order)
+        worst = 0.0
+        for W, x, y, ref in sets:
+            out = np.empty_like(ref)
+            kernels.channel_pairs(x, y, W, *args, False, out)
+            err = np.abs(out - ref).max(axis=(1, 2)) / np.maximum(1, np.abs(ref).max(axis=(1, 2)))
+            worst = max(worst, float(err.max()))
+        t = median_time(lambda: kernels.channel_pairs(xb, yb, 6.0, *args, False, ob), 3)
+        cases.append({"spacing": f"1/{round(1 / h)}", "order": p, "max_rel_error": worst,
+                      "ns_per_pair": 1e9 * t / len(xb), "table_MB": tab.values.nbytes / 1e6,
+                      "build_s": build})
+        print(f"  table h=1/{round(1 / h):<3d} order {p}: max error {worst:.2e}, "
+              f"{1e9 * t / len(xb):6.0f} ns/pair, {tab.values.nbytes / 1e6:5.1f} MB, "
+              f"built in {build:.1f} s")
+    return cases
+
+
+def density(c):
+    th = 2 * np.pi * np.arange(c.N) / c.N
+    return np.c_[np.cos(th) + 0.3 * np.sin(2 * th) + 0.4, np.sin(3 * th) - 0.2]
+
+
+def vesicle(N):
+    return Curve.ellipse_with_reduced_area(0.65, N)
+
+
+def self_quadrature(quick, W=6.0):
+    """Kress product rule against the trapezoid rule without the singular node (the paper's
+    baseline), on the paper's vesicle ellipse: error at the nodes vs N, and time per apply."""
+    Nref = 512
+    cref = vesicle(Nref)
+    uref = P.single_layer_apply([cref], [density(cref)], W)[0]
+    rows = []
+    for N in (16, 32, 64, 128) if quick else (16, 32, 64, 96, 128, 192, 256):
+        c = vesicle(N)
+        f = density(c)
+        if Nref % N:
+            cmp_ref = fourier_resample(uref, N)
+        else:
+            cmp_ref = uref[:: Nref // N]
+        scale = np.abs(uref).max()
+        u = P.single_layer_apply([c], [f], W)[0]
+        t_kress = median_time(lambda: P.single_layer_apply([c], [f], W), 3)
+        t_matrix = median_time(lambda: P.self_matrix(c, W), 3)
+
+        def trap():
+            v = np.zeros((N, 2))
+            P.Kernel(W).sum(c.nodes, c.nodes, f * c.ds[:, None], v)
+            return v / (4 * np.pi)
+        e_trap = float(np.abs(trap() - cmp_ref).max() / scale)
+        t_trap = median_time(trap, 3)
+        rows.append({"N": N, "kress_rel_error": float(np.abs(u - cmp_ref).max() / scale),
+                     "kress_apply_s": t_kress, "kress_matrix_s": t_matrix,
+                     "trapezoid_rel_error": e_trap, "trapezoid_apply_s": t_trap})
+        print(f"  N={N:4d}: Kress error {rows[-1]['kress_rel_error']:.1e} "
+              f"({1e3 * t_kress:.2f} ms apply, {1e3 * t_matrix:.2f} ms matrix); "
+              f"trapezoid error {e_trap:.1e} ({1e3 * t_trap:.2f} ms)")
+    return rows
+
+
+def near_singular(quick, W=6.0):
+    """Error and cost at targets a fraction of ds from the membrane, with and without the
+    near correction, against a 1024× upsampled evaluation."""
+    N = 64
+    c = vesicle(N)
+    f = density(c)
+    th = 2 * np.pi * (np.arange(N) + 0.5) / N
+    p = fourier_eval(c.nodes, th)
+    d1 = fourier_eval(c.d1, th)
+    n = np.c_[d1[:, 1], -d1[:, 0]] / np.linalg.norm(d1, axis=1)[:, None]
+    h = c.ds.max()
+    fine = c.resample(1024 * N)
+    ff = fourier_resample(f, fine.N)
+    rows = []
+    for frac in (0.05, 0.1, 0.3, 1.0, 3.0):
+        tg = np.ascontiguousarray(np.r_[p + frac * h * n, p - frac * h * n])
+        ref = np.zeros_like(tg)
+        kernels.free_sum(tg, fine.nodes, ff * fine.ds[:, None], ref)
+        mid = c.resample(4 * N)
+        P.Kernel(W).sum(tg, mid.nodes, fourier_resample(f, mid.N) * mid.ds[:, None], ref,
+                        regular_only=True)
+        ref /= 4 * np.pi
+        u = P.induced_velocity(tg, [c], [f], W)
+        t_near = median_time(lambda: P.induced_velocity(tg, [c], [f], W), 3)
+        plain = np.zeros_like(tg)
+        P.Kernel(W).sum(tg, c.nodes, f * c.ds[:, None], plain)
+        plain /= 4 * np.pi
+        t_plain = median_time(lambda: P.Kernel(W).sum(tg, c.nodes, f * c.ds[:, None],
+                                                      np.zeros_like(tg)), 3)
+        scale = np.abs(ref).max()
+        rows.append({"distance_over_ds": frac, "targets": len(tg),
+                     "corrected_rel_error": float(np.abs(u - ref).max() / scale),
+                     "uncorrected_rel_error": float(np.abs(plain - ref).max() / scale),
+                     "corrected_s": t_near, "uncorrected_s": t_plain})
+        print(f"  d = {frac:4.2f} ds: corrected {rows[-1]['corrected_rel_error']:.1e} "
+              f"({1e3 * t_near:.1f} ms), trapezoid only {rows[-1]['uncorrected_rel_error']:.1e} "
+              f"({1e3 * t_plain:.1f} ms), {len(tg)} targets")
+    return rows
+
+
+def train_scaling(quick, W=6.0, N=64):
+    """Velocity on every node of a train of n vesicles (spacing 4 R): with the channel kernel's
+    decay cut-off the cost is linear in n; free space (no cut-off possible) is quadratic."""
+    rows = []
+    for n in (2, 4, 8, 16) if quick else (2, 4, 8, 16, 32):
+        curves = [vesicle(N).translated((4.0 * i, 0.0)) for i in range(n)]
+        dens = [density(c) for c in curves]
+        t_ch = median_time(lambda: P.single_layer_apply(curves, dens, W), 1 if quick else 3)
+        t_fr = median_time(lambda: P.single_layer_apply(curves, dens, None), 1 if quick else 3)
+        rows.append({"particles": n, "channel_s": t_ch, "free_space_s": t_fr})
+        print(f"  n = {n:2d}: channel {t_ch:.3f} s, free space {t_fr:.3f} s")
+    n = np.log([r["particles"] for r in rows])
+    fit = lambda key: float(np.polyfit(n, np.log([r[key] for r in rows]), 1)[0])
+    tail = rows[len(rows) // 2:]
+    nt = np.log([r["particles"] for r in tail])
+    slope_tail = float(np.polyfit(nt, np.log([r["channel_s"] for r in tail]), 1)[0])
+    print(f"  exponent: channel {fit('channel_s'):.2f} (large n: {slope_tail:.2f}), "
+          f"free space {fit('free_space_s'):.2f}")
+    return {"rows": rows, "exponent_channel": fit("channel_s"),
+            "exponent_channel_large_n": slope_tail, "exponent_free_space": fit("free_space_s")}
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="fewer sizes and variants (~1 min)")
+    ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "kernels.json"))
+    args = ap.parse_args(argv)
+    t0 = time.perf_counter()
+    print("throughput (W = 6, pairs within the cut-off):")
+    tp = throughput(200_000 if args.quick else 1_000_000, 3 if args.quick else 7)
+    print(f"  free-space Stokeslet {tp['free_space_ns_per_pair']:.1f} ns/pair, channel "
+          f"{tp['channel_ns_per_pair']:.1f} ns/pair -> ratio {tp['ratio_channel_over_free']:.1f}; "
+          f"wall correction alone {tp['ratio_wall_correction_over_free']:.1f}x a Stokeslet")
+    print("remainder table: error against the Fourier reference vs cost:")
+    tt = table_tradeoff(args.quick)
+    print("self quadrature (vesicle ellipse, W = 6, smooth density):")
+    sq = self_quadrature(args.quick)
+    print("near-singular targets (N = 64):")
+    ns = near_singular(args.quick)
+    print("trains of vesicles (N = 64 each, W = 6, spacing 4):")
+    tr = train_scaling(args.quick)
+    result = {
+        "throughput": tp,
+        "train_scaling": tr,
+        "table_tradeoff": tt,
+        "self_quadrature": sq,
+        "near_singular": ns,
+        "machine": {"python": platform.python_version(), "cpus": os.cpu_count(),
+                    "OPENBLAS_NUM_THREADS": os.environ.get("OPENBLAS_NUM_THREADS"),
+                    "OPENBLAS_CORETYPE": os.environ.get("OPENBLAS_CORETYPE"),
+                    "numba_threads": "kernels are serial"},
+        "peak_rss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+        "wall_time_s": time.perf_counter() - t0,
+        "quick": args.quick,
+    }
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(result, indent=1))
+    print(f"peak memory {result['peak_rss_MB']:.0f} MB; wrote {out}")
+
+
+if __name__ == "__main__":
+    main()

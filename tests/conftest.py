@@ -1,0 +1,129 @@
+"""Shared fixtures: free ports, apps served inside pytest, Debian's chromium via Playwright."""
+from __future__ import annotations
+
+import os
+import socket
+import time
+import urllib.error
+import urllib.request
+from collections.abc import Callable, Iterator
+
+import pytest
+
+CHROMIUM = "/usr/bin/chromium"
+# Flags that work on these machines (explorer-notes.md): no sandbox as root, no GPU, and nothing
+# that tries to reach the network.
+CHROMIUM_ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+    "--disable-quic",
+]
+
+
+def find_free_port() -> int:
+    """A TCP port on 127.0.0.1 that nothing listens on right now."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def wait_for_liveness(url: str, timeout: float = 30.0, process=None) -> None:
+    """Poll ``url`` until it answers 200, or fail after ``timeout`` seconds (or as soon as the
+    server's ``process``, if given, has exited)."""
+    deadline = time.monotonic() + timeout
+    last: Exception | None = None
+    while time.monotonic() < deadline:
+        if process is not None and process.poll() is not None:
+            err = process.stderr.read() if process.stderr else ""
+            pytest.fail(f"server exited with status {process.returncode} before {url} answered:"
+                        f"\n{err}")
+        try:
+            with urllib.request.urlopen(url, timeout=2) as r:
+                if r.status == 200:
+                    return
+        except (urllib.error.URLError, ConnectionError, TimeoutError) as e:
+            last = e
+        time.sleep(0.1)
+    pytest.fail(f"server did not answer {url} within {timeout} s (last error: {last})")
+
+
+@pytest.fixture
+def free_port() -> int:
+    return find_free_port()
+
+
+@pytest.fixture
+def serve_app() -> Iterator[Callable[[Callable], str]]:
+    """``serve_app(factory)`` serves ``factory`` at ``/`` on a free port in a thread; -> its URL.
+
+    The servers are stopped after the test.
+    """
+    import panel as pn
+
+    servers = []
+
+    def serve(factory: Callable) -> str:
+        port = find_free_port()
+        server = pn.serve(
+            {"/": factory},
+            port=port,
+            address="127.0.0.1",
+            threaded=True,
+            show=False,
+            verbose=False,
+            websocket_origin=[f"127.0.0.1:{port}"],
+            liveness=True,
+        )
+        servers.append(server)
+        base = f"http://127.0.0.1:{port}"
+        wait_for_liveness(f"{base}/liveness")
+        return f"{base}/"
+
+    yield serve
+    for server in servers:
+        server.stop()
+        # stop() only schedules the shutdown; a second stop() (kill_all_servers) while it runs
+        # raises "Thread already stopping"
+        server.join(timeout=10)
+    pn.state.kill_all_servers()
+
+
+@pytest.fixture(scope="session")
+def chromium_executable() -> str:
+    """Debian's chromium; a missing one fails the test: it is part of the setup, not optional."""
+    if not os.access(CHROMIUM, os.X_OK):
+        pytest.fail(
+            f"{CHROMIUM} is missing: the browser tests use Debian's chromium. Install it with "
+            "`apt-get update && apt-get install -y chromium` (never `playwright install`).",
+            pytrace=False,
+        )
+    return CHROMIUM
+
+
+@pytest.fixture(scope="module")
+def browser(chromium_executable):
+    """A headless chromium driven by Playwright, shared by one module's tests (and gone after it,
+    so that Playwright's event loop never meets other modules' tests)."""
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as pw:
+        b = pw.chromium.launch(executable_path=chromium_executable, args=CHROMIUM_ARGS)
+        yield b
+        b.close()
+
+
+@pytest.fixture
+def page(browser):
+    """A fresh page that records console errors and uncaught page errors in ``page.errors``."""
+    context = browser.new_context(viewport={"width": 1400, "height": 900})
+    p = context.new_page()
+    p.errors = []
+    p.on("console", lambda m: p.errors.append(f"console: {m.text}") if m.type == "error" else None)
+    p.on("pageerror", lambda e: p.errors.append(f"pageerror: {e}"))
+    yield p
+    context.close()

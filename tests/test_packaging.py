@@ -1,0 +1,152 @@
+"""Packaging checks that need no Docker engine: README, CI, Dockerfile and pyproject agree."""
+from __future__ import annotations
+
+import json
+import re
+import shlex
+import shutil
+import subprocess
+import sys
+import tomllib
+import zipfile
+from pathlib import Path
+
+import pytest
+from packaging.specifiers import SpecifierSet
+
+ROOT = Path(__file__).resolve().parents[1]
+SERVE_LINE = "pip install . && pairflow serve"
+TEST_LINE = 'pip install ".[test]" && python -m pytest'
+
+
+def pyproject() -> dict:
+    return tomllib.loads((ROOT / "pyproject.toml").read_text())
+
+
+def readme_first_block() -> list[str]:
+    """The command lines of README.md's first fenced code block."""
+    text = (ROOT / "README.md").read_text()
+    match = re.search(r"^```[^\n]*\n(.*?)^```", text, flags=re.S | re.M)
+    assert match, "README.md has no fenced code block"
+    lines = [ln.strip() for ln in match.group(1).splitlines()]
+    return [ln for ln in lines if ln and not ln.startswith("#")]
+
+
+def dockerfile() -> str:
+    return (ROOT / "Dockerfile").read_text()
+
+
+def test_readme_opens_with_the_two_command_lines():
+    text = (ROOT / "README.md").read_text()
+    before = text[: text.index("```")]
+    # only the title and one sentence before the commands
+    assert [ln for ln in before.splitlines() if ln.strip()][0].startswith("# ")
+    assert len([ln for ln in before.splitlines() if ln.strip()]) == 2
+    assert readme_first_block() == [SERVE_LINE, TEST_LINE]
+
+
+def test_readme_keeps_the_benchmark_placeholder():
+    assert "<!-- kernels-benchmark -->" in (ROOT / "README.md").read_text()
+
+
+def test_ci_runs_the_readme_test_line():
+    ci = ROOT / ".ci" / "run"
+    out = subprocess.run(
+        ["bash", str(ci), "--print-test-command"], capture_output=True, text=True, check=True
+    ).stdout.strip()
+    assert out == readme_first_block()[1]
+    subprocess.run(["bash", "-n", str(ci)], check=True)
+
+
+def test_console_script_is_declared():
+    project = pyproject()["project"]
+    assert project["scripts"]["pairflow"] == "app.cli:main"
+    from app.cli import main
+
+    assert callable(main)
+
+
+def test_pytest_config_skips_stress_and_registers_markers():
+    ini = pyproject()["tool"]["pytest"]["ini_options"]
+    assert ini["testpaths"] == ["tests"]
+    assert "not stress" in ini["addopts"]
+    names = {m.split(":")[0].strip() for m in ini["markers"]}
+    assert {"e2e", "stress"} <= names
+
+
+def test_docker_python_matches_requires_python():
+    requires = SpecifierSet(pyproject()["project"]["requires-python"])
+    match = re.search(r"^FROM\s+python:(\d+\.\d+)(?:[.-]\S*)?\s*$", dockerfile(), flags=re.M)
+    assert match, "Dockerfile's base image is not python:X.Y-…"
+    version = match.group(1)
+    assert version in requires
+    # the oldest Python the project supports is the one the image is built and checked with
+    lowest = min(s.version for s in requires if s.operator == ">=")
+    assert version == lowest
+
+
+def docker_cmd_words() -> list[str]:
+    """The words of the Dockerfile's CMD, as the shell inside ``sh -c`` splits them."""
+    match = re.search(r"^CMD\s+(\[.*\])\s*$", dockerfile(), flags=re.M)
+    assert match, "Dockerfile has no exec-form CMD"
+    argv = json.loads(match.group(1))
+    assert argv[:2] == ["sh", "-c"], "CMD should run through sh -c so that $PAIRFLOW_ORIGIN expands"
+    words = shlex.split(argv[2])
+    return words[1:] if words[0] == "exec" else words
+
+
+def test_docker_cmd_runs_the_readme_serve_command():
+    words = docker_cmd_words()
+    serve = shlex.split(SERVE_LINE.split("&&")[-1])
+    assert words[: len(serve)] == serve
+    # the options are ones `pairflow serve` accepts, with the values the image needs
+    from app.cli import build_parser
+
+    args = build_parser().parse_args(words[1:])
+    assert (args.command, args.address, args.port) == ("serve", "0.0.0.0", 5006)
+    assert args.origins == ["$PAIRFLOW_ORIGIN"]
+    assert re.search(r"^ENV\b[^#]*PAIRFLOW_ORIGIN=", dockerfile(), flags=re.M | re.S)
+
+
+def test_docker_image_is_checked_and_configured():
+    text = dockerfile()
+    assert re.search(r"^HEALTHCHECK\b.*\n?.*/liveness", text, flags=re.M)
+    assert re.search(r"^EXPOSE 5006$", text, flags=re.M)
+    assert "NUMBA_CACHE_DIR=" in text and "NUMBA_NUM_THREADS=" in text
+    assert re.search(r"^RUN pip install \.", text, flags=re.M)
+
+
+@pytest.fixture(scope="module")
+def wheel(tmp_path_factory) -> zipfile.ZipFile:
+    """A wheel built from a copy of the sources (so no build files land in the work tree)."""
+    src = tmp_path_factory.mktemp("src")
+    for name in ("pyproject.toml", "README.md"):
+        shutil.copy(ROOT / name, src / name)
+    for pkg in ("solver", "app", "static"):
+        if (ROOT / pkg).is_dir():
+            shutil.copytree(ROOT / pkg, src / pkg, ignore=shutil.ignore_patterns("__pycache__"))
+    out = tmp_path_factory.mktemp("dist")
+    proc = subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(out), str(src)],
+        capture_output=True,
+        text=True,
+    )
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    (whl,) = out.glob("pairflow-*.whl")
+    return zipfile.ZipFile(whl)
+
+
+def test_wheel_holds_the_packages_and_the_entry_point(wheel):
+    names = set(wheel.namelist())
+    for path in ("solver/__init__.py", "solver/greens/__init__.py", "solver/flow.py",
+                 "app/__init__.py", "app/cli.py", "app/preview.py", "app/__main__.py"):
+        assert path in names, f"{path} is not in the wheel"
+    assert not any(n.startswith("tests/") for n in names)
+    (entry_points,) = [n for n in names if n.endswith(".dist-info/entry_points.txt")]
+    text = wheel.read(entry_points).decode()
+    assert re.search(r"^pairflow\s*=\s*app\.cli:main$", text, flags=re.M)
+    (metadata,) = [n for n in names if n.endswith(".dist-info/METADATA")]
+    meta = wheel.read(metadata).decode()
+    assert "Requires-Python: >=3.11" in meta
+    for dep in ("numpy", "numba", "scipy", "panel", "bokeh", "holoviews", "param"):
+        assert re.search(rf"^Requires-Dist: {dep}\b", meta, flags=re.M), dep
