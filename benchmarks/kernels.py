@@ -89,7 +89,7 @@ def table_tradeoff(quick):
         t0 = time.perf_counter()
         tab = compute_table(hx=h, hy=h, order=p)
         build = time.perf_counter() - t0
-        args = (decay_cutoff(), tab.values, tab.x0, tab.y0, tab.hx, tab.hy, tab.order)
+        args = (tab.xa, tab.xb, tab.values, tab.x0, tab.y0, tab.hx, tab.hy, tab.order)
         worst = 0.0
         for W, x, y, ref in sets:
             out = np.empty_like(ref)

@@ -62,16 +62,31 @@ class Kernel:
     def channel(self):
         return None if self.W is None else channel_kernel(self.W, self.tol)
 
-    def sum(self, targets, sources, weights, out, regular_only=False):
-        """``out += Σ_j K(x_i, y_j) w_j`` with K = G (or R = G − G0 if ``regular_only``)."""
+    def sum(self, targets, sources, weights, out, regular_only=False, method="auto"):
+        """``out += Σ_j K(x_i, y_j) w_j`` with K = G (or R = G − G0 if ``regular_only``).
+
+        ``method``: ``"pairs"`` interpolates the tabulated smooth part pair by pair (p³ per pair);
+        ``"grid"`` spreads it through a grid (``kernels.smooth_sum_grid``, O(M + N) plus grid to
+        grid); ``"auto"`` picks the cheaper from the points' extents. Both give the same numbers
+        to the table's accuracy (tests/test_potentials.py).
+        """
         ck = self.channel
         if ck is None:
             if not regular_only:
                 kernels.free_sum(targets, sources, weights, out)
             return out
         order = np.argsort(sources[:, 0], kind="stable")
-        kernels.channel_sum(targets, np.ascontiguousarray(sources[order]),
-                            np.ascontiguousarray(weights[order]), ck.W, *ck.args, regular_only, out)
+        sx = np.ascontiguousarray(sources[order])
+        w = np.ascontiguousarray(weights[order])
+        if method == "auto":
+            method = "grid" if _grid_cost(targets, sx, ck) < _pairs_cost(targets, sx, ck) else "pairs"
+        if method == "pairs":
+            kernels.channel_sum(targets, sx, w, ck.W, *ck.args, regular_only, out)
+        elif method == "grid":
+            kernels.closed_form_sum(targets, sx, w, ck.W, ck.xa, ck.xb, regular_only, out)
+            kernels.smooth_sum_grid(targets, sx, w, ck.W, *ck.args, out)
+        else:
+            raise ValueError(f"method={method!r}: expected 'auto', 'pairs' or 'grid'")
         return out
 
     def separated(self, a: Curve, b: Curve) -> bool:
@@ -79,7 +94,7 @@ class Kernel:
         ck = self.channel
         if ck is None:
             return False
-        reach = ck.xcut * ck.W
+        reach = ck.xb * ck.W
         return bool(a.nodes[:, 0].min() - b.nodes[:, 0].max() > reach
                     or b.nodes[:, 0].min() - a.nodes[:, 0].max() > reach)
 
@@ -93,6 +108,24 @@ class Kernel:
             return out
         kernels.channel_matrix(targets, sources, ck.W, *ck.args, regular_only, out)
         return out
+
+
+def _grid_nodes(pts, ck) -> float:
+    t = ck.table
+    ext = np.ptp(pts, axis=0) / ck.W if len(pts) else np.zeros(2)
+    return (ext[0] / t.hx + t.order) * min(ext[1] / t.hy + t.order, t.values.shape[1])
+
+
+def _grid_cost(targets, sources, ck) -> float:
+    """Rough flop count of ``smooth_sum_grid``: grid to grid plus spreading and interpolation."""
+    p2 = ck.table.order ** 2
+    return 8.0 * _grid_nodes(targets, ck) * _grid_nodes(sources, ck) + 8.0 * p2 * (
+        len(targets) + len(sources))
+
+
+def _pairs_cost(targets, sources, ck) -> float:
+    """Rough flop count of the pairwise table interpolation (p³ nodes, 4 components)."""
+    return 4.0 * ck.table.order ** 3 * len(targets) * len(sources)
 
 
 def _as_kernel(W) -> Kernel:

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from solver.greens import (DEFAULT_TOL, channel_green, channel_regular, channel_green_reference, decay_cutoff,
+from solver.greens import (DEFAULT_TOL, channel_green, channel_kernel, channel_regular, channel_green_reference, decay_cutoff,
                            free_space_green, fourier, kernels)
 from solver.greens.table import DECAY_AMPLITUDE, DECAY_RATE
 
@@ -156,19 +156,23 @@ def test_decay_along_the_channel_is_the_slowest_papkovich_fadle_mode():
 
 def test_cutoff_bound_and_skip():
     W = 5.0
-    xcut = decay_cutoff(DEFAULT_TOL)
+    xa = decay_cutoff(DEFAULT_TOL)
+    xb = channel_kernel(W).xb
     rng = np.random.default_rng(6)
     X = rng.uniform(1.0, 5.0, 200)
     x2, s = rng.uniform(-0.5, 0.5, 200), rng.uniform(-0.5, 0.5, 200)
     g = channel_green_reference(np.c_[X * W, x2 * W], np.c_[np.zeros(200), s * W], W)
     bound = DECAY_AMPLITUDE * np.exp(-DECAY_RATE * X)
     assert np.all(np.abs(g).max(axis=(1, 2)) < bound)
-    # just beyond the cut-off the pair is skipped, and what is skipped is below tol
-    x = np.array([[(xcut + 1e-6) * W, 0.1], [(xcut - 1e-3) * W, 0.1]])
-    y = np.zeros((2, 2))
+    # beyond xa: |G| < tol; the fast path blends to exactly 0 at xb and skips pairs past it
+    Xs = np.array([xa - 1e-3, xa + 0.3, xa + 0.7, xb + 1e-6])
+    x = np.c_[Xs * W, np.full(4, 0.1)]
+    y = np.zeros((4, 2))
     fast = channel_green(x, y, W)
-    assert np.all(fast[0] == 0.0) and np.any(fast[1] != 0.0)
-    assert np.abs(channel_green_reference(x[:1], y[:1], W)).max() < DEFAULT_TOL
+    ref = channel_green_reference(x, y, W)
+    assert np.all(fast[3] == 0.0) and np.any(fast[0] != 0.0)
+    assert np.abs(ref[1:]).max() < DEFAULT_TOL
+    assert np.abs(fast - ref).max() < 1e-9
 
 
 def test_unbounded_and_shapes():
@@ -210,7 +214,6 @@ def test_numba_sums_match_numpy_reference():
     G0 = free_space_green(t[:, None, :], s[None, :, :])
     ref = np.einsum("ijab,jb->ia", G, w)
     ref0 = np.einsum("ijab,jb->ia", G0, w)
-    from solver.greens import channel_kernel
     ck = channel_kernel(W)
     out = np.zeros((30, 2))
     o = np.argsort(s[:, 0])

@@ -167,10 +167,11 @@ def test_dense_operator_equals_matrix_free_product(W):
     A = P.single_layer_matrix([a, b], W)
     dense = A @ np.r_[fa.ravel(), fb.ravel()]
     free = P.single_layer_apply([a, b], [fa, fb], W)
-    assert np.abs(dense - np.r_[free[0].ravel(), free[1].ravel()]).max() < 1e-12 * np.abs(dense).max()
+    # the products may take the grid path for the smooth part: equal to the table's accuracy
+    assert np.abs(dense - np.r_[free[0].ravel(), free[1].ravel()]).max() < 1e-9 * np.abs(dense).max()
     tg = np.array([[0.0, 0.0], [0.05, 0.1], [-1.6, 0.2]])
     M = P.interaction_matrix(tg, b, W)
-    assert np.abs(M @ fb.ravel() - P.induced_velocity(tg, [b], [fb], W).ravel()).max() < 1e-12
+    assert np.abs(M @ fb.ravel() - P.induced_velocity(tg, [b], [fb], W).ravel()).max() < 1e-9
 
 
 def test_induced_velocity_vanishes_on_the_walls():
@@ -193,3 +194,25 @@ def test_bad_densities_are_refused():
         P.induced_velocity(np.zeros((1, 2)), [c], [np.full((16, 2), np.nan)])
     with pytest.raises(ValueError, match="2 densities for 1 curves"):
         P.single_layer_apply([c], [c.normal, c.normal])
+
+
+@pytest.mark.parametrize("W", [2.0, 6.0, 20.0])
+def test_grid_sum_equals_pairwise_sum(W):
+    """The O(M + N) grid path for the smooth part against the pairwise one, on a train long enough
+    that pairs fall before, inside and beyond the cut-off's blend zone, with targets everywhere
+    in the channel (walls included); for G and for R = G − G0."""
+    rng = np.random.default_rng(11)
+    curves = [Curve.ellipse_with_reduced_area(0.65, 32).translated((9.0 * i * W / 6, 0.1 * i))
+              for i in range(6)]
+    sources = np.concatenate([c.nodes for c in curves])
+    w = rng.normal(size=sources.shape)
+    span = sources[:, 0].max() + 2 * W
+    targets = np.c_[rng.uniform(-2 * W, span, 600), rng.uniform(-W / 2, W / 2, 600)]
+    targets[:50, 1] = W / 2
+    kern = P.Kernel(W)
+    for regular in (False, True):
+        a = kern.sum(targets, sources, w, np.zeros_like(targets), regular, method="pairs")
+        b = kern.sum(targets, sources, w, np.zeros_like(targets), regular, method="grid")
+        assert np.abs(a - b).max() < 1e-8 * max(1.0, np.abs(a).max())
+    with pytest.raises(ValueError, match="method="):
+        kern.sum(targets, sources, w, np.zeros_like(targets), method="fft")

@@ -41,29 +41,36 @@ def _check_width(W) -> float:
 
 @dataclass(frozen=True)
 class ChannelKernel:
-    """What the Numba channel kernels need: width, cut-off (in units of W) and the table."""
+    """What the Numba channel kernels need: the width and the table of the smooth part.
+
+    Pairs with ``|x1 − y1| ≥ xb·W`` are skipped: beyond ``xa·W`` already ``|G| < tol``, and over
+    ``[xa, xb]`` the closed-form part is blended out smoothly (see ``kernels``).
+    """
 
     W: float
     tol: float
-    xcut: float
     table: RemainderTable
 
     @property
+    def xa(self) -> float:
+        return self.table.xa
+
+    @property
+    def xb(self) -> float:
+        return self.table.xb
+
+    @property
     def args(self):
-        """Positional arguments after ``W`` of the kernels in ``kernels`` (xcut, table...)."""
+        """Positional arguments after ``W`` of the kernels in ``kernels`` (xa, xb, table...)."""
         t = self.table
-        return (self.xcut, t.values, t.x0, t.y0, t.hx, t.hy, t.order)
+        return (t.xa, t.xb, t.values, t.x0, t.y0, t.hx, t.hy, t.order)
 
 
 def channel_kernel(W: float, tol: float = DEFAULT_TOL) -> ChannelKernel:
-    """The fast channel kernel for width ``W``: pairs with ``|x1 − y1| > xcut·W`` are skipped."""
+    """The fast channel kernel for width ``W`` and cut-off tolerance ``tol`` (its own table)."""
     W = _check_width(W)
-    xcut = decay_cutoff(tol)
-    table = remainder_table()
-    if xcut > table.xmax:
-        raise ValueError(f"cut-off tolerance tol={tol!r} needs the table to |X|/W = {xcut:.2f}; "
-                         f"it reaches {table.xmax:.2f} (tol ≥ {DEFAULT_TOL * 1e-2:g} works)")
-    return ChannelKernel(W, tol, xcut, table)
+    decay_cutoff(tol)  # validates tol
+    return ChannelKernel(W, tol, remainder_table(float(tol)))
 
 
 def _pairs(x, y):
@@ -108,8 +115,9 @@ def channel_green(x, y, W, tol: float = DEFAULT_TOL) -> np.ndarray:
     """``G_ij(x, y)`` between walls at ``x2 = ±W/2`` (fast path), shape ``(..., 2, 2)``.
 
     ``x`` (targets) and ``y`` (sources) broadcast as ``(..., 2)`` arrays; ``W=None`` or ``inf``
-    gives the free-space Stokeslet. Pairs farther apart along the channel than the distance where
-    the slowest decay mode falls below ``tol`` return 0. Accuracy: ≤ 1e-8·max(1, |G|) for points
+    gives the free-space Stokeslet. Beyond the distance along the channel where the slowest decay
+    mode falls below ``tol`` (``decay_cutoff(tol)·W``) the value is blended to 0 over one more W and
+    is exactly 0 past that. Accuracy: ≤ 1e-8·max(1, |G|) for points
     inside the channel (measured ≤ ~1e-10, see ``benchmarks/kernels.py``). Points must lie in
     the closed channel ``|x2|, |y2| ≤ W/2``.
     """

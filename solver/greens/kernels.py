@@ -2,9 +2,16 @@
 
 Conventions (channel_green.md): ``G0_ij = −δ_ij ln r + r_i r_j / r²``, ``r = x − y``; the channel
 function ``G = G0 + R`` vanishes on the walls ``x2 = ±W/2`` and decays along the channel. In the unit
-channel ``R = I_top + I_bot + Rrem``: the two single-wall image systems in closed form (the same
-formulas as ``fourier.top_image``) and the smooth remainder interpolated from a table. Components
-are returned in the order (11, 12, 21, 22).
+channel (walls at ±1/2, ``X = (x1 − y1)/W``)
+
+    G = χ(X)·(G0 + I_top + I_bot) + F,      F = Rrem + (1 − χ)(G0 + I_top + I_bot),
+
+with the single-wall image systems ``I`` in closed form (the formulas of ``fourier.top_image``), the
+smooth remainder ``Rrem = R − I``, and a smooth step ``χ`` that is 1 for ``|X| ≤ xa`` (where
+``|G| < tol`` begins) and 0 for ``|X| ≥ xb = xa + 1``. ``F`` is smooth everywhere (χ only acts away
+from the singularity) and equals ``G``, hence is below ``tol``, beyond ``xb``: it is tabulated, and
+both parts vanish beyond ``xb``, which is what lets pairs and grid blocks be skipped exactly and
+consistently. Components are returned in the order (11, 12, 21, 22).
 """
 from __future__ import annotations
 
@@ -42,6 +49,17 @@ def _top_image(X, x2, s):
     t = 2.0 * a * ell
     return (-(d - 2.0 * a) * q1 + t * q2 + lg, -d * p1 - t * p2, -d * p1 + t * p2,
             (ell - a) * q1 + t * q2 + lg)
+
+
+@njit(inline="always", **_JIT)
+def blend(aX, xa, xb):
+    """χ(|X|): 1 for |X| ≤ xa, 0 for |X| ≥ xb, ½ erfc((|X| − mid)/σ) between, σ = (xb − xa)/10
+    (the ends jump by 8e-13, below tol·|G0 + I|); NumPy twin ``table.blend``."""
+    if aX <= xa:
+        return 1.0
+    if aX >= xb:
+        return 0.0
+    return 0.5 * math.erfc(10.0 * (aX - 0.5 * (xa + xb)) / (xb - xa))
 
 
 @njit(inline="always", **_JIT)
@@ -85,13 +103,10 @@ def _stencil(u, h, n, p):
 
 
 @njit(**_JIT)
-def regular_unit(X, x2, s, values, x0, y0, hx, hy, p, wbuf):
-    """``R = G − G0`` in the unit channel (walls at ±1/2): images plus the tabulated remainder.
-
-    ``wbuf`` is a scratch array of length ≥ 3p (kept by the caller so loops allocate nothing).
+def smooth_part(X, x2, s, values, x0, y0, hx, hy, p, wbuf):
+    """The tabulated smooth part ``F`` in the unit channel, by p-point Lagrange interpolation in
+    each variable. ``wbuf`` is scratch of length ≥ 3p (the caller's, so loops allocate nothing).
     """
-    t11, t12, t21, t22 = _top_image(X, x2, s)
-    b11, b12, b21, b22 = _top_image(X, -x2, -s)
     nx, ny = values.shape[0], values.shape[1]
     # the table holds X ≥ 0 (plus a few ghost columns): R11, R22 are even in X, R12, R21 odd
     sg = 1.0
@@ -128,7 +143,45 @@ def regular_unit(X, x2, s, values, x0, y0, hx, hy, p, wbuf):
             r1 += wij * a1
             r2 += wij * a2
             r3 += wij * a3
-    return t11 + b11 + r0, t12 - b12 + sg * r1, t21 - b21 + sg * r2, t22 + b22 + r3
+    return r0, sg * r1, sg * r2, r3
+
+
+@njit(inline="always", **_JIT)
+def _closed_unit(X, x2, s, lnW, regular_only, xa, xb):
+    """``χ·(G0 + I)`` at unit coordinates, or for ``regular_only`` its share of ``R = G − G0``:
+    ``χ·I − (1 − χ)·G0 + ln W·I`` (``R_W = R_1 + ln W·I``; G0 in unit coordinates already carries
+    the ln W). Coincident points (χ = 1) give the images alone: their G0 is the self-quadrature's."""
+    c = blend(abs(X), xa, xb)
+    t11, t12, t21, t22 = _top_image(X, x2, s)
+    b11, b12, b21, b22 = _top_image(X, -x2, -s)
+    r11 = c * (t11 + b11)
+    r12 = c * (t12 - b12)
+    r21 = c * (t21 - b21)
+    r22 = c * (t22 + b22)
+    if regular_only:
+        r11 += lnW
+        r22 += lnW
+        if c < 1.0:
+            g11, g12, g22 = stokeslet(X, x2 - s)
+            r11 -= (1.0 - c) * g11
+            r12 -= (1.0 - c) * g12
+            r21 -= (1.0 - c) * g12
+            r22 -= (1.0 - c) * g22
+    elif X != 0.0 or x2 != s:
+        g11, g12, g22 = stokeslet(X, x2 - s)
+        r11 += c * g11
+        r12 += c * g12
+        r21 += c * g12
+        r22 += c * g22
+    return r11, r12, r21, r22
+
+
+@njit(inline="always", **_JIT)
+def _green_unit(X, x2, s, lnW, regular_only, xa, xb, values, x0, y0, hx, hy, p, wbuf):
+    """G (or R if ``regular_only``) of the channel of width W at unit coordinates |X| < xb."""
+    r11, r12, r21, r22 = _closed_unit(X, x2, s, lnW, regular_only, xa, xb)
+    f11, f12, f21, f22 = smooth_part(X, x2, s, values, x0, y0, hx, hy, p, wbuf)
+    return r11 + f11, r12 + f12, r21 + f21, r22 + f22
 
 
 @njit(**_JIT)
@@ -143,32 +196,28 @@ def free_pairs(x, y, out):
 
 
 @njit(**_JIT)
-def channel_pairs(x, y, W, xcut, values, x0, y0, hx, hy, p, regular_only, out):
+def channel_pairs(x, y, W, xa, xb, values, x0, y0, hx, hy, p, regular_only, out):
     """``out[m] = G(x[m], y[m])`` in the channel of width W (``R = G − G0`` if ``regular_only``);
-    pairs with |X|/W > xcut give 0."""
+    pairs with |X|/W ≥ xb give 0."""
     wbuf = np.empty(3 * p)
     inv = 1.0 / W
+    lnW = math.log(W)
     for m in range(x.shape[0]):
         X = (x[m, 0] - y[m, 0]) * inv
-        if abs(X) > xcut:
+        if abs(X) >= xb:
             out[m, 0, 0] = 0.0
             out[m, 0, 1] = 0.0
             out[m, 1, 0] = 0.0
             out[m, 1, 1] = 0.0
             continue
-        x2 = x[m, 1] * inv
-        s = y[m, 1] * inv
-        r11, r12, r21, r22 = regular_unit(X, x2, s, values, x0, y0, hx, hy, p, wbuf)
-        if regular_only:
-            # R_W = R_1(x/W, y/W) + ln W·I (channel_green.md §6)
-            g11 = g22 = math.log(W)
-            g12 = 0.0
-        else:
-            g11, g12, g22 = stokeslet(X, x2 - s)
-        out[m, 0, 0] = g11 + r11
-        out[m, 0, 1] = g12 + r12
-        out[m, 1, 0] = g12 + r21
-        out[m, 1, 1] = g22 + r22
+        r11, r12, r21, r22 = _green_unit(X, x[m, 1] * inv, y[m, 1] * inv, lnW, regular_only,
+                                         xa, xb, values, x0, y0, hx, hy, p, wbuf)
+        if not regular_only and X == 0.0 and x[m, 1] == y[m, 1]:
+            r11 = r12 = r21 = r22 = np.nan  # G is singular at x = y, as free_pairs says too
+        out[m, 0, 0] = r11
+        out[m, 0, 1] = r12
+        out[m, 1, 0] = r21
+        out[m, 1, 1] = r22
 
 
 # ---- sums and matrices over target/source sets (the building blocks of potentials) ----------
@@ -196,16 +245,16 @@ def free_sum(tx, sx, w, out):
 
 
 @njit(**_JIT)
-def channel_sum(tx, sx, w, W, xcut, values, x0, y0, hx, hy, p, regular_only, out):
+def channel_sum(tx, sx, w, W, xa, xb, values, x0, y0, hx, hy, p, regular_only, out):
     """``out[i] += Σ_j G(tx_i, sx_j)·w_j`` (``R = G − G0`` only if ``regular_only``).
 
-    Sources must be sorted by x1: each target visits only the window ``|x1 − y1| ≤ xcut·W``, so a
+    Sources must be sorted by x1: each target visits only the window ``|x1 − y1| < xb·W``, so a
     long train costs time linear in its length.
     """
     wbuf = np.empty(3 * p)
     inv = 1.0 / W
-    lnW = math.log(W)  # R_W = R_1(x/W, y/W) + ln W·I; G0 in unit coordinates carries it already
-    reach = xcut * W
+    lnW = math.log(W)
+    reach = xb * W
     for i in range(tx.shape[0]):
         u0 = 0.0
         u1 = 0.0
@@ -214,17 +263,10 @@ def channel_sum(tx, sx, w, W, xcut, values, x0, y0, hx, hy, p, regular_only, out
         j1 = np.searchsorted(sx[:, 0], tx[i, 0] + reach, side="right")
         for j in range(j0, j1):
             X = (tx[i, 0] - sx[j, 0]) * inv
-            s = sx[j, 1] * inv
-            r11, r12, r21, r22 = regular_unit(X, x2, s, values, x0, y0, hx, hy, p, wbuf)
-            if regular_only:
-                r11 += lnW
-                r22 += lnW
-            elif X != 0.0 or x2 != s:
-                g11, g12, g22 = stokeslet(X, x2 - s)
-                r11 += g11
-                r12 += g12
-                r21 += g12
-                r22 += g22
+            if abs(X) >= xb:
+                continue
+            r11, r12, r21, r22 = _green_unit(X, x2, sx[j, 1] * inv, lnW, regular_only, xa, xb,
+                                             values, x0, y0, hx, hy, p, wbuf)
             u0 += r11 * w[j, 0] + r12 * w[j, 1]
             u1 += r21 * w[j, 0] + r22 * w[j, 1]
         out[i, 0] += u0
@@ -249,7 +291,7 @@ def free_matrix(tx, sx, out):
 
 
 @njit(**_JIT)
-def channel_matrix(tx, sx, W, xcut, values, x0, y0, hx, hy, p, regular_only, out):
+def channel_matrix(tx, sx, W, xa, xb, values, x0, y0, hx, hy, p, regular_only, out):
     """``out[2i+a, 2j+b] = G_ab(tx_i, sx_j)`` (or ``R_ab`` if ``regular_only``)."""
     wbuf = np.empty(3 * p)
     inv = 1.0 / W
@@ -259,18 +301,9 @@ def channel_matrix(tx, sx, W, xcut, values, x0, y0, hx, hy, p, regular_only, out
         for j in range(sx.shape[0]):
             X = (tx[i, 0] - sx[j, 0]) * inv
             r11 = r12 = r21 = r22 = 0.0
-            if abs(X) <= xcut:
-                s = sx[j, 1] * inv
-                r11, r12, r21, r22 = regular_unit(X, x2, s, values, x0, y0, hx, hy, p, wbuf)
-                if regular_only:
-                    r11 += lnW
-                    r22 += lnW
-                elif X != 0.0 or x2 != s:
-                    g11, g12, g22 = stokeslet(X, x2 - s)
-                    r11 += g11
-                    r12 += g12
-                    r21 += g12
-                    r22 += g22
+            if abs(X) < xb:
+                r11, r12, r21, r22 = _green_unit(X, x2, sx[j, 1] * inv, lnW, regular_only, xa,
+                                                 xb, values, x0, y0, hx, hy, p, wbuf)
             out[2 * i, 2 * j] = r11
             out[2 * i, 2 * j + 1] = r12
             out[2 * i + 1, 2 * j] = r21
@@ -289,3 +322,124 @@ def min_distance(tx, sx, out):
             if d < best:
                 best = d
         out[i] = math.sqrt(best)
+
+
+# ---- the smooth part through a grid: O(M + N) sums -------------------------------------------
+# F(x1 − y1, x2, s) is analytic with radius ~W, so a sum over sources can go through a grid:
+# spread each source's weight onto the p×p grid nodes around (y1, s) with Lagrange weights,
+# convolve grid to grid with the tabulated values (grid-aligned: no interpolation, x1 nodes at
+# multiples of the table's hx), and interpolate the result at the targets. The cost is
+# (M + N)·p² plus (target nodes)·(source nodes), instead of M·N·p³; the images and G0 stay
+# pairwise (closed forms, ~3 Stokeslets per pair).
+
+
+@njit(inline="always", **_JIT)
+def _x1_stencil(u, h, p):
+    q = u / h
+    i0 = int(math.floor(q)) - p // 2 + 1
+    return i0, q - i0
+
+
+@njit(**_JIT)
+def _grid_weights(pts_x1, pts_x2, hx, y0, hy, ny, p, k0, a0, wk, wa):
+    """Stencil starts (x1 index on the global grid, x2 index in the table) and weights."""
+    for i in range(pts_x1.shape[0]):
+        k, t = _x1_stencil(pts_x1[i], hx, p)
+        k0[i] = k
+        _lagrange(t, p, wk[i])
+        a, ta = _stencil(pts_x2[i] - y0, hy, ny, p)
+        a0[i] = a
+        _lagrange(ta, p, wa[i])
+
+
+@njit(**_JIT)
+def smooth_sum_grid(tx, sx, w, W, xa, xb, values, x0, y0, hx, hy, p, out):
+    """``out[i] += Σ_j F(tx_i, sx_j)·w_j`` (the tabulated smooth part only) through a grid."""
+    inv = 1.0 / W
+    M, N = tx.shape[0], sx.shape[0]
+    ny = values.shape[1]
+    ghost = int(round(-x0 / hx))
+    nxt = values.shape[0] - ghost  # table rows available for X ≥ 0
+    # stencils of sources and targets, in unit coordinates
+    ks = np.empty(N, np.int64)
+    bs = np.empty(N, np.int64)
+    wks = np.empty((N, p))
+    wbs = np.empty((N, p))
+    _grid_weights(sx[:, 0] * inv, sx[:, 1] * inv, hx, y0, hy, ny, p, ks, bs, wks, wbs)
+    kt = np.empty(M, np.int64)
+    at = np.empty(M, np.int64)
+    wkt = np.empty((M, p))
+    wat = np.empty((M, p))
+    _grid_weights(tx[:, 0] * inv, tx[:, 1] * inv, hx, y0, hy, ny, p, kt, at, wkt, wat)
+    # spread the sources
+    l_lo, l_hi = ks.min(), ks.max() + p
+    b_lo, b_hi = bs.min(), bs.max() + p
+    q = np.zeros((l_hi - l_lo, b_hi - b_lo, 2))
+    for j in range(N):
+        for i in range(p):
+            for k in range(p):
+                wt = wks[j, i] * wbs[j, k]
+                q[ks[j] - l_lo + i, bs[j] - b_lo + k, 0] += wt * w[j, 0]
+                q[ks[j] - l_lo + i, bs[j] - b_lo + k, 1] += wt * w[j, 1]
+    # grid to grid on the target nodes
+    k_lo, k_hi = kt.min(), kt.max() + p
+    a_lo, a_hi = at.min(), at.max() + p
+    v = np.zeros((k_hi - k_lo, a_hi - a_lo, 2))
+    dmax = int(math.floor(xb / hx)) + p  # F = G < tol beyond xb: node pairs farther are skipped
+    for kk in range(k_hi - k_lo):
+        for ll in range(l_hi - l_lo):
+            d = (kk + k_lo) - (ll + l_lo)
+            sg = 1.0
+            if d < 0:
+                d = -d
+                sg = -1.0
+            if d > dmax or d + ghost >= nxt + ghost:
+                continue
+            row = d + ghost
+            for aa in range(a_hi - a_lo):
+                a = aa + a_lo
+                u0 = 0.0
+                u1 = 0.0
+                for bb in range(b_hi - b_lo):
+                    b = bb + b_lo
+                    q0 = q[ll, bb, 0]
+                    q1 = q[ll, bb, 1]
+                    u0 += values[row, a, b, 0] * q0 + sg * values[row, a, b, 1] * q1
+                    u1 += sg * values[row, a, b, 2] * q0 + values[row, a, b, 3] * q1
+                v[kk, aa, 0] += u0
+                v[kk, aa, 1] += u1
+    # interpolate at the targets
+    for i in range(M):
+        u0 = 0.0
+        u1 = 0.0
+        for m in range(p):
+            for n in range(p):
+                wt = wkt[i, m] * wat[i, n]
+                u0 += wt * v[kt[i] - k_lo + m, at[i] - a_lo + n, 0]
+                u1 += wt * v[kt[i] - k_lo + m, at[i] - a_lo + n, 1]
+        out[i, 0] += u0
+        out[i, 1] += u1
+
+
+@njit(**_JIT)
+def closed_form_sum(tx, sx, w, W, xa, xb, regular_only, out):
+    """``out[i] += Σ_j C(tx_i, sx_j)·w_j`` with C the closed-form part (``_closed_unit``) over the
+    sorted sources with |X| < xb: everything but the tabulated smooth part."""
+    inv = 1.0 / W
+    lnW = math.log(W)
+    reach = xb * W
+    for i in range(tx.shape[0]):
+        u0 = 0.0
+        u1 = 0.0
+        x2 = tx[i, 1] * inv
+        j0 = np.searchsorted(sx[:, 0], tx[i, 0] - reach)
+        j1 = np.searchsorted(sx[:, 0], tx[i, 0] + reach, side="right")
+        for j in range(j0, j1):
+            X = (tx[i, 0] - sx[j, 0]) * inv
+            if abs(X) >= xb:
+                continue
+            r11, r12, r21, r22 = _closed_unit(X, x2, sx[j, 1] * inv, lnW, regular_only, xa, xb)
+            u0 += r11 * w[j, 0] + r12 * w[j, 1]
+            u1 += r21 * w[j, 0] + r22 * w[j, 1]
+        out[i, 0] += u0
+        out[i, 1] += u1
