@@ -68,6 +68,39 @@ def throughput(M, repeats):
     }
 
 
+def sum_throughput(quick):
+    """Velocity sums Σ_j G(x_i, y_j) w_j (the operation every evaluation does), per pair, for the
+    free-space Stokeslet, the channel kernel pair by pair, and the channel kernel with its smooth
+    part through the grid; targets on a streamline grid, sources on two vesicles (N = 64)."""
+    rows = []
+    rng = np.random.default_rng(3)
+    for W in (2.0, 6.0, 20.0):
+        curves = [vesicle(64).translated((4.0 * i, 0.0)) for i in range(2)]
+        src = np.concatenate([c.nodes for c in curves])
+        w = rng.normal(size=src.shape)
+        n1, n2 = (80, 30) if quick else (160, 60)
+        g1, g2 = np.meshgrid(np.linspace(-1.5 * W, 4 + 1.5 * W, n1), np.linspace(-W / 2, W / 2, n2))
+        tg = np.ascontiguousarray(np.c_[g1.ravel(), g2.ravel()])
+        kern = P.Kernel(W)
+        times = {}
+        for name, fn in (
+            ("free_space", lambda: kernels.free_sum(tg, src, w, np.zeros_like(tg))),
+            ("channel_pairs", lambda: kern.sum(tg, src, w, np.zeros_like(tg), method="pairs")),
+            ("channel_grid", lambda: kern.sum(tg, src, w, np.zeros_like(tg), method="grid")),
+        ):
+            times[name] = median_time(fn, 3)
+        pairs = len(tg) * len(src)
+        row = {"W": W, "targets": len(tg), "sources": len(src),
+               **{f"{k}_ns_per_pair": 1e9 * v / pairs for k, v in times.items()},
+               "ratio_pairs_over_free": times["channel_pairs"] / times["free_space"],
+               "ratio_grid_over_free": times["channel_grid"] / times["free_space"]}
+        rows.append(row)
+        print(f"  W = {W:4.0f}: free {row['free_space_ns_per_pair']:.1f} ns/pair; channel pairwise "
+              f"{row['channel_pairs_ns_per_pair']:.0f} ({row['ratio_pairs_over_free']:.0f}x), "
+              f"grid {row['channel_grid_ns_per_pair']:.1f} ({row['ratio_grid_over_free']:.1f}x)")
+    return rows
+
+
 def table_tradeoff(quick):
     """Error of the fast path against the reference, and its cost, for table spacings/orders."""
     rng = np.random.default_rng(1)
@@ -189,11 +222,12 @@ def near_singular(quick, W=6.0):
     return rows
 
 
-def train_scaling(quick, W=6.0, N=64):
+def train_scaling(quick, W=2.5, N=64):
     """Velocity on every node of a train of n vesicles (spacing 4 R): with the channel kernel's
-    decay cut-off the cost is linear in n; free space (no cut-off possible) is quadratic."""
+    decay cut-off (~11 W here, so ~7 neighbours a side) the cost becomes linear in n; free space
+    (no cut-off possible) is quadratic."""
     rows = []
-    for n in (2, 4, 8, 16) if quick else (2, 4, 8, 16, 32):
+    for n in (2, 4, 8, 16, 32) if quick else (2, 4, 8, 16, 32, 64):
         curves = [vesicle(N).translated((4.0 * i, 0.0)) for i in range(n)]
         dens = [density(c) for c in curves]
         t_ch = median_time(lambda: P.single_layer_apply(curves, dens, W), 1 if quick else 3)
@@ -222,16 +256,19 @@ def main(argv=None):
     print(f"  free-space Stokeslet {tp['free_space_ns_per_pair']:.1f} ns/pair, channel "
           f"{tp['channel_ns_per_pair']:.1f} ns/pair -> ratio {tp['ratio_channel_over_free']:.1f}; "
           f"wall correction alone {tp['ratio_wall_correction_over_free']:.1f}x a Stokeslet")
+    print("velocity sums on a streamline grid (two vesicles, N = 64):")
+    ss = sum_throughput(args.quick)
     print("remainder table: error against the Fourier reference vs cost:")
     tt = table_tradeoff(args.quick)
     print("self quadrature (vesicle ellipse, W = 6, smooth density):")
     sq = self_quadrature(args.quick)
     print("near-singular targets (N = 64):")
     ns = near_singular(args.quick)
-    print("trains of vesicles (N = 64 each, W = 6, spacing 4):")
+    print("trains of vesicles (N = 64 each, W = 2.5, spacing 4):")
     tr = train_scaling(args.quick)
     result = {
         "throughput": tp,
+        "sum_throughput": ss,
         "train_scaling": tr,
         "table_tradeoff": tt,
         "self_quadrature": sq,

@@ -156,22 +156,22 @@ def test_decay_along_the_channel_is_the_slowest_papkovich_fadle_mode():
 
 def test_cutoff_bound_and_skip():
     W = 5.0
-    xa = decay_cutoff(DEFAULT_TOL)
-    xb = channel_kernel(W).xb
     rng = np.random.default_rng(6)
     X = rng.uniform(1.0, 5.0, 200)
     x2, s = rng.uniform(-0.5, 0.5, 200), rng.uniform(-0.5, 0.5, 200)
     g = channel_green_reference(np.c_[X * W, x2 * W], np.c_[np.zeros(200), s * W], W)
     bound = DECAY_AMPLITUDE * np.exp(-DECAY_RATE * X)
     assert np.all(np.abs(g).max(axis=(1, 2)) < bound)
-    # beyond xa: |G| < tol; the fast path blends to exactly 0 at xb and skips pairs past it
-    Xs = np.array([xa - 1e-3, xa + 0.3, xa + 0.7, xb + 1e-6])
-    x = np.c_[Xs * W, np.full(4, 0.1)]
-    y = np.zeros((4, 2))
+    # the fast path blends its closed-form part into the table over [xa, xb], exactly (to the
+    # table's accuracy), and skips pairs past xb = decay_cutoff(tol), where |G| < tol
+    ck = channel_kernel(W)
+    assert ck.xb == pytest.approx(decay_cutoff(DEFAULT_TOL)) and ck.xa < ck.xb
+    Xs = np.r_[np.linspace(ck.xa - 0.2, ck.xb - 1e-6, 25), ck.xb + 1e-6]
+    x = np.c_[Xs * W, np.full(len(Xs), 0.1)]
+    y = np.zeros((len(Xs), 2))
     fast = channel_green(x, y, W)
     ref = channel_green_reference(x, y, W)
-    assert np.all(fast[3] == 0.0) and np.any(fast[0] != 0.0)
-    assert np.abs(ref[1:]).max() < DEFAULT_TOL
+    assert np.all(fast[-1] == 0.0) and np.abs(ref[-1]).max() < DEFAULT_TOL
     assert np.abs(fast - ref).max() < 1e-9
 
 
@@ -201,6 +201,8 @@ def test_points_outside_the_channel_are_refused():
         channel_green(np.zeros(3), np.zeros(3), 2.0)
     with pytest.raises(ValueError, match="tol="):
         channel_green(np.zeros(2), np.array([1.0, 0.0]), 2.0, tol=1e-30)
+    with pytest.raises(ValueError, match="tol="):
+        channel_green(np.zeros(2), np.array([1.0, 0.0]), 2.0, tol=float("nan"))
 
 
 def test_numba_sums_match_numpy_reference():

@@ -43,8 +43,8 @@ def _check_width(W) -> float:
 class ChannelKernel:
     """What the Numba channel kernels need: the width and the table of the smooth part.
 
-    Pairs with ``|x1 − y1| ≥ xb·W`` are skipped: beyond ``xa·W`` already ``|G| < tol``, and over
-    ``[xa, xb]`` the closed-form part is blended out smoothly (see ``kernels``).
+    Pairs with ``|x1 − y1| ≥ xb·W`` are skipped: there ``|G| < tol``; over ``[xa, xb]`` the
+    closed-form part is blended smoothly into the tabulated one (see ``kernels``).
     """
 
     W: float
@@ -116,8 +116,7 @@ def channel_green(x, y, W, tol: float = DEFAULT_TOL) -> np.ndarray:
 
     ``x`` (targets) and ``y`` (sources) broadcast as ``(..., 2)`` arrays; ``W=None`` or ``inf``
     gives the free-space Stokeslet. Beyond the distance along the channel where the slowest decay
-    mode falls below ``tol`` (``decay_cutoff(tol)·W``) the value is blended to 0 over one more W and
-    is exactly 0 past that. Accuracy: ≤ 1e-8·max(1, |G|) for points
+    mode falls below ``tol`` (``decay_cutoff(tol)·W``) the value is exactly 0. Accuracy: ≤ 1e-8·max(1, |G|) for points
     inside the channel (measured ≤ ~1e-10, see ``benchmarks/kernels.py``). Points must lie in
     the closed channel ``|x2|, |y2| ≤ W/2``.
     """

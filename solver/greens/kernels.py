@@ -7,11 +7,11 @@ channel (walls at ±1/2, ``X = (x1 − y1)/W``)
     G = χ(X)·(G0 + I_top + I_bot) + F,      F = Rrem + (1 − χ)(G0 + I_top + I_bot),
 
 with the single-wall image systems ``I`` in closed form (the formulas of ``fourier.top_image``), the
-smooth remainder ``Rrem = R − I``, and a smooth step ``χ`` that is 1 for ``|X| ≤ xa`` (where
-``|G| < tol`` begins) and 0 for ``|X| ≥ xb = xa + 1``. ``F`` is smooth everywhere (χ only acts away
-from the singularity) and equals ``G``, hence is below ``tol``, beyond ``xb``: it is tabulated, and
-both parts vanish beyond ``xb``, which is what lets pairs and grid blocks be skipped exactly and
-consistently. Components are returned in the order (11, 12, 21, 22).
+smooth remainder ``Rrem = R − I``, and a smooth step ``χ`` that is 1 for ``|X| ≤ xa`` and 0 for
+``|X| ≥ xb`` (``xb`` the distance where ``|G| < tol``, ``xa = xb − 4``). ``F`` is smooth everywhere
+(χ only acts away from the singularity) and equals ``G``, hence is below ``tol``, beyond ``xb``: it
+is tabulated, and both parts are dropped beyond ``xb``, which lets pairs and grid blocks be
+skipped exactly and consistently. Components are returned in the order (11, 12, 21, 22).
 """
 from __future__ import annotations
 

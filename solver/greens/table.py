@@ -1,10 +1,10 @@
 """A table of the smooth part ``F`` of the unit channel's Green's function, for the fast kernel.
 
-``F = Rrem + (1 − χ)(G0 + I)`` (see ``kernels``): inside the cut-off it is the remainder
+``F = Rrem + (1 − χ)(G0 + I)`` (see ``kernels``): for ``|X| ≤ xa`` it is the remainder
 ``R − images``, whose nearest singularities are second mirror images at least ``W`` from the
 channel, so it is analytic with radius ~W in every variable and a uniform grid with local Lagrange
 interpolation reaches ~1e-10; over ``xa < |X| < xb`` it blends smoothly into ``G`` itself, which
-is below the cut-off tolerance there. One table (W = 1) serves every width through the scaling of
+is below the cut-off tolerance from ``xb`` on. One table (W = 1) serves every width through the scaling of
 channel_green.md §6. It is computed by ``fourier.remainder``'s quadrature on a tensor grid (a matrix
 product) in a few seconds and cached on disk; ``PAIRFLOW_CACHE_DIR`` moves the cache.
 
@@ -31,10 +31,9 @@ DECAY_RATE = 4.2123922305
 DECAY_AMPLITUDE = 8.0
 DEFAULT_TOL = 1e-12
 BLEND_LENGTH = 4.0
-"""Length (in W) over which the closed-form part is switched off beyond the cut-off, where |G| is
-already below tol: long enough that the step is smooth at the table's resolution (measured in the
-blend zone: 1 W with a C^∞ bump step, 1e-5 errors; 3 W with an erfc step, 2e-8; 4 W, see
-tests/test_greens.py::test_cutoff_bound_and_skip)."""
+"""Length (in W) over which the closed-form part is switched off before the cut-off: long enough
+that the step is smooth at the table's resolution (measured in the blend zone: 1 W with a C^∞ bump
+step, 1e-5 errors; 3 W with an erfc step, 2e-8; 4 W, ≤ 1e-9, see tests/test_greens.py)."""
 
 
 def decay_cutoff(tol: float = DEFAULT_TOL) -> float:
@@ -83,8 +82,10 @@ def compute_table(tol: float = DEFAULT_TOL, hx: float = 1 / 32, hy: float = 1 / 
                   quad_order: int = 16) -> RemainderTable:
     """Evaluate ``F`` on the grid, for X from ``−order/2·hx`` (stencils never need parity) to past
     ``xb`` (grid sums use node pairs up to ``xb + order·hx``)."""
-    xa = decay_cutoff(tol)
-    xb = xa + BLEND_LENGTH
+    # the blend ends where |G| < tol: beyond xb, F = G is dropped; inside, G = χ(G0 + I) + F holds
+    # exactly (up to interpolation), wherever the blend starts
+    xb = decay_cutoff(tol)
+    xa = xb - BLEND_LENGTH
     xmax = xb + order * hx
     if xmax * panel > 6.0:
         panel = 6.0 / xmax  # the quadrature panel must resolve cos κX
@@ -128,7 +129,7 @@ def _stokeslet(X, d):
 def remainder_table(tol: float = DEFAULT_TOL, hx: float = 1 / 32, hy: float = 1 / 32,
                     order: int = 8) -> RemainderTable:
     """The table for these parameters, from the disk cache or computed (and cached) once."""
-    key = f"v5-{tol!r}-{BLEND_LENGTH}-{hx}-{hy}-{order}-{fourier.REMAINDER_KMAX}"
+    key = f"v6-{tol!r}-{BLEND_LENGTH}-{hx}-{hy}-{order}-{fourier.REMAINDER_KMAX}"
     name = "remainder-" + hashlib.sha1(key.encode()).hexdigest()[:12] + ".npz"
     path = _cache_dir() / name
     if path.exists():
