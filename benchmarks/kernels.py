@@ -101,6 +101,34 @@ def sum_throughput(quick):
     return rows
 
 
+def block_throughput(quick):
+    """Dense blocks K(x_i, y_j) (what implicit solves need): a vesicle's 128 nodes against its own
+    and against a neighbour's, free space vs the channel pair by pair vs the channel with the
+    per-target precontraction (``channel_matrix_fast``)."""
+    rows = []
+    N = 128
+    for W in (2.0, 6.0, 20.0):
+        a = vesicle(N)
+        b = a.translated((3.5, 0.1))
+        ck = channel_kernel(W)
+        out = np.zeros((2 * N, 2 * N))
+        t_free = median_time(lambda: kernels.free_matrix(a.nodes, b.nodes, out), 5)
+        t_pair = median_time(lambda: kernels.channel_matrix(a.nodes, b.nodes, W, *ck.args, False,
+                                                            out), 3)
+        t_fast = median_time(lambda: kernels.channel_matrix_fast(a.nodes, b.nodes, W, *ck.args,
+                                                                 False, out), 5)
+        n = N * N
+        rows.append({"W": W, "N": N, "free_ns_per_pair": 1e9 * t_free / n,
+                     "channel_pairs_ns_per_pair": 1e9 * t_pair / n,
+                     "channel_fast_ns_per_pair": 1e9 * t_fast / n,
+                     "ratio_fast_over_free": t_fast / t_free,
+                     "speedup_fast_over_pairs": t_pair / t_fast})
+        print(f"  W = {W:4.0f}: free {1e9 * t_free / n:.1f} ns/pair, channel pairwise "
+              f"{1e9 * t_pair / n:.0f}, precontracted {1e9 * t_fast / n:.0f} "
+              f"({t_fast / t_free:.0f}x free, {t_pair / t_fast:.1f}x faster than pairwise)")
+    return rows
+
+
 def table_tradeoff(quick):
     """Error of the fast path against the reference, and its cost, for table spacings/orders."""
     rng = np.random.default_rng(1)
@@ -258,6 +286,8 @@ def main(argv=None):
           f"wall correction alone {tp['ratio_wall_correction_over_free']:.1f}x a Stokeslet")
     print("velocity sums on a streamline grid (two vesicles, N = 64):")
     ss = sum_throughput(args.quick)
+    print("dense blocks, 128 x 128 nodes:")
+    bt = block_throughput(args.quick)
     print("remainder table: error against the Fourier reference vs cost:")
     tt = table_tradeoff(args.quick)
     print("self quadrature (vesicle ellipse, W = 6, smooth density):")
@@ -269,6 +299,7 @@ def main(argv=None):
     result = {
         "throughput": tp,
         "sum_throughput": ss,
+        "block_throughput": bt,
         "train_scaling": tr,
         "table_tradeoff": tt,
         "self_quadrature": sq,

@@ -106,7 +106,7 @@ class Kernel:
             if not regular_only:
                 kernels.free_matrix(targets, sources, out)
             return out
-        kernels.channel_matrix(targets, sources, ck.W, *ck.args, regular_only, out)
+        kernels.channel_matrix_fast(targets, sources, ck.W, *ck.args, regular_only, out)
         return out
 
 

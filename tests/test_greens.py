@@ -234,6 +234,12 @@ def test_numba_sums_match_numpy_reference():
     M = np.zeros((60, 40))
     kernels.channel_matrix(t, s, W, *ck.args, False, M)
     assert np.abs(M.reshape(30, 2, 20, 2).transpose(0, 2, 1, 3) - G).max() < 1e-8
+    for regular in (False, True):  # the per-target precontracted builder: the same numbers
+        Mf = np.zeros((60, 40))
+        kernels.channel_matrix_fast(t, s, W, *ck.args, regular, Mf)
+        Mp = np.zeros((60, 40))
+        kernels.channel_matrix(t, s, W, *ck.args, regular, Mp)
+        assert np.abs(Mf - Mp).max() < 1e-13
     M0 = np.zeros((60, 40))
     kernels.free_matrix(t, s, M0)
     assert np.abs(M0.reshape(30, 2, 20, 2).transpose(0, 2, 1, 3) - G0).max() < 1e-12

@@ -443,3 +443,105 @@ def closed_form_sum(tx, sx, w, W, xa, xb, regular_only, out):
             u1 += r21 * w[j, 0] + r22 * w[j, 1]
         out[i, 0] += u0
         out[i, 1] += u1
+
+
+@njit(**_JIT)
+def channel_matrix_fast(tx, sx, W, xa, xb, values, x0, y0, hx, hy, p, regular_only, out):
+    """The same matrix as ``channel_matrix``, with the table's x2 interpolation done once per
+    target (over the rows and s-columns its sources need) instead of once per pair: p² instead of
+    p³ table reads per pair, for coherent blocks (a particle's nodes against another's)."""
+    wbuf = np.empty(3 * p)
+    inv = 1.0 / W
+    lnW = math.log(W)
+    M, N = tx.shape[0], sx.shape[0]
+    nx, ny = values.shape[0], values.shape[1]
+    # sources: s stencils, shared by every target
+    bs = np.empty(N, np.int64)
+    wbs = np.empty((N, p))
+    for j in range(N):
+        b, tb = _stencil(sx[j, 1] * inv - y0, hy, ny, p)
+        bs[j] = b
+        _lagrange(tb, p, wbs[j])
+    b_lo = bs.min()
+    nb = bs.max() + p - b_lo
+    T = np.empty((nx, nb, 4))
+    wa = np.empty(p)
+    wx = np.empty(p)
+    for i in range(M):
+        x2 = tx[i, 1] * inv
+        a0, ta = _stencil(x2 - y0, hy, ny, p)
+        _lagrange(ta, p, wa)
+        # rows this target needs
+        amin = np.inf
+        amax = 0.0
+        for j in range(N):
+            aX = abs((tx[i, 0] - sx[j, 0]) * inv)
+            if aX < xb:
+                amin = min(amin, aX)
+                amax = max(amax, aX)
+        if amin == np.inf:
+            for j in range(N):
+                out[2 * i, 2 * j] = 0.0
+                out[2 * i, 2 * j + 1] = 0.0
+                out[2 * i + 1, 2 * j] = 0.0
+                out[2 * i + 1, 2 * j + 1] = 0.0
+            continue
+        k_lo, _ = _stencil(amin - x0, hx, nx, p)
+        k_hi, _ = _stencil(amax - x0, hx, nx, p)
+        k_hi += p
+        for k in range(k_lo, k_hi):
+            for bb in range(nb):
+                b = b_lo + bb
+                c0 = 0.0
+                c1 = 0.0
+                c2 = 0.0
+                c3 = 0.0
+                for a in range(p):
+                    w = wa[a]
+                    c0 += w * values[k, a0 + a, b, 0]
+                    c1 += w * values[k, a0 + a, b, 1]
+                    c2 += w * values[k, a0 + a, b, 2]
+                    c3 += w * values[k, a0 + a, b, 3]
+                T[k, bb, 0] = c0
+                T[k, bb, 1] = c1
+                T[k, bb, 2] = c2
+                T[k, bb, 3] = c3
+        for j in range(N):
+            X = (tx[i, 0] - sx[j, 0]) * inv
+            r11 = r12 = r21 = r22 = 0.0
+            if abs(X) < xb:
+                s = sx[j, 1] * inv
+                r11, r12, r21, r22 = _closed_unit(X, x2, s, lnW, regular_only, xa, xb)
+                sg = 1.0
+                if X < 0.0:
+                    sg = -1.0
+                k0, tk = _stencil(sg * X - x0, hx, nx, p)
+                _lagrange(tk, p, wx)
+                f0 = 0.0
+                f1 = 0.0
+                f2 = 0.0
+                f3 = 0.0
+                base = bs[j] - b_lo
+                for m in range(p):
+                    g0 = 0.0
+                    g1 = 0.0
+                    g2 = 0.0
+                    g3 = 0.0
+                    for n in range(p):
+                        w = wbs[j, n]
+                        g0 += w * T[k0 + m, base + n, 0]
+                        g1 += w * T[k0 + m, base + n, 1]
+                        g2 += w * T[k0 + m, base + n, 2]
+                        g3 += w * T[k0 + m, base + n, 3]
+                    f0 += wx[m] * g0
+                    f1 += wx[m] * g1
+                    f2 += wx[m] * g2
+                    f3 += wx[m] * g3
+                r11 += f0
+                r12 += sg * f1
+                r21 += sg * f2
+                r22 += f3
+            out[2 * i, 2 * j] = r11
+            out[2 * i, 2 * j + 1] = r12
+            out[2 * i + 1, 2 * j] = r21
+            out[2 * i + 1, 2 * j + 1] = r22
