@@ -12,6 +12,8 @@ ENV PYTHONDONTWRITEBYTECODE=1 \
     PIP_DISABLE_PIP_VERSION_CHECK=1 \
     NUMBA_CACHE_DIR=/tmp/numba \
     NUMBA_NUM_THREADS=1 \
+    OPENBLAS_NUM_THREADS=1 \
+    OMP_NUM_THREADS=1 \
     PAIRFLOW_ORIGIN=localhost:5006
 
 WORKDIR /src
@@ -23,6 +25,10 @@ RUN pip install . && rm -rf /src
 RUN useradd --create-home pairflow
 USER pairflow
 WORKDIR /home/pairflow
+
+# Build the channel kernel's table (~/.cache/pairflow) and Numba's cache now, not in the first
+# visitor's session.
+RUN python -c "from solver.greens import channel_green; channel_green([0.0, 0.0], [1.0, 0.5], 2.0)"
 
 EXPOSE 5006
 

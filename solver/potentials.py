@@ -312,12 +312,19 @@ def induced_velocity(targets, curves: list[Curve], densities, W=None,
     targets = np.ascontiguousarray(np.asarray(targets, dtype=float).reshape(-1, 2))
     densities = _check_densities(curves, densities)
     u = np.zeros_like(targets)
-    for c, f in zip(curves, densities):
-        kern.sum(targets, c.nodes, f * c.ds[:, None], u)
+    if curves:
+        # one sum over every source at once: the grid path then costs O(M + N), not O(M·N)
+        kern.sum(targets, *_stacked(curves, densities), u)
     u /= 4.0 * np.pi
     for c, f in zip(curves, densities):
         _near_correction_apply(targets, c, f, tol, u)
     return u
+
+
+def _stacked(curves, densities):
+    """All nodes and weighted densities ``f·ds`` of ``curves``, stacked."""
+    return (np.ascontiguousarray(np.concatenate([c.nodes for c in curves])),
+            np.ascontiguousarray(np.concatenate([f * c.ds[:, None] for c, f in zip(curves, densities)])))
 
 
 def single_layer_apply(curves: list[Curve], densities, W=None, tol: float = NEAR_TOL):
@@ -331,12 +338,14 @@ def single_layer_apply(curves: list[Curve], densities, W=None, tol: float = NEAR
     out = []
     for i, (ci, fi) in enumerate(zip(curves, densities)):
         u = _self_apply(ci, fi, kern)
-        for j, (cj, fj) in enumerate(zip(curves, densities)):
-            if i != j and not kern.separated(ci, cj):
-                v = np.zeros((ci.N, 2))
-                kern.sum(ci.nodes, cj.nodes, fj * cj.ds[:, None], v)
-                u += v / (4.0 * np.pi)
-                _near_correction_apply(ci.nodes, cj, fj, tol, u)
+        others = [j for j in range(len(curves)) if j != i and not kern.separated(ci, curves[j])]
+        if others:
+            v = np.zeros((ci.N, 2))
+            kern.sum(ci.nodes, *_stacked([curves[j] for j in others],
+                                         [densities[j] for j in others]), v)
+            u += v / (4.0 * np.pi)
+            for j in others:
+                _near_correction_apply(ci.nodes, curves[j], densities[j], tol, u)
         out.append(u)
     return out
 
