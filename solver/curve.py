@@ -176,8 +176,9 @@ def ellipse_axes_for_reduced_area(nu: float, area: float = np.pi) -> tuple[float
     if nu_f == 1.0:
         q = 1.0
     else:
-        # E ∈ [1, π/2] gives q ≤ ν(q) ≤ π²q/4, hence the root q lies in [4ν/π², ν].
-        lo, hi = 4.0 * nu_f / np.pi**2, nu_f
+        # E ∈ [1, π/2] gives q ≤ ν(q) ≤ π²q/4, hence the root q lies in [4ν/π², ν]; the upper end
+        # is widened to 1 because for ν within rounding of 1 the bracket [.., ν] can miss the root
+        lo, hi = 4.0 * nu_f / np.pi**2, 1.0
         q = brentq(lambda x: _reduced_area_of_ellipse(x) - nu_f, lo, hi, xtol=1e-300, rtol=1e-15)
     a = np.sqrt(area_f / (np.pi * q))
     return float(a), float(q * a)

@@ -1,0 +1,278 @@
+"""A run: a Scene advanced in time, with its history and its health checks.
+
+Coordinates are kept in a frame that moves along x1 with the particles (``State.offset`` is part of
+the state): the channel Green's function depends on ``x1 − y1`` only and ``u∞`` on ``x2`` only, so
+the dynamics is the same in that frame, and a pair travelling at 1000 R/τc for 10⁴ τc keeps its
+digits. ``state_lab()`` adds the offset back.
+
+A run that goes bad stops with a named reason (``SimulationStopped``) and keeps its last good state
+and the whole history; nothing is silently wrong.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+from . import stepper
+from .curve import Curve
+from .particles import make_kind
+from .potentials import Kernel
+
+HISTORY_CAP = 20_000
+"""Rows kept in memory; past it the history is thinned to every other row (the early, fast part
+of a transient is thinned as much as the rest, so a log-time plot keeps its shape)."""
+AREA_TOL = 1e-2
+PERIMETER_TOL = 1e-2
+"""Relative area / perimeter errors beyond which a run stops (the scheme's accuracy is ~tol)."""
+WALL_GAP = 0.25
+"""A particle closer to a wall than this many node spacings stops the run (the quadrature of the
+wall images would lose its accuracy before the particle touched)."""
+
+
+class SimulationStopped(RuntimeError):
+    """A run stopped for a named reason at time ``t``; ``hint`` says how to recover."""
+
+    def __init__(self, reason: str, t: float, detail: str, hint: str):
+        self.reason, self.t, self.detail, self.hint = reason, t, detail, hint
+        super().__init__(f"{reason} at t = {t:.6g}: {detail}. {hint}")
+
+
+@dataclass
+class Snapshot:
+    t: float
+    contours: list[np.ndarray]
+    delta_x: float
+
+
+class History:
+    """Columns of per-step diagnostics, bounded in memory (``HISTORY_CAP``)."""
+
+    COLUMNS = ("t", "delta_x", "delta_u", "area_err", "perimeter_err", "nu_err", "dt",
+               "tension_min", "tension_max")
+
+    def __init__(self, cap: int = HISTORY_CAP):
+        self.cap = cap
+        self.rows: list[tuple] = []
+        self.centroids: list[np.ndarray] = []
+
+    def append(self, row: tuple, centroids: np.ndarray):
+        self.rows.append(row)
+        self.centroids.append(centroids)
+        if len(self.rows) > self.cap:
+            self.rows = self.rows[::2]
+            self.centroids = self.centroids[::2]
+
+    def column(self, name: str) -> np.ndarray:
+        i = self.COLUMNS.index(name)
+        return np.array([r[i] for r in self.rows])
+
+    def as_arrays(self) -> dict[str, np.ndarray]:
+        out = {name: self.column(name) for name in self.COLUMNS}
+        out["centroids"] = np.array(self.centroids)
+        return out
+
+    def __len__(self):
+        return len(self.rows)
+
+
+class Simulation:
+    """``Simulation(scene)``: ``step()``, ``advance(t)``, ``snapshots(output_dt)``, ``state_lab()``,
+    ``history``; ``stopped`` holds the ``SimulationStopped`` that ended it, if any."""
+
+    def __init__(self, scene):
+        self.scene = scene
+        if scene.scheme not in ("implicit", "bdf2"):
+            raise NotImplementedError(f"scheme={scene.scheme!r} is not implemented yet; "
+                                      "use scheme='implicit'")
+        self.kind = make_kind(scene.kind)
+        self.kernel = Kernel(scene.W, scene.kernel_tol)
+        # equal arclength: inextensibility then keeps the nodes equally spaced
+        curves = [c.redistribute() for c in scene.initial_curves()]
+        x1 = float(np.mean([c.centroid[0] for c in curves]))
+        curves = [c.translated((-x1, 0.0)) for c in curves]
+        m = curves[0].N if self.kind.name == "vesicle" else 0
+        self.state = stepper.State(curves, [np.zeros(m) for _ in curves],
+                                   [c.speed.copy() for c in curves], 0.0, x1)
+        self.area0 = np.array([c.area for c in curves])
+        self.perimeter0 = np.array([c.perimeter for c in curves])
+        self.nu0 = np.array([c.reduced_area for c in curves])
+        self.dt = scene.dt if scene.dt is not None else min(1e-3, scene.dt_max)
+        self.history = History()
+        self.stopped: SimulationStopped | None = None
+        self.rejected = 0
+        self._record(self.state, self.dt, np.nan)
+
+    # ---- diagnostics -------------------------------------------------------------------------
+    def delta_x(self, state=None) -> float:
+        st = state or self.state
+        if len(st.curves) < 2:
+            return float("nan")
+        return float(st.curves[0].centroid[0] - st.curves[1].centroid[0])
+
+    def _record(self, st, dt, delta_u):
+        area = np.array([c.area for c in st.curves])
+        per = np.array([c.perimeter for c in st.curves])
+        nu = np.array([c.reduced_area for c in st.curves])
+        lam = np.concatenate([np.atleast_1d(m) for m in st.multipliers]) if st.multipliers else []
+        tmin = float(np.min(lam)) if len(lam) else float("nan")
+        tmax = float(np.max(lam)) if len(lam) else float("nan")
+        cents = np.array([c.centroid for c in st.curves]) + [st.offset, 0.0]
+        self.history.append((st.t, self.delta_x(st), delta_u,
+                             float(np.max(np.abs(area - self.area0) / self.area0)),
+                             float(np.max(np.abs(per - self.perimeter0) / self.perimeter0)),
+                             float(np.max(np.abs(nu - self.nu0) / self.nu0)), dt, tmin, tmax),
+                            cents)
+
+    def _check(self, st) -> None:
+        """Raise ``SimulationStopped`` if ``st`` is not a state to continue from."""
+        hint_dt = "Recover with a smaller dt_max or tol, or a larger N."
+        for i, c in enumerate(st.curves):
+            if not np.all(np.isfinite(c.nodes)):
+                raise SimulationStopped("non-finite positions", st.t, f"particle {i}", hint_dt)
+            area_err = abs(c.area - self.area0[i]) / self.area0[i]
+            if area_err > AREA_TOL:
+                raise SimulationStopped("area error", st.t, f"particle {i}: {area_err:.2e} > "
+                                        f"{AREA_TOL:g}", hint_dt)
+            if self.kind.name == "vesicle":
+                per_err = abs(c.perimeter - self.perimeter0[i]) / self.perimeter0[i]
+                if per_err > PERIMETER_TOL:
+                    raise SimulationStopped("perimeter error", st.t, f"particle {i}: "
+                                            f"{per_err:.2e} > {PERIMETER_TOL:g}", hint_dt)
+            if _self_intersects(c):
+                raise SimulationStopped("self-intersecting contour", st.t, f"particle {i}",
+                                        hint_dt)
+            W = self.scene.W
+            if W is not None and not math.isinf(W):
+                gap = 0.5 * W - float(np.abs(c.nodes[:, 1]).max())
+                if gap < WALL_GAP * float(c.ds.max()):
+                    raise SimulationStopped("particle touching a wall", st.t,
+                                            f"particle {i} is {gap:.3g} from a wall",
+                                            "Recover with a wider channel or a larger N.")
+        for i in range(len(st.curves) - 1):
+            a, b = st.curves[i], st.curves[i + 1]
+            if _overlap(a, b):
+                raise SimulationStopped("particles overlapping", st.t, f"particles {i} and "
+                                        f"{i + 1}", hint_dt)
+
+    # ---- stepping ----------------------------------------------------------------------------
+    def step(self) -> bool:
+        """Take one accepted step (rejected attempts shrink dt); False once stopped."""
+        if self.stopped is not None:
+            return False
+        # one BLAS thread: the small dense solves gain nothing from threads, and on 2 shared cores
+        # OpenBLAS's threads fighting made a 192×192 solve 70× slower (performance-notes.md)
+        with threadpool_limits(1, user_api="blas"):
+            return self._step()
+
+    def _step(self) -> bool:
+        sc = self.scene
+        fixed = sc.dt is not None
+        for _ in range(50):
+            dt = self.dt
+            try:
+                new, stats, dt_next = stepper.adaptive_step(
+                    self.state, self.kind, self.kernel, sc.Ca, sc.W, dt,
+                    math.inf if fixed else sc.tol)
+                if new is not None:
+                    self._check(new)
+            except SimulationStopped as exc:
+                self.stopped = exc
+                return False
+            except (ValueError, np.linalg.LinAlgError, FloatingPointError) as exc:
+                # a contour the step made invalid (e.g. folded): retry with half the step
+                new, dt_next, stats = None, 0.5 * dt, stepper.StepStats(dt, math.inf, False)
+                if fixed or dt <= sc.dt_min:
+                    self.stopped = SimulationStopped("step failed", self.state.t, str(exc),
+                                                     "Recover with a smaller dt or a larger N.")
+                    return False
+            if not fixed:
+                self.dt = min(max(dt_next, sc.dt_min), sc.dt_max)
+            if new is not None:
+                break
+            self.rejected += 1
+            if not fixed and dt <= sc.dt_min:
+                self.stopped = SimulationStopped(
+                    "time step underflow", self.state.t, f"error {stats.error:.2e} > tol "
+                    f"{sc.tol:g} at dt_min = {sc.dt_min:g}", "Recover with a larger N or tol.")
+                return False
+        else:
+            self.stopped = SimulationStopped("no acceptable step", self.state.t,
+                                             "50 rejected attempts", "Recover with a smaller dt.")
+            return False
+        old_dx = self.delta_x()
+        # re-centre the moving frame on the particles (exact: the dynamics is x1-invariant)
+        shift = float(np.mean([c.centroid[0] for c in new.curves]))
+        new.curves = [c.translated((-shift, 0.0)) for c in new.curves]
+        new.offset = self.state.offset + shift
+        self.state = new
+        du = (self.delta_x() - old_dx) / stats.dt
+        self._record(new, stats.dt, du)
+        return True
+
+    def advance(self, t_end: float) -> bool:
+        """Step until ``t ≥ t_end`` (the last step is shortened to land on it); False if stopped."""
+        while self.state.t < t_end - 1e-12:
+            remaining = t_end - self.state.t
+            if self.dt > remaining:
+                saved, self.dt = self.dt, remaining
+                ok = self.step()
+                self.dt = max(self.dt, saved) if self.scene.dt is None else saved
+            else:
+                ok = self.step()
+            if not ok:
+                return False
+        return True
+
+    def snapshots(self, output_dt: float | None = None, t_end: float | None = None):
+        """Yield a ``Snapshot`` every ``output_dt`` until ``t_end`` (scene's by default) or a stop."""
+        output_dt = output_dt or self.scene.output_dt
+        t_end = self.scene.t_end if t_end is None else t_end
+        yield self.snapshot()
+        while self.state.t < t_end - 1e-12:
+            if not self.advance(min(self.state.t + output_dt, t_end)):
+                yield self.snapshot()
+                return
+            yield self.snapshot()
+
+    def snapshot(self) -> Snapshot:
+        return Snapshot(self.state.t, self.state_lab(), self.delta_x())
+
+    def state_lab(self) -> list[np.ndarray]:
+        """Contours in lab coordinates."""
+        return [c.nodes + [self.state.offset, 0.0] for c in self.state.curves]
+
+
+def _segments_cross(p, q):
+    """Pairwise proper intersections between segment sets p (n,2,2) and q (m,2,2)."""
+    a, b = p[:, None, 0], p[:, None, 1]
+    c, d = q[None, :, 0], q[None, :, 1]
+
+    def orient(u, v, w):
+        return np.sign((v[..., 0] - u[..., 0]) * (w[..., 1] - u[..., 1])
+                       - (v[..., 1] - u[..., 1]) * (w[..., 0] - u[..., 0]))
+    return (orient(a, b, c) * orient(a, b, d) < 0) & (orient(c, d, a) * orient(c, d, b) < 0)
+
+
+def _polygon_segments(c: Curve):
+    x = c.nodes
+    return np.stack([x, np.roll(x, -1, axis=0)], axis=1)
+
+
+def _self_intersects(c: Curve) -> bool:
+    seg = _polygon_segments(c)
+    cross = _segments_cross(seg, seg)
+    N = c.N
+    idx = np.arange(N)
+    near = (np.abs(idx[:, None] - idx[None, :]) <= 1) | (np.abs(idx[:, None] - idx[None, :]) == N - 1)
+    return bool(np.any(cross & ~near))
+
+
+def _overlap(a: Curve, b: Curve) -> bool:
+    lo = np.maximum(a.nodes.min(0), b.nodes.min(0))
+    hi = np.minimum(a.nodes.max(0), b.nodes.max(0))
+    if np.any(lo > hi):
+        return False
+    return bool(np.any(_segments_cross(_polygon_segments(a), _polygon_segments(b))))

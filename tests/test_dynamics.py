@@ -1,0 +1,126 @@
+"""The semi-implicit stepper: relaxation in quiescent fluid, conservation, energy decay, motion in
+Poiseuille flow, translation invariance, convergence in Δt."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from solver.curve import Curve
+from solver.particles import make_kind
+from solver.potentials import Kernel
+from solver.stepper import State, adaptive_step, euler_step
+
+
+def state_of(curves, kind):
+    m = curves[0].N if kind.name == "vesicle" else 0
+    return State(curves, [np.zeros(m) for _ in curves], [c.speed.copy() for c in curves])
+
+
+def run(state, kind, W, Ca, t_end, tol=1e-4, dt=1e-3, max_steps=2000, energies=None):
+    kern = Kernel(W)
+    n = 0
+    while state.t < t_end and n < max_steps:
+        dt = min(dt, t_end - state.t)
+        new, stats, dt_next = adaptive_step(state, kind, kern, Ca, W, dt, tol)
+        if new is not None:
+            state = new
+            n += 1
+            if energies is not None:
+                energies.append(kind.energy(state.curves[0]))
+        dt = dt_next
+    assert state.t >= t_end - 1e-12, f"only reached t = {state.t} in {n} steps"
+    return state
+
+
+def test_drop_relaxes_to_a_circle_keeping_its_area():
+    kind = make_kind("drop")
+    c = Curve.ellipse(1.6, 0.625, 48).redistribute()
+    energies = []
+    st = run(state_of([c], kind), kind, None, 0.0, 12.0, energies=energies)
+    d = st.curves[0]
+    assert d.reduced_area > 1 - 1e-5
+    assert abs(d.area - c.area) / c.area < 1e-4
+    assert np.all(np.diff(energies) < 1e-12)  # the perimeter (its energy) only decreases
+    # and the nodes stayed equally spaced (the tangential correction)
+    gaps = np.linalg.norm(np.diff(np.r_[d.nodes, d.nodes[:1]], axis=0), axis=1)
+    assert gaps.max() / gaps.min() < 1.001
+
+
+@pytest.mark.parametrize("W", [None, 3.0])
+def test_vesicle_relaxes_conserving_area_and_perimeter(W):
+    kind = make_kind("vesicle")
+    c = Curve.ellipse_with_reduced_area(0.65, 64).redistribute()
+    energies = []
+    st = run(state_of([c], kind), kind, W, 0.0, 2.0, energies=energies)
+    v = st.curves[0]
+    assert abs(v.area - c.area) / c.area < 1e-4
+    assert abs(v.perimeter - c.perimeter) / c.perimeter < 1e-6
+    assert np.all(np.diff(energies) <= 1e-9 * energies[0])
+    assert energies[-1] < 0.8 * energies[0]  # it did relax (bending energy of the ellipse drops)
+    assert abs(v.reduced_area - 0.65) < 1e-4
+
+
+def test_centred_particle_in_poiseuille_flow_moves_slower_than_umax_and_stays_centred():
+    W, Ca = 4.0, 2.0
+    kind = make_kind("vesicle")
+    c = Curve.ellipse_with_reduced_area(0.65, 64).redistribute()
+    st = run(state_of([c], kind), kind, W, Ca, 0.5)
+    v = st.curves[0]
+    speed = (v.centroid[0] - c.centroid[0]) / st.t
+    umax = Ca * W * W / 4
+    assert 0.3 * umax < speed < umax
+    assert abs(v.centroid[1]) < 1e-8
+    # mirror symmetry about x2 = 0 kept to round-off level
+    mirrored = v.nodes * [1, -1]
+    d = np.min(np.linalg.norm(mirrored[:, None] - v.nodes[None], axis=-1), axis=1)
+    assert d.max() < 1e-8
+
+
+def test_translation_invariance_along_the_channel():
+    W, Ca = 3.0, 1.0
+    kind = make_kind("vesicle")
+    a = Curve.ellipse_with_reduced_area(0.65, 48, center=(0.0, 0.1)).redistribute()
+    b = Curve.ellipse_with_reduced_area(0.65, 48, center=(-4.0, -0.05)).redistribute()
+    shift = 123.456
+    s0 = run(state_of([a, b], kind), kind, W, Ca, 0.1, dt=0.01, tol=np.inf)
+    s1 = run(state_of([a.translated((shift, 0)), b.translated((shift, 0))], kind), kind, W, Ca,
+             0.1, dt=0.01, tol=np.inf)
+    for c0, c1 in zip(s0.curves, s1.curves):
+        assert np.abs(c1.nodes - c0.nodes - [shift, 0]).max() < 1e-9
+
+
+def _shape_distance(c: Curve, ref: Curve) -> float:
+    """Largest distance from c's nodes to the curve ref (its 64× upsampled polygon): a measure of
+    shape that ignores where along the contour the nodes sit (drops redistribute them)."""
+    fine = ref.resample(64 * ref.N).nodes
+    return float(np.sqrt(((c.nodes[:, None] - fine[None]) ** 2).sum(-1).min(1)).max())
+
+
+def test_first_order_step_and_its_richardson_combination_converge_in_dt():
+    """Euler steps converge at order 1 and the accepted (extrapolated) steps at order 2."""
+    kind = make_kind("drop")
+    kern = Kernel(4.0)
+    # N = 64: at N = 32 the per-step redistribution's resolution error (~1e-6 per step, independent
+    # of dt) already caps the extrapolated order near 1.3
+    c = Curve.ellipse(1.4, 1 / 1.4, 64).redistribute()
+    T = 0.4
+
+    def euler(n):
+        st = state_of([c], kind)
+        for _ in range(n):
+            st = euler_step(st, kind, kern, 1.0, 4.0, T / n)
+        return st.curves[0]
+
+    def extrapolated(n):
+        st = state_of([c], kind)
+        for _ in range(n):
+            st, _, _ = adaptive_step(st, kind, kern, 1.0, 4.0, T / n, np.inf)
+        return st.curves[0]
+
+    ref = extrapolated(64)
+    e1 = [_shape_distance(euler(n), ref) for n in (4, 8, 16)]
+    e2 = [_shape_distance(extrapolated(n), ref) for n in (4, 8, 16)]
+    o1 = np.log2(e1[1] / e1[2])
+    o2 = np.log2(e2[1] / e2[2])
+    assert 0.8 < o1 < 1.3, e1
+    assert o2 > 1.7, e2
