@@ -84,7 +84,7 @@ class Simulation:
 
     def __init__(self, scene):
         self.scene = scene
-        if scene.scheme not in ("implicit", "bdf2"):
+        if scene.scheme != "implicit":
             raise NotImplementedError(f"scheme={scene.scheme!r} is not implemented yet; "
                                       "use scheme='implicit'")
         self.kind = make_kind(scene.kind)
@@ -202,6 +202,8 @@ class Simulation:
             self.stopped = SimulationStopped("no acceptable step", self.state.t,
                                              "50 rejected attempts", "Recover with a smaller dt.")
             return False
+        if sc.symmetric:
+            new.curves = [_mirror_symmetrise(c) for c in new.curves]
         old_dx = self.delta_x()
         # re-centre the moving frame on the particles (exact: the dynamics is x1-invariant)
         shift = float(np.mean([c.centroid[0] for c in new.curves]))
@@ -243,6 +245,20 @@ class Simulation:
     def state_lab(self) -> list[np.ndarray]:
         """Contours in lab coordinates."""
         return [c.nodes + [self.state.offset, 0.0] for c in self.state.curves]
+
+
+def _mirror_symmetrise(c: Curve) -> Curve:
+    """Average a contour with its mirror image about x2 = 0 (node k ↔ node N − k: node 0 sits on
+    the axis, as the Scene's symmetric shapes start and redistribution keeps it)."""
+    x = c.nodes
+    mirror = x[(-np.arange(c.N)) % c.N] * [1.0, -1.0]
+    return Curve(0.5 * (x + mirror))
+
+
+def mirror_asymmetry(c: Curve) -> float:
+    """Largest distance between a contour's node k and the mirror image of its node N − k."""
+    x = c.nodes
+    return float(np.abs(x - x[(-np.arange(c.N)) % c.N] * [1.0, -1.0]).max())
 
 
 def _segments_cross(p, q):

@@ -61,34 +61,64 @@ def explicit_velocities(state: State, kind, kernel: potentials.Kernel, Ca: float
     return out
 
 
-def implicit_solve(curve: Curve, kind, S: np.ndarray, dt: float, u_explicit: np.ndarray,
-                   reference_speed: np.ndarray):
+@dataclass
+class Frozen:
+    """Everything of a step that depends on the state at tⁿ only (not on Δt): the explicit
+    velocities and, per particle, ``S L``, ``S C``, ``D``, ``d``. A full and a half step from the
+    same state share it."""
+
+    u_explicit: list[np.ndarray]
+    SL: list[np.ndarray]
+    SC: list[np.ndarray]
+    D: list[np.ndarray]
+    d: list[np.ndarray]
+
+
+def freeze(state: State, kind, kernel: potentials.Kernel, Ca: float, W) -> Frozen:
+    """The frozen operators of ``state`` (stepper-notes.md, "A first-order semi-implicit step")."""
+    fz = Frozen(explicit_velocities(state, kind, kernel, Ca, W), [], [], [], [])
+    for c, ref in zip(state.curves, state.reference_speeds):
+        S = potentials.self_matrix(c, kernel)
+        con = kind.constraint(c, ref)
+        fz.SL.append(S @ kind.stiff_operator(c))
+        fz.SC.append(S @ con.C)
+        fz.D.append(con.D)
+        fz.d.append(con.d)
+    return fz
+
+
+def implicit_solve(curve: Curve, SL, SC, D, d, dt: float, u_explicit: np.ndarray):
     """One particle's linear system on the frozen geometry of ``curve``; returns the new curve
     (before ``kind.after_step``) and the multipliers."""
     N = curve.N
     n2 = 2 * N
-    L = kind.stiff_operator(curve)
-    con = kind.constraint(curve, reference_speed)
-    A = np.empty((n2 + con.m, n2 + con.m))
-    A[:n2, :n2] = np.eye(n2) - dt * (S @ L)
-    A[:n2, n2:] = -dt * (S @ con.C)
-    A[n2:, :n2] = con.D
+    m = d.shape[0]
+    A = np.empty((n2 + m, n2 + m))
+    A[:n2, :n2] = np.eye(n2) - dt * SL
+    A[:n2, n2:] = -dt * SC
+    A[n2:, :n2] = D
     A[n2:, n2:] = 0.0
-    rhs = np.concatenate([curve.nodes.ravel() + dt * u_explicit.ravel(), con.d])
+    rhs = np.concatenate([curve.nodes.ravel() + dt * u_explicit.ravel(), d])
     sol = scipy.linalg.solve(A, rhs, check_finite=False)
     return Curve(sol[:n2].reshape(N, 2)), sol[n2:]
 
 
-def euler_step(state: State, kind, kernel: potentials.Kernel, Ca: float, W, dt: float) -> State:
-    """The first-order semi-implicit step from ``state`` over ``dt``."""
-    u_exp = explicit_velocities(state, kind, kernel, Ca, W)
+def solve_step(state: State, fz: Frozen, dt: float) -> State:
+    """The first-order semi-implicit step over ``dt`` with the operators ``fz`` of ``state``
+    (material nodes: no ``after_step`` correction, so that steps can be compared node by node)."""
     curves, mults = [], []
-    for c, u, ref in zip(state.curves, u_exp, state.reference_speeds):
-        S = potentials.self_matrix(c, kernel)
-        new, lam = implicit_solve(c, kind, S, dt, u, ref)
-        curves.append(kind.after_step(new))
+    for i, c in enumerate(state.curves):
+        new, lam = implicit_solve(c, fz.SL[i], fz.SC[i], fz.D[i], fz.d[i], dt, fz.u_explicit[i])
+        curves.append(new)
         mults.append(lam)
     return state.copy_with(curves, mults, state.t + dt)
+
+
+def euler_step(state: State, kind, kernel: potentials.Kernel, Ca: float, W, dt: float) -> State:
+    """The first-order semi-implicit step from ``state`` over ``dt``, then ``kind.after_step``."""
+    new = solve_step(state, freeze(state, kind, kernel, Ca, W), dt)
+    new.curves = [kind.after_step(c) for c in new.curves]
+    return new
 
 
 def _distance(a: State, b: State) -> float:
@@ -99,13 +129,14 @@ def adaptive_step(state: State, kind, kernel, Ca, W, dt: float, tol: float):
     """One full and two half steps. Returns ``(new_state or None, StepStats, dt_next)``.
 
     The error estimate is the max node distance between the two results (≈ the local error of
-    the full Euler step, in units of R); the step is accepted if it is ≤ ``tol`` and the returned
-    state is the Richardson combination ``2·half − full`` (second order), re-made consistent
-    (constraint, drop redistribution) by ``kind.after_step``.
+    the full Euler step, in units of R; the nodes are material within the step); the step is
+    accepted if it is ≤ ``tol`` and the returned state is the Richardson combination
+    ``2·half − full`` (second order), then ``kind.after_step`` (drops: equal arclength).
     """
-    full = euler_step(state, kind, kernel, Ca, W, dt)
-    half = euler_step(state, kind, kernel, Ca, W, 0.5 * dt)
-    half = euler_step(half, kind, kernel, Ca, W, 0.5 * dt)
+    fz = freeze(state, kind, kernel, Ca, W)
+    full = solve_step(state, fz, dt)
+    half = solve_step(state, fz, 0.5 * dt)
+    half = solve_step(half, freeze(half, kind, kernel, Ca, W), 0.5 * dt)
     err = _distance(full, half)
     factor = 0.9 * math.sqrt(tol / err) if err > 0 else 2.0
     dt_next = dt * min(2.0, max(0.2, factor))

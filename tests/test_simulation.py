@@ -1,0 +1,118 @@
+"""Simulation: the moving frame, the history, health stops that keep the last good state,
+mirror symmetry."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from solver import simulation as S
+from solver.curve import Curve
+from solver.scene import Scene
+
+
+def small_scene(**kw):
+    base = dict(kind="drop", W=4.0, Ca=1.0, N=32, dx0=4.5, t_end=0.2, output_dt=0.1)
+    base.update(kw)
+    return Scene(**base)
+
+
+def test_moving_frame_keeps_every_digit_far_down_the_channel():
+    """10⁴ τc at W = 20, Ca = 10 carries a pair 10⁷ R downstream: in the moving frame the
+    dynamics is the same bit for bit, and the lab positions carry the offset."""
+    a = S.Simulation(small_scene())
+    b = S.Simulation(small_scene())
+    b.state.offset += 1.0e7
+    for _ in range(5):
+        a.step()
+        b.step()
+    for ca, cb in zip(a.state.curves, b.state.curves):
+        assert np.array_equal(ca.nodes, cb.nodes)
+    assert a.delta_x() == b.delta_x()
+    lab_a, lab_b = a.state_lab(), b.state_lab()
+    assert np.allclose(lab_b[0] - lab_a[0], [1.0e7, 0.0], rtol=0, atol=1e-6)
+    # the frame follows the particles: internal coordinates stay O(1)
+    assert max(abs(c.centroid[0]) for c in b.state.curves) < 10.0
+
+
+def test_history_and_snapshots():
+    sim = S.Simulation(small_scene())
+    snaps = list(sim.snapshots(0.1, 0.2))
+    assert [round(s.t, 12) for s in snaps] == [0.0, 0.1, 0.2]
+    h = sim.history.as_arrays()
+    assert np.all(np.diff(h["t"]) > 0) and h["t"][-1] == pytest.approx(0.2)
+    assert h["centroids"].shape == (len(h["t"]), 2, 2)
+    assert np.all(h["area_err"] < 1e-3)
+    # ΔX is the leading particle's x1 minus the follower's
+    assert h["delta_x"][0] == pytest.approx(4.5, abs=1e-9)
+    # ΔU is the rate of change of ΔX
+    du = np.diff(h["delta_x"]) / np.diff(h["t"])
+    assert np.allclose(du, h["delta_u"][1:], rtol=1e-9, atol=1e-12)
+
+
+def test_history_is_bounded():
+    hist = S.History(cap=100)
+    for i in range(1000):
+        hist.append((float(i),) + (0.0,) * 8, np.zeros((1, 2)))
+    assert len(hist) <= 100
+    t = hist.column("t")
+    assert t[0] == 0.0 and np.all(np.diff(t) > 0)
+
+
+def _poisoned(transform):
+    """An adaptive_step that returns a state altered by ``transform`` (curves → curves)."""
+    real = S.stepper.adaptive_step
+
+    def fake(state, *args, **kwargs):
+        new, stats, dt_next = real(state, *args, **kwargs)
+        if new is not None:
+            new.curves = transform(new.curves)
+        return new, stats, dt_next
+    return fake
+
+
+def _nan_node(cs):
+    """A contour with one NaN node (built without Curve's own check, as a failed solve would)."""
+    x = cs[0].nodes.copy()
+    x[3] = np.nan
+    bad = Curve.__new__(Curve)
+    bad.__dict__.update(nodes=x, N=len(x))
+    return [bad] + cs[1:]
+
+
+@pytest.mark.parametrize("transform, reason", [
+    (_nan_node, "non-finite positions"),
+    (lambda cs: [cs[0].translated((0.0, 2.0 - cs[0].nodes[:, 1].max() - 1e-3))] + cs[1:],
+     "particle touching a wall"),
+    (lambda cs: [cs[0], cs[0].translated((0.05, 0.0))], "particles overlapping"),
+    (lambda cs: [Curve(cs[0].nodes * 1.1)] + cs[1:], "area error"),
+], ids=["nan", "wall", "overlap", "area"])
+def test_a_bad_step_stops_with_a_reason_and_keeps_the_last_good_state(monkeypatch, transform,
+                                                                      reason):
+    sim = S.Simulation(small_scene())
+    sim.step()
+    good = [c.nodes.copy() for c in sim.state.curves]
+    n = len(sim.history)
+    monkeypatch.setattr(S.stepper, "adaptive_step", _poisoned(transform))
+    assert sim.step() is False
+    assert sim.stopped is not None and sim.stopped.reason == reason
+    assert "Recover" in str(sim.stopped)
+    assert all(np.array_equal(g, c.nodes) for g, c in zip(good, sim.state.curves))
+    assert len(sim.history) == n
+    assert sim.step() is False  # stays stopped
+
+
+@pytest.mark.parametrize("symmetric", [False, True])
+def test_centred_mirror_symmetric_scene_stays_symmetric(symmetric):
+    sim = S.Simulation(small_scene(kind="vesicle", N=32, symmetric=symmetric, Ca=2.0))
+    for _ in range(6):
+        assert sim.step()
+    drift = max(S.mirror_asymmetry(c) for c in sim.state.curves)
+    if symmetric:
+        assert drift < 1e-15
+    else:
+        assert drift < 1e-9  # kept by the scheme itself, to round-off
+
+
+def test_unimplemented_scheme_is_refused_clearly():
+    with pytest.raises(NotImplementedError, match="scheme='bdf2'|not implemented"):
+        S.Simulation(small_scene(scheme="bdf2"))
