@@ -1,8 +1,11 @@
-"""The ``pairflow`` command line: ``pairflow serve`` starts the explorer."""
+"""The ``pairflow`` command line: ``pairflow serve`` starts the explorer, ``pairflow run`` runs a
+scene headless (:mod:`solver.cli`, also ``python -m solver run``)."""
 from __future__ import annotations
 
 import argparse
 from collections.abc import Sequence
+
+from solver import cli as solver_cli  # light: the solver itself is imported by a run only
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -33,6 +36,8 @@ def build_parser() -> argparse.ArgumentParser:
         default=False,
         help="open a browser tab once the server runs (default: --no-show)",
     )
+
+    solver_cli.add_run_subparser(sub)
     return parser
 
 
@@ -66,4 +71,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.command == "serve":
         serve(args.port, args.address, args.origins, args.show)
+    elif args.command == "run":
+        return solver_cli.run(args)
     return 0

@@ -1,0 +1,223 @@
+"""Headless runs: ``pairflow run`` / ``python -m solver run`` (solver.cli, solver.checkpoint)."""
+from __future__ import annotations
+
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from app.cli import main as pairflow_main
+from solver.checkpoint import CHECKPOINT_FILE, HISTORY_FILE, SCENE_FILE, SHAPES_FILE
+from solver.cli import main as solver_main
+from solver.scene import Scene
+from solver.simulation import History, Simulation
+
+ROOT = Path(__file__).resolve().parents[1]
+# two drops, cheap: N = 32, about 20 adaptive steps per 0.5 τc
+DROPS = ["--kind", "drop", "--W", "6", "--Ca", "0.3", "--N", "32", "--dx0", "5",
+         "--output-dt", "0.1", "--quiet"]
+T2 = 0.3
+
+
+def run(capsys, *argv, entry=solver_main):
+    status = entry(["run", *map(str, argv)])
+    out, err = capsys.readouterr()
+    assert "Traceback" not in err
+    return status, out, err
+
+
+def read_history(d: Path) -> tuple[list[str], np.ndarray]:
+    lines = (d / HISTORY_FILE).read_text().splitlines()
+    data = np.loadtxt(d / HISTORY_FILE, delimiter=",", skiprows=1, ndmin=2)
+    return lines[0].split(","), data
+
+
+def assert_same_run(a: Path, b: Path, tol: float = 1e-12):
+    ha, hb = read_history(a)[1], read_history(b)[1]
+    assert ha.shape == hb.shape
+    assert np.array_equal(np.isnan(ha), np.isnan(hb))
+    assert np.nanmax(np.abs(ha - hb)) <= tol
+    with np.load(a / SHAPES_FILE) as sa, np.load(b / SHAPES_FILE) as sb:
+        assert sorted(sa.files) == sorted(sb.files)
+        for k in sa.files:
+            assert np.max(np.abs(sa[k] - sb[k])) <= tol, k
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """One uninterrupted run to T2."""
+    d = tmp_path_factory.mktemp("whole")
+    assert solver_main(["run", *DROPS, "--t-end", str(T2), "--out", str(d)]) == 0
+    return d
+
+
+def test_drop_run_end_to_end(tmp_path, capsys):
+    out = tmp_path / "run"
+    status, stdout, _ = run(capsys, *DROPS, "--t-end", 0.2, "--out", out, entry=pairflow_main)
+    assert status == 0
+    assert {p.name for p in out.iterdir()} == {SCENE_FILE, HISTORY_FILE, SHAPES_FILE,
+                                              CHECKPOINT_FILE}  # no temporary files left
+    scene = Scene.from_json((out / SCENE_FILE).read_text())
+    assert (scene.kind, scene.W, scene.Ca, scene.N, scene.dx0, scene.t_end) == \
+        ("drop", 6.0, 0.3, 32, 5.0, 0.2)
+
+    header, hist = read_history(out)
+    for col in ("t", "delta_x", "delta_u", "area_err", "perimeter_err", "nu_err", "dt",
+                "tension_min", "tension_max", "x1_0", "x2_0", "x1_1", "x2_1"):
+        assert col in header
+    assert header[:len(History.COLUMNS)] == list(History.COLUMNS)
+    assert hist.shape[1] == len(header) and hist.shape[0] > 3
+    t = hist[:, header.index("t")]
+    assert t[0] == 0.0 and np.all(np.diff(t) > 0) and t[-1] == pytest.approx(0.2, abs=1e-12)
+    dx = hist[:, header.index("delta_x")]
+    x1 = hist[:, header.index("x1_0")] - hist[:, header.index("x1_1")]
+    assert np.allclose(dx, x1, atol=1e-12)  # ΔX is the centroids' distance
+    assert np.all(hist[:, header.index("area_err")] < 1e-3)
+
+    with np.load(out / SHAPES_FILE) as s:
+        assert {"contour_0", "contour_1", "t"} <= set(s.files)
+        assert s["contour_0"].shape == (32, 2)
+        assert float(s["t"]) == pytest.approx(0.2, abs=1e-12)
+        lead = s["contour_0"][:, 0].mean()
+    assert lead == pytest.approx(hist[-1, header.index("x1_0")], abs=0.1)
+    with np.load(out / CHECKPOINT_FILE, allow_pickle=False) as c:
+        assert {"nodes_0", "multipliers_1", "reference_speeds_0", "t", "offset", "dt",
+                "rejected", "history_t", "history_centroids"} <= set(c.files)
+
+    m = re.search(r"final ΔX = (\S+)", stdout)
+    assert m, stdout
+    assert float(m.group(1)) == pytest.approx(dx[-1], abs=1e-9)
+    assert "area error" in stdout and "perimeter error" in stdout
+
+
+@pytest.mark.parametrize("argv, value", [
+    (["--Ca", "-1"], "Ca=-1"),
+    (["--kind", "capsule"], "capsule"),
+    (["--W", "0.5"], "W=0.5"),
+    (["--N", "63"], "N=63"),
+    (["--preset", "no such preset"], "no such preset"),
+])
+def test_bad_input_exits_2_with_the_value(tmp_path, capsys, argv, value):
+    out = tmp_path / "bad"
+    status, stdout, err = run(capsys, *argv, "--out", out)
+    assert status == 2
+    assert value in err
+    assert not out.exists()  # nothing is written for a scene that cannot run
+
+
+def test_bad_input_through_pairflow(tmp_path, capsys):
+    status, _, err = run(capsys, "--W", "0.5", "--out", tmp_path / "x", entry=pairflow_main)
+    assert status == 2 and "W=0.5 is too narrow" in err
+
+
+@pytest.mark.parametrize("t1", [0.2, 0.15], ids=["on the output grid", "off the grid"])
+def test_resume_gives_the_uninterrupted_run(reference, tmp_path, capsys, t1):
+    out = tmp_path / "split"
+    assert run(capsys, *DROPS, "--t-end", t1, "--out", out)[0] == 0
+    with np.load(out / SHAPES_FILE) as s:
+        assert float(s["t"]) == pytest.approx(t1, abs=1e-12)  # the files hold the end state
+    status, stdout, _ = run(capsys, *DROPS, "--t-end", T2, "--out", out, "--resume")
+    assert status == 0 and "final ΔX" in stdout
+    assert_same_run(reference, out)
+    assert json.loads((out / SCENE_FILE).read_text())["t_end"] == T2
+
+
+def test_resume_after_an_interrupt_mid_interval(reference, tmp_path, capsys, monkeypatch):
+    """Ctrl-C between two output times: a checkpoint there, and the resumed run is the same."""
+    step, calls = Simulation.step, []
+
+    def interrupted_step(self):
+        calls.append(1)
+        if len(calls) == 7:
+            signal.raise_signal(signal.SIGINT)  # the handler only sets a flag
+        return step(self)
+
+    out = tmp_path / "cut"
+    monkeypatch.setattr(Simulation, "step", interrupted_step)
+    status, _, err = run(capsys, *DROPS, "--t-end", T2, "--out", out)
+    assert status == 130 and "--resume" in err
+    with np.load(out / CHECKPOINT_FILE) as c:
+        t_cut = float(c["t"])
+    assert 0.0 < t_cut < T2 and len(read_history(out)[1]) == 8
+    monkeypatch.setattr(Simulation, "step", step)
+    assert run(capsys, *DROPS, "--t-end", T2, "--out", out, "--resume")[0] == 0
+    assert_same_run(reference, out)
+
+
+def test_resume_refuses_another_scene(reference, tmp_path, capsys):
+    out = tmp_path / "other"
+    assert run(capsys, *DROPS, "--t-end", 0.1, "--out", out)[0] == 0
+    status, _, err = run(capsys, *DROPS, "--Ca", 0.5, "--t-end", T2, "--out", out, "--resume")
+    assert status == 2 and "Ca (given 0.5, in the run 0.3)" in err
+    # without scene options, --resume takes DIR's scene (and --t-end may change)
+    status, _, _ = run(capsys, "--t-end", 0.2, "--out", out, "--resume", "--quiet")
+    assert status == 0
+    # a fresh run into a used DIR is refused unless --overwrite
+    status, _, err = run(capsys, *DROPS, "--t-end", 0.1, "--out", out)
+    assert status == 2 and "--resume" in err and "--overwrite" in err
+    status, _, err = run(capsys, *DROPS, "--out", tmp_path / "empty", "--resume")
+    assert status == 2 and "no checkpoint" in err
+
+
+def test_scene_file_with_an_override(tmp_path, capsys):
+    scene = Scene(kind="drop", W=6.0, Ca=0.3, N=32, dx0=5.0, nu=0.8, t_end=0.05,
+                  output_dt=0.05)
+    path = tmp_path / "scene.json"
+    path.write_text(scene.to_json())
+    out = tmp_path / "run"
+    status, stdout, _ = run(capsys, "--scene", path, "--Ca", "0.5", "--quiet", "--out", out)
+    assert status == 0 and "final ΔX" in stdout
+    written = Scene.from_json((out / SCENE_FILE).read_text()).to_dict()
+    assert written == scene.replace(Ca=0.5).to_dict()
+
+
+def test_preset_with_overrides(tmp_path, capsys):
+    out = tmp_path / "preset"
+    status, _, _ = run(capsys, "--preset", "drops Ca=0.3", "--N", 32, "--dx0", 5, "--t-end",
+                       0.02, "--quiet", "--out", out)
+    assert status == 0
+    written = Scene.from_json((out / SCENE_FILE).read_text()).to_dict()
+    assert written == Scene.presets()["drops Ca=0.3"].replace(N=32, dx0=5.0, t_end=0.02).to_dict()
+
+
+def test_a_stop_writes_everything_and_exits_3(tmp_path, capsys):
+    # the first step (dt = 1e-3) is accepted; then the step may not shrink below dt_min
+    out = tmp_path / "stop"
+    status, stdout, err = run(capsys, *DROPS, "--tol", "1e-6", "--dt-min", "0.01", "--t-end", 1,
+                              "--out", out)
+    assert status == 3
+    assert "time step underflow" in err and "t = 0.001" in err and "Recover with" in err
+    assert "final ΔX" in stdout
+    assert {SCENE_FILE, HISTORY_FILE, SHAPES_FILE, CHECKPOINT_FILE} <= {p.name for p in
+                                                                         out.iterdir()}
+    assert len(read_history(out)[1]) == 2
+
+
+def test_python_m_solver_run_help():
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+        [str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])]))
+    p = subprocess.run([sys.executable, "-m", "solver", "run", "--help"], cwd=ROOT, env=env,
+                       capture_output=True, text=True, timeout=60)
+    assert p.returncode == 0, p.stderr
+    for opt in ("--kind", "--W", "--Ca", "--preset", "--scene", "--out", "--resume",
+                "--checkpoint-every"):
+        assert opt in p.stdout
+
+
+def test_vesicle_resume_keeps_tensions_and_stretches(tmp_path, capsys):
+    """Vesicles carry multipliers (tension) and reference stretches across the checkpoint."""
+    ves = ["--kind", "vesicle", "--W", "6", "--N", "16", "--dx0", "6", "--output-dt", "0.05",
+           "--quiet"]
+    whole, split = tmp_path / "whole", tmp_path / "split"
+    assert run(capsys, *ves, "--t-end", 0.1, "--out", whole)[0] == 0
+    assert run(capsys, *ves, "--t-end", 0.07, "--out", split)[0] == 0
+    assert run(capsys, *ves, "--t-end", 0.1, "--out", split, "--resume")[0] == 0
+    assert_same_run(whole, split)
+    header, hist = read_history(whole)
+    assert np.all(np.isfinite(hist[1:, header.index("tension_max")]))
