@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from . import stepper
+from . import paper_scheme, stepper
 from .curve import Curve
 from .particles import make_kind
 from .potentials import Kernel
@@ -84,9 +84,9 @@ class Simulation:
 
     def __init__(self, scene):
         self.scene = scene
-        if scene.scheme != "implicit":
+        if scene.scheme not in ("implicit", "paper"):
             raise NotImplementedError(f"scheme={scene.scheme!r} is not implemented yet; "
-                                      "use scheme='implicit'")
+                                      "use scheme='implicit' or 'paper'")
         self.kind = make_kind(scene.kind)
         self.kernel = Kernel(scene.W, scene.kernel_tol)
         # equal arclength: inextensibility then keeps the nodes equally spaced
@@ -99,7 +99,13 @@ class Simulation:
         self.area0 = np.array([c.area for c in curves])
         self.perimeter0 = np.array([c.perimeter for c in curves])
         self.nu0 = np.array([c.reduced_area for c in curves])
-        self.dt = scene.dt if scene.dt is not None else min(1e-3, scene.dt_max)
+        if scene.scheme == "paper":
+            # explicit: a fixed step, the paper's 1e-4 unless above the stability bound
+            self.ds0 = paper_scheme.initial_ds0(curves)
+            bound = 0.7 * paper_scheme.stable_dt(curves, self.kind.name)
+            self.dt = scene.dt if scene.dt is not None else min(paper_scheme.PAPER_DT, bound)
+        else:
+            self.dt = scene.dt if scene.dt is not None else min(1e-3, scene.dt_max)
         self.history = History()
         self.stopped: SimulationStopped | None = None
         self.rejected = 0
@@ -169,6 +175,8 @@ class Simulation:
 
     def _step(self) -> bool:
         sc = self.scene
+        if sc.scheme == "paper":
+            return self._paper_step()
         fixed = sc.dt is not None
         for _ in range(50):
             dt = self.dt
@@ -202,7 +210,29 @@ class Simulation:
             self.stopped = SimulationStopped("no acceptable step", self.state.t,
                                              "50 rejected attempts", "Recover with a smaller dt.")
             return False
-        if sc.symmetric:
+        self._accept(new, stats.dt)
+        return True
+
+    def _paper_step(self) -> bool:
+        """The paper's explicit Euler step (``solver.paper_scheme``) at the fixed ``self.dt``."""
+        try:
+            new = paper_scheme.paper_step(self.state, self.kind.name, self.kernel, self.scene.Ca,
+                                          self.scene.W, self.dt, ds0=self.ds0)
+            self._check(new)
+        except SimulationStopped as exc:
+            self.stopped = exc
+            return False
+        except ValueError as exc:
+            self.stopped = SimulationStopped("explicit step blew up", self.state.t, str(exc),
+                                             "Recover with a smaller dt (see "
+                                             "paper_scheme.stable_dt).")
+            return False
+        self._accept(new, self.dt)
+        return True
+
+    def _accept(self, new, dt: float) -> None:
+        """Make ``new`` the state: symmetry, re-centred frame, history."""
+        if self.scene.symmetric:
             new.curves = [_mirror_symmetrise(c) for c in new.curves]
         old_dx = self.delta_x()
         # re-centre the moving frame on the particles (exact: the dynamics is x1-invariant)
@@ -210,9 +240,7 @@ class Simulation:
         new.curves = [c.translated((-shift, 0.0)) for c in new.curves]
         new.offset = self.state.offset + shift
         self.state = new
-        du = (self.delta_x() - old_dx) / stats.dt
-        self._record(new, stats.dt, du)
-        return True
+        self._record(new, dt, (self.delta_x() - old_dx) / dt)
 
     def advance(self, t_end: float) -> bool:
         """Step until ``t ≥ t_end`` (the last step is shortened to land on it); False if stopped."""

@@ -116,3 +116,18 @@ def test_centred_mirror_symmetric_scene_stays_symmetric(symmetric):
 def test_unimplemented_scheme_is_refused_clearly():
     with pytest.raises(NotImplementedError, match="scheme='bdf2'|not implemented"):
         S.Simulation(small_scene(scheme="bdf2"))
+
+
+def test_paper_scheme_runs_through_simulation_and_agrees_with_ours():
+    """scheme='paper' (explicit Euler, finite differences, trapezoid rule) against the default
+    semi-implicit scheme on a short drop run: centroids agree to the baseline's accuracy."""
+    ours = S.Simulation(small_scene(t_end=0.05))
+    paper = S.Simulation(small_scene(t_end=0.05, scheme="paper"))
+    assert paper.dt <= 1e-4
+    assert ours.advance(0.05) and paper.advance(0.05)
+    assert paper.state.t == pytest.approx(0.05)
+    assert len(paper.history) > 10 * len(ours.history)  # the explicit scheme's many small steps
+    assert abs(ours.delta_x() - paper.delta_x()) < 1e-3
+    for a, b in zip(ours.state_lab(), paper.state_lab()):
+        ca, cb = Curve(a).centroid, Curve(b).centroid
+        assert np.abs(ca - cb).max() < 2e-3

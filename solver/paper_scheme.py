@@ -1,0 +1,333 @@
+"""The paper's explicit scheme (Aouane et al. 2017, "Numerical method for the vesicle dynamics"):
+the baseline every benchmark compares against.
+
+Faithful to the paper as restated in stepper-notes.md ("The paper's scheme, precisely enough to
+reimplement as the baseline") and physics.md ("The paper's scheme", "Membrane forces"):
+
+- ``N`` equispaced Lagrangian nodes per particle (:data:`PAPER_N` = 120);
+- centred finite differences for every derivative (tangent, normal, curvature, ``c_ss``, ``ζ_s``),
+  on the local chord lengths ``l_{i+1/2} = |X_{i+1} − X_i|`` (three-point formulas, second order
+  for smoothly spaced nodes, exact for the curvature of an equispaced circle);
+- the trapezoid rule for the boundary integral ``u = u∞ + (1/4π) Σ ∮ G·f ds`` with the channel
+  Green's function, node weights ``ds_i = (l_{i−1/2} + l_{i+1/2})/2``;
+- explicit Euler ``X(t+Δt) = X(t) + Δt u(X(t))`` with Δt = :data:`PAPER_DT`;
+- vesicles: local inextensibility by stiff springs between neighbours instead of the Lagrange
+  multiplier (:data:`PAPER_T_TENS`), force ``(c_ss + c³/2) n + ∂s(ζ t)``; drops: ``f = −c n`` and
+  an equal-arclength redistribution of the nodes along the same shape after every step.
+
+The log singularity (the ``j = i`` node)
+----------------------------------------
+``self_term="skip"`` is the plain trapezoid rule that ``Kernel.sum`` gives: the singular node
+``j = i`` is left out (in a channel the sum still holds that node's smooth wall part, minus
+``ln W``: see ``greens.kernels._closed_unit``). It is **not usable**: the missing cell is an
+``O(ds ln N)`` error in the self mobility, and it makes the discrete single-layer operator
+indefinite (on a unit circle its symmetric part has eigenvalues down to ``−ds ln N/4π``, −0.020 at
+N = 120), so the zigzag modes, pushed by the stiffest forces, grow at any Δt (a ν = 0.65 vesicle
+at N = 64 folds after 30 steps at Δt = 1e-5 and after 280 at Δt = 1e-6); a drop circle, whose
+exact flow is zero, inflates at ``ds ln N/4π`` R/τc (its area grows 12 % in 2 τc at N = 64).
+
+``self_term="local"`` (the default) is the same trapezoid rule plus the diagonal term of the
+singularity-corrected trapezoid rule for a log kernel on equispaced nodes (Sidi & Israeli 1988:
+``∫ −ln r φ ds ≈ Σ_{j≠i} −ln r_ij φ_j ds + ds ln(2π/ds) φ_i`` with r in units of R), with the
+``r r/r²`` part's diagonal limit ``t t`` and, in a channel, the ``ln W`` the kernel leaves out:
+
+    u_i += (ds_i / 4π) [(ln(2π/ds_i) + ln W) I + t_i t_i] · f_i        (no ln W when unbounded).
+
+It is a trapezoid rule still (one weight changed on the diagonal), keeps the operator positive
+semi-definite and costs nothing; against the spectral ``potentials.single_layer_apply`` its
+error is O(ds³) with exact arclength weights and O(ds²) with the chord weights used here
+(measured: 3e-4, 8e-5, 2e-5 at N = 64, 128, 256 on an ellipse, against 4e-2, 2.4e-2, 1.4e-2 for
+"skip"). The paper says only "the trapezoid rule"; this is the reading under which its
+scheme runs at all.
+
+Stability (:func:`stable_dt`): explicit Euler is bounded by the stiffest mode, the node-to-node
+zigzag. Measured from the eigenvalues of the linearised step (ν = 0.65 ellipse, unit circle,
+N = 32–120, free space and W = 2 alike):
+
+    bending  Δt < 1.13 ds³,        springs  Δt < 4.53 ds / T_tens,        drops  Δt < 4.53 ds.
+
+With the paper's T_tens = 1e4 the SPRINGS bind for every N below ~400, not bending: at N = 120
+(ds = 0.065 on a ν = 0.65 vesicle) the bound is 2.9e-5 τc, so the paper's Δt = 1e-4 with
+T_tens = 1e4 blows up within ~10 steps; Δt = 1e-4 is stable for T_tens ≲ 3e3 (τ_tens ≳ 3e-4 τc,
+inside the paper's 1e-4–1e-3 range) where the bending bound 3.1e-4 is next.
+
+Plain NumPy (``np.roll``) plus the Numba kernel sums of ``Kernel.sum``; no dense linear algebra.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .curve import Curve
+from .flow import poiseuille
+from .greens import is_unbounded
+from .potentials import Kernel
+from .stepper import State
+
+__all__ = ["PAPER_N", "PAPER_DT", "PAPER_T_TENS", "SELF_TERMS", "fd_geometry", "fd_curvature",
+           "fd_tension", "fd_force", "paper_velocities", "paper_step", "initial_ds0",
+           "stable_dt"]
+
+PAPER_N = 120
+"""Nodes per membrane. The paper: "Each membrane is described by N_mem = 120 nodes" (Table I also
+reports N_mem = 180 and 240 with the same ΔX_f = 5.83)."""
+
+PAPER_DT = 1e-4
+"""Time step in τc. The paper: "whose positions are updated each Δt = 10⁻⁴ τc (i.e. this
+corresponds to the time step)"; "We obtained almost the same results for Δt = 5·10⁻⁵ τc"."""
+
+PAPER_T_TENS = 1e4
+"""Spring stiffness in κ/R² (vesicles). The paper: "each material point is linked to each of its
+two neighbors via a very stiff 'spring' ... If the spring stiffness is denoted as T_tens, we can
+define a time scale τ_tens = μ/(T_tens R_v) ... For most practical purposes τ_tens = 10⁻⁴–10⁻³ τc
+has proven to be largely sufficient". In our units τ_tens = 1/T_tens τc, so 1e4 is
+τ_tens = 1e-4 τc, the stiff end of that range. Beware: with PAPER_DT at PAPER_N it is 3.4× above
+the explicit stability bound of the springs (:func:`stable_dt`: 2.9e-5 τc); T_tens ≲ 3e3 is
+stable at Δt = 1e-4."""
+
+SELF_TERMS = ("local", "skip")
+"""How :func:`paper_velocities` treats the singular node j = i (module docstring)."""
+
+BENDING_BOUND = 1.13
+"""Explicit stability of the bending force: Δt < BENDING_BOUND·ds³ (measured, see module doc)."""
+TENSION_BOUND = 4.53
+"""Explicit stability of a tension T (springs, drops' line tension): Δt < TENSION_BOUND·ds/T."""
+
+_KINDS = ("vesicle", "drop")
+
+
+# ---- finite-difference geometry --------------------------------------------------------------
+
+def _nodes(nodes) -> np.ndarray:
+    if isinstance(nodes, Curve):
+        nodes = nodes.nodes
+    X = np.asarray(nodes, dtype=float)
+    if X.ndim != 2 or X.shape[1] != 2 or X.shape[0] < 3:
+        raise ValueError(f"nodes must have shape (N, 2) with N >= 3, got {X.shape}")
+    return X
+
+
+def fd_geometry(nodes) -> dict[str, np.ndarray]:
+    """Centred finite-difference geometry of the closed polygon ``nodes`` (N, 2), counter-clockwise.
+
+    Returns a dict of arrays:
+
+    - ``seg`` (N, 2): ``X_{i+1} − X_i``; ``l`` (N,): its length ``l_{i+1/2}``; ``seg_t`` (N, 2):
+      its unit vector (the tangent at the segment's midpoint);
+    - ``ds`` (N,): node weights ``(l_{i−1/2} + l_{i+1/2})/2`` (the trapezoid rule's);
+    - ``t``, ``n`` (N, 2): unit tangent from the centred difference ``X_{i+1} − X_{i−1}``, outward
+      normal ``(t_y, −t_x)``;
+    - ``c`` (N,): curvature ``c = −n·X_ss`` (``c > 0`` convex, ``1/r`` on a circle) with the
+      three-point second difference on the chord lengths
+      ``X_ss,i = 2 (seg_t_{i+1/2} − seg_t_{i−1/2}) / (l_{i−1/2} + l_{i+1/2})``.
+    """
+    X = _nodes(nodes)
+    seg = np.roll(X, -1, axis=0) - X
+    l = np.hypot(seg[:, 0], seg[:, 1])
+    seg_t = seg / l[:, None]
+    l_prev = np.roll(l, 1)
+    ds = 0.5 * (l + l_prev)
+    d1 = np.roll(X, -1, axis=0) - np.roll(X, 1, axis=0)
+    t = d1 / np.hypot(d1[:, 0], d1[:, 1])[:, None]
+    n = np.column_stack((t[:, 1], -t[:, 0]))
+    xss = (seg_t - np.roll(seg_t, 1, axis=0)) / ds[:, None]
+    c = -(n * xss).sum(axis=1)
+    return {"seg": seg, "l": l, "seg_t": seg_t, "ds": ds, "t": t, "n": n, "c": c}
+
+
+def fd_curvature(nodes) -> np.ndarray:
+    """Signed curvature (N,) of the closed polygon ``nodes`` by centred finite differences
+    (``fd_geometry``): second order in 1/N for smooth, smoothly spaced nodes, ``1/r`` to rounding on
+    an equispaced circle of radius r."""
+    return fd_geometry(nodes)["c"]
+
+
+def _second_difference(f: np.ndarray, g: dict) -> np.ndarray:
+    """``f_ss`` at the nodes: ``[(f_{i+1}−f_i)/l_{i+1/2} − (f_i−f_{i−1})/l_{i−1/2}] / ds_i``."""
+    df = (np.roll(f, -1) - f) / g["l"]
+    return (df - np.roll(df, 1)) / g["ds"]
+
+
+def _rest_length(ds0, N: int):
+    """A scalar rest length, or one per segment ((N,) array); positive and finite."""
+    v = np.asarray(ds0, dtype=float)
+    if v.ndim == 0:
+        v = float(v)
+    elif v.shape != (N,):
+        raise ValueError(f"ds0 must be a scalar or have shape ({N},), got shape {v.shape}")
+    if not (np.all(np.isfinite(v)) and np.all(v > 0.0)):
+        raise ValueError(f"ds0={ds0!r} must be positive and finite")
+    return v
+
+
+def fd_tension(nodes, T_tens: float = PAPER_T_TENS, ds0=None) -> np.ndarray:
+    """Penalty tension ``ζ_{i+1/2} = T_tens (l_{i+1/2}/ds0 − 1)`` on each segment (N,): segment
+    ``i`` joins nodes ``i`` and ``i+1``. ``ds0`` defaults to the polygon's mean chord."""
+    g = fd_geometry(nodes)
+    ds0 = float(g["l"].mean()) if ds0 is None else _rest_length(ds0, len(g["l"]))
+    return float(T_tens) * (g["l"] / ds0 - 1.0)
+
+
+def _force(X: np.ndarray, kind_name: str, T_tens: float, ds0):
+    """(force (N, 2), segment tension (N,) or None, geometry)."""
+    if kind_name not in _KINDS:
+        raise ValueError(f"unknown particle kind {kind_name!r}: expected one of {list(_KINDS)}")
+    g = fd_geometry(X)
+    c, n = g["c"], g["n"]
+    if kind_name == "drop":
+        return -c[:, None] * n, None, g
+    T = float(T_tens)
+    if not (math.isfinite(T) and T > 0.0):
+        raise ValueError(f"T_tens={T_tens!r} must be positive and finite")
+    ds0 = float(g["l"].mean()) if ds0 is None else _rest_length(ds0, len(g["l"]))
+    zeta = T * (g["l"] / ds0 - 1.0)                 # on segments i+1/2
+    css = _second_difference(c, g)
+    bending = (css + 0.5 * c**3)[:, None] * n
+    # ∂s(ζ t) at node i from the segment values: (ζ t)_{i+1/2} − (ζ t)_{i−1/2} over ds_i. This is
+    # ζ_s t − c ζ n of the paper's force, and exactly the spring force −∂E/∂X_i / ds_i of
+    # E = Σ (T/2) ds0 (l/ds0 − 1)²
+    zt = zeta[:, None] * g["seg_t"]
+    tension = (zt - np.roll(zt, 1, axis=0)) / g["ds"][:, None]
+    return bending + tension, zeta, g
+
+
+def fd_force(nodes, kind_name: str, T_tens: float = PAPER_T_TENS, ds0=None):
+    """Membrane force density (N, 2) of the paper by finite differences (physics.md, "Membrane
+    forces", κ = 1 or line tension 1):
+
+    - ``"vesicle"``: ``(c_ss + c³/2) n + ∂s(ζ t)`` = ``(c_ss + c³/2) n − c ζ n + ζ_s t`` with the
+      spring tension ``ζ_{i+1/2} = T_tens (l_{i+1/2}/ds0 − 1)`` on the segments (``ds0`` a scalar
+      or one rest length per segment; it defaults to the mean chord, i.e. the polygon's present
+      perimeter / N);
+    - ``"drop"``: ``−c n`` (``T_tens``, ``ds0`` unused).
+    """
+    return _force(_nodes(nodes), kind_name, T_tens, ds0)[0]
+
+
+def initial_ds0(curves) -> list[float]:
+    """Rest lengths for :func:`paper_step`: each curve's mean chord (polygon perimeter / N).
+
+    Taking the chord rather than the arclength per node (``perimeter / N``, the default from
+    ``State.reference_speeds``) makes the initial polygon a rest state of the springs on average;
+    the arclength choice pre-stretches every spring by ``≈ c² ds²/24`` (the chord's sag).
+    """
+    out = []
+    for c in curves:
+        X = _nodes(c)
+        seg = np.roll(X, -1, axis=0) - X
+        out.append(float(np.hypot(seg[:, 0], seg[:, 1]).mean()))
+    return out
+
+
+def stable_dt(curves, kind_name: str, T_tens: float = PAPER_T_TENS) -> float:
+    """Largest stable explicit Euler step (τc) for these particles: ``min(1.13 ds³, 4.53 ds/T_tens)``
+    for vesicles, ``4.53 ds`` for drops, with ``ds`` the mean chord (module docstring). Linear
+    stability: a step at this bound neither grows nor decays the zigzag mode; take a margin."""
+    kind_name = getattr(kind_name, "name", kind_name)
+    if kind_name not in _KINDS:
+        raise ValueError(f"unknown particle kind {kind_name!r}: expected one of {list(_KINDS)}")
+    ds = min(float(fd_geometry(c)["l"].mean()) for c in curves)
+    if kind_name == "drop":
+        return TENSION_BOUND * ds
+    return min(BENDING_BOUND * ds**3, TENSION_BOUND * ds / float(T_tens))
+
+
+# ---- velocity --------------------------------------------------------------------------------
+
+def paper_velocities(node_sets, forces, geometries, kernel: Kernel, Ca: float, W,
+                     self_term: str = "local") -> list[np.ndarray]:
+    """``u∞ + (1/4π) Σ_particles Σ_j G(X_i, Y_j)·f_j ds_j`` at every node: the trapezoid rule over
+    all particles' nodes at once (one ``Kernel.sum``), with the singular node handled as
+    ``self_term`` says (module docstring)."""
+    if self_term not in SELF_TERMS:
+        raise ValueError(f"self_term={self_term!r}: expected one of {SELF_TERMS}")
+    X = np.ascontiguousarray(np.concatenate(node_sets))
+    w = np.ascontiguousarray(np.concatenate([f * g["ds"][:, None]
+                                             for f, g in zip(forces, geometries)]))
+    if not np.all(np.isfinite(w)):
+        raise ValueError("paper_step: a force density is not finite (the explicit step is "
+                         "unstable: dt above the bound of stable_dt?)")
+    u = np.zeros_like(X)
+    kernel.sum(X, X, w, u)
+    if self_term == "local":
+        lnW = 0.0 if kernel.W is None else math.log(kernel.W)
+        ds = np.concatenate([g["ds"] for g in geometries])
+        t = np.concatenate([g["t"] for g in geometries])
+        u += (np.log(2.0 * np.pi / ds) + lnW)[:, None] * w + t * (t * w).sum(axis=1)[:, None]
+    u /= 4.0 * np.pi
+    u += poiseuille(X, W, Ca)
+    sizes = np.cumsum([len(x) for x in node_sets])[:-1]
+    return np.split(u, sizes)
+
+
+# ---- the step --------------------------------------------------------------------------------
+
+def _default_ds0(state: State) -> list[float]:
+    out = []
+    for c, ref in zip(state.curves, state.reference_speeds):
+        ref = np.asarray(ref, dtype=float)
+        if ref.size:
+            out.append(float(ref.mean()) * 2.0 * np.pi / ref.size)   # initial perimeter / N
+        else:
+            out.append(c.perimeter / c.N)
+    return out
+
+
+def paper_step(state: State, kind_name: str, kernel: Kernel, Ca: float, W, dt: float,
+               T_tens: float = PAPER_T_TENS, ds0: list[float] | None = None,
+               self_term: str = "local") -> State:
+    """One explicit Euler step of the paper's scheme: ``X ← X + dt u(X)`` for every node.
+
+    ``kind_name``: ``"vesicle"`` (bending + springs of stiffness ``T_tens`` and rest length
+    ``ds0[k]`` for particle k: a scalar, or an (N,) array of per-segment rest lengths) or
+    ``"drop"`` (line tension; the new nodes are then moved to equal arclength along the new shape,
+    ``Curve.redistribute``). ``ds0`` defaults to each particle's
+    initial perimeter / N from ``state.reference_speeds`` (``mean(ref)·2π/N``; see
+    :func:`initial_ds0` for the chord alternative). ``kernel`` must be ``Kernel(W)``.
+
+    Returns a new ``State`` (``t + dt``, same offset and reference speeds) whose multipliers are
+    the penalty tension ζ at each node (mean of its two segments' ζ) for vesicles, empty arrays
+    for drops. Raises ``ValueError`` when the step produces a non-finite or clockwise contour
+    (the explicit instability: see :func:`stable_dt`). ``kind_name`` may also be a kind object of
+    ``solver.particles`` (its ``name`` is used). ``self_term``: the singular node's treatment,
+    ``"local"`` (default) or ``"skip"`` (unstable; module docstring). The step depends on the
+    positions only: the incoming multipliers are not used.
+    """
+    kind_name = getattr(kind_name, "name", kind_name)
+    if kind_name not in _KINDS:
+        raise ValueError(f"unknown particle kind {kind_name!r}: expected one of {list(_KINDS)}")
+    dt = float(dt)
+    if not (math.isfinite(dt) and dt > 0.0):
+        raise ValueError(f"dt={dt!r} must be positive and finite")
+    if (kernel.W is None) != is_unbounded(W) or (kernel.W is not None and kernel.W != float(W)):
+        raise ValueError(f"kernel.W={kernel.W!r} does not match W={W!r}")
+    if ds0 is None:
+        ds0 = _default_ds0(state)
+    if len(ds0) != len(state.curves):
+        raise ValueError(f"ds0 has {len(ds0)} entries for {len(state.curves)} particles")
+    nodes = [c.nodes for c in state.curves]
+    forces, zetas, geoms = [], [], []
+    for X, d0 in zip(nodes, ds0):
+        f, zeta, g = _force(X, kind_name, T_tens, d0)
+        forces.append(f)
+        zetas.append(zeta)
+        geoms.append(g)
+    us = paper_velocities(nodes, forces, geoms, kernel, Ca, W, self_term)
+    curves, mults = [], []
+    for k, (X, u, zeta) in enumerate(zip(nodes, us, zetas)):
+        new = X + dt * u
+        try:
+            curve = Curve(new)
+        except ValueError as exc:
+            raise ValueError(f"paper_step: particle {k} at t = {state.t + dt:.6g}: {exc} (the "
+                             f"explicit step is unstable for dt = {dt:g}: see stable_dt, "
+                             "1.13 ds³ and 4.53 ds/T_tens for vesicles, 4.53 ds for drops)"
+                             ) from None
+        if kind_name == "drop":
+            curve = curve.redistribute()
+            mults.append(np.zeros(0))
+        else:
+            mults.append(0.5 * (zeta + np.roll(zeta, 1)))
+        curves.append(curve)
+    return State(curves, mults, state.reference_speeds, state.t + dt, state.offset)
