@@ -7,8 +7,9 @@ derivatives; the tangent), solve
     X^{n+1} − Δt Sⁿ [L X^{n+1} + C λ^{n+1}] = Xⁿ + Δt [u∞(Xⁿ) + u_othersⁿ],     D X^{n+1} = d,
 
 for the new nodes and the multiplier (the vesicle's tension), so the stiffness of bending and
-tension is implicit and Δt is set by accuracy. The other particles' velocity is explicit, from
-their forces at tⁿ. ``adaptive_step`` makes it second order and adaptive by step doubling:
+tension is implicit and Δt is set by accuracy. Up to ``IMPLICIT_COUPLING_MAX`` particles the interactions
+between them are implicit as well (one system); larger trains take the other particles' velocity
+explicitly, from their forces at tⁿ. ``adaptive_step`` makes it second order and adaptive by step doubling:
 two half steps against one full step give the local error estimate, and their Richardson
 combination the accepted (second-order) state.
 """
@@ -47,70 +48,104 @@ class StepStats:
     solves: int = field(default=0)
 
 
-def explicit_velocities(state: State, kind, kernel: potentials.Kernel, Ca: float, W):
-    """``u∞ + u_others`` at every particle's nodes, from the forces at the current state."""
+IMPLICIT_COUPLING_MAX = 4
+"""Up to this many particles, the interactions between particles are implicit too (one frozen
+linear system for all): at W = 2 two vesicles 1 R apart held an explicit coupling to Δt ≈ 4e-3
+τc while their shapes allowed 0.2. Larger trains couple explicitly (the dense global system
+would grow as (3N·n)²); block-iterative coupling for them is future work."""
+
+
+def explicit_velocities(state: State, kind, kernel: potentials.Kernel, Ca: float, W,
+                        implicit_coupling: bool):
+    """``u∞`` at every particle's nodes, plus the other particles' velocity from their forces at
+    the current state when the coupling is explicit."""
+    out = [poiseuille(c.nodes, W, Ca) for c in state.curves]
+    if implicit_coupling or len(state.curves) < 2:
+        return out
     forces = [kind.force(c, lam) for c, lam in zip(state.curves, state.multipliers)]
-    out = []
     for i, c in enumerate(state.curves):
-        u = poiseuille(c.nodes, W, Ca)
         others = [j for j in range(len(state.curves)) if j != i]
-        if others:
-            u = u + potentials.induced_velocity(
-                c.nodes, [state.curves[j] for j in others], [forces[j] for j in others], kernel)
-        out.append(u)
+        out[i] = out[i] + potentials.induced_velocity(
+            c.nodes, [state.curves[j] for j in others], [forces[j] for j in others], kernel)
     return out
 
 
 @dataclass
 class Frozen:
     """Everything of a step that depends on the state at tⁿ only (not on Δt): the explicit
-    velocities and, per particle, ``S L``, ``S C``, ``D``, ``d``. A full and a half step from the
-    same state share it."""
+    velocities and the blocks ``S_ij L_j``, ``S_ij C_j`` (velocity on particle i from particle
+    j's stiff force and multipliers; only i = j when the coupling is explicit), ``D_i``, ``d_i``.
+    A full and a half step from the same state share it."""
 
     u_explicit: list[np.ndarray]
-    SL: list[np.ndarray]
-    SC: list[np.ndarray]
+    SL: dict
+    SC: dict
     D: list[np.ndarray]
     d: list[np.ndarray]
 
 
 def freeze(state: State, kind, kernel: potentials.Kernel, Ca: float, W) -> Frozen:
     """The frozen operators of ``state`` (stepper-notes.md, "A first-order semi-implicit step")."""
-    fz = Frozen(explicit_velocities(state, kind, kernel, Ca, W), [], [], [], [])
+    n = len(state.curves)
+    coupled = 1 < n <= IMPLICIT_COUPLING_MAX
+    fz = Frozen(explicit_velocities(state, kind, kernel, Ca, W, coupled), {}, {}, [], [])
+    Ls, Cs = [], []
     for c, ref in zip(state.curves, state.reference_speeds):
-        S = potentials.self_matrix(c, kernel)
         con = kind.constraint(c, ref)
-        fz.SL.append(S @ kind.stiff_operator(c))
-        fz.SC.append(S @ con.C)
+        Ls.append(kind.stiff_operator(c))
+        Cs.append(con.C)
         fz.D.append(con.D)
         fz.d.append(con.d)
+    for i, ci in enumerate(state.curves):
+        for j, cj in enumerate(state.curves):
+            if i == j:
+                S = potentials.self_matrix(ci, kernel)
+            elif coupled and not kernel.separated(ci, cj):
+                S = potentials.interaction_matrix(ci.nodes, cj, kernel)
+            else:
+                continue
+            fz.SL[i, j] = S @ Ls[j]
+            fz.SC[i, j] = S @ Cs[j]
     return fz
-
-
-def implicit_solve(curve: Curve, SL, SC, D, d, dt: float, u_explicit: np.ndarray):
-    """One particle's linear system on the frozen geometry of ``curve``; returns the new curve
-    (before ``kind.after_step``) and the multipliers."""
-    N = curve.N
-    n2 = 2 * N
-    m = d.shape[0]
-    A = np.empty((n2 + m, n2 + m))
-    A[:n2, :n2] = np.eye(n2) - dt * SL
-    A[:n2, n2:] = -dt * SC
-    A[n2:, :n2] = D
-    A[n2:, n2:] = 0.0
-    rhs = np.concatenate([curve.nodes.ravel() + dt * u_explicit.ravel(), d])
-    sol = scipy.linalg.solve(A, rhs, check_finite=False)
-    return Curve(sol[:n2].reshape(N, 2)), sol[n2:]
 
 
 def solve_step(state: State, fz: Frozen, dt: float) -> State:
     """The first-order semi-implicit step over ``dt`` with the operators ``fz`` of ``state``
-    (material nodes: no ``after_step`` correction, so that steps can be compared node by node)."""
-    curves, mults = [], []
-    for i, c in enumerate(state.curves):
-        new, lam = implicit_solve(c, fz.SL[i], fz.SC[i], fz.D[i], fz.d[i], dt, fz.u_explicit[i])
-        curves.append(new)
-        mults.append(lam)
+    (material nodes: no ``after_step`` correction, so that steps can be compared node by node).
+
+    Unknowns ``[X_1, λ_1, X_2, λ_2, …]``; rows ``X_i − Δt Σ_j S_ij (L_j X_j + C_j λ_j) =
+    X_iⁿ + Δt u_i^explicit`` and ``D_i X_i = d_i``. Without coupling blocks it splits into one
+    small system per particle.
+    """
+    n = len(state.curves)
+    sizes = [2 * c.N + d.shape[0] for c, d in zip(state.curves, fz.d)]
+    coupled = any(i != j for i, j in fz.SL)
+    groups = [list(range(n))] if coupled else [[i] for i in range(n)]
+    curves, mults = [None] * n, [None] * n
+    for group in groups:
+        off = np.concatenate([[0], np.cumsum([sizes[i] for i in group])])
+        A = np.zeros((off[-1], off[-1]))
+        rhs = np.empty(off[-1])
+        for a, i in enumerate(group):
+            c = state.curves[i]
+            n2 = 2 * c.N
+            r0 = off[a]
+            A[r0:r0 + n2, r0:r0 + n2] += np.eye(n2)
+            rhs[r0:r0 + n2] = c.nodes.ravel() + dt * fz.u_explicit[i].ravel()
+            A[r0 + n2:off[a + 1], r0:r0 + n2] = fz.D[i]
+            rhs[r0 + n2:off[a + 1]] = fz.d[i]
+            for b, j in enumerate(group):
+                if (i, j) not in fz.SL:
+                    continue
+                c0 = off[b]
+                m2 = 2 * state.curves[j].N
+                A[r0:r0 + n2, c0:c0 + m2] -= dt * fz.SL[i, j]
+                A[r0:r0 + n2, c0 + m2:off[b + 1]] -= dt * fz.SC[i, j]
+        sol = scipy.linalg.solve(A, rhs, check_finite=False)
+        for a, i in enumerate(group):
+            n2 = 2 * state.curves[i].N
+            curves[i] = Curve(sol[off[a]:off[a] + n2].reshape(-1, 2))
+            mults[i] = sol[off[a] + n2:off[a + 1]]
     return state.copy_with(curves, mults, state.t + dt)
 
 
@@ -121,15 +156,24 @@ def euler_step(state: State, kind, kernel: potentials.Kernel, Ca: float, W, dt: 
     return new
 
 
-def _distance(a: State, b: State) -> float:
-    return max(float(np.abs(ca.nodes - cb.nodes).max()) for ca, cb in zip(a.curves, b.curves))
+def _shape_distance(a: State, b: State) -> float:
+    """Largest normal component of the node differences between two states: the error of the
+    shape. Tangential differences only move material points along the membrane (a tank-treading
+    vesicle at Ca = 10 moves them at ~10 R/τc even when its shape is steady) and would otherwise
+    hold Δt down to where the tangential error is small, which no measured quantity needs."""
+    worst = 0.0
+    for ca, cb in zip(a.curves, b.curves):
+        d = ca.nodes - cb.nodes
+        worst = max(worst, float(np.abs((d * cb.normal).sum(axis=1)).max()))
+    return worst
 
 
 def adaptive_step(state: State, kind, kernel, Ca, W, dt: float, tol: float):
     """One full and two half steps. Returns ``(new_state or None, StepStats, dt_next)``.
 
-    The error estimate is the max node distance between the two results (≈ the local error of
-    the full Euler step, in units of R; the nodes are material within the step); the step is
+    The error estimate is the largest normal component of the node differences between the two
+    results (≈ the local shape error of the full Euler step, in units of R; the nodes are
+    material within the step, see ``_shape_distance``); the step is
     accepted if it is ≤ ``tol`` and the returned state is the Richardson combination
     ``2·half − full`` (second order), then ``kind.after_step`` (drops: equal arclength).
     """
@@ -137,7 +181,7 @@ def adaptive_step(state: State, kind, kernel, Ca, W, dt: float, tol: float):
     full = solve_step(state, fz, dt)
     half = solve_step(state, fz, 0.5 * dt)
     half = solve_step(half, freeze(half, kind, kernel, Ca, W), 0.5 * dt)
-    err = _distance(full, half)
+    err = _shape_distance(full, half)
     factor = 0.9 * math.sqrt(tol / err) if err > 0 else 2.0
     dt_next = dt * min(2.0, max(0.2, factor))
     if not math.isfinite(err) or err > tol:

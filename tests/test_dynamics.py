@@ -124,3 +124,26 @@ def test_first_order_step_and_its_richardson_combination_converge_in_dt():
     o2 = np.log2(e2[1] / e2[2])
     assert 0.8 < o1 < 1.3, e1
     assert o2 > 1.7, e2
+
+
+def test_implicit_and_explicit_coupling_agree_as_dt_shrinks(monkeypatch):
+    """Two close vesicles: the coupled implicit system and the explicit coupling are the same
+    first-order scheme up to O(Δt²) per step."""
+    import solver.stepper as st_mod
+    kind = make_kind("vesicle")
+    a = Curve.ellipse_with_reduced_area(0.65, 32, center=(2.1, 0.05)).redistribute()
+    b = Curve.ellipse_with_reduced_area(0.65, 32, center=(-2.1, -0.05)).redistribute()
+    kern = Kernel(3.0)
+    # the explicit coupling needs the tensions at tⁿ: take them from one coupled step
+    st0 = euler_step(state_of([a, b], kind), kind, kern, 1.0, 3.0, 1e-3)
+    diffs = []
+    for dt in (4e-3, 1e-3):
+        st = st0
+        coupled = euler_step(st, kind, kern, 1.0, 3.0, dt)
+        monkeypatch.setattr(st_mod, "IMPLICIT_COUPLING_MAX", 1)
+        explicit = euler_step(st, kind, kern, 1.0, 3.0, dt)
+        monkeypatch.setattr(st_mod, "IMPLICIT_COUPLING_MAX", 4)
+        diffs.append(max(np.abs(c.nodes - e.nodes).max()
+                         for c, e in zip(coupled.curves, explicit.curves)))
+    assert diffs[1] < diffs[0] / 8  # ∝ Δt²
+    assert diffs[0] > 0  # the two paths really differ
