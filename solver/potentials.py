@@ -83,7 +83,7 @@ class Kernel:
         if method == "pairs":
             kernels.channel_sum(targets, sx, w, ck.W, *ck.args, regular_only, out)
         elif method == "grid":
-            kernels.closed_form_sum(targets, sx, w, ck.W, ck.xa, ck.xb, regular_only, out)
+            kernels.channel_sum(targets, sx, w, ck.W, *ck.args, regular_only, out, False)
             kernels.smooth_sum_grid(targets, sx, w, ck.W, *ck.args, out)
         else:
             raise ValueError(f"method={method!r}: expected 'auto', 'pairs' or 'grid'")

@@ -245,8 +245,11 @@ def free_sum(tx, sx, w, out):
 
 
 @njit(**_JIT)
-def channel_sum(tx, sx, w, W, xa, xb, values, x0, y0, hx, hy, p, regular_only, out):
-    """``out[i] += Σ_j G(tx_i, sx_j)·w_j`` (``R = G − G0`` only if ``regular_only``).
+def channel_sum(tx, sx, w, W, xa, xb, values, x0, y0, hx, hy, p, regular_only, out,
+                with_table=True):
+    """``out[i] += Σ_j G(tx_i, sx_j)·w_j`` (``R = G − G0`` only if ``regular_only``); with
+    ``with_table=False`` only the closed-form part (``_closed_unit``), for the grid path, which
+    adds the tabulated part itself (``smooth_sum_grid``).
 
     Sources must be sorted by x1: each target visits only the window ``|x1 − y1| < xb·W``, so a
     long train costs time linear in its length.
@@ -265,8 +268,12 @@ def channel_sum(tx, sx, w, W, xa, xb, values, x0, y0, hx, hy, p, regular_only, o
             X = (tx[i, 0] - sx[j, 0]) * inv
             if abs(X) >= xb:
                 continue
-            r11, r12, r21, r22 = _green_unit(X, x2, sx[j, 1] * inv, lnW, regular_only, xa, xb,
-                                             values, x0, y0, hx, hy, p, wbuf)
+            if with_table:
+                r11, r12, r21, r22 = _green_unit(X, x2, sx[j, 1] * inv, lnW, regular_only, xa,
+                                                 xb, values, x0, y0, hx, hy, p, wbuf)
+            else:
+                r11, r12, r21, r22 = _closed_unit(X, x2, sx[j, 1] * inv, lnW, regular_only, xa,
+                                                  xb)
             u0 += r11 * w[j, 0] + r12 * w[j, 1]
             u1 += r21 * w[j, 0] + r22 * w[j, 1]
         out[i, 0] += u0
@@ -420,29 +427,6 @@ def smooth_sum_grid(tx, sx, w, W, xa, xb, values, x0, y0, hx, hy, p, out):
         out[i, 0] += u0
         out[i, 1] += u1
 
-
-@njit(**_JIT)
-def closed_form_sum(tx, sx, w, W, xa, xb, regular_only, out):
-    """``out[i] += Σ_j C(tx_i, sx_j)·w_j`` with C the closed-form part (``_closed_unit``) over the
-    sorted sources with |X| < xb: everything but the tabulated smooth part."""
-    inv = 1.0 / W
-    lnW = math.log(W)
-    reach = xb * W
-    for i in range(tx.shape[0]):
-        u0 = 0.0
-        u1 = 0.0
-        x2 = tx[i, 1] * inv
-        j0 = np.searchsorted(sx[:, 0], tx[i, 0] - reach)
-        j1 = np.searchsorted(sx[:, 0], tx[i, 0] + reach, side="right")
-        for j in range(j0, j1):
-            X = (tx[i, 0] - sx[j, 0]) * inv
-            if abs(X) >= xb:
-                continue
-            r11, r12, r21, r22 = _closed_unit(X, x2, sx[j, 1] * inv, lnW, regular_only, xa, xb)
-            u0 += r11 * w[j, 0] + r12 * w[j, 1]
-            u1 += r21 * w[j, 0] + r22 * w[j, 1]
-        out[i, 0] += u0
-        out[i, 1] += u1
 
 
 @njit(**_JIT)
