@@ -389,6 +389,20 @@ class Curve:
         nodes[0] = self.nodes[0]  # θ_0 = 0 exactly; avoid the interpolant's rounding there
         return Curve(nodes)
 
+    def without_nyquist(self) -> "Curve":
+        """The curve with the Nyquist (node-to-node zigzag) mode of even N removed.
+
+        Odd derivatives drop that mode, so the membrane operators built from them (−∂s⁴ among
+        them) give it no stiffness: left alone, aliasing feeds it and it grows (measured: a
+        vesicle at W = 2, Ca = 10, N = 64 grew a 5e-3 R zigzag in 9 τc and its adaptive step
+        collapsed 50-fold). Odd N has no such mode and is returned unchanged.
+        """
+        if self.N % 2:
+            return self
+        alt = (-1.0) ** np.arange(self.N)
+        amp = alt @ self.nodes / self.N
+        return Curve(self.nodes - alt[:, None] * amp[None, :])
+
     def translated(self, shift) -> "Curve":
         """The curve moved by ``shift`` (2,)."""
         return Curve(self.nodes + np.asarray(shift, dtype=float).reshape(1, 2))

@@ -7,7 +7,8 @@ A kind supplies, for a curve with its geometry frozen at the start of a step,
   multiplier λ, e.g. the tension), the constraint operator ``D`` and its right-hand side ``d`` with
   ``D X^{n+1} = d`` (empty for kinds without constraints);
 - ``force(curve, multiplier)``: the full force density at a state (for explicit evaluation);
-- ``after_step(curve)``: a correction that does not change the shape (drops: equal arclength);
+- ``after_step(curve)``: a correction that does not change the shape (drops: equal arclength;
+  both: the unresolved zigzag mode removed);
 - ``energy(curve, multiplier)`` for diagnostics.
 
 Matrices use the interleaved layout of ``solver.potentials`` (index ``2k + component``). A capsule
@@ -60,7 +61,8 @@ class Vesicle:
         return membrane.vesicle_force(curve, multiplier)
 
     def after_step(self, curve: Curve) -> Curve:
-        return curve
+        # the zigzag mode has no bending stiffness in the spectral operators (Curve.without_nyquist)
+        return curve.without_nyquist()
 
     def energy(self, curve: Curve, multiplier=None) -> float:
         return membrane.bending_energy(curve)
@@ -87,7 +89,7 @@ class Drop:
         return membrane.drop_force(curve, self.gamma)
 
     def after_step(self, curve: Curve) -> Curve:
-        return curve.redistribute()
+        return curve.redistribute().without_nyquist()
 
     def energy(self, curve: Curve, multiplier=None) -> float:
         return membrane.line_energy(curve, self.gamma)

@@ -465,3 +465,12 @@ def test_reduced_area_out_of_range(nu):
         ellipse_axes_for_reduced_area(nu)
     with pytest.raises(ValueError, match=str(nu).replace(".", r"\.")):
         Curve.ellipse_with_reduced_area(nu, 64)
+
+
+def test_without_nyquist_removes_only_the_zigzag_mode():
+    c = Curve.ellipse(1.5, 0.7, 32)
+    zig = c.nodes + 1e-3 * ((-1.0) ** np.arange(32))[:, None] * np.array([[1.0, -2.0]])
+    cleaned = Curve(zig).without_nyquist()
+    assert np.abs(cleaned.nodes - c.nodes).max() < 1e-14  # the ellipse has no Nyquist content
+    odd = Curve.ellipse(1.5, 0.7, 33)
+    assert odd.without_nyquist() is odd
