@@ -216,3 +216,29 @@ def test_grid_sum_equals_pairwise_sum(W):
         assert np.abs(a - b).max() < 1e-8 * max(1.0, np.abs(a).max())
     with pytest.raises(ValueError, match="method="):
         kern.sum(targets, sources, w, np.zeros_like(targets), method="fft")
+
+
+@pytest.mark.parametrize("W", [None, 3.0])
+def test_near_singular_evaluation_converges_spectrally_in_N(W):
+    """Targets at fixed points 0.02 R from an ellipse (inside and outside; 0.05–0.3 ds over the N
+    range): the corrected evaluation converges geometrically to a brute-force evaluation on the
+    analytic curve with 8192 nodes."""
+    a, b = 1.5, 0.7
+    th = np.array([0.3, 1.1, 2.0, 3.5, 5.0])
+    p = np.c_[a * np.cos(th), b * np.sin(th)]
+    n = np.c_[b * np.cos(th), a * np.sin(th)]
+    n /= np.linalg.norm(n, axis=1)[:, None]
+    tg = np.r_[p + 0.02 * n, p - 0.02 * n]
+
+    def dens(N):  # not band-limited: Fourier coefficients fall like 0.54^k
+        t = 2 * np.pi * np.arange(N) / N
+        g = 1.0 / (1.2 - np.cos(t))
+        return np.c_[g, g * np.sin(t)]
+    fine = Curve.ellipse(a, b, 8192)
+    ref = np.zeros_like(tg)
+    P.Kernel(W).sum(tg, fine.nodes, dens(8192) * fine.ds[:, None], ref)
+    ref /= 4 * np.pi
+    errs = [np.abs(P.induced_velocity(tg, [Curve.ellipse(a, b, N)], [dens(N)], W) - ref).max()
+            for N in (16, 32, 64)]
+    assert errs[0] / errs[1] > 100 and errs[1] / errs[2] > 1000, errs
+    assert errs[2] < 1e-9 * np.abs(ref).max()  # the floor is NEAR_TOL = 1e-8 (with its margin)
