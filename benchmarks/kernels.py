@@ -186,10 +186,9 @@ def self_quadrature(quick, W=6.0):
     for N in (16, 32, 64, 128) if quick else (16, 32, 64, 96, 128, 192, 256):
         c = vesicle(N)
         f = density(c)
-        if Nref % N:
-            cmp_ref = fourier_resample(uref, N)
-        else:
-            cmp_ref = uref[:: Nref // N]
+        # the reference's interpolant at this N's nodes (not fourier_resample, which would
+        # truncate modes instead of evaluating)
+        cmp_ref = fourier_eval(uref, 2 * np.pi * np.arange(N) / N)
         scale = np.abs(uref).max()
         u = P.single_layer_apply([c], [f], W)[0]
         t_kress = median_time(lambda: P.single_layer_apply([c], [f], W), 3)
@@ -223,14 +222,14 @@ def near_singular(quick, W=6.0):
     h = c.ds.max()
     fine = c.resample(1024 * N)
     ff = fourier_resample(f, fine.N)
+    mid = c.resample(4 * N)  # the wall correction is smooth: 4× is converged
+    mid_w = fourier_resample(f, mid.N) * mid.ds[:, None]
     rows = []
     for frac in (0.05, 0.1, 0.3, 1.0, 3.0):
         tg = np.ascontiguousarray(np.r_[p + frac * h * n, p - frac * h * n])
         ref = np.zeros_like(tg)
         kernels.free_sum(tg, fine.nodes, ff * fine.ds[:, None], ref)
-        mid = c.resample(4 * N)
-        P.Kernel(W).sum(tg, mid.nodes, fourier_resample(f, mid.N) * mid.ds[:, None], ref,
-                        regular_only=True)
+        P.Kernel(W).sum(tg, mid.nodes, mid_w, ref, regular_only=True)
         ref /= 4 * np.pi
         u = P.induced_velocity(tg, [c], [f], W)
         t_near = median_time(lambda: P.induced_velocity(tg, [c], [f], W), 3)

@@ -64,7 +64,7 @@ def run_scene(name, opts, paper, budget, t_end, settle, t_min):
     wall = time.perf_counter() - t0
     h = sim.history
     row = {
-        "scene": name, "options": {k: v for k, v in opts.items()}, "paper_delta_x": paper,
+        "scene": name, "options": dict(opts), "paper_delta_x": paper,
         "delta_x": sim.delta_x(), "settled": why == "settled", "ended_by": why,
         "t": sim.state.t, "steps": len(h), "wall_s": wall, "tau_per_second": sim.state.t / wall,
         "area_err": float(np.nanmax(h.column("area_err"))),

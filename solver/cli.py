@@ -38,7 +38,7 @@ EXIT_USAGE = 2
 EXIT_STOPPED = 3
 EXIT_INTERRUPTED = 130
 
-_T_EPS = 1e-12  # as Simulation.advance: a time within this of its target has reached it
+_T_EPS = 1e-12  # = solver.simulation.T_EPS, not imported so that --help stays light
 _PROGRESS_EVERY = 0.25  # s between in-place progress updates (a terminal)
 _PROGRESS_EVERY_LOG = 10.0  # s between progress lines when stderr is not a terminal
 _RATE_WINDOW = 30.0  # s of wall time the rates and the ETA are measured over
@@ -340,7 +340,7 @@ class _Runner:
 
         sim = self.sim
         sc = sim.scene
-        t_end, odt, fixed = sc.t_end, sc.output_dt, sc.dt is not None
+        t_end, odt = sc.t_end, sc.output_dt
         while sim.state.t < t_end - _T_EPS:
             grid = self.k * odt
             target = min(grid, t_end)
@@ -353,12 +353,7 @@ class _Runner:
                 if shorten and target != grid and self.resume_point is None:
                     self.resume_point = ck.capture(sim, self.k)
                 dt_before, rejected_before = sim.dt, sim.rejected
-                if shorten:  # as Simulation.advance
-                    saved, sim.dt = sim.dt, remaining
-                    ok = sim.step()
-                    sim.dt = saved if fixed else max(sim.dt, saved)
-                else:
-                    ok = sim.step()
+                ok = sim.step(max_dt=remaining)
                 if not ok:
                     # the state is the last good one; dt and the count as before the failed step
                     self.checkpoint(dt=dt_before, rejected=rejected_before)

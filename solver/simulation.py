@@ -27,6 +27,8 @@ of a transient is thinned as much as the rest, so a log-time plot keeps its shap
 AREA_TOL = 1e-2
 PERIMETER_TOL = 1e-2
 """Relative area / perimeter errors beyond which a run stops (the scheme's accuracy is ~tol)."""
+T_EPS = 1e-12
+"""A time within this of its target has reached it (no sliver steps from rounding)."""
 WALL_GAP = 0.25
 """A particle closer to a wall than this many node spacings stops the run (the quadrature of the
 wall images would lose its accuracy before the particle touched)."""
@@ -164,10 +166,24 @@ class Simulation:
                                         f"{i + 1}", hint_dt)
 
     # ---- stepping ----------------------------------------------------------------------------
-    def step(self) -> bool:
-        """Take one accepted step (rejected attempts shrink dt); False once stopped."""
+    def step(self, max_dt: float | None = None) -> bool:
+        """Take one accepted step, of at most ``max_dt`` (rejected attempts shrink dt); False once
+        stopped. A step shortened by ``max_dt`` (to land on an output time) leaves the step size
+        for the next one as it was, unless that step had to be rejected and shrunk."""
         if self.stopped is not None:
             return False
+        if max_dt is None or self.dt <= max_dt:
+            return self._step_blas1()
+        saved, rejected = self.dt, self.rejected
+        self.dt = max_dt
+        ok = self._step_blas1()
+        if self.scene.dt is not None:
+            self.dt = saved
+        elif self.rejected == rejected:
+            self.dt = max(self.dt, saved)
+        return ok
+
+    def _step_blas1(self) -> bool:
         # one BLAS thread: the small dense solves gain nothing from threads, and on 2 shared cores
         # OpenBLAS's threads fighting made a 192×192 solve 70× slower (performance-notes.md)
         with threadpool_limits(1, user_api="blas"):
@@ -191,7 +207,7 @@ class Simulation:
                 return False
             except (ValueError, np.linalg.LinAlgError, FloatingPointError) as exc:
                 # a contour the step made invalid (e.g. folded): retry with half the step
-                new, dt_next, stats = None, 0.5 * dt, stepper.StepStats(dt, math.inf, False)
+                new, dt_next, stats = None, 0.5 * dt, stepper.StepStats(dt, math.inf)
                 if fixed or dt <= sc.dt_min:
                     self.stopped = SimulationStopped("step failed", self.state.t, str(exc),
                                                      "Recover with a smaller dt or a larger N.")
@@ -244,15 +260,8 @@ class Simulation:
 
     def advance(self, t_end: float) -> bool:
         """Step until ``t ≥ t_end`` (the last step is shortened to land on it); False if stopped."""
-        while self.state.t < t_end - 1e-12:
-            remaining = t_end - self.state.t
-            if self.dt > remaining:
-                saved, self.dt = self.dt, remaining
-                ok = self.step()
-                self.dt = max(self.dt, saved) if self.scene.dt is None else saved
-            else:
-                ok = self.step()
-            if not ok:
+        while self.state.t < t_end - T_EPS:
+            if not self.step(max_dt=t_end - self.state.t):
                 return False
         return True
 
@@ -261,7 +270,7 @@ class Simulation:
         output_dt = output_dt or self.scene.output_dt
         t_end = self.scene.t_end if t_end is None else t_end
         yield self.snapshot()
-        while self.state.t < t_end - 1e-12:
+        while self.state.t < t_end - T_EPS:
             if not self.advance(min(self.state.t + output_dt, t_end)):
                 yield self.snapshot()
                 return

@@ -7,16 +7,16 @@ derivatives; the tangent), solve
     X^{n+1} − Δt Sⁿ [L X^{n+1} + C λ^{n+1}] = Xⁿ + Δt [u∞(Xⁿ) + u_othersⁿ],     D X^{n+1} = d,
 
 for the new nodes and the multiplier (the vesicle's tension), so the stiffness of bending and
-tension is implicit and Δt is set by accuracy. Up to ``IMPLICIT_COUPLING_MAX`` particles the interactions
-between them are implicit as well (one system); larger trains take the other particles' velocity
-explicitly, from their forces at tⁿ. ``adaptive_step`` makes it second order and adaptive by step doubling:
-two half steps against one full step give the local error estimate, and their Richardson
-combination the accepted (second-order) state.
+tension is implicit and Δt is set by accuracy. Up to ``IMPLICIT_COUPLING_MAX`` particles the
+interactions between them are implicit as well (one system); larger trains take the other
+particles' velocity explicitly, from their forces at tⁿ. ``adaptive_step`` makes it second order
+and adaptive by step doubling: two half steps against one full step give the local error
+estimate, and their Richardson combination the accepted (second-order) state.
 """
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
@@ -42,17 +42,18 @@ class State:
 
 @dataclass
 class StepStats:
+    """The step size tried and its error estimate (R)."""
+
     dt: float
     error: float
-    accepted: bool
-    solves: int = field(default=0)
 
 
 IMPLICIT_COUPLING_MAX = 4
 """Up to this many particles, the interactions between particles are implicit too (one frozen
-linear system for all): at W = 2 two vesicles 1 R apart held an explicit coupling to Δt ≈ 4e-3
-τc while their shapes allowed 0.2. Larger trains couple explicitly (the dense global system
-would grow as (3N·n)²); block-iterative coupling for them is future work."""
+linear system for all), so that close particles add no explicit stability limit. Larger trains
+couple explicitly (the dense global system would grow as (3N·n)²); block-iterative coupling for
+them is future work. (Measured: at W = 2, Ca = 10 the step size was the same either way — the
+limit there is elsewhere, see the closing note of issue 3's first session.)"""
 
 
 def explicit_velocities(state: State, kind, kernel: potentials.Kernel, Ca: float, W,
@@ -185,8 +186,8 @@ def adaptive_step(state: State, kind, kernel, Ca, W, dt: float, tol: float):
     factor = 0.9 * math.sqrt(tol / err) if err > 0 else 2.0
     dt_next = dt * min(2.0, max(0.2, factor))
     if not math.isfinite(err) or err > tol:
-        return None, StepStats(dt, err, False, 3), dt_next
+        return None, StepStats(dt, err), dt_next
     curves = [kind.after_step(Curve(2.0 * h.nodes - f.nodes))
               for h, f in zip(half.curves, full.curves)]
     mults = [2.0 * mh - mf for mh, mf in zip(half.multipliers, full.multipliers)]
-    return state.copy_with(curves, mults, state.t + dt), StepStats(dt, err, True, 3), dt_next
+    return state.copy_with(curves, mults, state.t + dt), StepStats(dt, err), dt_next

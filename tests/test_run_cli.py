@@ -132,11 +132,11 @@ def test_resume_after_an_interrupt_mid_interval(reference, tmp_path, capsys, mon
     """Ctrl-C between two output times: a checkpoint there, and the resumed run is the same."""
     step, calls = Simulation.step, []
 
-    def interrupted_step(self):
+    def interrupted_step(self, max_dt=None):
         calls.append(1)
         if len(calls) == 7:
             signal.raise_signal(signal.SIGINT)  # the handler only sets a flag
-        return step(self)
+        return step(self, max_dt)
 
     out = tmp_path / "cut"
     monkeypatch.setattr(Simulation, "step", interrupted_step)

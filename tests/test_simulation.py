@@ -131,3 +131,16 @@ def test_paper_scheme_runs_through_simulation_and_agrees_with_ours():
     for a, b in zip(ours.state_lab(), paper.state_lab()):
         ca, cb = Curve(a).centroid, Curve(b).centroid
         assert np.abs(ca - cb).max() < 2e-3
+
+
+def test_a_step_shortened_to_land_on_a_time_keeps_the_step_size():
+    sim = S.Simulation(small_scene())
+    for _ in range(3):
+        sim.step()
+    dt = sim.dt
+    t0 = sim.state.t
+    assert sim.step(max_dt=0.1 * dt)
+    assert sim.state.t == pytest.approx(t0 + 0.1 * dt)
+    assert sim.dt >= dt  # the next step is not stuck at the landing step's size
+    assert sim.advance(t0 + 0.5)
+    assert sim.state.t == pytest.approx(t0 + 0.5, abs=1e-12)
