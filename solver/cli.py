@@ -45,7 +45,8 @@ _RATE_WINDOW = 30.0  # s of wall time the rates and the ETA are measured over
 
 # option dest -> Scene field (the order of the help)
 _SCENE_OPTIONS = ("kind", "W", "Ca", "nu", "n_particles", "dx0", "x2_offset", "shape", "N",
-                  "scheme", "dt", "dt_min", "dt_max", "tol", "t_end", "output_dt", "kernel_tol")
+                  "scheme", "dt", "dt_min", "dt_max", "tol", "t_end", "output_dt", "kernel_tol",
+                  "symmetric")
 
 
 class _UsageError(Exception):
@@ -78,6 +79,11 @@ def _step(text: str):
     if text.strip().lower() in ("none", "adaptive", "auto"):
         return None
     return _number(text)
+
+
+def _symmetry(text: str):
+    v = text.strip().lower()
+    return {"on": True, "true": True, "off": False, "false": False}.get(v, v)
 
 
 def _seconds(text: str) -> float:
@@ -124,6 +130,9 @@ def add_run_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
                    help="time between output times in τc (steps land on them)")
     g.add_argument("--kernel-tol", dest="kernel_tol", type=_number,
                    help="channel kernel cut-off tolerance")
+    g.add_argument("--symmetric", type=_symmetry, metavar="{auto,on,off}",
+                   help="mirror symmetry x2 → −x2: enforced (on, half the work), free (off: "
+                        "slippers may form) or auto (on when the initial scene has it)")
     o = p.add_argument_group("output")
     o.add_argument("--out", metavar="DIR", type=Path, required=True,
                    help="directory for scene.json, history.csv, shapes.npz, checkpoint.npz")

@@ -153,29 +153,34 @@ def _circulant(c: np.ndarray) -> np.ndarray:
     return c[idx]
 
 
-def self_matrix(curve: Curve, W=None) -> np.ndarray:
-    """``(2N, 2N)`` matrix ``S`` with ``u = S f`` the curve's own velocity at its nodes."""
+def self_matrix(curve: Curve, W=None, n_targets: int | None = None) -> np.ndarray:
+    """``(2N, 2N)`` matrix ``S`` with ``u = S f`` the curve's own velocity at its nodes.
+
+    With ``n_targets`` only the rows of the first ``n_targets`` nodes (``(2 n_targets, 2N)``):
+    a mirror-symmetric step needs nothing else (``solver.mirror``)."""
     kern = _as_kernel(W)
     N = curve.N
+    M = N if n_targets is None else int(n_targets)
     x = curve.nodes
-    r = x[:, None, :] - x[None, :, :]
+    r = x[:M, None, :] - x[None, :, :]
     r2 = (r**2).sum(-1)
-    dth = 2.0 * np.pi * (np.arange(N)[:, None] - np.arange(N)[None, :]) / N
+    dth = 2.0 * np.pi * (np.arange(M)[:, None] - np.arange(N)[None, :]) / N
     four_sin2 = 4.0 * np.sin(0.5 * dth) ** 2
-    np.fill_diagonal(r2, 1.0)
-    np.fill_diagonal(four_sin2, 1.0)
+    diag = (np.arange(M), np.arange(M))
+    r2[diag] = 1.0
+    four_sin2[diag] = 1.0
     L = np.log(r2 / four_sin2)
-    np.fill_diagonal(L, 2.0 * np.log(curve.speed))
+    L[diag] = 2.0 * np.log(curve.speed[:M])
     rr = r[..., :, None] * r[..., None, :] / r2[..., None, None]
-    t = curve.tangent
-    rr[np.arange(N), np.arange(N)] = t[:, :, None] * t[:, None, :]
+    t = curve.tangent[:M]
+    rr[diag] = t[:, :, None] * t[:, None, :]
     h = 2.0 * np.pi / N
-    scalar = -0.5 * _circulant(kress_log_weights(N)) - 0.5 * h * L
-    blocks = scalar[..., None, None] * np.eye(2) + h * rr          # (N, N, 2, 2)
+    scalar = -0.5 * _circulant(kress_log_weights(N))[:M] - 0.5 * h * L
+    blocks = scalar[..., None, None] * np.eye(2) + h * rr          # (M, N, 2, 2)
     blocks *= curve.speed[None, :, None, None]
-    S = blocks.transpose(0, 2, 1, 3).reshape(2 * N, 2 * N)
+    S = blocks.transpose(0, 2, 1, 3).reshape(2 * M, 2 * N)
     if kern.W is not None:
-        Rm = kern.matrix(x, x, regular_only=True)
+        Rm = kern.matrix(np.ascontiguousarray(x[:M]), x, regular_only=True)
         S += Rm * np.repeat(curve.ds, 2)[None, :]
     return S / (4.0 * np.pi)
 

@@ -259,8 +259,10 @@ def _check_kernel_tol(v):
 
 
 def _check_symmetric(v):
+    if isinstance(v, str) and v == "auto":
+        return v
     if not isinstance(v, (bool, np.bool_)):
-        raise SceneError(f"symmetric={v!r} must be true or false")
+        raise SceneError(f"symmetric={v!r} must be true, false or 'auto'")
     return bool(v)
 
 
@@ -393,10 +395,13 @@ class Scene(param.Parameterized):
         default=1e-12, bounds=(MIN_KERNEL_TOL, 1.0), inclusive_bounds=(True, False),
         doc="Channel kernel's decay cut-off tolerance (dimensionless, |G| below it is dropped), "
             f"in [{MIN_KERNEL_TOL:g}, 1). Default 1e-12.")
-    symmetric = param.Boolean(
-        default=False,
-        doc="Enforce the mirror symmetry x2 → −x2 (needs centred, mirror-symmetric particles). "
-            "Default False.")
+    symmetric = param.Selector(
+        default="auto", objects=["auto", True, False],
+        doc="Mirror symmetry x2 → −x2: True enforces it (needs centred, mirror-symmetric "
+            "particles) and halves the step's work (solver.mirror); False lets it break "
+            "(centred pairs at W = 2 turn into tank-treading slippers within ~10 τc); 'auto' "
+            "enforces it when the initial scene has it — the paper's parachute regime "
+            "(physics.md: slippers excluded). Default 'auto'.")
 
     def __init__(self, **params):
         object.__setattr__(self, "_scene_quiet", False)
@@ -519,12 +524,23 @@ class Scene(param.Parameterized):
             fine = fourier_resample(curve.nodes, _REFINE * curve.N, axis=0)
             parts.append(_Particle(curve, fine, curve.perimeter / curve.N,
                                    fine.min(axis=0), fine.max(axis=0)))
-        if self.symmetric:
+        if self.symmetric is True:
             self._check_symmetric(shapes)
         if self.W is not None:
             self._check_walls(parts)
         self._check_neighbours(parts)
         return parts
+
+    def mirror_symmetric(self) -> bool:
+        """Whether a run of this scene enforces the mirror symmetry (``symmetric``, with 'auto'
+        resolved: True when every particle is centred and mirror-symmetric)."""
+        if self.symmetric != "auto":
+            return bool(self.symmetric)
+        try:
+            self._check_symmetric(self._shapes())
+        except SceneError:
+            return False
+        return True
 
     def _check_symmetric(self, shapes: list[Curve]) -> None:
         off = self._offsets()

@@ -20,6 +20,7 @@ from . import paper_scheme, stepper
 from .curve import Curve
 from .particles import make_kind
 from .potentials import Kernel
+from .scene import SceneError
 
 HISTORY_CAP = 20_000
 """Rows kept in memory; past it the history is thinned to every other row (the early, fast part
@@ -98,6 +99,15 @@ class Simulation:
         m = curves[0].N if self.kind.name == "vesicle" else 0
         self.state = stepper.State(curves, [np.zeros(m) for _ in curves],
                                    [c.speed.copy() for c in curves], 0.0, x1)
+        self.symmetric = scene.mirror_symmetric()
+        if self.symmetric:
+            # node k must mirror node N − k (solver.mirror): node 0 on the axis
+            worst = max(mirror_asymmetry(c) for c in curves)
+            if worst > 1e-6:
+                raise SceneError(f"symmetric={scene.symmetric!r}: the nodes of the initial "
+                                 f"contours do not pair as k ↔ N − k under x2 → −x2 (off by "
+                                 f"{worst:.3g} R): start each contour at a node on x2 = 0, "
+                                 "or set symmetric=False")
         self.area0 = np.array([c.area for c in curves])
         self.perimeter0 = np.array([c.perimeter for c in curves])
         self.nu0 = np.array([c.reduced_area for c in curves])
@@ -199,7 +209,7 @@ class Simulation:
             try:
                 new, stats, dt_next = stepper.adaptive_step(
                     self.state, self.kind, self.kernel, sc.Ca, sc.W, dt,
-                    math.inf if fixed else sc.tol)
+                    math.inf if fixed else sc.tol, mirror=self.symmetric)
                 if new is not None:
                     self._check(new)
             except SimulationStopped as exc:
@@ -248,7 +258,8 @@ class Simulation:
 
     def _accept(self, new, dt: float) -> None:
         """Make ``new`` the state: symmetry, re-centred frame, history."""
-        if self.scene.symmetric:
+        if self.symmetric:
+            # the reduced solve is symmetric by construction; the paper's scheme is not
             new.curves = [_mirror_symmetrise(c) for c in new.curves]
         old_dx = self.delta_x()
         # re-centre the moving frame on the particles (exact: the dynamics is x1-invariant)

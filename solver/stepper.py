@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
+from . import mirror as mirror_fold
 from . import potentials
 from .curve import Curve
 from .flow import poiseuille
@@ -76,38 +77,57 @@ class Frozen:
     """Everything of a step that depends on the state at tⁿ only (not on Δt): the explicit
     velocities and the blocks ``S_ij L_j``, ``S_ij C_j`` (velocity on particle i from particle
     j's stiff force and multipliers; only i = j when the coupling is explicit), ``D_i``, ``d_i``.
-    A full and a half step from the same state share it."""
+    A full and a half step from the same state share it. With ``mirror`` the blocks hold only the
+    rows of nodes 0 … N/2 (``solver.mirror``)."""
 
     u_explicit: list[np.ndarray]
     SL: dict
     SC: dict
     D: list[np.ndarray]
     d: list[np.ndarray]
+    mirror: bool = False
 
 
-def freeze(state: State, kind, kernel: potentials.Kernel, Ca: float, W) -> Frozen:
-    """The frozen operators of ``state`` (stepper-notes.md, "A first-order semi-implicit step")."""
+def freeze(state: State, kind, kernel: potentials.Kernel, Ca: float, W,
+           mirror: bool = False) -> Frozen:
+    """The frozen operators of ``state`` (stepper-notes.md, "A first-order semi-implicit step");
+    ``mirror=True`` for a mirror-symmetric state builds only the rows the reduced solve needs."""
     n = len(state.curves)
     coupled = 1 < n <= IMPLICIT_COUPLING_MAX
-    fz = Frozen(explicit_velocities(state, kind, kernel, Ca, W, coupled), {}, {}, [], [])
+    fz = Frozen(explicit_velocities(state, kind, kernel, Ca, W, coupled), {}, {}, [], [], mirror)
     Ls, Cs = [], []
     for c, ref in zip(state.curves, state.reference_speeds):
         con = kind.constraint(c, ref)
+        rows = mirror_fold.n_rows(c.N) if mirror and con.m else con.m
         Ls.append(kind.stiff_operator(c))
         Cs.append(con.C)
-        fz.D.append(con.D)
-        fz.d.append(con.d)
+        fz.D.append(con.D[:rows])
+        fz.d.append(con.d[:rows])
     for i, ci in enumerate(state.curves):
+        nt = mirror_fold.n_rows(ci.N) if mirror else ci.N
         for j, cj in enumerate(state.curves):
             if i == j:
-                S = potentials.self_matrix(ci, kernel)
+                S = potentials.self_matrix(ci, kernel, nt)
             elif coupled and not kernel.separated(ci, cj):
-                S = potentials.interaction_matrix(ci.nodes, cj, kernel)
+                S = potentials.interaction_matrix(ci.nodes[:nt], cj, kernel)
             else:
                 continue
             fz.SL[i, j] = S @ Ls[j]
             fz.SC[i, j] = S @ Cs[j]
     return fz
+
+
+def _folds(c: Curve, m: int, mirror: bool):
+    """Row selections and column folds of one particle's block (identity without mirror)."""
+    if not mirror:
+        return np.arange(2 * c.N), np.arange(m), None, None
+    px = mirror_fold.position_fold(c.N)
+    ps = mirror_fold.scalar_fold(c.N) if m else None
+    return px.keep, (ps.keep if m else np.arange(0)), px, ps
+
+
+def _fold(M: np.ndarray, fold) -> np.ndarray:
+    return M if fold is None else fold.fold_columns(M)
 
 
 def solve_step(state: State, fz: Frozen, dt: float) -> State:
@@ -116,10 +136,13 @@ def solve_step(state: State, fz: Frozen, dt: float) -> State:
 
     Unknowns ``[X_1, λ_1, X_2, λ_2, …]``; rows ``X_i − Δt Σ_j S_ij (L_j X_j + C_j λ_j) =
     X_iⁿ + Δt u_i^explicit`` and ``D_i X_i = d_i``. Without coupling blocks it splits into one
-    small system per particle.
+    small system per particle. With ``fz.mirror`` each block is the reduced one of
+    ``solver.mirror`` (rows of nodes 0 … N/2, mirrored columns folded), and the solution is
+    expanded back: exactly symmetric.
     """
     n = len(state.curves)
-    sizes = [2 * c.N + d.shape[0] for c, d in zip(state.curves, fz.d)]
+    folds = [_folds(c, fz.d[i].shape[0], fz.mirror) for i, c in enumerate(state.curves)]
+    sizes = [len(rx) + len(rs) for rx, rs, _, _ in folds]
     coupled = any(i != j for i, j in fz.SL)
     groups = [list(range(n))] if coupled else [[i] for i in range(n)]
     curves, mults = [None] * n, [None] * n
@@ -129,30 +152,40 @@ def solve_step(state: State, fz: Frozen, dt: float) -> State:
         rhs = np.empty(off[-1])
         for a, i in enumerate(group):
             c = state.curves[i]
-            n2 = 2 * c.N
+            rx, rs, _, _ = folds[i]
+            nx = len(rx)
             r0 = off[a]
-            A[r0:r0 + n2, r0:r0 + n2] += np.eye(n2)
-            rhs[r0:r0 + n2] = c.nodes.ravel() + dt * fz.u_explicit[i].ravel()
-            A[r0 + n2:off[a + 1], r0:r0 + n2] = fz.D[i]
-            rhs[r0 + n2:off[a + 1]] = fz.d[i]
+            A[r0:r0 + nx, r0:r0 + nx] += np.eye(nx)  # the folded identity keeps its rows
+            rhs[r0:r0 + nx] = (c.nodes.ravel() + dt * fz.u_explicit[i].ravel())[rx]
+            A[r0 + nx:off[a + 1], r0:r0 + nx] = _fold(fz.D[i], folds[i][2])
+            rhs[r0 + nx:off[a + 1]] = fz.d[i]
             for b, j in enumerate(group):
                 if (i, j) not in fz.SL:
                     continue
                 c0 = off[b]
-                m2 = 2 * state.curves[j].N
-                A[r0:r0 + n2, c0:c0 + m2] -= dt * fz.SL[i, j]
-                A[r0:r0 + n2, c0 + m2:off[b + 1]] -= dt * fz.SC[i, j]
+                mx = len(folds[j][0])
+                rows = rx if fz.mirror else slice(None)
+                A[r0:r0 + nx, c0:c0 + mx] -= dt * _fold(fz.SL[i, j][rows], folds[j][2])
+                if off[b + 1] > c0 + mx:
+                    A[r0:r0 + nx, c0 + mx:off[b + 1]] -= dt * _fold(fz.SC[i, j][rows],
+                                                                   folds[j][3])
         sol = scipy.linalg.solve(A, rhs, check_finite=False)
         for a, i in enumerate(group):
-            n2 = 2 * state.curves[i].N
-            curves[i] = Curve(sol[off[a]:off[a] + n2].reshape(-1, 2))
-            mults[i] = sol[off[a] + n2:off[a + 1]]
+            rx, _, px, ps = folds[i]
+            nx = len(rx)
+            x, lam = sol[off[a]:off[a] + nx], sol[off[a] + nx:off[a + 1]]
+            if fz.mirror:
+                x = px.expand(x)
+                lam = ps.expand(lam) if ps is not None else lam
+            curves[i] = Curve(x.reshape(-1, 2))
+            mults[i] = lam
     return state.copy_with(curves, mults, state.t + dt)
 
 
-def euler_step(state: State, kind, kernel: potentials.Kernel, Ca: float, W, dt: float) -> State:
+def euler_step(state: State, kind, kernel: potentials.Kernel, Ca: float, W, dt: float,
+               mirror: bool = False) -> State:
     """The first-order semi-implicit step from ``state`` over ``dt``, then ``kind.after_step``."""
-    new = solve_step(state, freeze(state, kind, kernel, Ca, W), dt)
+    new = solve_step(state, freeze(state, kind, kernel, Ca, W, mirror), dt)
     new.curves = [kind.after_step(c) for c in new.curves]
     return new
 
@@ -169,7 +202,8 @@ def _shape_distance(a: State, b: State) -> float:
     return worst
 
 
-def adaptive_step(state: State, kind, kernel, Ca, W, dt: float, tol: float):
+def adaptive_step(state: State, kind, kernel, Ca, W, dt: float, tol: float,
+                  mirror: bool = False):
     """One full and two half steps. Returns ``(new_state or None, StepStats, dt_next)``.
 
     The error estimate is the largest normal component of the node differences between the two
@@ -178,10 +212,10 @@ def adaptive_step(state: State, kind, kernel, Ca, W, dt: float, tol: float):
     accepted if it is ≤ ``tol`` and the returned state is the Richardson combination
     ``2·half − full`` (second order), then ``kind.after_step`` (drops: equal arclength).
     """
-    fz = freeze(state, kind, kernel, Ca, W)
+    fz = freeze(state, kind, kernel, Ca, W, mirror)
     full = solve_step(state, fz, dt)
     half = solve_step(state, fz, 0.5 * dt)
-    half = solve_step(half, freeze(half, kind, kernel, Ca, W), 0.5 * dt)
+    half = solve_step(half, freeze(half, kind, kernel, Ca, W, mirror), 0.5 * dt)
     err = _shape_distance(full, half)
     factor = 0.9 * math.sqrt(tol / err) if err > 0 else 2.0
     dt_next = dt * min(2.0, max(0.2, factor))

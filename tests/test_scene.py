@@ -78,7 +78,7 @@ def test_defaults_are_the_briefs():
         "vesicle", 0.65, 2, 4.0, "ellipse", 64, "implicit")
     assert (s.dt, s.dt_min, s.dt_max, s.tol, s.t_end, s.output_dt, s.kernel_tol) == (
         None, 1e-6, 0.5, 1e-4, 100.0, 0.5, 1e-12)
-    assert s.x2_offset == [] and s.contours == [] and s.symmetric is False
+    assert s.x2_offset == [] and s.contours == [] and s.symmetric == "auto"
 
 
 def test_every_parameter_documents_unit_and_default():
@@ -124,8 +124,8 @@ def scenes(draw):
     n = draw(st.integers(1, 4))
     W = draw(st.one_of(st.none(), st.floats(0.0, 30.0).map(lambda g: 2 * b + 2.0 + g)))
     room = max(0.0, 0.5 * (W - 2 * b - 2.0)) if W is not None else 3.0
-    symmetric = draw(st.booleans())
-    if symmetric:
+    symmetric = draw(st.sampled_from([True, False, "auto"]))
+    if symmetric is True:
         offsets = draw(st.sampled_from([[], [0.0] * n]))
     else:
         offsets = draw(st.one_of(st.just([]), st.lists(st.floats(-room, room), min_size=n,
@@ -406,6 +406,16 @@ def test_symmetric_needs_centred_mirror_symmetric_particles():
         Scene(symmetric=True, x2_offset=[0.0, 0.5])
     with pytest.raises(SceneError, match="mirror-symmetric"):
         Scene(symmetric=True, shape="contour", contours=[egg_contour()], dx0=3.0)
+
+
+def test_auto_symmetry_is_enforced_exactly_when_the_initial_scene_has_it():
+    assert Scene().mirror_symmetric()
+    assert Scene(symmetric="auto", shape="contour", contours=[star_contour()],
+                 dx0=3.0).mirror_symmetric()
+    assert not Scene(x2_offset=[0.0, 0.3]).mirror_symmetric()
+    assert not Scene(shape="contour", contours=[egg_contour()], dx0=3.0).mirror_symmetric()
+    assert not Scene(symmetric=False).mirror_symmetric()
+    assert Scene.from_json(Scene(symmetric="auto").to_json()).symmetric == "auto"
 
 
 # --- initial curves ---------------------------------------------------------------------------

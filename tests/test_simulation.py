@@ -2,6 +2,8 @@
 mirror symmetry."""
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -99,6 +101,33 @@ def test_a_bad_step_stops_with_a_reason_and_keeps_the_last_good_state(monkeypatc
     assert all(np.array_equal(g, c.nodes) for g, c in zip(good, sim.state.curves))
     assert len(sim.history) == n
     assert sim.step() is False  # stays stopped
+
+
+@pytest.mark.parametrize("kind", ["vesicle", "drop"])
+def test_the_mirror_reduced_step_equals_the_full_step(kind):
+    """On a mirror-symmetric pair the half-size system of solver.mirror gives the full system's
+    positions and tensions to round-off."""
+    sim = S.Simulation(small_scene(kind=kind, N=32, symmetric=True, Ca=5.0))
+    assert sim.step() and sim.step()
+    st, sc = sim.state, sim.scene
+    full = S.stepper.solve_step(st, S.stepper.freeze(st, sim.kind, sim.kernel, sc.Ca, sc.W), 0.02)
+    fz = S.stepper.freeze(st, sim.kind, sim.kernel, sc.Ca, sc.W, mirror=True)
+    assert fz.SL[0, 0].shape[0] == 2 * (32 // 2 + 1)  # only the kept nodes' rows are built
+    half = S.stepper.solve_step(st, fz, 0.02)
+    for a, b in zip(full.curves, half.curves):
+        assert np.abs(a.nodes - b.nodes).max() < 1e-12
+        assert S.mirror_asymmetry(b) == 0.0
+    for a, b in zip(full.multipliers, half.multipliers):
+        assert a.shape == b.shape
+        assert np.abs(a - b).max(initial=0.0) <= 1e-9 * max(1.0, np.abs(a).max(initial=0.0))
+
+
+def test_a_symmetric_scene_whose_nodes_do_not_pair_is_refused():
+    shifted = Curve.ellipse(1.3, 0.77, 32)
+    shifted = Curve(shifted.resample(64).nodes[1::2])  # half a node off the axis
+    with pytest.raises(S.SceneError, match="k ↔ N − k"):
+        S.Simulation(small_scene(N=32, symmetric=True, shape="contour",
+                                 contours=[shifted.nodes * math.sqrt(math.pi / shifted.area)]))
 
 
 @pytest.mark.parametrize("symmetric", [False, True])

@@ -1,0 +1,74 @@
+"""The mirror symmetry x2 → −x2 of a centred scene, used to halve a step's work.
+
+physics.md ("Symmetry worth using"): particles centred on ``x2 = 0`` with mirror-symmetric shapes
+stay so in exact arithmetic. With node 0 on the axis, node ``k`` mirrors node ``N − k``: a
+symmetric position field has ``x1[N−k] = x1[k]``, ``x2[N−k] = −x2[k]`` (so ``x2 = 0`` at nodes 0
+and N/2) and a symmetric tension ``σ[N−k] = σ[k]``. The step's linear operator commutes with the
+mirror, so its solution is symmetric and only the equations at nodes ``0 … N/2`` are independent:
+the reduced system keeps those rows (``x1`` at nodes 0…N/2, ``x2`` at nodes 1…N/2−1, ``σ`` at
+nodes 0…N/2) and folds each mirrored column pair into one. That is ``N + N/2 + 1`` unknowns for
+``3N``: an LU 8× cheaper, and the operators are needed on the first ``N/2 + 1`` nodes' rows only.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Fold:
+    """Index maps of one vector's reduction: ``keep`` (full indices that stay, which are the
+    reduced unknowns in order), and for the expansion ``full = Σ sign · reduced[col]`` the arrays
+    ``col`` and ``sign`` over the full indices (``sign = 0`` where the full entry is 0)."""
+
+    keep: np.ndarray
+    col: np.ndarray
+    sign: np.ndarray
+
+    def expand(self, y: np.ndarray) -> np.ndarray:
+        """The full symmetric vector of the reduced ``y``."""
+        return self.sign * y[self.col]
+
+    def fold_columns(self, M: np.ndarray) -> np.ndarray:
+        """``M @ E`` for the expansion matrix ``E`` (full × reduced), in O(rows · full)."""
+        out = np.zeros((M.shape[0], len(self.keep)))
+        np.add.at(out.T, self.col, (M * self.sign).T)
+        return out
+
+
+@lru_cache(maxsize=32)
+def position_fold(N: int) -> Fold:
+    """The fold of an interleaved (2N,) position vector of a curve with ``N`` (even) nodes."""
+    _check_even(N)
+    h = N // 2
+    keep = np.array(sorted([2 * k for k in range(h + 1)] + [2 * k + 1 for k in range(1, h)]))
+    index = {f: r for r, f in enumerate(keep)}
+    col = np.zeros(2 * N, dtype=np.int64)
+    sign = np.zeros(2 * N)
+    for k in range(N):
+        m = min(k, N - k)
+        col[2 * k], sign[2 * k] = index[2 * m], 1.0
+        if m not in (0, h):
+            col[2 * k + 1] = index[2 * m + 1]
+            sign[2 * k + 1] = 1.0 if k == m else -1.0
+    return Fold(keep, col, sign)
+
+
+@lru_cache(maxsize=32)
+def scalar_fold(N: int) -> Fold:
+    """The fold of a nodal (N,) scalar (the tension)."""
+    _check_even(N)
+    k = np.arange(N)
+    return Fold(np.arange(N // 2 + 1), np.minimum(k, N - k), np.ones(N))
+
+
+def n_rows(N: int) -> int:
+    """Nodes whose equations the reduced system keeps: ``0 … N/2``."""
+    return N // 2 + 1
+
+
+def _check_even(N: int) -> None:
+    if N % 2:
+        raise ValueError(f"the mirror reduction needs an even number of nodes, got N={N}")
