@@ -4,10 +4,19 @@ paper's value, with the simulated time, the wall time and whether ΔX has settle
     python benchmarks/paper_scenes.py [--quick] [--budget SECONDS] [--only NAME ...]
                                       [--out benchmarks/results/paper_scenes.json]
 
-Each scene runs until ΔX has settled (|ΔU| below ``--settle`` R/τc over the last 10 % of the
-simulated time, and at least ``t_min``), until its ``t_end``, or until its wall-time budget runs out;
-the JSON says which. A scene that has not settled reports the last ΔX and is not a reproduction of
-the paper's number. Nothing is tuned to match.
+Three parts, all written to the JSON:
+
+- ``scenes``: free runs. Each runs until ΔX has settled (|ΔU| below ``--settle`` R/τc over the
+  last 10 % of the simulated time, and at least ``t_min``), until its ``t_end``, or until its
+  wall-time budget runs out; the JSON says which. A scene that has not settled reports the last ΔX
+  and is not a reproduction of the paper's number. The W = 2 accuracy table runs for the paper's
+  10⁶ × 1e-4 = 100 τc at N = 120, 180, 240 (its ΔX_f, area, perimeter and ν errors at that time).
+- ``w2_stationary``: the W = 2 pair's stationary ΔX located directly, as the zero of ΔU(ΔX) read
+  from held-ΔX relaxations (``solver.analysis``), at several N: what the free run approaches.
+- ``paper_scheme``: the paper's explicit scheme on the same W = 2 scene over a short window at
+  N = 120, beside ours over the same window: ΔX agreement and wall time per τc.
+
+Nothing is tuned to match.
 """
 from __future__ import annotations
 
@@ -23,18 +32,24 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from solver.analysis import hold_pair, refine_zero  # noqa: E402
 from solver.scene import Scene  # noqa: E402
 from solver.simulation import Simulation  # noqa: E402
 
 # name, scene options, the paper's ΔX_f (None where the paper gives a shape, not a number)
+W2 = dict(kind="vesicle", W=2.0, Ca=10.0, dx0=4.0, tol=1e-5)
 SCENES = [
-    ("accuracy W=2, N=64", dict(kind="vesicle", W=2.0, Ca=10.0, dx0=4.0, N=64), 5.83),
-    ("accuracy W=2, N=128", dict(kind="vesicle", W=2.0, Ca=10.0, dx0=4.0, N=128), 5.83),
+    # the paper's accuracy table: its runs were 10⁶ steps of 1e-4 = 100 τc
+    ("accuracy W=2, N=120, t=100", dict(W2, N=120, t_end=100.0), 5.83),
+    ("accuracy W=2, N=180, t=100", dict(W2, N=180, t_end=100.0), 5.83),
+    ("accuracy W=2, N=240, t=100", dict(W2, N=240, t_end=100.0), 5.83),
     ("W=20", dict(kind="vesicle", W=20.0, Ca=10.0, dx0=4.0, N=64), 2.53),
     ("unbounded", dict(kind="vesicle", W=None, Ca=10.0, dx0=4.0, N=64), 2.4),
     ("W=3", dict(kind="vesicle", W=3.0, Ca=10.0, dx0=3.9, N=64), 5.0),
     ("drops W=6 Ca=0.3", dict(kind="drop", W=6.0, Ca=0.3, dx0=4.0, N=64), None),
 ]
+W2_STATIONARY_N = (64, 96, 144)
+W2_BRACKET = (4.9, 5.1)
 
 
 def settled(sim: Simulation, threshold: float, t_min: float) -> bool:
@@ -47,15 +62,18 @@ def settled(sim: Simulation, threshold: float, t_min: float) -> bool:
 
 
 def run_scene(name, opts, paper, budget, t_end, settle, t_min):
-    scene = Scene(t_end=t_end, **opts)
-    sim = Simulation(scene)
+    """A free run; a scene with its own ``t_end`` (the accuracy table) runs to it, unsettled."""
+    opts = dict(opts)
+    fixed_end = "t_end" in opts
+    t_end = opts.pop("t_end", t_end)
+    sim = Simulation(Scene(t_end=t_end, **opts))
     t0 = time.perf_counter()
     why = "t_end"
     while sim.state.t < t_end:
         if not sim.advance(min(sim.state.t + 1.0, t_end)):
             why = f"stopped: {sim.stopped}"
             break
-        if settled(sim, settle, t_min):
+        if not fixed_end and settled(sim, settle, t_min):
             why = "settled"
             break
         if time.perf_counter() - t0 > budget:
@@ -64,7 +82,7 @@ def run_scene(name, opts, paper, budget, t_end, settle, t_min):
     wall = time.perf_counter() - t0
     h = sim.history
     row = {
-        "scene": name, "options": dict(opts), "paper_delta_x": paper,
+        "scene": name, "options": dict(opts, t_end=t_end), "paper_delta_x": paper,
         "delta_x": sim.delta_x(), "settled": why == "settled", "ended_by": why,
         "t": sim.state.t, "steps": len(h), "wall_s": wall, "tau_per_second": sim.state.t / wall,
         "area_err": float(np.nanmax(h.column("area_err"))),
@@ -72,32 +90,78 @@ def run_scene(name, opts, paper, budget, t_end, settle, t_min):
         "nu_err": float(np.nanmax(h.column("nu_err"))),
         "last_delta_u": float(h.column("delta_u")[-1]),
     }
-    print(f"{name:24s} ΔX = {row['delta_x']:.4f} (paper {paper}) at t = {row['t']:.1f} τc, "
+    print(f"{name:28s} ΔX = {row['delta_x']:.4f} (paper {paper}) at t = {row['t']:.1f} τc, "
           f"{row['ended_by']}, {wall:.0f} s wall, {row['tau_per_second']:.2f} τc/s, "
           f"area err {row['area_err']:.1e}", flush=True)
     return row
 
 
+def w2_stationary(N: int, xtol: float) -> dict:
+    """The W = 2 pair's stationary ΔX at ``N``: the zero of the held-pair ΔU(ΔX) in W2_BRACKET."""
+    t0 = time.perf_counter()
+    scene = Scene(**dict(W2, N=N))
+    held = []
+
+    def du(x):
+        r = hold_pair(scene, x)
+        held.append({"delta_x": x, "delta_u": r.delta_u, "error": r.error, "t": r.t,
+                     "settled": r.settled})
+        return r.delta_u
+
+    p = refine_zero(du, *W2_BRACKET, xtol=xtol, max_evals=2)
+    row = {"N": N, "delta_x": p.delta_x, "bracket_error": p.error, "stable": p.stable,
+           "held": held, "wall_s": time.perf_counter() - t0}
+    print(f"W=2 stationary, N={N}: ΔX* = {p.delta_x:.4f} ± {p.error:.4f} "
+          f"({'stable' if p.stable else 'unstable'}), {row['wall_s']:.0f} s", flush=True)
+    return row
+
+
+def paper_scheme_window(N: int, window: float) -> dict:
+    """Both schemes on the W = 2 scene over ``[0, window]`` τc: ΔX agreement and cost per τc."""
+    out = {"N": N, "window_tau": window}
+    for scheme in ("paper", "implicit"):
+        sim = Simulation(Scene(**dict(W2, N=N, scheme=scheme)))
+        t0 = time.perf_counter()
+        ok = sim.advance(window)
+        wall = time.perf_counter() - t0
+        out[scheme] = {"ok": ok, "delta_x": sim.delta_x(), "steps": len(sim.history) - 1,
+                       "wall_s": wall, "wall_s_per_tau": wall / window,
+                       "area_err": float(sim.history.column("area_err")[-1]),
+                       "perimeter_err": float(sim.history.column("perimeter_err")[-1])}
+    out["delta_x_difference"] = abs(out["paper"]["delta_x"] - out["implicit"]["delta_x"])
+    out["speedup_per_tau"] = out["paper"]["wall_s_per_tau"] / out["implicit"]["wall_s_per_tau"]
+    print(f"paper scheme vs ours, W=2 N={N}, {window} τc: ΔX differ by "
+          f"{out['delta_x_difference']:.1e}; {out['paper']['wall_s_per_tau']:.0f} vs "
+          f"{out['implicit']['wall_s_per_tau']:.1f} wall s per τc "
+          f"({out['speedup_per_tau']:.0f}×)", flush=True)
+    return out
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="60 s of wall time per scene")
+    ap.add_argument("--quick", action="store_true",
+                    help="60 s of wall time per free scene, N = 64 only for the held pairs")
     ap.add_argument("--budget", type=float, default=1800.0, help="wall seconds per scene")
     ap.add_argument("--t-end", type=float, default=400.0)
     ap.add_argument("--settle", type=float, default=1e-3, help="|ΔU| threshold, R/τc")
     ap.add_argument("--t-min", type=float, default=20.0)
-    ap.add_argument("--only", nargs="*", help="scene names to run (default: all)")
+    ap.add_argument("--only", nargs="*", help="free scenes to run (default: all)")
+    ap.add_argument("--skip-free", action="store_true", help="only the W = 2 analyses")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "paper_scenes.json"))
     args = ap.parse_args(argv)
     budget = 60.0 if args.quick else args.budget
-    rows = [run_scene(name, opts, paper, budget, args.t_end, args.settle, args.t_min)
-            for name, opts, paper in SCENES if not args.only or name in args.only]
+    rows = [] if args.skip_free else [
+        run_scene(name, opts, paper, budget, args.t_end, args.settle, args.t_min)
+        for name, opts, paper in SCENES if not args.only or name in args.only]
+    stationary = [w2_stationary(N, xtol=0.01)
+                  for N in (W2_STATIONARY_N[:1] if args.quick else W2_STATIONARY_N)]
+    scheme = paper_scheme_window(120, 0.02 if args.quick else 0.2)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({
-        "scenes": rows, "budget_s": budget, "settle_threshold": args.settle,
+        "scenes": rows, "w2_stationary": stationary, "paper_scheme": scheme,
+        "budget_s": budget, "settle_threshold": args.settle,
         "peak_rss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
-        "note": "our semi-implicit scheme only; the paper's explicit scheme (scheme='paper') needs "
-                "~3e4 steps per τc at N = 120 and is not run here",
     }, indent=1))
     print(f"wrote {out}")
 

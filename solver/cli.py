@@ -119,7 +119,8 @@ def add_run_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
                    help="initial x2 of each particle's centre, in R (one per particle)")
     g.add_argument("--shape", metavar="{ellipse,circle}", help="initial shape")
     g.add_argument("--N", type=_number, help="nodes per particle (even, >= 16)")
-    g.add_argument("--scheme", metavar="{implicit,bdf2}", help="time scheme")
+    g.add_argument("--scheme", metavar="{implicit,paper}",
+                   help="time scheme: ours (semi-implicit, adaptive, second order) or the paper's")
     g.add_argument("--dt", type=_step, metavar="DT|none",
                    help="fixed time step in τc; none = adaptive")
     g.add_argument("--dt-min", dest="dt_min", type=_number, help="smallest adaptive step, τc")

@@ -75,7 +75,7 @@ SCENE_VERSION = 1
 """The ``"version"`` written by :meth:`Scene.to_dict`; ``from_dict`` refuses any other."""
 KINDS = ("vesicle", "drop")
 SHAPES = ("ellipse", "circle", "contour")
-SCHEMES = ("implicit", "bdf2", "paper")
+SCHEMES = ("implicit", "paper")
 MIN_NODES = 16
 """Smallest ``N`` (nodes per particle); ``N`` must also be even (the spectral quadratures)."""
 MAX_NODES = 4096
@@ -370,8 +370,9 @@ class Scene(param.Parameterized):
             "120).")
     scheme = param.Selector(
         default="implicit", objects=list(SCHEMES),
-        doc="Time scheme: 'implicit' (semi-implicit spectral, first order), 'bdf2' (second "
-            "order) or 'paper' (the paper's explicit baseline, physics.md). Default 'implicit'.")
+        doc="Time scheme: 'implicit' (semi-implicit spectral; adaptive step doubling with "
+            "Richardson extrapolation, second order; a fixed dt gives the same second-order "
+            "step) or 'paper' (the paper's explicit baseline, physics.md). Default 'implicit'.")
     dt = param.Number(
         default=None, allow_None=True, bounds=(0.0, None), inclusive_bounds=(False, True),
         doc="Fixed time step in τc, > 0; None = adaptive (dt_min, dt_max, tol). Default None.")

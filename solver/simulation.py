@@ -87,9 +87,6 @@ class Simulation:
 
     def __init__(self, scene):
         self.scene = scene
-        if scene.scheme not in ("implicit", "paper"):
-            raise NotImplementedError(f"scheme={scene.scheme!r} is not implemented yet; "
-                                      "use scheme='implicit' or 'paper'")
         self.kind = make_kind(scene.kind)
         self.kernel = Kernel(scene.W, scene.kernel_tol)
         # equal arclength: inextensibility then keeps the nodes equally spaced

@@ -147,3 +147,24 @@ def test_implicit_and_explicit_coupling_agree_as_dt_shrinks(monkeypatch):
                          for c, e in zip(coupled.curves, explicit.curves)))
     assert diffs[1] < diffs[0] / 8  # ∝ Δt²
     assert diffs[0] > 0  # the two paths really differ
+
+
+def test_a_short_run_converges_spectrally_in_N():
+    """One vesicle in W = 3 Poiseuille flow for 0.3 τc at a fixed dt: the contour's distance to
+    the N = 128 run falls geometrically in N (spectral): every 16 more nodes divide it by more than
+    3 (measured 4.8, 4.5), so its apparent algebraic order grows with N (measured 3.9 → 5.2),
+    which no fixed-order discretisation does."""
+    from solver.scene import Scene
+    from solver.simulation import Simulation
+
+    def contour(N):
+        sim = Simulation(Scene(n_particles=1, W=3.0, Ca=5.0, N=N, dt=0.01, t_end=0.3))
+        assert sim.advance(0.3)
+        return Curve(sim.state_lab()[0])
+
+    ref = contour(128)
+    errors = [_shape_distance(contour(N), ref) for N in (32, 48, 64)]
+    assert errors[0] / errors[1] > 3 and errors[1] / errors[2] > 3, errors
+    orders = [np.log(errors[0] / errors[1]) / np.log(48 / 32),
+              np.log(errors[1] / errors[2]) / np.log(64 / 48)]
+    assert orders[1] > orders[0] > 3, orders

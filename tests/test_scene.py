@@ -210,7 +210,7 @@ def test_bad_json_text_and_types():
 SINGLE_VALUE_ERRORS = [
     ("kind", "bubble", ["kind='bubble'", "'vesicle'", "'drop'"]),
     ("shape", "square", ["shape='square'", "'ellipse'", "'circle'", "'contour'"]),
-    ("scheme", "rk4", ["scheme='rk4'", "'implicit'", "'bdf2'", "'paper'"]),
+    ("scheme", "rk4", ["scheme='rk4'", "'implicit'", "'paper'"]),
     ("Ca", 0.0, ["Ca=0.0", "> 0"]),
     ("Ca", -2.0, ["Ca=-2.0", "> 0"]),
     ("Ca", math.nan, ["Ca=nan", "finite"]),

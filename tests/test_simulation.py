@@ -142,11 +142,6 @@ def test_centred_mirror_symmetric_scene_stays_symmetric(symmetric):
         assert drift < 1e-9  # kept by the scheme itself, to round-off
 
 
-def test_unimplemented_scheme_is_refused_clearly():
-    with pytest.raises(NotImplementedError, match="scheme='bdf2'|not implemented"):
-        S.Simulation(small_scene(scheme="bdf2"))
-
-
 def test_paper_scheme_runs_through_simulation_and_agrees_with_ours():
     """scheme='paper' (explicit Euler, finite differences, trapezoid rule) against the default
     semi-implicit scheme on a short drop run: centroids agree to the baseline's accuracy."""

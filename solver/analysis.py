@@ -1,0 +1,138 @@
+"""The pair's relative velocity ΔU(ΔX) without waiting for the pair to drift (physics.md, "What is
+measured": ΔU = dΔX/dt, stable where it goes from + to − as ΔX grows).
+
+A free pair drifts with ΔU ~ 1e-4 R/τc and takes thousands of τc to cross a unit of ΔX. Holding
+ΔX fixed instead (after every accepted step the two particles are moved back along x1, each by half
+of the step's change of ΔX, which is a rigid translation: the dynamics is x1-invariant) lets the
+shapes settle in the few τc of their own relaxation at that ΔX; the drift removed per unit time is
+then ΔU(ΔX) of the quasi-static pair, the curve the paper reads off its slow transients (its
+Figs. 5, 8, 10).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .simulation import Simulation
+
+SETTLE_MIN_T = 10.0
+"""Shortest relaxation (τc) before ΔU is read: a few shape relaxation times (a vesicle parachute
+forms in ~5 τc at W = 2, Ca = 10)."""
+SETTLE_TOL = 2e-6
+"""Absolute ΔU tolerance (R/τc): the relaxation stops when the drift averaged over the last
+quarter of the run and over the quarter before it differ by less than this."""
+SETTLE_MAX_T = 200.0
+"""Longest relaxation (τc); a run that has not met ``SETTLE_TOL`` by then says so."""
+
+
+@dataclass
+class HeldPair:
+    """ΔU at a held ΔX: ``delta_u`` (R/τc), ``error`` (the difference of the last two quarters'
+    means: how far from settled), ``t`` relaxed, ``settled``, and the simulation (final shapes)."""
+
+    delta_x: float
+    delta_u: float
+    error: float
+    t: float
+    settled: bool
+    simulation: Simulation
+
+
+def _windowed_mean(t: np.ndarray, drift: np.ndarray, lo: float, hi: float) -> float:
+    """Time-weighted mean of the per-step drift over steps ending in (lo, hi]."""
+    sel = (t > lo) & (t <= hi)
+    if not sel.any():
+        return math.nan
+    dt = np.diff(np.concatenate([[lo], t[sel]]))
+    return float((drift[sel] * dt).sum() / dt.sum())
+
+
+def hold_pair(scene, delta_x: float | None = None, *, t_min: float = SETTLE_MIN_T,
+              t_max: float = SETTLE_MAX_T, tol: float = SETTLE_TOL) -> HeldPair:
+    """Relax the pair of ``scene`` at fixed ΔX (``delta_x``, default the scene's ``dx0``) and
+    return the drift that holding it removed.
+
+    The scene must have exactly two particles. The run stops once ``t ≥ t_min`` and the mean drift
+    over the last quarter of the run differs by less than ``tol`` from the quarter before, or at
+    ``t_max``; a solver stop (``SimulationStopped``) propagates with its reason.
+    """
+    if scene.n_particles != 2:
+        raise ValueError(f"hold_pair needs a pair, got n_particles={scene.n_particles}")
+    if delta_x is not None:
+        scene = scene.replace(dx0=float(delta_x))
+    target = float(scene.dx0)
+    sim = Simulation(scene.replace(t_end=max(scene.t_end, t_max)))
+    ts, drifts = [], []
+    settled = False
+    mean, err = math.nan, math.inf
+    while sim.state.t < t_max:
+        t0 = sim.state.t
+        if not sim.step(max_dt=t_max - t0):
+            raise sim.stopped
+        dt = sim.state.t - t0
+        delta = sim.delta_x() - target
+        a, b = sim.state.curves
+        sim.state.curves = [a.translated((-0.5 * delta, 0.0)), b.translated((0.5 * delta, 0.0))]
+        ts.append(sim.state.t)
+        drifts.append(delta / dt)
+        t = sim.state.t
+        if t >= t_min:
+            ta, da = np.asarray(ts), np.asarray(drifts)
+            mean = _windowed_mean(ta, da, 0.75 * t, t)
+            err = abs(mean - _windowed_mean(ta, da, 0.5 * t, 0.75 * t))
+            if err < tol:
+                settled = True
+                break
+    return HeldPair(target, mean, err, sim.state.t, settled, sim)
+
+
+@dataclass
+class StationaryPoint:
+    """A zero of ΔU(ΔX): ``delta_x``, ``error`` (half the final bracket, R), ``stable`` (ΔU goes
+    from + to − as ΔX grows) and the samples ``(ΔX, ΔU)`` that located it."""
+
+    delta_x: float
+    error: float
+    stable: bool
+    samples: list
+
+
+def refine_zero(f, lo: float, hi: float, f_lo: float | None = None, f_hi: float | None = None,
+                xtol: float = 0.01, max_evals: int = 8) -> StationaryPoint:
+    """The zero of ``f`` in the bracket ``[lo, hi]`` (``f(lo)``, ``f(hi)`` of opposite signs) by
+    the Illinois variant of regula falsi: it keeps a bracket (so the error bar is honest) and
+    converges superlinearly on the smooth ΔU(ΔX) curves; each evaluation is a held-pair run.
+    Stops when the bracket is narrower than ``2 xtol`` or after ``max_evals`` evaluations."""
+    f_lo = f(lo) if f_lo is None else f_lo
+    f_hi = f(hi) if f_hi is None else f_hi
+    samples = [(lo, f_lo), (hi, f_hi)]
+    if not (np.sign(f_lo) * np.sign(f_hi) < 0):
+        raise ValueError(f"ΔU({lo:g}) = {f_lo:.3g} and ΔU({hi:g}) = {f_hi:.3g} do not bracket a "
+                         "zero")
+    stable = f_lo > 0
+    side = 0
+    for _ in range(max_evals):
+        if hi - lo < 2 * xtol:
+            break
+        x = (lo * f_hi - hi * f_lo) / (f_hi - f_lo)
+        x = min(max(x, lo + 0.05 * (hi - lo)), hi - 0.05 * (hi - lo))  # stay inside
+        fx = f(x)
+        samples.append((x, fx))
+        if fx == 0:
+            lo = hi = x
+            break
+        if np.sign(fx) == np.sign(f_lo):
+            lo, f_lo = x, fx
+            if side == -1:
+                f_hi *= 0.5
+            side = -1
+        else:
+            hi, f_hi = x, fx
+            if side == 1:
+                f_lo *= 0.5
+            side = 1
+    # the zero of the secant through the final bracket, with half the bracket as its error
+    x = lo if hi == lo else (lo * f_hi - hi * f_lo) / (f_hi - f_lo)
+    return StationaryPoint(float(x), float(0.5 * (hi - lo)), bool(stable), sorted(samples))
