@@ -14,6 +14,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.optimize
 
 from .simulation import Simulation
 
@@ -100,39 +101,27 @@ class StationaryPoint:
 
 
 def refine_zero(f, lo: float, hi: float, f_lo: float | None = None, f_hi: float | None = None,
-                xtol: float = 0.01, max_evals: int = 8) -> StationaryPoint:
+                xtol: float = 0.01, max_evals: int = 20) -> StationaryPoint:
     """The zero of ``f`` in the bracket ``[lo, hi]`` (``f(lo)``, ``f(hi)`` of opposite signs) by
-    the Illinois variant of regula falsi: it keeps a bracket (so the error bar is honest) and
-    converges superlinearly on the smooth ΔU(ΔX) curves; each evaluation is a held-pair run.
-    Stops when the bracket is narrower than ``2 xtol`` or after ``max_evals`` evaluations."""
+    Brent's method (ΔU(ΔX) is steep on one side of its zeros and flat on the other, where plain
+    false position crawls); each evaluation is a held-pair run. The error bar is the distance from
+    the returned zero to the far end of the tightest sign-changing pair of evaluated points, so
+    the zero lies within it whatever the method did."""
     f_lo = f(lo) if f_lo is None else f_lo
     f_hi = f(hi) if f_hi is None else f_hi
-    samples = [(lo, f_lo), (hi, f_hi)]
+    samples = {lo: f_lo, hi: f_hi}
     if not (np.sign(f_lo) * np.sign(f_hi) < 0):
         raise ValueError(f"ΔU({lo:g}) = {f_lo:.3g} and ΔU({hi:g}) = {f_hi:.3g} do not bracket a "
                          "zero")
-    stable = f_lo > 0
-    side = 0
-    for _ in range(max_evals):
-        if hi - lo < 2 * xtol:
-            break
-        x = (lo * f_hi - hi * f_lo) / (f_hi - f_lo)
-        x = min(max(x, lo + 0.05 * (hi - lo)), hi - 0.05 * (hi - lo))  # stay inside
-        fx = f(x)
-        samples.append((x, fx))
-        if fx == 0:
-            lo = hi = x
-            break
-        if np.sign(fx) == np.sign(f_lo):
-            lo, f_lo = x, fx
-            if side == -1:
-                f_hi *= 0.5
-            side = -1
-        else:
-            hi, f_hi = x, fx
-            if side == 1:
-                f_lo *= 0.5
-            side = 1
-    # the zero of the secant through the final bracket, with half the bracket as its error
-    x = lo if hi == lo else (lo * f_hi - hi * f_lo) / (f_hi - f_lo)
-    return StationaryPoint(float(x), float(0.5 * (hi - lo)), bool(stable), sorted(samples))
+
+    def recorded(x):
+        if x not in samples:
+            samples[x] = f(x)
+        return samples[x]
+
+    x, _ = scipy.optimize.brentq(recorded, lo, hi, xtol=xtol, maxiter=max_evals,
+                                 full_output=True, disp=False)
+    pts = sorted(samples.items())
+    a = max(p for p, v in pts if np.sign(v) == np.sign(f_lo) and p <= x)
+    b = min(p for p, v in pts if np.sign(v) != np.sign(f_lo) and p >= x)
+    return StationaryPoint(float(x), float(max(x - a, b - x)), bool(f_lo > 0), pts)

@@ -1,0 +1,59 @@
+"""solver.analysis: ΔU at a held ΔX against a free transient, and the zero refiner."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from solver.analysis import hold_pair, refine_zero
+from solver.scene import Scene
+from solver.simulation import Simulation
+
+
+def test_held_pair_drift_matches_the_free_transient():
+    """W = 2, Ca = 10 vesicles (N = 48): the free pair repels at ΔU ~ 5e-4 R/τc near ΔX = 4.7;
+    holding ΔX where the free run is at t = 14 gives the free run's ΔU there within 5 % (the
+    free ΔU is the slope of a quadratic fit over the last 4 τc; held and free differ only by the
+    shapes' lag behind the slow drift)."""
+    scene = Scene(kind="vesicle", W=2.0, Ca=10.0, N=48, dx0=4.6, tol=1e-5)
+    sim = Simulation(scene)
+    ts, xs = [], []
+    for t in np.arange(10.0, 14.01, 0.5):
+        assert sim.advance(t)
+        ts.append(t)
+        xs.append(sim.delta_x())
+    p = np.polyfit(ts, xs, 2)
+    x_free, u_free = np.polyval(p, 14.0), np.polyval(np.polyder(p), 14.0)
+    assert u_free > 1e-4  # a measurable drift, not noise
+    held = hold_pair(scene, x_free, t_min=6.0, t_max=40.0)
+    assert held.settled
+    assert held.delta_u == pytest.approx(u_free, rel=0.05)
+    assert abs(held.simulation.delta_x() - x_free) < 1e-12  # ΔX really held
+
+
+def test_held_pair_needs_two_particles():
+    with pytest.raises(ValueError, match="n_particles=3"):
+        hold_pair(Scene(n_particles=3, dx0=4.0), 4.0)
+
+
+@pytest.mark.parametrize("sign, stable", [(1.0, True), (-1.0, False)])
+def test_refine_zero_finds_and_classifies_a_known_root(sign, stable):
+    """A synthetic ΔU with its zero at 5.07 and the W = 2 curve's asymmetry (steep below, flat
+    above): located to the tolerance, with an error bar that holds it, in few evaluations."""
+    calls = []
+
+    def du(x):
+        calls.append(x)
+        return sign * (math.exp(-8.0 * (x - 5.07)) - 1.0) * 1e-4 if x < 5.07 else \
+            sign * -4e-5 * math.tanh(3.0 * (x - 5.07))
+
+    p = refine_zero(du, 4.5, 6.5, xtol=1e-3)
+    assert abs(p.delta_x - 5.07) <= max(p.error, 1e-9) and p.error <= 1e-3
+    assert p.stable is stable
+    assert len(calls) <= 14
+
+
+def test_refine_zero_refuses_a_non_bracket():
+    with pytest.raises(ValueError, match="do not bracket"):
+        refine_zero(lambda x: 1.0 + x * x, 0.0, 1.0)
