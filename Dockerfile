@@ -26,9 +26,10 @@ RUN useradd --create-home pairflow
 USER pairflow
 WORKDIR /home/pairflow
 
-# Build the channel kernel's table (~/.cache/pairflow) and Numba's cache now, not in the first
-# visitor's session.
-RUN python -c "from solver.greens import channel_green; channel_green([0.0, 0.0], [1.0, 0.5], 2.0)"
+# Build the channel kernel's table (~/.cache/pairflow) and Numba's cache (a step and a
+# streamline field of the explorer) now, not in the first visitor's session.
+RUN python -c "from solver.greens import channel_green; channel_green([0.0, 0.0], [1.0, 0.5], 2.0)" \
+ && python -c "from app.explorer.worker import warm_up; warm_up()"
 
 EXPOSE 5006
 
@@ -37,4 +38,6 @@ HEALTHCHECK --interval=30s --timeout=5s --start-period=60s --retries=3 \
     CMD python -c "import urllib.request, sys; sys.exit(urllib.request.urlopen('http://127.0.0.1:5006/liveness', timeout=4).status != 200)"
 
 # A shell so that $PAIRFLOW_ORIGIN is expanded; exec so that the server gets the stop signals.
+# The cap on simulations running at once defaults to os.cpu_count(), which in a container is the
+# host's count: override with `docker run ... pairflow pairflow serve ... --max-running 2`.
 CMD ["sh", "-c", "exec pairflow serve --address 0.0.0.0 --port 5006 --allow-websocket-origin \"$PAIRFLOW_ORIGIN\""]

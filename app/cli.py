@@ -1,4 +1,4 @@
-"""The ``pairflow`` command line: ``pairflow serve`` starts the explorer, ``pairflow run`` runs a
+"""The ``pairflow`` command line: ``pairflow serve`` starts the explorer (:mod:`app.explorer`), ``pairflow run`` runs a
 scene headless (:mod:`solver.cli`, also ``python -m solver run``)."""
 from __future__ import annotations
 
@@ -31,6 +31,14 @@ def build_parser() -> argparse.ArgumentParser:
         "127.0.0.1:PORT)",
     )
     serve.add_argument(
+        "--max-running",
+        type=_positive_int,
+        default=None,
+        metavar="N",
+        help="simulations allowed to run at once on this host; more sessions wait, shown as "
+        "'queued' (default: the number of cores)",
+    )
+    serve.add_argument(
         "--show",
         action=argparse.BooleanOptionalAction,
         default=False,
@@ -41,6 +49,16 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{value} must be at least 1")
+    return value
+
+
 def websocket_origins(port: int, origins: Sequence[str] | None) -> list[str]:
     """The websocket origins to allow: those given, or the two local names of ``port``."""
     if origins:
@@ -48,13 +66,19 @@ def websocket_origins(port: int, origins: Sequence[str] | None) -> list[str]:
     return [f"localhost:{port}", f"127.0.0.1:{port}"]
 
 
-def serve(port: int, address: str, origins: Sequence[str] | None, show: bool) -> None:
-    """Serve :func:`app.preview.create_app` until interrupted (``/liveness`` for health checks)."""
+def serve(port: int, address: str, origins: Sequence[str] | None, show: bool,
+          max_running: int | None = None) -> None:
+    """Serve the explorer (:func:`app.explorer.create_app`) until interrupted (``/liveness``
+    for health checks)."""
     # Imported here so that parsing (and ``--help``) stays fast and needs no compiled kernels.
     import panel as pn
 
-    from app.preview import create_app
+    from app.explorer import create_app
+    from app.explorer.slots import SLOTS
+    from app.explorer.worker import warm_up
 
+    SLOTS.configure(max_running)
+    warm_up()  # load the compiled kernels now, not in the first visitor's session
     pn.serve(
         {"/": create_app},
         port=port,
@@ -70,7 +94,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``pairflow`` console script; returns the exit status."""
     args = build_parser().parse_args(argv)
     if args.command == "serve":
-        serve(args.port, args.address, args.origins, args.show)
+        serve(args.port, args.address, args.origins, args.show, args.max_running)
     elif args.command == "run":
         return solver_cli.run(args)
     return 0

@@ -1,6 +1,7 @@
 """A preview of the kernels in the browser: one particle in the channel and its induced streamlines.
 
-Until the explorer exists this is the page ``pairflow serve`` shows. The flow is computed with the
+``pairflow serve`` shows the explorer (:mod:`app.explorer`); this static page remains as the
+smallest check of the kernels and the stream function it shares with the explorer. The flow is computed with the
 project's own layers: :class:`solver.curve.Curve` for the contour and its force density,
 :func:`solver.potentials.induced_velocity` for the velocity it induces on a grid (with the channel
 Green's function), and the stream function ψ (``u1 = ∂ψ/∂x2``) integrated across the channel, whose
@@ -12,7 +13,6 @@ moves fresh results into the Bokeh sources when they change.
 """
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -22,15 +22,14 @@ from bokeh.models import ColumnDataSource, Range1d
 from bokeh.palettes import interp_palette
 from bokeh.plotting import figure
 from bokeh.plotting.contour import contour_data
-from scipy.integrate import cumulative_simpson
 
 from solver.curve import Curve
-from solver.potentials import induced_velocity
+
+from app.explorer import streamlines
 
 REDUCED_AREA = 0.65  # the paper's vesicles (physics.md)
 GRID_X1 = 120  # samples along the channel
 GRID_X2 = 81  # samples across it, walls included: ψ is integrated along these
-BAND_FRACTION = 0.6  # share of the x2 samples that go to the band the particle spans
 N_LEVELS = 12  # streamlines per sign of ψ
 FRAME_WIDTH = 900  # px; the height follows from the aspect ratio so that the axes are equal
 WALL_DRAWN = 0.08  # drawn thickness of each wall, in units of W
@@ -78,65 +77,28 @@ def channel_half_length(curve: Curve, W: float) -> float:
 
 
 def cross_channel_grid(curve: Curve, W: float, n: int = GRID_X2) -> np.ndarray:
-    """``n`` increasing x2 samples from wall to wall (both included), dense across the particle.
-
-    The velocity has a kink across a membrane and steep gradients near a vesicle's tips: most of
-    the samples (``BAND_FRACTION``) go to the band of x2 the particle spans, the spacing growing
-    smoothly (over ≈ 0.3 R) to the coarser one that the smooth flow near the walls needs. With a
-    uniform grid of the same size, the no-net-flux check was ten times worse.
-    """
-    h = 0.5 * W
-    lo = max(float(curve.nodes[:, 1].min()) - 0.1, -h)
-    hi = min(float(curve.nodes[:, 1].max()) + 0.1, h)
-    s = np.linspace(-h, h, 4001)
-    outside = np.maximum(np.maximum(lo - s, s - hi), 0.0)
-    in_band = np.exp(-((outside / 0.3) ** 2))
-    # density ratio band : outside that puts BAND_FRACTION of the samples in the band (never < 1)
-    ratio = max(BAND_FRACTION / (1.0 - BAND_FRACTION) * (W - (hi - lo)) / (hi - lo), 1.0)
-    density = 1.0 + (ratio - 1.0) * in_band
-    cdf = np.concatenate(([0.0], np.cumsum(0.5 * (density[1:] + density[:-1]) * np.diff(s))))
-    x2 = np.interp(np.linspace(0.0, 1.0, n), cdf / cdf[-1], s)
-    x2[0], x2[-1] = -h, h
-    return x2
+    """``n`` x2 samples from wall to wall, dense across the particle
+    (:func:`app.explorer.streamlines.cross_channel_grid`)."""
+    return streamlines.cross_channel_grid(curve.nodes, -0.5 * W, 0.5 * W, n)
 
 
 def induced_stream_function(
     curve: Curve, force: np.ndarray, W: float, nx1: int = GRID_X1, nx2: int = GRID_X2
 ) -> InducedFlow:
-    """Stream function of the flow that ``force`` on ``curve`` induces between walls at ±W/2.
-
-    u1 is evaluated with :func:`solver.potentials.induced_velocity` on the interior rows of a grid
-    (uniform in x1, :func:`cross_channel_grid` in x2) and integrated across the channel by
-    Simpson's rule from the bottom wall, where the induced flow vanishes (ψ = 0).
-    """
-    start = time.perf_counter()
+    """Stream function of the flow that ``force`` on ``curve`` induces between walls at ±W/2
+    (the explorer's :func:`app.explorer.streamlines.flow_field`, induced mode)."""
     L = channel_half_length(curve, W)
-    x1 = np.linspace(-L, L, nx1) + curve.centroid[0]
-    x2 = cross_channel_grid(curve, W, nx2)
-    X1, X2 = np.meshgrid(x1, x2[1:-1])
-    targets = np.column_stack((X1.ravel(), X2.ravel()))
-    u = induced_velocity(targets, [curve], [force], W)
-    u1 = np.zeros((nx2, nx1))
-    # The walls' rows stay 0: the channel Green's function vanishes there by construction.
-    u1[1:-1] = np.asarray(u)[:, 0].reshape(nx2 - 2, nx1)
-    psi = cumulative_simpson(u1, x=x2, axis=0, initial=0.0)
-    scale = float(np.max(np.abs(psi)))
-    wall_flux = float(np.max(np.abs(psi[-1])) / scale) if scale > 0 else 0.0
-    return InducedFlow(curve, float(W), x1, x2, psi, wall_flux, time.perf_counter() - start)
+    x0 = float(curve.centroid[0])
+    f = streamlines.flow_field([curve], [force], W, 0.0, W, "induced", (x0 - L, x0 + L),
+                               (nx1, nx2))
+    return InducedFlow(curve, float(W), f.x1, f.x2, f.psi, f.wall_flux, f.seconds)
 
 
 def stream_levels(psi: np.ndarray, n: int = N_LEVELS) -> np.ndarray:
-    """``2n + 2`` increasing levels of ψ, equally spaced in flux, symmetric, none at 0.
-
-    ψ = 0 holds on whole walls and symmetry lines, where iso-lines are ill-defined: the levels
-    sit half a step off it. The two outermost levels lie just beyond max |ψ| so that the filled
-    bands cover the whole field.
-    """
-    m = float(np.max(np.abs(psi)))
-    if m == 0.0:
-        m = 1.0
-    inner = m * (np.arange(-n, n) + 0.5) / n
-    return np.concatenate(([-1.001 * m], inner, [1.001 * m]))
+    """``2n + 2`` increasing levels: the explorer's ``2n`` (equal flux, symmetric, none at 0)
+    and two just beyond max |ψ|, so that the filled bands cover the whole field."""
+    m = float(np.max(np.abs(psi))) or 1.0
+    return np.concatenate(([-1.001 * m], streamlines.stream_levels(psi, n), [1.001 * m]))
 
 
 class PreviewModel(param.Parameterized):

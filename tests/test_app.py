@@ -1,4 +1,5 @@
-"""The preview page and the ``pairflow`` command: unit tests, and end-to-end ones in chromium."""
+"""The kernels preview page (app.preview) and the ``pairflow`` command: unit tests, and end-to-end
+ones in chromium. The explorer that ``pairflow serve`` shows is tested in test_explorer.py."""
 from __future__ import annotations
 
 import subprocess
@@ -124,11 +125,18 @@ def test_a_command_is_required(capsys):
 
 
 def test_serve_defaults_and_options(monkeypatch):
+    import os
+
+    from app.explorer import create_app as explorer
+    from app.explorer.slots import SLOTS
+
     calls = []
     monkeypatch.setattr(pn, "serve", lambda panels, **kw: calls.append((panels, kw)))
+    monkeypatch.setattr(SLOTS, "limit", SLOTS.limit)  # restored after the test
     assert cli.main(["serve"]) == 0
     panels, kw = calls[-1]
-    assert set(panels) == {"/"}
+    assert panels == {"/": explorer}
+    assert SLOTS.limit == (os.cpu_count() or 1)
     assert kw["port"] == 5006 and kw["address"] == "localhost"
     assert kw["show"] is False and kw["liveness"] is True
     assert kw["websocket_origin"] == ["localhost:5006", "127.0.0.1:5006"]
@@ -138,6 +146,17 @@ def test_serve_defaults_and_options(monkeypatch):
     _, kw = calls[-1]
     assert kw["port"] == 8000 and kw["address"] == "0.0.0.0" and kw["show"] is True
     assert kw["websocket_origin"] == ["a.example:80", "b:1"]
+
+    cli.main(["serve", "--max-running", "3"])
+    assert SLOTS.limit == 3
+
+
+@pytest.mark.parametrize("value", ["0", "-2", "two"])
+def test_serve_refuses_a_bad_max_running(value, capsys):
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["serve", "--max-running", value])
+    assert exc.value.code == 2
+    assert "--max-running" in capsys.readouterr().err
 
 
 def test_python_m_app_serve_answers(free_port):

@@ -1,0 +1,311 @@
+"""One browser session of the explorer: controls, figures, and the worker that feeds them.
+
+:func:`create_app` builds an :class:`ExplorerPage`. Served, it captures the session's document,
+starts the worker thread (frames come back through ``doc.add_next_tick_callback``), runs the
+default scene at once and stops the worker when the session is destroyed. Without a document
+(unit tests) the worker is synchronous: ``page.worker.process(max_steps=n)`` steps it and the
+frame is drawn before it returns.
+"""
+from __future__ import annotations
+
+import html
+import io
+import json
+import math
+
+import numpy as np
+import panel as pn
+
+from solver.scene import Scene, SceneError
+
+from .model import ACCURACY, AS_LOADED, ExplorerModel, paper_reference
+from .plots import ExplorerPlots
+from .slots import SLOTS, RunSlots
+from .worker import Frame, Worker
+
+_SCENE_PARAMS = ("kind", "unbounded", "W", "Ca", "dx0", "nu", "n_particles", "shape",
+                 "accuracy", "t_end")
+_STATUS_COLOURS = {"running": "#2a7d2a", "queued": "#b8860b", "paused": "#1f4e8c",
+                   "starting": "#555555", "stopped": "#b03a2e", "error": "#b03a2e"}
+
+
+def _fmt(v, spec=".3g", unit="") -> str:
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "—"
+    return f"{v:{spec}}{(' ' + unit) if unit else ''}"
+
+
+class ExplorerPage:
+    """Controls bound to an :class:`ExplorerModel`, the :class:`ExplorerPlots`, one
+    :class:`Worker`; ``layout`` is the servable page."""
+
+    def __init__(self, model: ExplorerModel | None = None, doc=None, autorun: bool = False,
+                 slots: RunSlots = SLOTS):
+        self.model = model or ExplorerModel()
+        self.doc = doc
+        self.plots = ExplorerPlots(self.model.units)
+        self.alert = pn.pane.Alert("", alert_type="danger", visible=False,
+                                   sizing_mode="stretch_width")
+        self.status = pn.pane.HTML("", sizing_mode="stretch_width", min_height=24)
+        self.stats = pn.pane.HTML("", width=300)
+        self.scene_note = pn.pane.HTML("", sizing_mode="stretch_width")
+        self._build_controls()
+        self._scene = self._initial_scene()
+        schedule = doc.add_next_tick_callback if doc is not None else None
+        self.worker = Worker(self._scene, self._on_frame, schedule=schedule, slots=slots,
+                             field_mode=self.model.field_mode, speed=self.model.speed_value)
+        self.plots.set_reference(paper_reference(self._scene))
+        self._describe(self._scene)
+        self.layout = self._build_layout()
+        self.model.param.watch(self._scene_edited, list(_SCENE_PARAMS))
+        self.model.param.watch(lambda e: self.plots.set_units(e.new), ["units"])
+        self.model.param.watch(lambda e: self.worker.set_speed(self.model.speed_value), ["speed"])
+        self.model.param.watch(self._field_changed, ["field"])
+        self.model.param.watch(self._log_time_changed, ["log_time"])
+        if doc is not None:
+            self.worker.start()
+            if autorun:
+                self.worker.run()
+
+    # ---- controls ----------------------------------------------------------------------------
+    def _build_controls(self) -> None:
+        m = self.model
+        W = pn.widgets
+        self.w = {
+            "preset": W.Select.from_param(m.param.preset, name="Paper's scene"),
+            "kind": W.RadioButtonGroup.from_param(m.param.kind, name="Particle"),
+            "unbounded": W.Checkbox.from_param(m.param.unbounded),
+            "W": W.FloatInput.from_param(m.param.W, start=None, end=None),
+            "Ca": W.FloatInput.from_param(m.param.Ca, start=None, end=None),
+            "dx0": W.FloatInput.from_param(m.param.dx0, start=None, end=None),
+            "nu": W.FloatInput.from_param(m.param.nu, start=None, end=None),
+            "n_particles": W.IntInput.from_param(m.param.n_particles, start=None, end=None),
+            "shape": W.Select.from_param(m.param.shape),
+            "accuracy": W.RadioButtonGroup.from_param(m.param.accuracy),
+            "t_end": W.FloatInput.from_param(m.param.t_end, start=None, end=None),
+            "speed": W.Select.from_param(m.param.speed),
+            "units": W.RadioButtonGroup.from_param(m.param.units, orientation="vertical"),
+            "field": W.RadioButtonGroup.from_param(m.param.field),
+            "log_time": W.Checkbox.from_param(m.param.log_time),
+        }
+        self.w["W"].disabled = m.unbounded
+        m.param.watch(lambda e: setattr(self.w["W"], "disabled", e.new), ["unbounded"])
+        self.run_button = W.Button(name="▶ Run", color="success", width=70)
+        self.pause_button = W.Button(name="⏸ Pause", color="primary", width=70)
+        self.step_button = W.Button(name="Step", width=60)
+        self.reset_button = W.Button(name="⟲ Reset", color="warning", width=70)
+        self.run_button.on_click(lambda e: self.run())
+        self.pause_button.on_click(lambda e: self.worker.pause())
+        self.step_button.on_click(lambda e: self.worker.step(1))
+        self.reset_button.on_click(lambda e: self.reset())
+        self.csv_download = W.FileDownload(callback=self._csv, filename="pairflow-delta-x.csv",
+                                           label="ΔX(t) history (CSV)", color="light")
+        self.json_download = W.FileDownload(callback=self._json, filename="pairflow-scene.json",
+                                            label="Scene (JSON)", color="light")
+        self.npz_download = W.FileDownload(callback=self._npz, filename="pairflow-state.npz",
+                                           label="Shapes + field (NPZ)", color="light")
+        self.upload = W.FileInput(accept=".json", multiple=False)
+        self.upload.param.watch(self._uploaded, ["value"])
+
+    def _build_layout(self):
+        w = self.w
+        p = self.plots
+        self.channel_card = pn.Card(
+            pn.Row(pn.pane.HTML("<b>Streamlines</b> (iso-lines of ψ, equal flux between "
+                                "neighbours; colour: speed)"), w["field"]),
+            pn.pane.Bokeh(p.channel),
+            title="Channel", collapsed=False, sizing_mode="stretch_width")
+        self.channel_card.param.watch(self._field_changed, ["collapsed"])
+        # one pane, two figures: Bokeh cannot switch an axis between linear and log in place
+        self.dx_pane = pn.pane.Bokeh(p.dx_log if self.model.log_time else p.dx_linear)
+        dynamics = pn.Card(
+            w["log_time"],
+            pn.Row(self.dx_pane, pn.pane.Bokeh(p.du)),
+            title="Pair dynamics", sizing_mode="stretch_width")
+        diagnostics = pn.Card(
+            pn.Row(pn.pane.Bokeh(p.errors), pn.pane.Bokeh(p.steps), self.stats),
+            title="Diagnostics", sizing_mode="stretch_width")
+        sidebar = pn.Column(
+            pn.pane.HTML("<h2 style='margin:4px 0'>pairflow</h2>"
+                         "<div>Soft particles pairing in Poiseuille flow between two walls "
+                         "(Aouane et al., Phys. Rev. Fluids 2017)</div>"),
+            pn.Row(self.run_button, self.pause_button, self.step_button, self.reset_button),
+            w["preset"], w["kind"], w["unbounded"], w["W"], w["Ca"], w["dx0"], w["nu"],
+            w["n_particles"], w["shape"],
+            pn.pane.HTML("<b>Accuracy</b>"), w["accuracy"], w["t_end"], w["speed"],
+            pn.pane.HTML("<b>Units</b>"), w["units"],
+            pn.pane.HTML("<b>Export</b>"), self.csv_download, self.json_download,
+            self.npz_download,
+            pn.pane.HTML("<b>Load a scene</b> (JSON)"), self.upload,
+            width=320,
+        )
+        main = pn.Column(self.status, self.alert, self.scene_note, self.channel_card, dynamics,
+                         diagnostics, sizing_mode="stretch_width")
+        return pn.Row(sidebar, main, sizing_mode="stretch_width")
+
+    # ---- actions -----------------------------------------------------------------------------
+    def _initial_scene(self) -> Scene:
+        try:
+            return self.model.scene()
+        except SceneError as exc:
+            self._show_error(exc)
+            return Scene(W=15.25, dx0=10.0, **ACCURACY["draft"])
+
+    def run(self) -> None:
+        self.worker.run()
+
+    def reset(self) -> None:
+        """Back to t = 0 of the scene the controls show (paused), or of the last valid one."""
+        try:
+            scene = self.model.scene()
+        except SceneError as exc:
+            self._show_error(exc)
+            scene = self._scene
+        else:
+            self._hide_error()
+        self.worker.pause()
+        self._apply_scene(scene)
+
+    def _scene_edited(self, *events) -> None:
+        try:
+            scene = self.model.scene()
+        except SceneError as exc:
+            self._show_error(exc)
+            return
+        self._hide_error()
+        self._apply_scene(scene)
+
+    def _apply_scene(self, scene: Scene) -> None:
+        self._scene = scene
+        self.plots.set_reference(paper_reference(scene))
+        self._describe(scene)
+        self.worker.reset(scene)
+
+    def _field_changed(self, *events) -> None:
+        visible = not self.channel_card.collapsed
+        self.worker.set_field(self.model.field_mode if visible else None)
+        if self.model.field_mode is None:
+            self.plots.hide_field()
+
+    def _log_time_changed(self, event) -> None:
+        self.dx_pane.object = self.plots.dx_log if event.new else self.plots.dx_linear
+
+    def _show_error(self, exc: Exception) -> None:
+        self.alert.object = (f"**Not applied — {html.escape(str(exc), quote=False)}**\n\nThe run keeps the "
+                             "last valid scene.")
+        self.alert.visible = True
+
+    def _hide_error(self) -> None:
+        self.alert.visible = False
+        self.alert.object = ""
+
+    def _describe(self, scene: Scene) -> None:
+        W = "unbounded flow" if scene.W is None else f"W = {scene.W:g} R"
+        ref = paper_reference(scene)
+        self.scene_note.object = (
+            f"<div style='color:#444'>{scene.n_particles} {scene.kind}(s), {W}, Ca = "
+            f"{scene.Ca:g}, ΔX_init = {scene.dx0:g} R, ν = {scene.nu:g}, {scene.shape}; N = "
+            f"{scene.N}, tol = {scene.tol:g}, scheme {scene.scheme}"
+            + (f" &nbsp;·&nbsp; <span style='color:#2a7d2a'>{html.escape(ref.text)}</span>"
+               if ref else "") + "</div>")
+
+    # ---- frames (document thread) ------------------------------------------------------------
+    def _on_frame(self, frame: Frame) -> None:
+        if self.doc is None:
+            self._draw(frame)
+            return
+        from panel.io.state import set_curdoc
+        with set_curdoc(self.doc), pn.io.hold(self.doc):
+            self._draw(frame)
+
+    def _draw(self, frame: Frame) -> None:
+        self.plots.apply(frame)
+        colour = _STATUS_COLOURS.get(frame.status, "#555555")
+        msg = f": {html.escape(frame.message)}" if frame.message else ""
+        if frame.status == "error":
+            msg = ": " + html.escape(frame.message.split("\n\n")[0])
+        s = self.plots.scales
+        self.status.object = (
+            f"<div style='font-size:15px'><b style='color:{colour}'>{frame.status}</b>{msg}"
+            f" &nbsp;·&nbsp; t = {frame.t * s.T:.4g} {s.time}"
+            f" &nbsp;·&nbsp; ΔX = {_fmt(frame.stats.get('delta_x', math.nan) * s.L, '.4g')} "
+            f"{s.length}</div>")
+        st = frame.stats
+        if st:
+            self.stats.object = (
+                "<table style='font-size:12px'>"
+                f"<tr><td>simulated time</td><td>{_fmt(frame.t * s.T, '.5g', s.time)}</td></tr>"
+                f"<tr><td>steps</td><td>{st['steps']} (rejected {st['rejected']})</td></tr>"
+                f"<tr><td>steps / s</td><td>{_fmt(st['steps_per_s'], '.3g')}</td></tr>"
+                f"<tr><td>{s.time} / s (wall)</td><td>{_fmt(st['tau_per_s'] * s.T, '.3g')}</td></tr>"
+                f"<tr><td>Δt</td><td>{_fmt(st['dt'] * s.T, '.3g', s.time)}</td></tr>"
+                f"<tr><td>area error</td><td>{_fmt(st['area_err'], '.2e')}</td></tr>"
+                f"<tr><td>perimeter error</td><td>{_fmt(st['perimeter_err'], '.2e')}</td></tr>"
+                f"<tr><td>ν error</td><td>{_fmt(st['nu_err'], '.2e')}</td></tr>"
+                f"<tr><td>U_pair</td><td>{_fmt(st['U_pair'] * s.L / s.T, '.4g', s.velocity)}"
+                "</td></tr>"
+                f"<tr><td>streamlines</td><td>{_fmt(st['field_seconds'] * 1e3, '.0f', 'ms')}; "
+                f"net flux {_fmt(st['wall_flux'], '.1e')}</td></tr>"
+                f"<tr><td>N, frames</td><td>{st['N']}, {frame.seq}</td></tr></table>")
+
+    # ---- export / import ---------------------------------------------------------------------
+    def _csv(self):
+        return io.StringIO(self.worker.history_csv())
+
+    def _json(self):
+        return io.StringIO(self.worker.scene.to_json())
+
+    def _npz(self):
+        buf = io.BytesIO()
+        arrays = self.worker.snapshot_arrays()
+        arrays["scene_json"] = np.array(self.worker.scene.to_json())
+        np.savez_compressed(buf, **arrays)
+        buf.seek(0)
+        return buf
+
+    def load_scene_json(self, text: str) -> None:
+        """Load an uploaded scene: its values into the controls, then a paused fresh run."""
+        try:
+            scene = Scene.from_json(text)
+        except (SceneError, json.JSONDecodeError, UnicodeDecodeError) as exc:
+            self._show_error(exc)
+            return
+        self.model.load(scene)  # fires _scene_edited with the batch
+        try:
+            now = self.model.scene()
+        except SceneError as exc:
+            self._show_error(exc)
+            return
+        if now.to_dict() != scene.to_dict():  # should not happen: say so rather than differ
+            self._show_error(SceneError("the loaded scene could not be reproduced exactly by "
+                                        "the controls; running it as loaded"))
+            self.worker.pause()
+            self._apply_scene(scene)
+        else:
+            self.worker.pause()
+            self._apply_scene(scene)
+
+    def _uploaded(self, event) -> None:
+        if not event.new:
+            return
+        try:
+            text = event.new.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            self._show_error(SceneError(f"the uploaded file is not UTF-8 text: {exc}"))
+            return
+        self.load_scene_json(text)
+
+    def __panel__(self):
+        return self.layout
+
+
+def create_app(model: ExplorerModel | None = None, autorun: bool | None = None):
+    """The explorer for one session (``pn.serve({"/": create_app})``). Served, the default scene
+    starts running at once; without a server (tests) nothing runs until asked."""
+    doc = pn.state.curdoc
+    served = doc is not None and doc.session_context is not None
+    page = ExplorerPage(model, doc=doc if served else None,
+                        autorun=served if autorun is None else autorun)
+    if served:
+        pn.state.on_session_destroyed(lambda ctx: page.worker.stop())
+    return page.layout

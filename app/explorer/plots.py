@@ -1,0 +1,261 @@
+"""The explorer's Bokeh figures and how a :class:`~app.explorer.worker.Frame` updates them.
+
+Per-frame updates go straight to Bokeh data sources (``stream`` for the series, ``.data`` for
+shapes, ``ContourRenderer.set_data`` for the streamlines): through HoloViews streams the same
+update costs ~200× more Python under the GIL (explorer-notes.md). The series are kept here in
+dimensionless units as well, so that a change of units rescales the whole history at once.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from bokeh.models import (ColorBar, ColumnDataSource, Label, LinearColorMapper, Range1d, Span)
+from bokeh.palettes import interp_palette
+from bokeh.plotting import figure
+from bokeh.plotting.contour import contour_data
+
+from solver.scene import physical_units
+
+from . import streamlines
+from .model import UNITS, Reference
+from .worker import SERIES, Frame
+
+FRAME_WIDTH = 900  # px; the channel's height follows from its aspect ratio (equal axes)
+WALL_DRAWN = 0.06  # drawn wall thickness, in units of the channel's height
+PARTICLE_COLOURS = ("#e8a33d", "#4a90c2", "#7bb661", "#c25b8a")
+LINE_COLOUR = "#1b2a49"
+SPEED_PALETTE = interp_palette(("#ffffff", "#fbe3c8", "#f4a582", "#d6604d"), 256)
+RBC = physical_units()
+
+
+class Scales:
+    """Factors from the solver's units (R, τc) to the displayed ones."""
+
+    def __init__(self, units: str):
+        self.physical = units == UNITS[1]
+        self.L = RBC.length_um if self.physical else 1.0
+        self.T = RBC.tau_c_s if self.physical else 1.0
+        self.length = "µm" if self.physical else "R"
+        self.time = "s" if self.physical else "τc"
+        self.velocity = "µm/s" if self.physical else "R/τc"
+
+    def series(self, data: dict) -> dict:
+        """Scaled copies (as lists: Bokeh's ``stream`` then extends instead of copying)."""
+        f = {"t": self.T, "delta_x": self.L, "delta_u": self.L / self.T, "dt": self.T}
+        return {k: (np.asarray(v, dtype=float) * f.get(k, 1.0)).tolist() for k, v in data.items()}
+
+
+def _empty_series() -> dict:
+    return {k: [] for k in SERIES}
+
+
+class ExplorerPlots:
+    """The figures: channel (walls, particles, streamlines over |u|), ΔX(t) on a linear and a
+    log time axis, ΔU against ΔX, errors and Δt against t."""
+
+    def __init__(self, units: str = UNITS[0]):
+        self.scales = Scales(units)
+        self.series = ColumnDataSource(_empty_series())
+        self.now = ColumnDataSource({"t": [], "delta_x": [], "delta_u": []})
+        self.ref_point = ColumnDataSource({"t": [], "delta_x": []})
+        self._chunks: list[dict] = []
+        self._reference: Reference | None = None
+        self._W: float | None = None
+        self._window = (-1.0, 1.0)
+        self._half = 1.0
+        self._frame: Frame | None = None
+        self._ref_glyphs: list = []
+        self.channel = self._channel_figure()
+        self.dx_linear = self._dx_figure("linear")
+        self.dx_log = self._dx_figure("log")
+        self.du = self._du_figure()
+        self.errors, self.steps = self._diagnostics_figures()
+        self._label_axes()
+
+    # ---- figures -----------------------------------------------------------------------------
+    def _channel_figure(self):
+        p = figure(x_range=Range1d(-10, 10), y_range=Range1d(-2, 2), frame_width=FRAME_WIDTH,
+                   frame_height=200, tools="pan,wheel_zoom,box_zoom,reset,save",
+                   title="Channel, in the frame co-moving with the pair", output_backend="canvas")
+        self.speed_map = LinearColorMapper(palette=SPEED_PALETTE, low=0.0, high=1.0)
+        self.image = ColumnDataSource({"image": [], "x": [], "y": [], "dw": [], "dh": []})
+        p.image(image="image", x="x", y="y", dw="dw", dh="dh", source=self.image,
+                color_mapper=self.speed_map)
+        self.colour_bar = ColorBar(color_mapper=self.speed_map, width=10, title="|u|")
+        p.add_layout(self.colour_bar, "right")
+        z = np.array([[0.0, 1.0], [1.0, 2.0]])
+        self.contour = p.contour([0.0, 1.0], [0.0, 1.0], z, levels=[0.5, 1.5],
+                                 line_color=LINE_COLOUR, line_width=1.0, line_alpha=0.85)
+        self.contour.set_data(contour_data(x=[0.0, 1.0], y=[0.0, 1.0], z=z, levels=[0.5],
+                                           want_fill=False))
+        self.walls = ColumnDataSource({"left": [], "right": [], "bottom": [], "top": []})
+        p.quad(source=self.walls, fill_color="#9a9a9a", hatch_pattern="/", hatch_color="#5a5a5a",
+               line_color="#303030")
+        self.particles = ColumnDataSource({"xs": [], "ys": [], "color": []})
+        p.patches("xs", "ys", source=self.particles, fill_color="color", fill_alpha=0.3,
+                  line_color="#3a2a00", line_width=2.0)
+        p.grid.visible = False
+        return p
+
+    def _dx_figure(self, axis: str):
+        p = figure(height=300, width=440, x_axis_type=axis, tools="pan,wheel_zoom,box_zoom,reset,save",
+                   title="Interdistance ΔX(t)")
+        p.line("t", "delta_x", source=self.series, line_width=2, color="#1f4e8c")
+        p.scatter("t", "delta_x", source=self.now, size=7, color="#d1495b")
+        p.scatter("t", "delta_x", source=self.ref_point, size=10, marker="diamond",
+                  color="#2a9d3a")
+        span = Span(location=0.0, dimension="width", line_dash="dashed", line_color="#2a9d3a",
+                    line_width=1.5, visible=False)
+        label = Label(x=5, y=5, x_units="screen", y_units="screen", text="", text_font_size="9pt",
+                      text_color="#2a7d2a", visible=False)
+        p.add_layout(span)
+        p.add_layout(label)
+        self._ref_glyphs.append((span, label))
+        return p
+
+    def _du_figure(self):
+        p = figure(height=300, width=440, tools="pan,wheel_zoom,box_zoom,reset,save",
+                   title="Relative velocity ΔU against ΔX (> 0: repulsion)")
+        p.add_layout(Span(location=0.0, dimension="width", line_color="#555555", line_width=1))
+        p.line("delta_x", "delta_u", source=self.series, line_width=1.5, color="#7a3b8f")
+        p.scatter("delta_x", "delta_u", source=self.now, size=7, color="#d1495b")
+        return p
+
+    def _diagnostics_figures(self):
+        err = figure(height=260, width=440, y_axis_type="log", tools="pan,wheel_zoom,reset,save",
+                     title="Relative errors (vs. the initial shape)")
+        for name, colour, legend in (("area_err", "#1f77b4", "area"),
+                                     ("perimeter_err", "#ff7f0e", "perimeter"),
+                                     ("nu_err", "#2ca02c", "ν")):
+            err.line("t", name, source=self.series, color=colour, line_width=1.5,
+                     legend_label=legend)
+        err.legend.location = "bottom_right"
+        err.legend.background_fill_alpha = 0.6
+        dt = figure(height=260, width=440, y_axis_type="log", tools="pan,wheel_zoom,reset,save",
+                    title="Time step Δt")
+        dt.line("t", "dt", source=self.series, color="#444444", line_width=1.5)
+        return err, dt
+
+    def _label_axes(self) -> None:
+        s = self.scales
+        self.channel.xaxis.axis_label = f"x1 − x_pair ({s.length}, flow →)"
+        self.channel.yaxis.axis_label = f"x2 ({s.length})"
+        for p in (self.dx_linear, self.dx_log):
+            p.xaxis.axis_label = f"t ({s.time})"
+            p.yaxis.axis_label = f"ΔX ({s.length})"
+        self.du.xaxis.axis_label = f"ΔX ({s.length})"
+        self.du.yaxis.axis_label = f"ΔU ({s.velocity})"
+        for p in (self.errors, self.steps):
+            p.xaxis.axis_label = f"t ({s.time})"
+        self.steps.yaxis.axis_label = f"Δt ({s.time})"
+        self.colour_bar.title = f"|u| ({s.velocity})"
+
+    # ---- updates (document thread) -----------------------------------------------------------
+    def set_reference(self, ref: Reference | None) -> None:
+        self._reference = ref
+        self._draw_reference()
+
+    def _draw_reference(self) -> None:
+        ref, s = self._reference, self.scales
+        for span, label in self._ref_glyphs:
+            span.visible = label.visible = ref is not None
+            if ref is not None:
+                span.location = ref.delta_x * s.L
+                label.text = ref.text
+        if ref is not None and ref.t is not None:
+            self.ref_point.data = {"t": [ref.t * s.T], "delta_x": [ref.delta_x * s.L]}
+        else:
+            self.ref_point.data = {"t": [], "delta_x": []}
+
+    def set_units(self, units: str) -> None:
+        """Rescale everything already drawn."""
+        self.scales = Scales(units)
+        self._label_axes()
+        chunks = self._chunks
+        full = {k: np.concatenate([c[k] for c in chunks]) if chunks else [] for k in SERIES}
+        self.series.data = self.scales.series(full)
+        self._draw_reference()
+        if self._frame is not None:
+            self._fit(self._frame)
+            self._shapes(self._frame)
+            if self._frame.field is not None:
+                self._field(self._frame.field)
+
+    def clear(self) -> None:
+        self._chunks = []
+        self.series.data = _empty_series()
+        self.now.data = {"t": [], "delta_x": [], "delta_u": []}
+
+    def apply(self, frame: Frame) -> None:
+        """Draw ``frame``: new series points, shapes, and streamlines if it carries a field."""
+        if frame.reset:
+            self.clear()
+        last_field = self._frame.field if self._frame is not None else None
+        if frame.field is None and not frame.reset:
+            frame.field = last_field  # kept for a rescale; not redrawn
+        self._frame = frame
+        if frame.points and len(frame.points["t"]):
+            self._chunks.append(frame.points)
+            self.series.stream(self.scales.series(frame.points))
+        s = self.scales
+        st = frame.stats
+        if st and math.isfinite(st.get("delta_x", math.nan)):
+            du = st.get("delta_u", math.nan)
+            self.now.data = {"t": [frame.t * s.T], "delta_x": [st["delta_x"] * s.L],
+                             "delta_u": [du * s.L / s.T if math.isfinite(du) else 0.0]}
+        if frame.reset or frame.W != self._W or frame.window != self._window or (
+                frame.half_height != self._half):
+            self._fit(frame)
+        self._shapes(frame)
+        if frame.field is not None and frame.field is not last_field:
+            self._field(frame.field)
+        elif frame.reset:
+            self.hide_field()
+
+    def hide_field(self) -> None:
+        self.image.data = {"image": [], "x": [], "y": [], "dw": [], "dh": []}
+        z = np.array([[0.0, 1.0], [1.0, 2.0]])
+        self.contour.set_data(contour_data(x=[0.0, 1.0], y=[0.0, 1.0], z=z, levels=[0.5],
+                                           want_fill=False))
+
+    def _fit(self, frame: Frame) -> None:
+        """Ranges on the channel, and a frame height that keeps the axes' scales equal."""
+        self._W, self._window, self._half = frame.W, frame.window, frame.half_height
+        s = self.scales
+        walls = frame.W is not None and math.isfinite(frame.W)
+        h = frame.half_height
+        t = WALL_DRAWN * 2 * h if walls else 0.0
+        x_lo, x_hi = frame.window[0] * s.L, frame.window[1] * s.L
+        y_lo, y_hi = (-h - t) * s.L, (h + t) * s.L
+        p = self.channel
+        p.x_range.update(start=x_lo, end=x_hi)
+        p.y_range.update(start=y_lo, end=y_hi)
+        p.frame_height = max(int(round(FRAME_WIDTH * (y_hi - y_lo) / (x_hi - x_lo))), 80)
+        if walls:
+            self.walls.data = {"left": [x_lo, x_lo], "right": [x_hi, x_hi],
+                               "bottom": [y_lo, h * s.L], "top": [-h * s.L, y_hi]}
+        else:
+            self.walls.data = {"left": [], "right": [], "bottom": [], "top": []}
+
+    def _shapes(self, frame: Frame) -> None:
+        L = self.scales.L
+        n = len(frame.contours)
+        self.particles.data = {
+            "xs": [(c[:, 0] * L).tolist() for c in frame.contours],
+            "ys": [(c[:, 1] * L).tolist() for c in frame.contours],
+            "color": [PARTICLE_COLOURS[i % len(PARTICLE_COLOURS)] for i in range(n)],
+        }
+
+    def _field(self, f: streamlines.Field) -> None:
+        s = self.scales
+        # ψ scales as length × velocity; levels scale with it, the lines do not move
+        k = s.L * s.L / s.T
+        data = contour_data(x=f.x1 * s.L, y=f.x2 * s.L, z=f.psi * k, levels=f.levels * k,
+                            want_fill=False, want_line=True)
+        self.contour.set_data(data)
+        y, speed = streamlines.uniform_rows(f)
+        speed = speed * (s.L / s.T)
+        self.speed_map.update(low=0.0, high=float(np.percentile(speed, 98)) or 1.0)
+        self.image.data = {"image": [speed], "x": [f.x1[0] * s.L], "y": [y[0] * s.L],
+                           "dw": [(f.x1[-1] - f.x1[0]) * s.L], "dh": [(y[-1] - y[0]) * s.L]}

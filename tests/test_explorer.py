@@ -1,0 +1,501 @@
+"""The explorer (app.explorer): model, worker, streamlines and exports without a browser, then
+end to end in Debian's chromium (served in this process, so the worker registry is visible)."""
+from __future__ import annotations
+
+import io
+import json
+import math
+import time
+
+import numpy as np
+import panel as pn
+import pytest
+from conftest import find_free_port, wait_for_liveness
+
+from app.explorer import streamlines
+from app.explorer.model import (ACCURACY, AS_LOADED, CUSTOM, DEFAULT_PRESET, ExplorerModel,
+                                paper_reference, presets)
+from app.explorer.page import ExplorerPage, create_app
+from app.explorer.slots import RunSlots
+from app.explorer.worker import DECIMATE_LOG10, Worker, live_workers, warm_up
+from solver.curve import Curve
+from solver.potentials import Kernel
+from solver.scene import Scene
+
+SMALL = dict(W=6.0, N=32, dx0=5.0, tol=1e-3)  # a quick scene for the worker tests
+
+
+def new_page() -> ExplorerPage:
+    """A synchronous page (no document, no thread) with its own run slots: the host-wide ones
+    are left to the served tests."""
+    return ExplorerPage(slots=RunSlots(1))
+
+
+def small_page() -> ExplorerPage:
+    """A synchronous page on a small, fast scene."""
+    page = new_page()
+    page.load_scene_json(Scene(**SMALL).to_json())
+    return page
+
+
+def series_len(page) -> int:
+    return len(page.plots.series.data["t"])
+
+
+def contour_lines(page) -> int:
+    return len(page.plots.contour.line_renderer.data_source.data["xs"])
+
+
+# --- the model ---------------------------------------------------------------------------------
+
+
+def test_default_scene_is_the_papers_pairing_scene_at_draft_accuracy():
+    model = ExplorerModel()
+    scene = model.scene()
+    assert model.preset == DEFAULT_PRESET
+    assert (scene.kind, scene.W, scene.Ca, scene.dx0, scene.n_particles) == (
+        "vesicle", 15.25, 10.0, 10.0, 2)
+    assert (scene.N, scene.tol) == (ACCURACY["draft"]["N"], ACCURACY["draft"]["tol"])
+    ref = paper_reference(scene)
+    assert ref.delta_x == pytest.approx(10.0 - 7.2) and ref.t == 120.0
+
+
+def test_every_preset_loads_and_editing_marks_it_custom():
+    model = ExplorerModel()
+    for name, scene in presets().items():
+        model.preset = name
+        got = model.scene()
+        assert (got.kind, got.W, got.Ca, got.dx0, got.shape) == (
+            scene.kind, scene.W, scene.Ca, scene.dx0, scene.shape), name
+    model.preset = "W=20"
+    model.Ca = 5.0
+    assert model.preset == CUSTOM and model.scene().W == 20.0
+
+
+def test_paper_references_follow_physics_md():
+    assert paper_reference(presets()["accuracy W=2"]).delta_x == 5.83
+    assert paper_reference(presets()["W=13 long branch"]).delta_x == 23.0
+    assert paper_reference(presets()["W=13 short branch"]).delta_x == 3.4
+    assert paper_reference(presets()["drops Ca=0.3"]) is None
+
+
+# --- the page without a browser: the worker runs synchronously ---------------------------------
+
+
+def test_run_grows_the_sources_and_pause_stops_them():
+    page = small_page()
+    assert series_len(page) == 0
+    page.run_button.clicks += 1
+    page.worker.process(max_steps=8)
+    n = series_len(page)
+    assert n > 0
+    assert len(page.plots.particles.data["xs"]) == 2
+    assert contour_lines(page) > 10
+    assert page.plots.now.data["t"][0] > 0
+    assert "running" in page.status.object
+    page.pause_button.clicks += 1
+    page.worker.process(max_steps=8)
+    assert series_len(page) == n
+    assert "paused" in page.status.object
+    t = page.worker.sim.state.t
+    page.step_button.clicks += 1
+    assert page.worker.sim.state.t > t
+
+
+def test_reset_clears_the_sources_and_starts_from_t0():
+    page = small_page()
+    page.run()
+    page.worker.process(max_steps=5)
+    assert series_len(page) > 0
+    page.reset_button.clicks += 1
+    assert series_len(page) == 0
+    assert page.worker.sim.state.t == 0.0
+    assert not page.worker.running
+
+
+def test_invalid_W_is_refused_with_its_message_and_the_run_goes_on():
+    page = small_page()
+    page.run()
+    page.worker.process(max_steps=3)
+    page.model.W = 1.0  # must not raise
+    assert page.alert.visible
+    assert "W=1.0 is too narrow" in page.alert.object
+    assert page.worker.scene.W == 6.0
+    n = series_len(page)
+    page.worker.process(max_steps=3)
+    assert series_len(page) > n
+    page.model.W = 7.0
+    assert not page.alert.visible and page.worker.scene.W == 7.0
+
+
+def test_a_parameter_change_restarts_with_the_new_scene():
+    page = small_page()
+    page.run()
+    page.worker.process(max_steps=3)
+    page.model.Ca = 5.0
+    assert page.worker.scene.Ca == 5.0 and page.worker.sim.state.t == 0.0
+    assert series_len(page) == 0
+    page.worker.process(max_steps=3)  # still running
+    assert series_len(page) > 0
+
+
+def test_a_stopped_simulation_shows_its_reason_and_keeps_its_history():
+    page = new_page()
+    page.load_scene_json(Scene(**{**SMALL, "tol": 1e-4}, dt=1.0).to_json())  # far too large
+    page.run()
+    page.worker.process(max_steps=5)
+    assert page.worker.sim.stopped is not None
+    assert "stopped" in page.status.object and "area error" in page.status.object
+    assert "Recover with" in page.status.object
+    assert len(page.worker.sim.history) >= 1
+    page.run()  # Run on a stopped run: nothing happens, nothing raises
+    page.worker.process(max_steps=2)
+    assert "stopped" in page.status.object
+
+
+def test_an_exception_in_the_worker_is_shown_and_reset_recovers(monkeypatch):
+    page = small_page()
+
+    def broken(max_dt=None):
+        raise RuntimeError("kernel exploded")
+
+    monkeypatch.setattr(page.worker.sim, "step", broken)
+    page.run()
+    page.worker.process(max_steps=2)
+    assert "error" in page.status.object and "kernel exploded" in page.status.object
+    page.reset()
+    page.run()
+    page.worker.process(max_steps=2)
+    assert series_len(page) > 0 and "running" in page.status.object
+
+
+def test_units_rescale_the_history():
+    page = small_page()
+    page.run()
+    page.worker.process(max_steps=4)
+    dx = np.array(page.plots.series.data["delta_x"])
+    t = np.array(page.plots.series.data["t"])
+    page.model.units = page.model.param.units.objects[1]
+    assert np.allclose(page.plots.series.data["delta_x"], 3.0 * dx)
+    assert np.allclose(page.plots.series.data["t"], 0.25 * t)
+    assert "µm" in page.plots.channel.xaxis[0].axis_label
+
+
+def test_field_modes_and_hidden_channel_skip_work():
+    page = small_page()
+    page.model.field = "none"
+    page.run()
+    page.worker.process(max_steps=2)
+    assert page.worker.last_field is None
+    page.channel_card.collapsed = True
+    page.model.field = "co-moving (u − U_pair)"
+    page.worker.process(max_steps=2)
+    assert page.worker.last_field is None
+    page.channel_card.collapsed = False
+    page.worker.process(max_steps=2)
+    assert page.worker.last_field.mode == "co-moving"
+    page.pause_button.clicks += 1  # paused: the fine grid
+    assert page.worker.last_field.psi.shape == streamlines.FINE[::-1]
+
+
+def test_exports_and_upload_reproduce_the_run():
+    page = small_page()
+    page.run()
+    page.worker.process(max_steps=4)
+    page.pause_button.clicks += 1
+    csv = page._csv().getvalue().splitlines()
+    assert csv[0].startswith("t,delta_x,delta_u")
+    assert len(csv) == 1 + len(page.worker.sim.history)
+    npz = np.load(io.BytesIO(page._npz().getvalue()))
+    assert {"contour_0", "contour_1_lab", "psi", "field_x1"} <= set(npz.files)
+    text = page._json().getvalue()
+    scene = Scene.from_json(text)
+    assert scene.to_dict() == page.worker.scene.to_dict()
+
+    other = new_page()
+    odd = Scene(W=13.0, dx0=6.0, N=40, tol=2e-3, Ca=7.0)
+    other.upload.value = odd.to_json().encode()
+    assert other.model.accuracy == AS_LOADED
+    assert other.worker.scene.to_dict() == odd.to_dict()
+    assert not other.alert.visible
+    other.upload.value = b'{"W": 3, "nonsense": 1}'
+    assert other.alert.visible and "unknown scene key 'nonsense'" in other.alert.object
+
+
+def test_log_time_swaps_the_figure():
+    page = small_page()
+    page.model.log_time = True
+    assert page.dx_pane.object is page.plots.dx_log
+    page.model.log_time = False
+    assert page.dx_pane.object is page.plots.dx_linear
+
+
+# --- the worker's pieces -----------------------------------------------------------------------
+
+
+def test_decimation_keeps_a_thousand_points_a_decade():
+    frames = []
+    w = Worker(Scene(**SMALL), frames.append)
+    for t in np.geomspace(1e-3, 1e3, 100_000):
+        w._record((t, 1.0, 0.0, 0.0, 0.0, 0.0, 0.01, 0.0, 0.0))
+    t = np.array(w._pending["t"])
+    assert 5000 <= len(t) <= 6001
+    assert np.all(np.diff(np.log10(t)) >= DECIMATE_LOG10 - 1e-12)
+
+
+def test_run_slots_queue_in_order_and_free_on_pause():
+    slots = RunSlots(1)
+    frames = {1: [], 2: []}
+    a = Worker(Scene(**SMALL), frames[1].append, slots=slots, field_mode=None)
+    b = Worker(Scene(**SMALL), frames[2].append, slots=slots, field_mode=None)
+    a.run()
+    b.run()
+    a.process(max_steps=1)
+    b.process(max_steps=1)
+    assert frames[1][-1].status == "running"
+    assert frames[2][-1].status == "queued" and "number 1 in line" in frames[2][-1].message
+    a.pause()
+    b.process(max_steps=1)
+    assert frames[2][-1].status == "running" and slots.running == 1
+
+
+def test_threaded_worker_runs_without_blocking_and_stops():
+    frames = []
+    w = Worker(Scene(**SMALL), frames.append, schedule=lambda fn: fn(), field_mode=None,
+               slots=RunSlots(1)).start()
+    assert w in live_workers()
+    w.run()
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline and not (frames and frames[-1].t > 0.05):
+        time.sleep(0.05)
+    w.stop()
+    assert frames[-1].t > 0.05
+    assert not w.alive and w not in live_workers()
+
+
+# --- streamlines -------------------------------------------------------------------------------
+
+
+def _pair(W=6.0, kind="vesicle"):
+    """Two particles after a few steps (the initial ellipse's tips carry a bending force so
+    concentrated that no grid resolves the flow next to them; it relaxes within a few steps)."""
+    from solver.simulation import Simulation
+    sim = Simulation(Scene(W=W, N=48, dx0=4.5, kind=kind, Ca=10.0 if kind == "vesicle" else 0.3))
+    for _ in range(20):
+        sim.step()
+    st = sim.state
+    forces = [sim.kind.force(c, lam) for c, lam in zip(st.curves, st.multipliers)]
+    return st.curves, forces, sim.kernel
+
+
+@pytest.mark.parametrize("W", [6.0, None])
+def test_psi_is_a_stream_function_of_the_velocity(W):
+    # u2 = −∂ψ/∂x1 is not used to build ψ between walls: checking it tests the whole construction
+    curves, forces, kernel = _pair(W=W)
+    f = streamlines.flow_field(curves, forces, kernel, 10.0, W, "induced", (-8.0, 8.0),
+                               (321, 161))
+    j = np.argmin(np.abs(f.x2 - 1.6))  # a row above the particles
+    dpsi = np.gradient(f.psi[j], f.x1)
+    from solver.potentials import induced_velocity
+    u = induced_velocity(np.column_stack((f.x1, np.full_like(f.x1, f.x2[j]))), curves, forces,
+                         kernel)
+    err = np.max(np.abs(dpsi + u[:, 1])[5:-5]) / np.max(np.abs(u[:, 1]))
+    assert err < 2e-2
+
+
+@pytest.mark.parametrize("kind", ["vesicle", "drop"])
+def test_induced_flow_of_force_free_particles_carries_no_net_flux(kind):
+    curves, forces, kernel = _pair(kind=kind)
+    f = streamlines.flow_field(curves, forces, kernel, 10.0, 6.0, "induced", (-9.0, 9.0))
+    assert f.wall_flux < 1e-2
+
+
+def test_drop_field_recirculates_inside():
+    # a drop in Poiseuille flow: ψ inside the (co-moving) drop has interior extrema = closed loops
+    sc = Scene(kind="drop", W=6.0, Ca=0.3, N=48, n_particles=1, nu=0.9)
+    from solver.simulation import Simulation
+    sim = Simulation(sc)
+    for _ in range(5):
+        sim.step()
+    st = sim.state
+    forces = [sim.kind.force(c, lam) for c, lam in zip(st.curves, st.multipliers)]
+    U = streamlines.pair_velocity(sim.history)
+    f = streamlines.flow_field(st.curves, forces, sim.kernel, 0.3, 6.0, "co-moving",
+                               (-4.0, 4.0), (161, 101), U_pair=U)
+    row = f.psi[np.argmin(np.abs(f.x2 - 0.0))]
+    inside = np.abs(f.x1) < 0.6
+    # on the axis ψ of a centred drop is flat; off it, the two vortices give opposite signs
+    up, down = (f.psi[np.argmin(np.abs(f.x2 - y))] for y in (0.4, -0.4))
+    assert np.sign(np.mean(up[inside] - row[inside])) == -np.sign(np.mean(down[inside] - row[inside]))
+    assert abs(U) > 0
+
+
+def test_levels():
+    psi = np.linspace(-3.0, 2.0, 50)[:, None] * np.ones((1, 4))
+    lv = streamlines.stream_levels(psi, n=5)
+    assert len(lv) == 10 and np.all(np.diff(lv) > 0) and not np.any(lv == 0)
+    band = np.abs(np.linspace(-3.0, 2.0, 50)) < 0.5
+    lv = streamlines.banded_levels(psi, band, n_band=10, n_outer=6)
+    inner = lv[(lv > -0.5) & (lv < 0.5)]
+    assert len(inner) >= 10 and np.all(np.diff(lv) > 0)
+    assert lv.min() > psi.min() and lv.max() < psi.max()
+
+
+def test_cross_channel_grid_refines_the_particles():
+    c = Curve.ellipse_with_reduced_area(0.65, 64)
+    x2 = streamlines.cross_channel_grid(c.nodes, -3.0, 3.0, 81)
+    assert x2[0] == -3.0 and x2[-1] == 3.0 and np.all(np.diff(x2) > 0)
+    band = np.abs(x2[:-1]) <= np.abs(c.nodes[:, 1]).max()
+    assert np.diff(x2)[band].max() < 0.5 * np.diff(x2).max()
+
+
+def test_warm_up_runs():
+    assert warm_up() < 60
+
+
+def test_panel_serve_of_the_script_answers(free_port):
+    """``panel serve app/explorer/serve.py`` (not installed: the script finds the package)."""
+    import subprocess
+    import sys
+    import urllib.request
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    panel = Path(sys.executable).with_name("panel")
+    url = f"http://127.0.0.1:{free_port}"
+    proc = subprocess.Popen(
+        [str(panel), "serve", "app/explorer/serve.py", "--port", str(free_port), "--address",
+         "127.0.0.1", f"--allow-websocket-origin=127.0.0.1:{free_port}", "--liveness"],
+        cwd=root, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+        env={k: v for k, v in __import__("os").environ.items() if k != "PYTHONPATH"})
+    try:
+        wait_for_liveness(f"{url}/liveness", timeout=60, process=proc)
+        with urllib.request.urlopen(f"{url}/serve", timeout=60) as r:
+            assert r.status == 200 and "bokeh" in r.read().decode().lower()
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+# --- end to end --------------------------------------------------------------------------------
+
+STATE_JS = """
+() => {
+  const docs = window.Bokeh && window.Bokeh.documents;
+  if (!docs || docs.length === 0) return null;
+  const col = (src, n) => (src.data instanceof Map ? src.data.get(n) : src.data[n]);
+  const has = (src, n) => (src.data instanceof Map ? src.data.has(n) : n in src.data);
+  const out = {series: null, lines: null, particles: null};
+  for (const m of docs[0].all_models) {
+    const k = m.constructor.__name__;
+    if (k === "ColumnDataSource" && has(m, "nu_err")) out.series = col(m, "t").length;
+    if (k === "ColumnDataSource" && has(m, "color") && has(m, "xs"))
+      out.particles = col(m, "xs").length;
+    if (k === "ContourRenderer") out.lines = (col(m.line_renderer.data_source, "xs") || []).length;
+  }
+  return out;
+}
+"""
+
+
+@pytest.fixture
+def explorer_url():
+    """The explorer served in this process, with sessions freed 0.5 s after their tab closes;
+    two run slots (both sessions of a test run at once), workers left over stopped after."""
+    from app.explorer.slots import SLOTS
+    warm_up()
+    limit, existing = SLOTS.limit, set(live_workers())
+    SLOTS.configure(2)
+    # Panel's set_resource_mode swaps a process-global setting and restores it on exit, so two
+    # threads rendering at once (earlier tests' servers) can leave 'cdn' behind, and the page then
+    # asks cdn.holoviz.org for its CSS. A served-only process (pairflow serve) never sets 'cdn'.
+    from bokeh.settings import settings
+    settings.resources.unset_value()
+    pn.io.resources.RESOURCE_MODE = "server"
+    port = find_free_port()
+    server = pn.serve({"/": create_app}, port=port, address="127.0.0.1", threaded=True,
+                      show=False, verbose=False, websocket_origin=[f"127.0.0.1:{port}"],
+                      liveness=True, check_unused_sessions_milliseconds=200,
+                      unused_session_lifetime_milliseconds=500)
+    base = f"http://127.0.0.1:{port}"
+    wait_for_liveness(f"{base}/liveness")
+    yield f"{base}/"
+    server.stop()
+    server.join(timeout=10)
+    pn.state.kill_all_servers()
+    for w in set(live_workers()) - existing:  # stopping a server destroys no session
+        w.stop()
+    SLOTS.configure(limit)
+
+
+def wait_state(page, cond: str, timeout=30_000):
+    page.wait_for_function(f"(js) => {{ const s = eval(js)(); return s !== null && ({cond}); }}",
+                           arg=STATE_JS, timeout=timeout)
+    return page.evaluate(STATE_JS)
+
+
+def click(page, label: str):
+    page.locator("button", has_text=label).first.click()
+
+
+@pytest.mark.e2e
+def test_explorer_runs_pauses_resets_and_refuses_invalid_input(explorer_url, page):
+    failed = []
+    page.on("requestfailed", lambda r: failed.append(r.url))
+    page.goto(explorer_url)
+    s0 = wait_state(page, "s.series > 3 && s.lines > 0 && s.particles === 2")  # autorun
+    s1 = wait_state(page, f"s.series > {s0['series']}")
+    assert s1["lines"] > 0
+    click(page, "Pause")
+    time.sleep(0.7)  # frames already in flight
+    a = page.evaluate(STATE_JS)["series"]
+    time.sleep(1.0)
+    assert page.evaluate(STATE_JS)["series"] == a
+    click(page, "Reset")
+    wait_state(page, "s.series === 0")
+    # W and Ca typed in, Run: the new scene runs
+    for label, value in (("Channel width W", "8"), ("Capillary number Ca", "12")):
+        box = page.locator(f"text={label}").locator("xpath=..").locator("input")
+        box.first.fill(value)
+        box.first.press("Enter")
+    # Panel renders panes in shadow roots: Playwright's text locators pierce them
+    page.get_by_text("W = 8 R, Ca = 12").first.wait_for(timeout=15_000)
+    click(page, "Run")
+    wait_state(page, "s.series > 3 && s.lines > 0")
+    # an invalid W: the reason shows, the page keeps working
+    box = page.locator("text=Channel width W").locator("xpath=..").locator("input").first
+    box.fill("1")
+    box.press("Enter")
+    page.get_by_text("W=1.0 is too narrow").first.wait_for(timeout=15_000)
+    assert page.errors == [], failed
+
+
+@pytest.mark.e2e
+def test_two_sessions_run_independently_and_closing_one_frees_its_worker(explorer_url, browser):
+    before = len(live_workers())
+    pages = []
+    for _ in range(2):
+        ctx = browser.new_context(viewport={"width": 1400, "height": 900})
+        pages.append((ctx, ctx.new_page()))
+    for _, p in pages:
+        p.goto(explorer_url)
+    for _, p in pages:
+        wait_state(p, "s.series > 3", timeout=60_000)
+    assert len(live_workers()) == before + 2
+    # pausing one leaves the other running
+    click(pages[0][1], "Pause")
+    time.sleep(0.7)
+    n0, n1 = (p.evaluate(STATE_JS)["series"] for _, p in pages)
+    time.sleep(1.5)
+    assert pages[0][1].evaluate(STATE_JS)["series"] == n0
+    assert pages[1][1].evaluate(STATE_JS)["series"] > n1
+    pages[1][0].close()
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline and len(live_workers()) > before + 1:
+        time.sleep(0.2)
+    assert len(live_workers()) == before + 1
+    pages[0][0].close()
