@@ -52,6 +52,29 @@ def wait_for_liveness(url: str, timeout: float = 30.0, process=None) -> None:
     pytest.fail(f"server did not answer {url} within {timeout} s (last error: {last})")
 
 
+def assert_subprocess_serves(cmd: list[str], port: int, path: str = "/", cwd=None,
+                             env=None) -> None:
+    """Start the server command ``cmd`` (listening on ``port``), wait for ``/liveness``, check
+    that ``path`` answers 200 with a Bokeh page, and stop the server whatever happened."""
+    import subprocess
+
+    url = f"http://127.0.0.1:{port}"
+    proc = subprocess.Popen(cmd, cwd=cwd, env=env, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        wait_for_liveness(f"{url}/liveness", timeout=60, process=proc)
+        with urllib.request.urlopen(f"{url}{path}", timeout=60) as r:
+            assert r.status == 200
+            assert "bokeh" in r.read().decode().lower()
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
 @pytest.fixture
 def free_port() -> int:
     return find_free_port()

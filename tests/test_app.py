@@ -2,16 +2,14 @@
 ones in chromium. The explorer that ``pairflow serve`` shows is tested in test_explorer.py."""
 from __future__ import annotations
 
-import subprocess
 import sys
-import urllib.request
 from pathlib import Path
 
 import numpy as np
 import panel as pn
 import pytest
 from bokeh.models import ContourRenderer
-from conftest import wait_for_liveness
+from conftest import assert_subprocess_serves
 
 from app import cli
 from app.preview import (
@@ -161,26 +159,8 @@ def test_serve_refuses_a_bad_max_running(value, capsys):
 
 def test_python_m_app_serve_answers(free_port):
     """The real command, in a subprocess: /liveness answers and / serves a Bokeh page."""
-    url = f"http://127.0.0.1:{free_port}"
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "app", "serve", "--port", str(free_port), "--address", "127.0.0.1"],
-        cwd=ROOT,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    try:
-        wait_for_liveness(f"{url}/liveness", timeout=60, process=proc)
-        with urllib.request.urlopen(f"{url}/", timeout=60) as r:
-            assert r.status == 200
-            assert "bokeh" in r.read().decode().lower()
-    finally:
-        proc.terminate()
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
+    assert_subprocess_serves([sys.executable, "-m", "app", "serve", "--port", str(free_port),
+                              "--address", "127.0.0.1"], free_port, cwd=ROOT)
 
 
 # --- end to end: served by Panel, rendered by Debian's chromium --------------------------------

@@ -10,7 +10,7 @@ import time
 import numpy as np
 import panel as pn
 import pytest
-from conftest import find_free_port, wait_for_liveness
+from conftest import assert_subprocess_serves, find_free_port, wait_for_liveness
 
 from app.explorer import streamlines
 from app.explorer.model import (ACCURACY, AS_LOADED, CUSTOM, DEFAULT_PRESET, ExplorerModel,
@@ -355,30 +355,16 @@ def test_warm_up_runs():
 
 def test_panel_serve_of_the_script_answers(free_port):
     """``panel serve app/explorer/serve.py`` (not installed: the script finds the package)."""
-    import subprocess
+    import os
     import sys
-    import urllib.request
     from pathlib import Path
 
-    root = Path(__file__).resolve().parents[1]
     panel = Path(sys.executable).with_name("panel")
-    url = f"http://127.0.0.1:{free_port}"
-    proc = subprocess.Popen(
+    assert_subprocess_serves(
         [str(panel), "serve", "app/explorer/serve.py", "--port", str(free_port), "--address",
          "127.0.0.1", f"--allow-websocket-origin=127.0.0.1:{free_port}", "--liveness"],
-        cwd=root, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-        env={k: v for k, v in __import__("os").environ.items() if k != "PYTHONPATH"})
-    try:
-        wait_for_liveness(f"{url}/liveness", timeout=60, process=proc)
-        with urllib.request.urlopen(f"{url}/serve", timeout=60) as r:
-            assert r.status == 200 and "bokeh" in r.read().decode().lower()
-    finally:
-        proc.terminate()
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
+        free_port, path="/serve", cwd=Path(__file__).resolve().parents[1],
+        env={k: v for k, v in os.environ.items() if k != "PYTHONPATH"})
 
 
 # --- end to end --------------------------------------------------------------------------------
