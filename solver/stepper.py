@@ -65,10 +65,14 @@ def explicit_velocities(state: State, kind, kernel: potentials.Kernel, Ca: float
     if implicit_coupling or len(state.curves) < 2:
         return out
     forces = [kind.force(c, lam) for c, lam in zip(state.curves, state.multipliers)]
-    for i, c in enumerate(state.curves):
-        others = [j for j in range(len(state.curves)) if j != i]
-        out[i] = out[i] + potentials.induced_velocity(
-            c.nodes, [state.curves[j] for j in others], [forces[j] for j in others], kernel)
+    curves = state.curves
+    for i, c in enumerate(curves):
+        # particles beyond the kernel's decay cut-off contribute exactly nothing: skipping them
+        # makes a train's step linear in its length
+        others = [j for j in range(len(curves)) if j != i and not kernel.separated(c, curves[j])]
+        if others:
+            out[i] = out[i] + potentials.induced_velocity(
+                c.nodes, [curves[j] for j in others], [forces[j] for j in others], kernel)
     return out
 
 

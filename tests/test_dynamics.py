@@ -168,3 +168,30 @@ def test_a_short_run_converges_spectrally_in_N():
     orders = [np.log(errors[0] / errors[1]) / np.log(48 / 32),
               np.log(errors[1] / errors[2]) / np.log(64 / 48)]
     assert orders[1] > orders[0] > 3, orders
+
+
+def test_a_long_train_skips_far_particles_without_changing_the_velocities(monkeypatch):
+    """Six drops 4 R apart at W = 2.5: the explicit coupling skips the pairs beyond the kernel's
+    decay cut-off (7.05 W = 17.6 R, so each drop sees 4 neighbours or fewer, not 5), and the
+    velocities equal those summed over every particle to 1e-10 (the cut-off's own tolerance)."""
+    from solver.stepper import explicit_velocities
+
+    kind = make_kind("drop")
+    kern = Kernel(2.5)
+    curves = [Curve.circle(0.9, 32).translated((4.0 * k, 0.0)) for k in range(6)]
+    st = state_of(curves, kind)
+    calls = []
+    real = Kernel.separated
+
+    def counting(self, a, b):
+        out = real(self, a, b)
+        calls.append(out)
+        return out
+
+    monkeypatch.setattr(Kernel, "separated", counting)
+    skipped = explicit_velocities(st, kind, kern, 1.0, 2.5, implicit_coupling=False)
+    assert sum(calls) > 0  # some pairs really are beyond the cut-off
+    monkeypatch.setattr(Kernel, "separated", lambda self, a, b: False)
+    full = explicit_velocities(st, kind, kern, 1.0, 2.5, implicit_coupling=False)
+    for a, b in zip(skipped, full):
+        assert np.abs(a - b).max() < 1e-10
