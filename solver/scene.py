@@ -83,6 +83,10 @@ MAX_NODES = 4096
 MAX_PARTICLES = 32
 GAP_IN_DS = 2.0
 """Smallest gap, in mean node spacings ``ds = perimeter/N``, to a wall and between particles."""
+VESICLE_NU_MAX = 0.99
+"""Largest reduced area of a vesicle's initial ellipse: an inextensible membrane enclosing nearly
+a circle's area cannot deform, and the tension that holds it is then undetermined (the implicit
+step's matrix becomes singular: rcond 1e-16 at ν = 1)."""
 AREA_RTOL = 1e-6
 """A contour's area (after resampling to ``N`` nodes) must be ``π`` to this relative tolerance."""
 CENTRE_TOL = 1e-6
@@ -469,6 +473,12 @@ class Scene(param.Parameterized):
         if self.dt_min > self.dt_max:
             raise SceneError(f"dt_min={self.dt_min!r} must not exceed dt_max={self.dt_max!r} "
                              "(the adaptive step's range, in τc)")
+        if self.kind == "vesicle" and self.shape != "contour" and (
+                self.shape == "circle" or self.nu > VESICLE_NU_MAX):
+            what = "shape='circle'" if self.shape == "circle" else f"nu={self.nu!r}"
+            raise SceneError(f"{what} cannot be a vesicle: reduced area {VESICLE_NU_MAX} at most "
+                             "(an inextensible membrane around a circle's area cannot deform and "
+                             "its tension is undetermined); use a drop for a circle")
         self._particles()
 
     def _offsets(self) -> list[float]:

@@ -118,8 +118,10 @@ def test_presets_round_trip(name):
 
 @st.composite
 def scenes(draw):
-    shape = draw(st.sampled_from(["ellipse", "circle"]))
-    nu = draw(st.floats(0.5, 1.0))
+    kind = draw(st.sampled_from(KINDS))
+    # a vesicle cannot be (nearly) a circle: its tension would be undetermined
+    shape = "ellipse" if kind == "vesicle" else draw(st.sampled_from(["ellipse", "circle"]))
+    nu = draw(st.floats(0.5, 0.99 if kind == "vesicle" else 1.0))
     a, b = ellipse_axes(nu) if shape == "ellipse" else (1.0, 1.0)
     n = draw(st.integers(1, 4))
     W = draw(st.one_of(st.none(), st.floats(0.0, 30.0).map(lambda g: 2 * b + 2.0 + g)))
@@ -133,7 +135,7 @@ def scenes(draw):
     dt = draw(st.one_of(st.none(), st.floats(1e-7, 1.0)))
     dt_min = draw(st.floats(1e-9, 1e-3))
     return Scene(
-        kind=draw(st.sampled_from(KINDS)), W=W, Ca=draw(st.floats(1e-3, 1e3)), nu=nu,
+        kind=kind, W=W, Ca=draw(st.floats(1e-3, 1e3)), nu=nu,
         n_particles=n, dx0=2 * a + 1.0 + draw(st.floats(0.0, 8.0)), x2_offset=offsets,
         shape=shape, N=draw(st.sampled_from([64, 96, 128])), scheme=draw(st.sampled_from(SCHEMES)),
         dt=dt, dt_min=dt_min, dt_max=dt_min + draw(st.floats(0.0, 5.0)),
@@ -345,8 +347,8 @@ def test_gap_below_two_ds_refused_and_the_hint_is_sufficient():
 def test_three_particles_every_pair_checked():
     # non-neighbours: particle 0 and 2 collide through large offsets while 0-1, 1-2 are fine
     with pytest.raises(SceneError, match="particles 0 and 2"):
-        Scene(n_particles=3, dx0=1.05, shape="circle", W=None, x2_offset=[0.0, 2.7, 0.0])
-    Scene(n_particles=3, dx0=1.05, shape="circle", W=None, x2_offset=[0.0, 2.7, 5.4])
+        Scene(kind="drop", n_particles=3, dx0=1.05, shape="circle", W=None, x2_offset=[0.0, 2.7, 0.0])
+    Scene(kind="drop", n_particles=3, dx0=1.05, shape="circle", W=None, x2_offset=[0.0, 2.7, 5.4])
 
 
 def test_x2_offset_length_must_match():
@@ -408,6 +410,15 @@ def test_symmetric_needs_centred_mirror_symmetric_particles():
         Scene(symmetric=True, shape="contour", contours=[egg_contour()], dx0=3.0)
 
 
+def test_a_vesicle_cannot_start_as_a_circle():
+    with pytest.raises(SceneError, match=r"nu=1.0 cannot be a vesicle.*0.99"):
+        Scene(kind="vesicle", nu=1.0)
+    with pytest.raises(SceneError, match="shape='circle' cannot be a vesicle"):
+        Scene(kind="vesicle", shape="circle")
+    assert Scene(kind="drop", shape="circle").kind == "drop"
+    assert Scene(kind="vesicle", nu=0.99).nu == 0.99
+
+
 def test_auto_symmetry_is_enforced_exactly_when_the_initial_scene_has_it():
     assert Scene().mirror_symmetric()
     assert Scene(symmetric="auto", shape="contour", contours=[star_contour()],
@@ -461,7 +472,7 @@ def test_random_scenes_initial_curves(s):
 def test_reduced_area_one_ulp_below_one():
     # solver.curve's root bracket is empty there (hypothesis found it); the scene still builds
     nu = 1.0 - 2.0**-53
-    c = Scene(nu=nu, n_particles=1).initial_curves()[0]
+    c = Scene(kind="drop", nu=nu, n_particles=1).initial_curves()[0]
     assert c.reduced_area == pytest.approx(nu, rel=1e-12)
     assert c.area == pytest.approx(math.pi, rel=1e-12)
 
