@@ -14,7 +14,9 @@ Three parts, all written to the JSON:
 - ``w2_stationary``: the W = 2 pair's stationary ΔX located directly, as the zero of ΔU(ΔX) read
   from held-ΔX relaxations (``solver.analysis``), at several N: what the free run approaches.
 - ``paper_scheme``: the paper's explicit scheme on the same W = 2 scene over a short window at
-  N = 120, beside ours over the same window: ΔX agreement and wall time per τc.
+  N = 120, beside ours over the same window: ΔX agreement and wall time per τc. (Its penalty
+  spring limits it to Δt ≈ 2e-5 at N = 120, so one τc is 5e4 explicit steps: the window is
+  0.05 τc, and the paper's 100 τc would take days here.)
 
 Nothing is tuned to match.
 """
@@ -48,7 +50,7 @@ SCENES = [
     ("W=3", dict(kind="vesicle", W=3.0, Ca=10.0, dx0=3.9, N=64), 5.0),
     ("drops W=6 Ca=0.3", dict(kind="drop", W=6.0, Ca=0.3, dx0=4.0, N=64), None),
 ]
-W2_STATIONARY_N = (64, 96, 144)
+W2_STATIONARY_N = (64, 96, 128)
 W2_BRACKET = (4.9, 5.1)
 
 
@@ -108,7 +110,7 @@ def w2_stationary(N: int, xtol: float) -> dict:
                      "settled": r.settled})
         return r.delta_u
 
-    p = refine_zero(du, *W2_BRACKET, xtol=xtol, max_evals=2)
+    p = refine_zero(du, *W2_BRACKET, xtol=xtol, max_evals=4)
     row = {"N": N, "delta_x": p.delta_x, "bracket_error": p.error, "stable": p.stable,
            "held": held, "wall_s": time.perf_counter() - t0}
     print(f"W=2 stationary, N={N}: ΔX* = {p.delta_x:.4f} ± {p.error:.4f} "
@@ -153,9 +155,9 @@ def main(argv=None):
     rows = [] if args.skip_free else [
         run_scene(name, opts, paper, budget, args.t_end, args.settle, args.t_min)
         for name, opts, paper in SCENES if not args.only or name in args.only]
-    stationary = [w2_stationary(N, xtol=0.01)
+    stationary = [w2_stationary(N, xtol=0.005)
                   for N in (W2_STATIONARY_N[:1] if args.quick else W2_STATIONARY_N)]
-    scheme = paper_scheme_window(120, 0.02 if args.quick else 0.2)
+    scheme = paper_scheme_window(120, 0.01 if args.quick else 0.05)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({
