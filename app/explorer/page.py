@@ -91,7 +91,7 @@ class ExplorerPage:
         self.w["W"].disabled = m.unbounded
         m.param.watch(lambda e: setattr(self.w["W"], "disabled", e.new), ["unbounded"])
         self.run_button = W.Button(name="▶ Run", color="success", width=70)
-        self.pause_button = W.Button(name="⏸ Pause", color="primary", width=70)
+        self.pause_button = W.Button(name="❚❚ Pause", color="primary", width=80)
         self.step_button = W.Button(name="Step", width=60)
         self.reset_button = W.Button(name="⟲ Reset", color="warning", width=70)
         self.run_button.on_click(lambda e: self.run())
