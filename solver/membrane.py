@@ -47,6 +47,8 @@ are limited to ``Δt ~ ds⁴``; treat ``bending_operator`` implicitly (cond(I �
 """
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 from .curve import Curve
@@ -110,6 +112,7 @@ def _interleave_vector_cols(blocks: tuple[np.ndarray, np.ndarray]) -> np.ndarray
 
 # --- differentiation --------------------------------------------------------------------------
 
+@lru_cache(maxsize=32)
 def differentiation_matrix(N: int) -> np.ndarray:
     """Spectral ``d/dθ`` on ``θ_k = 2πk/N`` as an (N, N) matrix (Trefethen, *Spectral Methods in
     MATLAB*, ch. 3), the matrix of :func:`solver.curve.spectral_derivative` with ``order=1``.
@@ -134,7 +137,9 @@ def differentiation_matrix(N: int) -> np.ndarray:
     else:
         col[N - m] = -half
     idx = (np.arange(N)[:, None] - np.arange(N)[None, :]) % N
-    return col[idx]
+    D = col[idx]
+    D.flags.writeable = False  # cached: shared by every caller
+    return D
 
 
 def arclength_derivative_matrix(curve: Curve) -> np.ndarray:

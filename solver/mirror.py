@@ -31,11 +31,30 @@ class Fold:
         """The full symmetric vector of the reduced ``y``."""
         return self.sign * y[self.col]
 
+    @property
+    def _pairs(self):
+        """For each reduced unknown r: the full indices ``a[r]``, ``b[r]`` that expand from it
+        and their signs (``b = a`` with sign 0 where only one does): at most two each."""
+        cache = self.__dict__.get("_pairs_cache")
+        if cache is None:
+            n = len(self.keep)
+            a, b = np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64)
+            sa, sb = np.zeros(n), np.zeros(n)
+            for f in np.flatnonzero(self.sign):
+                r = self.col[f]
+                if sa[r] == 0.0:
+                    a[r], sa[r] = f, self.sign[f]
+                else:
+                    b[r], sb[r] = f, self.sign[f]
+            b = np.where(sb == 0.0, a, b)
+            cache = (a, b, sa, sb)
+            object.__setattr__(self, "_pairs_cache", cache)
+        return cache
+
     def fold_columns(self, M: np.ndarray) -> np.ndarray:
-        """``M @ E`` for the expansion matrix ``E`` (full × reduced), in O(rows · full)."""
-        out = np.zeros((M.shape[0], len(self.keep)))
-        np.add.at(out.T, self.col, (M * self.sign).T)
-        return out
+        """``M @ E`` for the expansion matrix ``E`` (full × reduced): two column gathers."""
+        a, b, sa, sb = self._pairs
+        return M[:, a] * sa + M[:, b] * sb
 
 
 @lru_cache(maxsize=32)

@@ -12,9 +12,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
-from threadpoolctl import threadpool_limits
+from threadpoolctl import ThreadpoolController
 
 from . import paper_scheme, stepper
 from .curve import Curve
@@ -193,7 +194,7 @@ class Simulation:
     def _step_blas1(self) -> bool:
         # one BLAS thread: the small dense solves gain nothing from threads, and on 2 shared cores
         # OpenBLAS's threads fighting made a 192×192 solve 70× slower (performance-notes.md)
-        with threadpool_limits(1, user_api="blas"):
+        with _blas_controller().limit(limits=1, user_api="blas"):
             return self._step()
 
     def _step(self) -> bool:
@@ -290,6 +291,13 @@ class Simulation:
     def state_lab(self) -> list[np.ndarray]:
         """Contours in lab coordinates."""
         return [c.nodes + [self.state.offset, 0.0] for c in self.state.curves]
+
+
+@lru_cache(maxsize=1)
+def _blas_controller() -> ThreadpoolController:
+    """The process's thread-pool controller, built once: building one scans the loaded
+    libraries (~1 ms, which ``threadpool_limits`` paid on every step)."""
+    return ThreadpoolController()
 
 
 def _mirror_symmetrise(c: Curve) -> Curve:
