@@ -11,8 +11,10 @@ Three parts, all written to the JSON:
   wall-time budget runs out; the JSON says which. A scene that has not settled reports the last ΔX
   and is not a reproduction of the paper's number. The W = 2 accuracy table runs for the paper's
   10⁶ × 1e-4 = 100 τc at N = 120, 180, 240 (its ΔX_f, area, perimeter and ν errors at that time).
-- ``w2_stationary``: the W = 2 pair's stationary ΔX located directly, as the zero of ΔU(ΔX) read
-  from held-ΔX relaxations (``solver.analysis``), at several N: what the free run approaches.
+- ``stationary``: the stationary ΔX of the W = 2 and W = 3 pairs located directly, as the zero of
+  ΔU(ΔX) read from held-ΔX relaxations (``solver.analysis``), at several N: what the free runs
+  approach (they settle too slowly to be read off, and a free run whose |ΔU| has fallen below
+  ``--settle`` may still be far from the zero).
 - ``paper_scheme``: the paper's explicit scheme on the same W = 2 scene over a short window at
   N = 120, beside ours over the same window: ΔX agreement and wall time per τc. (Its penalty
   spring limits it to Δt ≈ 2e-5 at N = 120, so one τc is 5e4 explicit steps: the window is
@@ -50,8 +52,11 @@ SCENES = [
     ("W=3", dict(kind="vesicle", W=3.0, Ca=10.0, dx0=3.9, N=64), 5.0),
     ("drops W=6 Ca=0.3", dict(kind="drop", W=6.0, Ca=0.3, dx0=4.0, N=64), None),
 ]
-W2_STATIONARY_N = (64, 96, 128)
-W2_BRACKET = (4.9, 5.1)
+# scene options, brackets of the zero (from coarse held-pair samples), the N to check it at
+STATIONARY = [
+    ("W=2", dict(W2), (4.9, 5.1), (64, 96, 128)),
+    ("W=3", dict(W2, W=3.0), (5.7, 6.0), (64, 96)),
+]
 
 
 def settled(sim: Simulation, threshold: float, t_min: float) -> bool:
@@ -98,10 +103,10 @@ def run_scene(name, opts, paper, budget, t_end, settle, t_min):
     return row
 
 
-def w2_stationary(N: int, xtol: float) -> dict:
-    """The W = 2 pair's stationary ΔX at ``N``: the zero of the held-pair ΔU(ΔX) in W2_BRACKET."""
+def stationary(name: str, opts: dict, bracket, N: int, xtol: float) -> dict:
+    """The stationary ΔX of the pair ``opts`` at ``N``: the zero of the held-pair ΔU(ΔX)."""
     t0 = time.perf_counter()
-    scene = Scene(**dict(W2, N=N))
+    scene = Scene(**dict(opts, N=N))
     held = []
 
     def du(x):
@@ -110,10 +115,10 @@ def w2_stationary(N: int, xtol: float) -> dict:
                      "settled": r.settled})
         return r.delta_u
 
-    p = refine_zero(du, *W2_BRACKET, xtol=xtol, max_evals=4)
-    row = {"N": N, "delta_x": p.delta_x, "bracket_error": p.error, "stable": p.stable,
-           "held": held, "wall_s": time.perf_counter() - t0}
-    print(f"W=2 stationary, N={N}: ΔX* = {p.delta_x:.4f} ± {p.error:.4f} "
+    p = refine_zero(du, *bracket, xtol=xtol, max_evals=4)
+    row = {"scene": name, "W": opts["W"], "N": N, "delta_x": p.delta_x, "bracket_error": p.error,
+           "stable": p.stable, "held": held, "wall_s": time.perf_counter() - t0}
+    print(f"{name} stationary, N={N}: ΔX* = {p.delta_x:.4f} ± {p.error:.4f} "
           f"({'stable' if p.stable else 'unstable'}), {row['wall_s']:.0f} s", flush=True)
     return row
 
@@ -148,20 +153,24 @@ def main(argv=None):
     ap.add_argument("--settle", type=float, default=1e-3, help="|ΔU| threshold, R/τc")
     ap.add_argument("--t-min", type=float, default=20.0)
     ap.add_argument("--only", nargs="*", help="free scenes to run (default: all)")
-    ap.add_argument("--skip-free", action="store_true", help="only the W = 2 analyses")
+    ap.add_argument("--skip-free", action="store_true",
+                    help="keep the free runs of the existing --out file, redo the rest")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "paper_scenes.json"))
     args = ap.parse_args(argv)
     budget = 60.0 if args.quick else args.budget
-    rows = [] if args.skip_free else [
-        run_scene(name, opts, paper, budget, args.t_end, args.settle, args.t_min)
-        for name, opts, paper in SCENES if not args.only or name in args.only]
-    stationary = [w2_stationary(N, xtol=0.005)
-                  for N in (W2_STATIONARY_N[:1] if args.quick else W2_STATIONARY_N)]
-    scheme = paper_scheme_window(120, 0.01 if args.quick else 0.05)
     out = Path(args.out)
+    if args.skip_free:
+        rows = json.loads(out.read_text())["scenes"]
+    else:
+        rows = [run_scene(name, opts, paper, budget, args.t_end, args.settle, args.t_min)
+                for name, opts, paper in SCENES if not args.only or name in args.only]
+    points = [stationary(name, opts, bracket, N, xtol=0.005)
+              for name, opts, bracket, Ns in STATIONARY
+              for N in (Ns[:1] if args.quick else Ns)]
+    scheme = paper_scheme_window(120, 0.01 if args.quick else 0.05)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({
-        "scenes": rows, "w2_stationary": stationary, "paper_scheme": scheme,
+        "scenes": rows, "stationary": points, "paper_scheme": scheme,
         "budget_s": budget, "settle_threshold": args.settle,
         "peak_rss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
     }, indent=1))
