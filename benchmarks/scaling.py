@@ -30,19 +30,13 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from solver.scene import Scene  # noqa: E402
 from solver.simulation import Simulation  # noqa: E402
+from trains import median_step_time  # noqa: E402
 
 PAIR = dict(kind="vesicle", W=6.0, Ca=10.0, dx0=4.0)
 
 
 def step_time(N: int, steps: int) -> float:
-    sim = Simulation(Scene(**PAIR, N=N, dt=1e-3))
-    assert sim.step()
-    times = []
-    for _ in range(steps):
-        t0 = time.perf_counter()
-        assert sim.step(), sim.stopped
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+    return median_step_time(Scene(**PAIR, N=N, dt=1e-3), steps)
 
 
 def tau_per_second(t0: float, t1: float) -> dict:

@@ -31,9 +31,9 @@ from solver.scene import Scene  # noqa: E402
 from solver.simulation import Simulation  # noqa: E402
 
 
-def time_per_step(n: int, steps: int, cutoff: bool) -> float:
-    sim = Simulation(Scene(kind="vesicle", W=3.0 if cutoff else None, Ca=10.0, N=32,
-                           n_particles=n, dx0=4.5, dt=1e-3))
+def median_step_time(scene: Scene, steps: int) -> float:
+    """Median wall time of ``steps`` accepted steps of ``scene``, after a warm-up step."""
+    sim = Simulation(scene)
     assert sim.step()  # warm-up (compilation, caches)
     times = []
     for _ in range(steps):
@@ -41,6 +41,11 @@ def time_per_step(n: int, steps: int, cutoff: bool) -> float:
         assert sim.step(), sim.stopped
         times.append(time.perf_counter() - t0)
     return statistics.median(times)
+
+
+def time_per_step(n: int, steps: int, cutoff: bool) -> float:
+    return median_step_time(Scene(kind="vesicle", W=3.0 if cutoff else None, Ca=10.0, N=32,
+                                  n_particles=n, dx0=4.5, dt=1e-3), steps)
 
 
 def exponent(counts, times) -> float:
