@@ -396,12 +396,6 @@ def explorer_url():
     warm_up()
     limit, existing = SLOTS.limit, set(live_workers())
     SLOTS.configure(2)
-    # Panel's set_resource_mode swaps a process-global setting and restores it on exit, so two
-    # threads rendering at once (earlier tests' servers) can leave 'cdn' behind, and the page then
-    # asks cdn.holoviz.org for its CSS. A served-only process (pairflow serve) never sets 'cdn'.
-    from bokeh.settings import settings
-    settings.resources.unset_value()
-    pn.io.resources.RESOURCE_MODE = "server"
     port = find_free_port()
     server = pn.serve({"/": create_app}, port=port, address="127.0.0.1", threaded=True,
                       show=False, verbose=False, websocket_origin=[f"127.0.0.1:{port}"],

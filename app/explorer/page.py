@@ -62,10 +62,16 @@ class ExplorerPage:
         self.model.param.watch(lambda e: self.worker.set_speed(self.model.speed_value), ["speed"])
         self.model.param.watch(self._field_changed, ["field"])
         self.model.param.watch(self._log_time_changed, ["log_time"])
-        if doc is not None:
-            self.worker.start()
-            if autorun:
-                self.worker.run()
+        self._autorun = autorun
+
+    def start(self) -> None:
+        """Start the worker (and the default run, with ``autorun``). Served, this waits for the
+        page to load (``pn.state.onload``): a frame drawn before the server has rendered the page
+        would build models before the document knows where its CSS is served from, and they
+        then ask the CDN for it (a page that breaks offline)."""
+        self.worker.start()
+        if self._autorun:
+            self.worker.run()
 
     # ---- controls ----------------------------------------------------------------------------
     def _build_controls(self) -> None:
@@ -307,5 +313,6 @@ def create_app(model: ExplorerModel | None = None, autorun: bool | None = None):
     page = ExplorerPage(model, doc=doc if served else None,
                         autorun=served if autorun is None else autorun)
     if served:
+        pn.state.onload(page.start)
         pn.state.on_session_destroyed(lambda ctx: page.worker.stop())
     return page.layout
