@@ -125,3 +125,33 @@ def refine_zero(f, lo: float, hi: float, f_lo: float | None = None, f_hi: float 
     a = max(p for p, v in pts if np.sign(v) == np.sign(f_lo) and p <= x)
     b = min(p for p, v in pts if np.sign(v) != np.sign(f_lo) and p >= x)
     return StationaryPoint(float(x), float(max(x - a, b - x)), bool(f_lo > 0), pts)
+
+
+def stationary_points(f, delta_xs, xtol: float = 0.01, max_evals: int = 8):
+    """Every zero of ``f`` (ΔU as a function of ΔX; in practice ``hold_pair``'s drift) that the
+    samples ``delta_xs`` bracket: ``f`` is evaluated on the sorted samples, each sign change is
+    refined by :func:`refine_zero`, and the zeros come back in increasing ΔX, alternately stable
+    and unstable as ΔU changes sign. Returns ``(points, samples)``; ``samples`` holds every
+    ``(ΔX, ΔU)`` evaluated. A zero between two samples of the same sign is not seen: the sample
+    spacing is the resolution of the scan."""
+    xs = sorted(float(x) for x in delta_xs)
+    if len(xs) < 2:
+        raise ValueError(f"need at least two ΔX samples, got {len(xs)}")
+    values = [f(x) for x in xs]
+    samples = list(zip(xs, values))
+    points = []
+    for (a, fa), (b, fb) in zip(samples, samples[1:]):
+        if fa == 0.0:
+            points.append(StationaryPoint(a, 0.0, _stable_at(samples, a), [(a, fa)]))
+        elif np.sign(fa) * np.sign(fb) < 0:
+            p = refine_zero(f, a, b, fa, fb, xtol=xtol, max_evals=max_evals)
+            points.append(p)
+            samples.extend(s for s in p.samples if s not in samples)
+    return points, sorted(samples)
+
+
+def _stable_at(samples, x) -> bool:
+    """Stability of a zero hit exactly by a sample: ΔU falls through it (+ below, − above)."""
+    below = [(s, v) for s, v in samples if s < x]
+    above = [(s, v) for s, v in samples if s > x]
+    return bool(below and above and max(below)[1] > 0 > min(above)[1])

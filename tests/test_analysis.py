@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from solver.analysis import hold_pair, refine_zero
+from solver.analysis import hold_pair, refine_zero, stationary_points
 from solver.scene import Scene
 from solver.simulation import Simulation
 
@@ -57,3 +57,22 @@ def test_refine_zero_finds_and_classifies_a_known_root(sign, stable):
 def test_refine_zero_refuses_a_non_bracket():
     with pytest.raises(ValueError, match="do not bracket"):
         refine_zero(lambda x: 1.0 + x * x, 0.0, 1.0)
+
+
+def test_stationary_points_finds_every_bracketed_zero_alternately_stable():
+    """A synthetic ΔU with zeros at 3.4 (stable), 8.0 (unstable) and 23.0 (stable), like the
+    paper's W = 13 pair: all three found, ordered, classified, within the tolerance."""
+    def du(x):
+        return -(x - 3.4) * (x - 8.0) * (x - 23.0) * 1e-5
+
+    points, samples = stationary_points(du, np.arange(2.0, 30.0, 1.5), xtol=1e-3)
+    assert [round(p.delta_x, 2) for p in points] == [3.4, 8.0, 23.0]
+    assert [p.stable for p in points] == [True, False, True]
+    assert all(abs(p.delta_x - z) <= max(p.error, 1e-9)
+               for p, z in zip(points, (3.4, 8.0, 23.0)))
+    assert samples == sorted(samples) and len(samples) > 19
+
+
+def test_stationary_points_misses_what_its_samples_do_not_bracket():
+    points, _ = stationary_points(lambda x: (x - 5.0) * (x - 5.2), [4.0, 6.0])
+    assert points == []
