@@ -115,7 +115,12 @@ def stationary(name: str, opts: dict, bracket, N: int, xtol: float) -> dict:
                      "settled": r.settled})
         return r.delta_u
 
-    p = refine_zero(du, *bracket, xtol=xtol, max_evals=4)
+    try:
+        p = refine_zero(du, *bracket, xtol=xtol, max_evals=4)
+    except (ValueError, RuntimeError) as e:  # the zero left its bracket, or a held run stopped
+        print(f"{name} stationary, N={N}: not located ({e})", flush=True)
+        return {"scene": name, "W": opts["W"], "N": N, "delta_x": None, "failed": str(e),
+                "held": held, "wall_s": time.perf_counter() - t0}
     row = {"scene": name, "W": opts["W"], "N": N, "delta_x": p.delta_x, "bracket_error": p.error,
            "stable": p.stable, "held": held, "wall_s": time.perf_counter() - t0}
     print(f"{name} stationary, N={N}: ΔX* = {p.delta_x:.4f} ± {p.error:.4f} "
@@ -131,8 +136,9 @@ def paper_scheme_window(N: int, window: float) -> dict:
         t0 = time.perf_counter()
         ok = sim.advance(window)
         wall = time.perf_counter() - t0
-        out[scheme] = {"ok": ok, "delta_x": sim.delta_x(), "steps": len(sim.history) - 1,
-                       "wall_s": wall, "wall_s_per_tau": wall / window,
+        out[scheme] = {"ok": ok, "t": sim.state.t, "delta_x": sim.delta_x(),
+                       "steps": len(sim.history) - 1, "wall_s": wall,
+                       "wall_s_per_tau": wall / max(sim.state.t, 1e-300),
                        "area_err": float(sim.history.column("area_err")[-1]),
                        "perimeter_err": float(sim.history.column("perimeter_err")[-1])}
     out["delta_x_difference"] = abs(out["paper"]["delta_x"] - out["implicit"]["delta_x"])

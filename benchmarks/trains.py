@@ -9,7 +9,9 @@ Up to ``IMPLICIT_COUPLING_MAX`` particles the coupling is implicit (one dense sy
 trains couple explicitly, through the other particles' velocity at tⁿ, and skip the particles
 beyond the kernel's decay cut-off (7.05 W = 21 R here, so each particle sees at most ~9 others
 once the train is longer than that). "Without the cut-off" is the same train in unbounded flow,
-where the free-space Stokeslet decays too slowly for any pair to be dropped. The exponents are
+where the free-space Stokeslet decays too slowly for any pair to be dropped: that compares the
+channel kernel with its cut-off against free space (a different, ~100× cheaper kernel per pair),
+so its ratio is not the cut-off's gain; the exponents are the point. The exponents are
 least-squares fits of log(time) against log(count) from 16 particles up.
 """
 from __future__ import annotations

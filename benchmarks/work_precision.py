@@ -17,7 +17,10 @@ the paper's at matched relative ΔX error (``speedup_vs_paper``: for each target
 cheapest run that reaches it against ours; where the paper's scheme never reaches a target, the
 target is replaced by the best error the paper's scheme reached, and the key says so). The plot,
 error against wall time (log–log), is written as HTML and, through Debian's chromium, as PNG.
-Wall times are measured here, one run at a time, BLAS on one thread.
+Wall times are measured here, one run at a time, BLAS on one thread. Both schemes run the scene
+as the Scene defines it (``symmetric='auto'``: the mirror symmetry is enforced); ours exploits it
+by solving the half-size folded system, which is part of its speed-up, while the paper's explicit
+step has no system to halve and is only symmetrised after each step.
 """
 from __future__ import annotations
 
@@ -80,8 +83,10 @@ def speedups(ours, paper, floor):
         key = f"{target:.0e}".replace("e-0", "e-")
         goal = target
         if best_paper > target:
+            if any(k.endswith("(paper's best)") for k in out):
+                continue  # a looser target already compared at the paper's best error
             goal = best_paper
-            key = f"{key} (paper's best {best_paper:.1e})"
+            key = f"{key} (paper's best)"
         if goal < floor:
             detail[key] = f"below the reference's uncertainty {floor:.1e}"
             continue
@@ -135,7 +140,7 @@ def plot(results, html: Path, png: Path) -> None:
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="T = 1 τc and fewer points (minutes)")
+    ap.add_argument("--quick", action="store_true", help="T = 0.05 τc and fewer points (about a minute)")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "work_precision.json"))
     args = ap.parse_args(argv)
     T = 0.05 if args.quick else 0.25

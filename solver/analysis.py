@@ -31,7 +31,8 @@ SETTLE_MAX_T = 200.0
 @dataclass
 class HeldPair:
     """ΔU at a held ΔX: ``delta_u`` (R/τc), ``error`` (the difference of the last two quarters'
-    means: how far from settled), ``t`` relaxed, ``settled``, and the simulation (final shapes)."""
+    means: a lower bound of how far from settled — a relaxation ∝ e^{−t/τ} with τ ≳ t/3 still has
+    ~4τ/t times this left), ``t`` relaxed, ``settled``, and the simulation (final shapes)."""
 
     delta_x: float
     delta_u: float
@@ -137,12 +138,14 @@ def stationary_points(f, delta_xs, xtol: float = 0.01, max_evals: int = 8):
     xs = sorted(float(x) for x in delta_xs)
     if len(xs) < 2:
         raise ValueError(f"need at least two ΔX samples, got {len(xs)}")
-    values = [f(x) for x in xs]
-    samples = list(zip(xs, values))
+    scan = [(x, f(x)) for x in xs]
+    samples = list(scan)
     points = []
-    for (a, fa), (b, fb) in zip(samples, samples[1:]):
+    for i, ((a, fa), (b, fb)) in enumerate(zip(scan, scan[1:])):
         if fa == 0.0:
             points.append(StationaryPoint(a, 0.0, _stable_at(samples, a), [(a, fa)]))
+        elif fb == 0.0 and i == len(xs) - 2:  # an exact zero at the last sample
+            points.append(StationaryPoint(b, 0.0, _stable_at(samples, b), [(b, fb)]))
         elif np.sign(fa) * np.sign(fb) < 0:
             p = refine_zero(f, a, b, fa, fb, xtol=xtol, max_evals=max_evals)
             points.append(p)

@@ -11,6 +11,8 @@ and the whole history; nothing is silently wrong.
 from __future__ import annotations
 
 import math
+import threading
+from contextlib import contextmanager
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -99,9 +101,12 @@ class Simulation:
                                    [c.speed.copy() for c in curves], 0.0, x1)
         self.symmetric = scene.mirror_symmetric()
         if self.symmetric:
-            # node k must mirror node N − k (solver.mirror): node 0 on the axis
+            # node k must mirror node N − k (solver.mirror): node 0 on the axis. 'auto' then
+            # runs without the symmetry; an explicit symmetric=True cannot be honoured
             worst = max(mirror_asymmetry(c) for c in curves)
-            if worst > 1e-6:
+            if worst > 1e-6 and scene.symmetric == "auto":
+                self.symmetric = False
+            elif worst > 1e-6:
                 raise SceneError(f"symmetric={scene.symmetric!r}: the nodes of the initial "
                                  f"contours do not pair as k ↔ N − k under x2 → −x2 (off by "
                                  f"{worst:.3g} R): start each contour at a node on x2 = 0, "
@@ -194,7 +199,7 @@ class Simulation:
     def _step_blas1(self) -> bool:
         # one BLAS thread: the small dense solves gain nothing from threads, and on 2 shared cores
         # OpenBLAS's threads fighting made a 192×192 solve 70× slower (performance-notes.md)
-        with _blas_controller().limit(limits=1, user_api="blas"):
+        with _one_blas_thread():
             return self._step()
 
     def _step(self) -> bool:
@@ -298,6 +303,32 @@ def _blas_controller() -> ThreadpoolController:
     """The process's thread-pool controller, built once: building one scans the loaded
     libraries (~1 ms, which ``threadpool_limits`` paid on every step)."""
     return ThreadpoolController()
+
+
+_BLAS_LOCK = threading.Lock()
+_BLAS_USERS = 0
+_BLAS_LIMITER = None
+
+
+@contextmanager
+def _one_blas_thread():
+    """BLAS on one thread while any simulation steps. The limit is process-wide, so it is
+    reference-counted: with several explorer workers stepping at once, the first to enter sets
+    it and the last to leave restores it (nested per-step limits would restore the old count
+    while another worker is still solving)."""
+    global _BLAS_USERS, _BLAS_LIMITER
+    with _BLAS_LOCK:
+        if _BLAS_USERS == 0:
+            _BLAS_LIMITER = _blas_controller().limit(limits=1, user_api="blas")
+        _BLAS_USERS += 1
+    try:
+        yield
+    finally:
+        with _BLAS_LOCK:
+            _BLAS_USERS -= 1
+            if _BLAS_USERS == 0:
+                _BLAS_LIMITER.restore_original_limits()
+                _BLAS_LIMITER = None
 
 
 def _mirror_symmetrise(c: Curve) -> Curve:

@@ -122,12 +122,15 @@ def test_the_mirror_reduced_step_equals_the_full_step(kind):
         assert np.abs(a - b).max(initial=0.0) <= 1e-9 * max(1.0, np.abs(a).max(initial=0.0))
 
 
-def test_a_symmetric_scene_whose_nodes_do_not_pair_is_refused():
+def test_a_symmetric_scene_whose_nodes_do_not_pair_is_refused_or_runs_free_under_auto():
     shifted = Curve.ellipse(1.3, 0.77, 32)
     shifted = Curve(shifted.resample(64).nodes[1::2])  # half a node off the axis
+    contour = [shifted.nodes * math.sqrt(math.pi / shifted.area)]
     with pytest.raises(S.SceneError, match="k ↔ N − k"):
-        S.Simulation(small_scene(N=32, symmetric=True, shape="contour",
-                                 contours=[shifted.nodes * math.sqrt(math.pi / shifted.area)]))
+        S.Simulation(small_scene(N=32, symmetric=True, shape="contour", contours=contour))
+    sim = S.Simulation(small_scene(N=32, symmetric="auto", shape="contour", contours=contour))
+    assert sim.scene.mirror_symmetric() and not sim.symmetric
+    assert sim.step()
 
 
 @pytest.mark.parametrize("symmetric", [False, True])
