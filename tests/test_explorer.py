@@ -412,6 +412,21 @@ def explorer_url():
     SLOTS.configure(limit)
 
 
+def series_after_pause(page, quiet: float = 1.0, timeout: float = 15.0) -> int:
+    """The ΔX(t) series length once it has stopped changing for ``quiet`` seconds: a frame
+    already in flight when Pause was pressed may land a little later on a loaded machine."""
+    last, since = page.evaluate(STATE_JS)["series"], time.monotonic()
+    deadline = since + timeout
+    while time.monotonic() < deadline:
+        time.sleep(0.1)
+        now = page.evaluate(STATE_JS)["series"]
+        if now != last:
+            last, since = now, time.monotonic()
+        elif time.monotonic() - since >= quiet:
+            return last
+    raise AssertionError(f"the series kept growing for {timeout} s after Pause")
+
+
 def wait_state(page, cond: str, timeout=30_000):
     page.wait_for_function(f"(js) => {{ const s = eval(js)(); return s !== null && ({cond}); }}",
                            arg=STATE_JS, timeout=timeout)
@@ -431,8 +446,7 @@ def test_explorer_runs_pauses_resets_and_refuses_invalid_input(explorer_url, pag
     s1 = wait_state(page, f"s.series > {s0['series']}")
     assert s1["lines"] > 0
     click(page, "Pause")
-    time.sleep(0.7)  # frames already in flight
-    a = page.evaluate(STATE_JS)["series"]
+    a = series_after_pause(page)
     time.sleep(1.0)
     assert page.evaluate(STATE_JS)["series"] == a
     click(page, "Reset")
@@ -468,8 +482,8 @@ def test_two_sessions_run_independently_and_closing_one_frees_its_worker(explore
     assert len(live_workers()) == before + 2
     # pausing one leaves the other running
     click(pages[0][1], "Pause")
-    time.sleep(0.7)
-    n0, n1 = (p.evaluate(STATE_JS)["series"] for _, p in pages)
+    n0 = series_after_pause(pages[0][1])
+    n1 = pages[1][1].evaluate(STATE_JS)["series"]
     time.sleep(1.5)
     assert pages[0][1].evaluate(STATE_JS)["series"] == n0
     assert pages[1][1].evaluate(STATE_JS)["series"] > n1
