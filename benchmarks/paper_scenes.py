@@ -51,12 +51,22 @@ SCENES = [
     ("unbounded", dict(kind="vesicle", W=None, Ca=10.0, dx0=4.0, N=64), 2.4),
     ("W=3", dict(kind="vesicle", W=3.0, Ca=10.0, dx0=3.9, N=64), 5.0),
     ("drops W=6 Ca=0.3", dict(kind="drop", W=6.0, Ca=0.3, dx0=4.0, N=64), None),
+    # the paper's ΔX_init = 2.2 needs the preset's ellipses turned across the flow
+    ("W=13 short branch", dict(preset="W=13 short branch"), 3.4),
 ]
 # scene options, brackets of the zero (from coarse held-pair samples), the N to check it at
 STATIONARY = [
     ("W=2", dict(W2), (4.9, 5.1), (64, 96, 128)),
     ("W=3", dict(W2, W=3.0), (5.7, 6.0), (64, 96)),
+    ("W=13 short branch", dict(preset="W=13 short branch", tol=1e-5), (2.8, 3.6), (64,)),
 ]
+
+
+def make_scene(opts: dict) -> Scene:
+    """A Scene from options, optionally on top of one of ``Scene.presets()`` (key ``preset``)."""
+    opts = dict(opts)
+    name = opts.pop("preset", None)
+    return Scene.presets()[name].replace(**opts) if name else Scene(**opts)
 
 
 def settled(sim: Simulation, threshold: float, t_min: float) -> bool:
@@ -73,7 +83,7 @@ def run_scene(name, opts, paper, budget, t_end, settle, t_min):
     opts = dict(opts)
     fixed_end = "t_end" in opts
     t_end = opts.pop("t_end", t_end)
-    sim = Simulation(Scene(t_end=t_end, **opts))
+    sim = Simulation(make_scene(dict(opts, t_end=t_end)))
     t0 = time.perf_counter()
     why = "t_end"
     while sim.state.t < t_end:
@@ -106,7 +116,7 @@ def run_scene(name, opts, paper, budget, t_end, settle, t_min):
 def stationary(name: str, opts: dict, bracket, N: int, xtol: float) -> dict:
     """The stationary ΔX of the pair ``opts`` at ``N``: the zero of the held-pair ΔU(ΔX)."""
     t0 = time.perf_counter()
-    scene = Scene(**dict(opts, N=N))
+    scene = make_scene(dict(opts, N=N))
     held = []
 
     def du(x):
@@ -119,9 +129,9 @@ def stationary(name: str, opts: dict, bracket, N: int, xtol: float) -> dict:
         p = refine_zero(du, *bracket, xtol=xtol, max_evals=4)
     except (ValueError, RuntimeError) as e:  # the zero left its bracket, or a held run stopped
         print(f"{name} stationary, N={N}: not located ({e})", flush=True)
-        return {"scene": name, "W": opts["W"], "N": N, "delta_x": None, "failed": str(e),
+        return {"scene": name, "W": scene.W, "N": N, "delta_x": None, "failed": str(e),
                 "held": held, "wall_s": time.perf_counter() - t0}
-    row = {"scene": name, "W": opts["W"], "N": N, "delta_x": p.delta_x, "bracket_error": p.error,
+    row = {"scene": name, "W": scene.W, "N": N, "delta_x": p.delta_x, "bracket_error": p.error,
            "stable": p.stable, "held": held, "wall_s": time.perf_counter() - t0}
     print(f"{name} stationary, N={N}: ΔX* = {p.delta_x:.4f} ± {p.error:.4f} "
           f"({'stable' if p.stable else 'unstable'}), {row['wall_s']:.0f} s", flush=True)
@@ -158,22 +168,36 @@ def main(argv=None):
     ap.add_argument("--t-end", type=float, default=400.0)
     ap.add_argument("--settle", type=float, default=1e-3, help="|ΔU| threshold, R/τc")
     ap.add_argument("--t-min", type=float, default=20.0)
-    ap.add_argument("--only", nargs="*", help="free scenes to run (default: all)")
+    ap.add_argument("--only", nargs="*",
+                    help="scene names (free runs and stationary points) to run; the others' "
+                         "results are kept from the existing --out file (default: run all)")
     ap.add_argument("--skip-free", action="store_true",
                     help="keep the free runs of the existing --out file, redo the rest")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "paper_scenes.json"))
     args = ap.parse_args(argv)
     budget = 60.0 if args.quick else args.budget
     out = Path(args.out)
-    if args.skip_free:
-        rows = json.loads(out.read_text())["scenes"]
+    old = json.loads(out.read_text()) if (args.only or args.skip_free) and out.exists() else {}
+
+    def chosen(name):
+        return not args.only or name in args.only
+
+    kept = {r["scene"]: r for r in old.get("scenes", [])}
+    rows = []
+    for name, opts, paper in SCENES:
+        if args.skip_free or not chosen(name):
+            if name in kept:
+                rows.append(kept[name])
+        else:
+            rows.append(run_scene(name, opts, paper, budget, args.t_end, args.settle, args.t_min))
+    kept_points = [p for p in old.get("stationary", []) if not chosen(p["scene"])]
+    points = kept_points + [stationary(name, opts, bracket, N, xtol=0.005)
+                            for name, opts, bracket, Ns in STATIONARY if chosen(name)
+                            for N in (Ns[:1] if args.quick else Ns)]
+    if args.only and "paper_scheme" in old:
+        scheme = old["paper_scheme"]
     else:
-        rows = [run_scene(name, opts, paper, budget, args.t_end, args.settle, args.t_min)
-                for name, opts, paper in SCENES if not args.only or name in args.only]
-    points = [stationary(name, opts, bracket, N, xtol=0.005)
-              for name, opts, bracket, Ns in STATIONARY
-              for N in (Ns[:1] if args.quick else Ns)]
-    scheme = paper_scheme_window(120, 0.01 if args.quick else 0.05)
+        scheme = paper_scheme_window(120, 0.01 if args.quick else 0.05)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({
         "scenes": rows, "stationary": points, "paper_scheme": scheme,
