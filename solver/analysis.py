@@ -23,7 +23,11 @@ SETTLE_MIN_T = 10.0
 forms in ~5 τc at W = 2, Ca = 10)."""
 SETTLE_TOL = 2e-6
 """Absolute ΔU tolerance (R/τc): the relaxation stops when the drift averaged over the last
-quarter of the run and over the quarter before it differ by less than this."""
+quarter of the run and over the quarter before it differ by less than this, or by less than
+``SETTLE_RTOL`` times the drift."""
+SETTLE_RTOL = 1e-2
+"""Relative ΔU tolerance: far from a zero only the sign and size of ΔU matter, not its last
+digits, and a drift of 1e-2 R/τc is read to 1e-4 R/τc."""
 SETTLE_MAX_T = 200.0
 """Longest relaxation (τc); a run that has not met ``SETTLE_TOL`` by then says so."""
 
@@ -52,20 +56,29 @@ def _windowed_mean(t: np.ndarray, drift: np.ndarray, lo: float, hi: float) -> fl
 
 
 def hold_pair(scene, delta_x: float | None = None, *, t_min: float = SETTLE_MIN_T,
-              t_max: float = SETTLE_MAX_T, tol: float = SETTLE_TOL) -> HeldPair:
+              t_max: float = SETTLE_MAX_T, tol: float = SETTLE_TOL,
+              rtol: float = SETTLE_RTOL, start: HeldPair | None = None) -> HeldPair:
     """Relax the pair of ``scene`` at fixed ΔX (``delta_x``, default the scene's ``dx0``) and
     return the drift that holding it removed.
 
     The scene must have exactly two particles. The run stops once ``t ≥ t_min`` and the mean drift
-    over the last quarter of the run differs by less than ``tol`` from the quarter before, or at
-    ``t_max``; a solver stop (``SimulationStopped``) propagates with its reason.
+    over the last quarter of the run differs from the quarter before by less than ``tol`` or
+    ``rtol`` times itself, or at ``t_max``; a solver stop (``SimulationStopped``) propagates with its reason.
+
+    ``start``: a held pair of the same scene at another ΔX whose settled shapes (and step size)
+    this run starts from, moved rigidly to ``delta_x``: along a scan in ΔX the shapes change
+    little, so the relaxation is a fraction of a cold start's (the limit ``tol`` is the same).
     """
     if scene.n_particles != 2:
         raise ValueError(f"hold_pair needs a pair, got n_particles={scene.n_particles}")
-    if delta_x is not None:
-        scene = scene.replace(dx0=float(delta_x))
-    target = float(scene.dx0)
-    sim = Simulation(scene.replace(t_end=max(scene.t_end, t_max)))
+    target = float(scene.dx0 if delta_x is None else delta_x)
+    if start is not None:
+        # the scene's own start need not be valid at ΔX (an ellipse along the flow is longer
+        # than a parachute): build from the start's scene, then move its shapes
+        sim = Simulation(start.simulation.scene)
+        _warm_start(sim, start.simulation, target)
+    else:
+        sim = Simulation(scene.replace(dx0=target, t_end=max(scene.t_end, t_max)))
     ts, drifts = [], []
     settled = False
     mean, err = math.nan, math.inf
@@ -84,10 +97,21 @@ def hold_pair(scene, delta_x: float | None = None, *, t_min: float = SETTLE_MIN_
             ta, da = np.asarray(ts), np.asarray(drifts)
             mean = _windowed_mean(ta, da, 0.75 * t, t)
             err = abs(mean - _windowed_mean(ta, da, 0.5 * t, 0.75 * t))
-            if err < tol:
+            if err < max(tol, rtol * abs(mean)):
                 settled = True
                 break
     return HeldPair(target, mean, err, sim.state.t, settled, sim)
+
+
+def _warm_start(sim: Simulation, prev: Simulation, delta_x: float) -> None:
+    """Give ``sim`` the shapes, multipliers and step size of ``prev``, centred at ±ΔX/2."""
+    a, b = prev.state.curves
+    ca, cb = a.centroid[0], b.centroid[0]
+    sim.state.curves = [a.translated((0.5 * delta_x - ca, 0.0)),
+                        b.translated((-0.5 * delta_x - cb, 0.0))]
+    sim.state.multipliers = [m.copy() for m in prev.state.multipliers]
+    sim.dt = prev.dt
+    sim._check(sim.state)
 
 
 @dataclass

@@ -223,6 +223,14 @@ def tension_operator(curve: Curve) -> np.ndarray:
     return _interleave_vector_rows((Ds * t[None, :, 0], Ds * t[None, :, 1]))
 
 
+def tension_stiffness_operator(curve: Curve, sigma) -> np.ndarray:
+    """(2N, 2N) matrix of ``X ↦ ∂s(σ ∂s X)`` per component for a given tension ``σ``: the
+    derivative of the tension force ``∂s(σ X_s)`` with respect to the positions."""
+    Ds = arclength_derivative_matrix(curve)
+    sigma = _nodal(curve, sigma, "sigma")
+    return np.kron(Ds @ (sigma[:, None] * Ds), np.eye(2))
+
+
 def surface_divergence_operator(curve: Curve) -> np.ndarray:
     """(N, 2N) matrix of ``u ↦ X_s·∂s u`` (stepper-notes.md, inextensibility ``X_s·∂s u = 0``)
     with the frozen tangent; column ``2j + c``.  Its adjoint in ``Σ · ds`` is

@@ -2,7 +2,9 @@
 
 A kind supplies, for a curve with its geometry frozen at the start of a step,
 
-- ``stiff_operator(curve)``: the matrix ``L`` of the force's stiff linear part, ``f = L X + C λ``;
+- ``stiff_operator(curve, multiplier)``: the matrix ``L`` and vector ``f0`` of the force's
+  linearisation about the frozen state, ``f ≈ L X^{n+1} + C λ^{n+1} + f0`` (``multiplier``: the
+  state's λ, for the terms that couple it to the shape);
 - ``constraint(curve, reference)``: the multiplier operator ``C`` (force from the Lagrange
   multiplier λ, e.g. the tension), the constraint operator ``D`` and its right-hand side ``d`` with
   ``D X^{n+1} = d`` (empty for kinds without constraints);
@@ -49,8 +51,16 @@ class Vesicle:
 
     name = "vesicle"
 
-    def stiff_operator(self, curve: Curve) -> np.ndarray:
-        return membrane.bending_operator(curve)
+    def stiff_operator(self, curve: Curve, multiplier=None):
+        """Bending, plus the tension's coupling to the shape: ``∂s(σ X_s)`` at the new state is
+        linearised as ``∂s(σ^{n+1} X_sⁿ) + ∂s(σⁿ ∂s(X^{n+1} − Xⁿ))``. Frozen (the first term
+        alone, stepper-notes.md) the tension's pull on the curvature is explicit, and under a
+        tension of ~40 κ/R² (W = 6, Ca = 10) that limited the step to Δt ≈ 0.06 τc."""
+        L = membrane.bending_operator(curve)
+        if multiplier is None or not np.any(multiplier):
+            return L, np.zeros(2 * curve.N)
+        T = membrane.tension_stiffness_operator(curve, multiplier)
+        return L + T, -(T @ curve.nodes.ravel())
 
     def constraint(self, curve: Curve, reference_speed: np.ndarray) -> Constraint:
         return Constraint(membrane.tension_operator(curve),
@@ -78,8 +88,8 @@ class Drop:
     def __init__(self, gamma: float = 1.0):
         self.gamma = gamma
 
-    def stiff_operator(self, curve: Curve) -> np.ndarray:
-        return membrane.drop_operator(curve, self.gamma)
+    def stiff_operator(self, curve: Curve, multiplier=None):
+        return membrane.drop_operator(curve, self.gamma), np.zeros(2 * curve.N)
 
     def constraint(self, curve: Curve, reference_speed: np.ndarray) -> Constraint:
         N = curve.N

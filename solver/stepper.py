@@ -99,11 +99,13 @@ def freeze(state: State, kind, kernel: potentials.Kernel, Ca: float, W,
     n = len(state.curves)
     coupled = 1 < n <= IMPLICIT_COUPLING_MAX
     fz = Frozen(explicit_velocities(state, kind, kernel, Ca, W, coupled), {}, {}, [], [], mirror)
-    Ls, Cs = [], []
-    for c, ref in zip(state.curves, state.reference_speeds):
+    Ls, Cs, f0s = [], [], []
+    for c, ref, lam in zip(state.curves, state.reference_speeds, state.multipliers):
         con = kind.constraint(c, ref)
         rows = mirror_fold.n_rows(c.N) if mirror and con.m else con.m
-        Ls.append(kind.stiff_operator(c))
+        L, f0 = kind.stiff_operator(c, lam)
+        Ls.append(L)
+        f0s.append(f0)
         Cs.append(con.C)
         fz.D.append(con.D[:rows])
         fz.d.append(con.d[:rows])
@@ -118,6 +120,9 @@ def freeze(state: State, kind, kernel: potentials.Kernel, Ca: float, W,
                 continue
             fz.SL[i, j] = S @ Ls[j]
             fz.SC[i, j] = S @ Cs[j]
+            if np.any(f0s[j]):
+                u = fz.u_explicit[i]
+                u[:nt] += (S @ f0s[j]).reshape(-1, 2)
     return fz
 
 

@@ -55,7 +55,9 @@ def test_vesicle_relaxes_conserving_area_and_perimeter(W):
     v = st.curves[0]
     assert abs(v.area - c.area) / c.area < 1e-4
     assert abs(v.perimeter - c.perimeter) / c.perimeter < 1e-6
-    assert np.all(np.diff(energies) <= 1e-9 * energies[0])
+    # dissipated step by step, to the step's local error (tol 1e-4 R): at equilibrium the last
+    # steps see round-off-sized changes of either sign, up to ~1e-8 E0
+    assert np.all(np.diff(energies) <= 1e-7 * energies[0])
     assert energies[-1] < 0.8 * energies[0]  # it did relax (bending energy of the ellipse drops)
     assert abs(v.reduced_area - 0.65) < 1e-4
 
@@ -195,3 +197,41 @@ def test_a_long_train_skips_far_particles_without_changing_the_velocities(monkey
     full = explicit_velocities(st, kind, kern, 1.0, 2.5, implicit_coupling=False)
     for a, b in zip(skipped, full):
         assert np.abs(a - b).max() < 1e-10
+
+
+def _fixed_steps_from_settled(dt, steps, N=48):
+    """A W = 6, Ca = 10 pair relaxed adaptively for 10 τc, then ``steps`` steps of ``dt``: the
+    first and the last step-doubling error estimates (R)."""
+    from solver.scene import Scene
+    from solver.simulation import Simulation
+
+    sim = Simulation(Scene(kind="vesicle", W=6.0, Ca=10.0, dx0=4.5, N=N))
+    assert sim.advance(10.0)
+    st = sim.state
+    errors = []
+    for _ in range(steps):
+        try:
+            new, stats, _ = adaptive_step(st, sim.kind, sim.kernel, 10.0, 6.0, dt, np.inf,
+                                          mirror=True)
+        except ValueError:  # a contour the step turned inside out
+            return errors[0], np.inf
+        errors.append(stats.error)
+        st = new
+    return errors[0], errors[-1]
+
+
+def test_tension_coupling_makes_large_steps_stable(monkeypatch):
+    """Under the tension of Ca = 10 flow (σ ~ 40 κ/R²), the step with the tension's pull on the
+    shape frozen diverged above Δt ≈ 0.06 τc whatever the tolerance; linearised implicitly
+    (``Vesicle.stiff_operator``) 40 steps of Δt = 0.25 τc keep an error estimate of ~4e-5 R."""
+    first, last = _fixed_steps_from_settled(0.25, 40)
+    assert last < 1e-4 and last <= first
+
+    from solver import membrane, particles
+
+    def frozen_tension(self, curve, multiplier=None):
+        return membrane.bending_operator(curve), np.zeros(2 * curve.N)
+
+    monkeypatch.setattr(particles.Vesicle, "stiff_operator", frozen_tension)
+    first, last = _fixed_steps_from_settled(0.25, 40)
+    assert last > 100 * first  # growing without bound
