@@ -39,6 +39,12 @@ class Constraint:
         return self.d.shape[0]
 
 
+TENSION_COUPLING = True
+"""Linearise the tension's pull on the shape implicitly (``Vesicle.stiff_operator``). False is
+the frozen-tension step of stepper-notes.md, kept to measure the difference
+(``benchmarks/scaling.py``): it is stable only below Δt ≈ 0.06 τc at W = 6, Ca = 10."""
+
+
 class Vesicle:
     """Inextensible membrane with bending rigidity κ = 1 (physics.md "Membrane forces").
 
@@ -57,7 +63,7 @@ class Vesicle:
         alone, stepper-notes.md) the tension's pull on the curvature is explicit, and under a
         tension of ~40 κ/R² (W = 6, Ca = 10) that limited the step to Δt ≈ 0.06 τc."""
         L = membrane.bending_operator(curve)
-        if multiplier is None or not np.any(multiplier):
+        if not TENSION_COUPLING or multiplier is None or not np.any(multiplier):
             return L, np.zeros(2 * curve.N)
         T = membrane.tension_stiffness_operator(curve, multiplier)
         return L + T, -(T @ curve.nodes.ravel())

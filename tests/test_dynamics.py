@@ -227,11 +227,8 @@ def test_tension_coupling_makes_large_steps_stable(monkeypatch):
     first, last = _fixed_steps_from_settled(0.25, 40)
     assert last < 1e-4 and last <= first
 
-    from solver import membrane, particles
+    from solver import particles
 
-    def frozen_tension(self, curve, multiplier=None):
-        return membrane.bending_operator(curve), np.zeros(2 * curve.N)
-
-    monkeypatch.setattr(particles.Vesicle, "stiff_operator", frozen_tension)
+    monkeypatch.setattr(particles, "TENSION_COUPLING", False)
     first, last = _fixed_steps_from_settled(0.25, 40)
     assert last > 100 * first  # growing without bound

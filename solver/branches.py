@@ -1,0 +1,456 @@
+"""Branches of stationary interdistances against the channel width: the paper's phase diagram
+(its Figs. 9, 11, 14 and 17; physics.md, "Numbers from the paper").
+
+For one channel width a *scan* samples ΔU(ΔX) with held pairs (:func:`solver.analysis.hold_pair`),
+each sample starting from the settled shapes of its neighbour, brackets every sign change and
+refines it (:func:`solver.analysis.refine_zero`): the stationary interdistances at that W, stable
+where ΔU goes from + to −. Scans at a sequence of widths are then *continued*: the zeros of
+neighbouring widths are matched into branches (order-preserving, same stability, nearest in
+log ΔX), and where an adjacent stable–unstable pair exists at one width and has vanished at the
+next, a saddle-node *fold* lies between; :func:`locate_fold` narrows it by bisection in W.
+The same matching continues branches in Ca (``link_branches(..., along="Ca")``).
+"""
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .analysis import HeldPair, StationaryPoint, hold_pair, refine_zero
+from .simulation import SimulationStopped
+
+SCAN_DX_MIN = 2.4
+"""Closest ΔX a scan samples (R): settled parachutes are about 2 R long, so pairs closer than
+this touch (the scan stops early, with the reason, where they do)."""
+SCAN_DX_MAX = 10.0
+"""Farthest ΔX a scan samples is ``max(SCAN_DX_MAX, SCAN_DX_MAX_W · W)`` (R)."""
+SCAN_DX_MAX_W = 2.4
+"""The strong-confinement branch lies near 1.6–1.8 W (paper: ≈ 23 at W = 13, ≈ 32 at W = 20);
+beyond ~2.4 W the drift falls below ~1e-7 R/τc, where held pairs no longer resolve its sign."""
+SCAN_RATIO = 1.15
+"""Consecutive ΔX samples differ by this factor (ΔU varies on a scale ∝ ΔX near contact and
+∝ W far away) ..."""
+SCAN_MAX_STEP_W = 1.0 / 3.0
+"""... and by at most this fraction of W."""
+SCAN_ATOL = 1e-9
+"""Absolute ΔU settling tolerance of the scan's samples (R/τc; relative: ``analysis.SETTLE_RTOL``)."""
+SCAN_T_MAX = 40.0
+"""Longest held relaxation of one sample (τc); warm-started samples settle in ~10."""
+ZERO_XTOL = 0.01
+"""Bracket width (R) at which a zero is refined enough, or ``ZERO_XTOL_REL · ΔX`` if larger."""
+ZERO_XTOL_REL = 2e-3
+FOLD_LEVELS = 3
+"""Bisections in W of a fold's bracket (its W error: the width step / 2^(levels + 1))."""
+
+
+def scan_grid(W: float | None, dx_min: float = SCAN_DX_MIN, dx_max: float | None = None,
+              ratio: float = SCAN_RATIO, max_step_w: float = SCAN_MAX_STEP_W) -> np.ndarray:
+    """The ΔX samples of a scan at width ``W``, increasing (see the ``SCAN_*`` defaults)."""
+    if dx_max is None:
+        dx_max = SCAN_DX_MAX if W is None else max(SCAN_DX_MAX, SCAN_DX_MAX_W * W)
+    if not (0 < dx_min < dx_max) or ratio <= 1:
+        raise ValueError(f"need 0 < dx_min={dx_min!r} < dx_max={dx_max!r} and ratio={ratio!r} > 1")
+    step = math.inf if W is None else max_step_w * W
+    xs = [float(dx_min)]
+    while xs[-1] < dx_max:
+        xs.append(min(xs[-1] * ratio, xs[-1] + step, dx_max))
+    return np.array(xs)
+
+
+@dataclass
+class Sample:
+    """ΔU (R/τc) of a held pair at ΔX, with its settling error and relaxation time (τc)."""
+
+    delta_x: float
+    delta_u: float
+    error: float
+    t: float
+    settled: bool
+
+    def to_dict(self) -> dict:
+        return {"delta_x": self.delta_x, "delta_u": self.delta_u, "error": _num(self.error),
+                "t": self.t, "settled": bool(self.settled)}
+
+
+@dataclass
+class Zero:
+    """A stationary interdistance of one scan: ``delta_x`` ± ``error`` (R), ``stable``."""
+
+    delta_x: float
+    error: float
+    stable: bool
+
+    def to_dict(self) -> dict:
+        return {"delta_x": self.delta_x, "error": _num(self.error), "stable": bool(self.stable)}
+
+
+@dataclass
+class WidthScan:
+    """ΔU(ΔX) at one (kind, Ca, W): the held samples, the zeros, the wall time, and why the scan
+    ended short of its range (``stopped``, e.g. pairs touching at small ΔX), if it did."""
+
+    kind: str
+    Ca: float
+    W: float | None
+    samples: list[Sample]
+    zeros: list[Zero]
+    wall_s: float
+    stopped: str | None = None
+    scene: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        return {"kind": self.kind, "Ca": self.Ca, "W": _w_out(self.W),
+                "samples": [s.to_dict() for s in self.samples],
+                "zeros": [z.to_dict() for z in self.zeros], "wall_s": self.wall_s,
+                "stopped": self.stopped, "scene": self.scene}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "WidthScan":
+        return cls(d["kind"], float(d["Ca"]), _w_in(d["W"]),
+                   [Sample(**{**s, "error": _inf(s["error"])}) for s in d["samples"]],
+                   [Zero(**{**z, "error": _inf(z["error"])}) for z in d["zeros"]], float(d["wall_s"]), d.get("stopped"),
+                   d.get("scene", {}))
+
+
+def _num(x):
+    """A float for JSON: non-finite values (an error never estimated) as None."""
+    return float(x) if x is not None and math.isfinite(x) else None
+
+
+def _inf(x):
+    return math.inf if x is None else float(x)
+
+
+def _w_out(W):
+    return "inf" if W is None else float(W)
+
+
+def _w_in(W):
+    return None if W in (None, "inf") or (isinstance(W, float) and math.isinf(W)) else float(W)
+
+
+class _HeldCurve:
+    """ΔU(ΔX) of held pairs of one scene, each run warm-started from the nearest settled run."""
+
+    def __init__(self, scene, atol: float, t_max: float):
+        self.scene, self.atol, self.t_max = scene, atol, t_max
+        self.runs: dict[float, HeldPair] = {}
+
+    def __call__(self, x: float, atol: float | None = None) -> float:
+        x = float(x)
+        if x not in self.runs:
+            start = min(self.runs.values(), key=lambda h: abs(h.delta_x - x), default=None)
+            self.runs[x] = hold_pair(self.scene, x, start=start, t_max=self.t_max,
+                                     tol=self.atol if atol is None else atol)
+        return self.runs[x].delta_u
+
+
+
+def scan_width(scene, W=..., *, xs=None, atol: float = SCAN_ATOL, t_max: float = SCAN_T_MAX,
+               xtol: float = ZERO_XTOL, xtol_rel: float = ZERO_XTOL_REL,
+               should_stop=None, evaluator=None) -> WidthScan:
+    """Scan ΔU(ΔX) of ``scene``'s pair at width ``W`` (default the scene's) over ``xs`` (default
+    :func:`scan_grid`), from far to near (the first run starts cold from the scene's shapes, an
+    ellipse along the flow being valid only far enough apart), then refine every sign change.
+
+    A zero's ``error`` is the larger of its final bracket's half-width and the settling error of
+    its bracketing samples divided by the local slope. A run that stops (``SimulationStopped``,
+    typically particles touching at small ΔX) ends the descent there, with the reason in
+    ``stopped``. ``should_stop()`` (if given) is polled between runs; a True ends the scan early.
+    ``evaluator(scene, atol, t_max)`` makes the ΔU(ΔX) evaluator (default: held pairs); an
+    evaluator is called as ``f(x, atol=None)`` and has ``runs`` (ΔX → object with ``delta_x``,
+    ``delta_u``, ``error``, ``t``, ``settled``), as :class:`_HeldCurve` does.
+    """
+    t_wall = time.perf_counter()
+    if W is not ...:
+        scene = scene.replace(W=W)
+    xs = scan_grid(scene.W) if xs is None else np.sort(np.asarray(xs, dtype=float))
+    f = (evaluator or _HeldCurve)(scene, atol, t_max)
+    stopped = None
+    for x in xs[::-1]:
+        if should_stop is not None and should_stop():
+            stopped = "interrupted"
+            break
+        try:
+            f(x)
+        except SimulationStopped as exc:
+            stopped = f"at ΔX = {x:.4g}: {exc}"
+            break
+    zeros = []
+    scan = sorted((h.delta_x, h.delta_u) for h in f.runs.values())
+    for (a, fa), (b, fb) in zip(scan, scan[1:]):
+        if should_stop is not None and should_stop():
+            stopped = stopped or "interrupted"
+            break
+        if np.sign(fa) * np.sign(fb) >= 0:
+            continue
+        slope = abs(fb - fa) / (b - a)
+        # ΔU read to a quarter of what the bracket's resolution moves it by: the sign is right
+        atol_here = max(atol, 0.25 * slope * max(xtol, xtol_rel * a))
+        try:
+            p = refine_zero(lambda x: f(x, atol_here), a, b, fa, fb,
+                            xtol=max(xtol, xtol_rel * a), max_evals=12)
+        except SimulationStopped as exc:
+            stopped = stopped or f"refining ({a:.4g}, {b:.4g}): {exc}"
+            continue
+        zeros.append(_zero_with_settling(p, f, slope))
+    samples = [Sample(h.delta_x, h.delta_u, h.error, h.t, h.settled)
+               for _, h in sorted(f.runs.items())]
+    return WidthScan(scene.kind, float(scene.Ca), scene.W, samples, zeros,
+                     time.perf_counter() - t_wall, stopped, scene.to_dict())
+
+
+def _zero_with_settling(p: StationaryPoint, f: _HeldCurve, slope: float) -> Zero:
+    """The refined zero with the settling error of its two closest samples as a ΔX error."""
+    near = sorted(f.runs.values(), key=lambda h: abs(h.delta_x - p.delta_x))[:2]
+    settle = max(h.error for h in near) / slope if slope > 0 else math.inf
+    return Zero(p.delta_x, float(max(p.error, settle)), p.stable)
+
+
+# --- continuation ---------------------------------------------------------------------------
+
+@dataclass
+class Branch:
+    """Stationary interdistances continued along a parameter (``along``: "W" or "Ca"):
+    ``points`` are ``(parameter, ΔX, error)`` in increasing parameter."""
+
+    id: int
+    stable: bool
+    points: list[tuple[float, float, float]]
+    along: str = "W"
+
+    def to_dict(self) -> dict:
+        return {"id": self.id, "stable": self.stable, "along": self.along,
+                "points": [{self.along: p, "delta_x": x, "error": _num(e)} for p, x, e in self.points]}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Branch":
+        along = d.get("along", "W")
+        return cls(int(d["id"]), bool(d["stable"]),
+                   [(float(q[along]), float(q["delta_x"]), _inf(q["error"])) for q in d["points"]],
+                   along)
+
+
+@dataclass
+class Fold:
+    """A saddle-node: the stable branch ``stable_branch`` and the unstable ``unstable_branch``
+    meet at ``W`` ± ``W_error``, near ``delta_x`` ± ``delta_x_error``; ``side`` tells on which
+    side of it the pair of zeros exists ("below": for W < fold W)."""
+
+    W: float
+    W_error: float
+    delta_x: float
+    delta_x_error: float
+    stable_branch: int
+    unstable_branch: int
+    side: str
+
+    def to_dict(self) -> dict:
+        return dict(self.__dict__)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Fold":
+        return cls(**d)
+
+
+LINK_PENALTY = math.log(1.35)
+"""Cost of leaving a zero unmatched between neighbouring parameter values, against
+``|log(ΔX'/ΔX)|`` for matching it: zeros that moved by more than 35 % are different branches."""
+
+
+def _align(a: list[Zero], b: list[Zero]) -> list[tuple[int, int]]:
+    """Order-preserving matching of two increasing zero lists (same stability only) minimising
+    Σ|log ΔX ratio| + LINK_PENALTY per unmatched zero: an edit distance."""
+    n, m = len(a), len(b)
+    cost = np.full((n + 1, m + 1), math.inf)
+    cost[0, :] = LINK_PENALTY * np.arange(m + 1)
+    cost[:, 0] = LINK_PENALTY * np.arange(n + 1)
+    for i in range(1, n + 1):
+        for j in range(1, m + 1):
+            c = min(cost[i - 1, j], cost[i, j - 1]) + LINK_PENALTY
+            if a[i - 1].stable == b[j - 1].stable:
+                c = min(c, cost[i - 1, j - 1] + abs(math.log(b[j - 1].delta_x / a[i - 1].delta_x)))
+            cost[i, j] = c
+    pairs, i, j = [], n, m
+    while i > 0 and j > 0:
+        if (a[i - 1].stable == b[j - 1].stable and math.isclose(
+                cost[i, j], cost[i - 1, j - 1] + abs(math.log(b[j - 1].delta_x / a[i - 1].delta_x)))):
+            pairs.append((i - 1, j - 1))
+            i, j = i - 1, j - 1
+        elif math.isclose(cost[i, j], cost[i - 1, j] + LINK_PENALTY):
+            i -= 1
+        else:
+            j -= 1
+    return pairs[::-1]
+
+
+def link_branches(scans: list[WidthScan], along: str = "W") -> list[Branch]:
+    """Continue the zeros of ``scans`` (one per value of ``along``) into branches."""
+    key = (lambda s: math.inf if s.W is None else s.W) if along == "W" else (lambda s: s.Ca)
+    scans = sorted(scans, key=key)
+    branches: list[Branch] = []
+    current: dict[int, int] = {}  # zero index in the previous scan -> branch id
+    prev: list[Zero] = []
+    for s in scans:
+        p = key(s)
+        matched = dict((j, i) for i, j in _align(prev, s.zeros))
+        nxt = {}
+        for j, z in enumerate(s.zeros):
+            if j in matched and matched[j] in current:
+                bid = current[matched[j]]
+            else:
+                bid = len(branches)
+                branches.append(Branch(bid, z.stable, [], along))
+            branches[bid].points.append((p, z.delta_x, z.error))
+            nxt[j] = bid
+        current, prev = nxt, s.zeros
+    return branches
+
+
+@dataclass
+class FoldBracket:
+    """An adjacent stable–unstable pair present at ``W_pair`` and gone at ``W_none``."""
+
+    W_pair: float
+    W_none: float
+    zeros: tuple[Zero, Zero]
+    stable_branch: int
+    unstable_branch: int
+
+
+def fold_brackets(scans: list[WidthScan], branches: list[Branch]) -> list[FoldBracket]:
+    """Where a branch ends (or starts) between two scanned widths next to a branch of the
+    opposite stability that ends (starts) there too: a saddle-node between them. Branches that
+    end by leaving the scanned ΔX range are not folds."""
+    scans = sorted((s for s in scans if s.W is not None), key=lambda s: s.W)
+    out = []
+    ends = {}
+    for b in branches:
+        if b.along != "W":
+            continue
+        ends.setdefault(b.points[0][0], []).append(("start", b))
+        ends.setdefault(b.points[-1][0], []).append(("end", b))
+    widths = [s.W for s in scans]
+    for k, s in enumerate(scans):
+        for where in ("end", "start"):
+            nb = k + 1 if where == "end" else k - 1
+            if not 0 <= nb < len(scans):
+                continue
+            here = sorted((b for w, b in ends.get(s.W, []) if w == where),
+                          key=lambda b: _point_at(b, s.W)[1])
+            for b1, b2 in zip(here, here[1:]):
+                z1, z2 = _zero_of(s, b1), _zero_of(s, b2)
+                if b1.stable == b2.stable or not _adjacent(s, z1, z2):
+                    continue
+                far = max(z1.delta_x, z2.delta_x)
+                if far > 0.8 * _scan_top(scans[nb]):
+                    continue
+                stable, unstable = (b1, b2) if b1.stable else (b2, b1)
+                out.append(FoldBracket(s.W, widths[nb], (z1, z2), stable.id, unstable.id))
+    return out
+
+
+def _scan_top(s: WidthScan) -> float:
+    return max((x.delta_x for x in s.samples), default=0.0)
+
+
+def _point_at(b: Branch, p: float):
+    return next(q for q in b.points if q[0] == p)
+
+
+def _zero_of(s: WidthScan, b: Branch) -> Zero:
+    x = _point_at(b, s.W)[1]
+    return next(z for z in s.zeros if z.delta_x == x)
+
+
+def _adjacent(s: WidthScan, z1: Zero, z2: Zero) -> bool:
+    lo, hi = sorted((z1.delta_x, z2.delta_x))
+    return not any(lo < z.delta_x < hi for z in s.zeros)
+
+
+def locate_fold(scene, bracket: FoldBracket, levels: int = FOLD_LEVELS, samples: int = 8,
+                **scan_kw) -> Fold:
+    """Bisect ``bracket`` in W: at the midpoint, a local scan of ``samples`` ΔX values around the
+    pair's last position says whether the pair still exists. The fold's ΔX is the pair's mean at
+    the closest width where it exists, its error half their distance there."""
+    w_pair, w_none = bracket.W_pair, bracket.W_none
+    pair = bracket.zeros
+    for _ in range(levels):
+        w = 0.5 * (w_pair + w_none)
+        lo, hi = sorted(z.delta_x for z in pair)
+        xs = np.geomspace(max(SCAN_DX_MIN, 0.8 * lo), 1.25 * hi, samples)
+        if xs[-1] < SCAN_DX_MAX:  # the cold start needs ellipses along the flow apart
+            xs = np.append(xs, SCAN_DX_MAX)
+        s = scan_width(scene, w, xs=xs, **scan_kw)
+        found = _pair_near(s.zeros, lo, hi)
+        if found is not None:
+            w_pair, pair = w, found
+        else:
+            w_none = w
+    lo, hi = sorted(z.delta_x for z in pair)
+    side = "below" if w_pair < w_none else "above"
+    return Fold(0.5 * (w_pair + w_none), 0.5 * abs(w_none - w_pair), 0.5 * (lo + hi),
+                0.5 * (hi - lo), bracket.stable_branch, bracket.unstable_branch, side)
+
+
+def _pair_near(zeros: list[Zero], lo: float, hi: float):
+    """An adjacent stable–unstable pair of ``zeros`` within the window scanned around (lo, hi)."""
+    inside = [z for z in zeros if 0.8 * lo <= z.delta_x <= 1.25 * hi]
+    for z1, z2 in zip(inside, inside[1:]):
+        if z1.stable != z2.stable:
+            return (z1, z2)
+    return None
+
+
+# --- the diagram ------------------------------------------------------------------------------
+
+@dataclass
+class PhaseDiagram:
+    """Stationary interdistances of one (kind, Ca) against W: the scans, the branches continued
+    through them, the folds, the base scene (``scene``: a dict, ``Scene.from_dict``) and the wall
+    time of the whole computation."""
+
+    kind: str
+    Ca: float
+    scans: list[WidthScan]
+    branches: list[Branch]
+    folds: list[Fold]
+    wall_time_s: float
+    scene: dict = field(default_factory=dict)
+
+    @classmethod
+    def from_scans(cls, scans: list[WidthScan], folds: list[Fold] = (), wall_time_s: float = 0.0,
+                   scene: dict | None = None) -> "PhaseDiagram":
+        s0 = scans[0]
+        return cls(s0.kind, s0.Ca, sorted(scans, key=lambda s: math.inf if s.W is None else s.W),
+                   link_branches(scans), list(folds), wall_time_s, scene or s0.scene)
+
+    def points(self) -> list[dict]:
+        """Every stationary point as ``{kind, Ca, W, delta_x, stable, error, branch}``."""
+        return [{"kind": self.kind, "Ca": self.Ca, "W": w, "delta_x": x, "stable": b.stable,
+                 "error": e, "branch": b.id} for b in self.branches for w, x, e in b.points]
+
+    def to_dict(self) -> dict:
+        return {"kind": self.kind, "Ca": self.Ca, "scene": self.scene,
+                "wall_time_s": self.wall_time_s,
+                "widths": [_w_out(s.W) for s in self.scans],
+                "branches": [b.to_dict() for b in self.branches],
+                "folds": [f.to_dict() for f in self.folds],
+                "scans": [s.to_dict() for s in self.scans]}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "PhaseDiagram":
+        return cls(d["kind"], float(d["Ca"]), [WidthScan.from_dict(s) for s in d["scans"]],
+                   [Branch.from_dict(b) for b in d["branches"]],
+                   [Fold.from_dict(f) for f in d["folds"]], float(d["wall_time_s"]),
+                   d.get("scene", {}))
+
+    def to_json(self, indent: int | None = None) -> str:
+        return json.dumps(self.to_dict(), indent=indent, allow_nan=False)
+
+    @classmethod
+    def from_json(cls, text: str) -> "PhaseDiagram":
+        return cls.from_dict(json.loads(text))
