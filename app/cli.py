@@ -1,11 +1,13 @@
 """The ``pairflow`` command line: ``pairflow serve`` starts the explorer (:mod:`app.explorer`), ``pairflow run`` runs a
-scene headless (:mod:`solver.cli`, also ``python -m solver run``)."""
+scene headless (:mod:`solver.cli`, also ``python -m solver run``), ``pairflow sweep`` runs many on
+Dask (:mod:`solver.sweep`)."""
 from __future__ import annotations
 
 import argparse
 from collections.abc import Sequence
 
 from solver import cli as solver_cli  # light: the solver itself is imported by a run only
+from solver import sweep as solver_sweep
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -46,6 +48,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
 
     solver_cli.add_run_subparser(sub)
+    solver_sweep.add_sweep_subparser(sub)
     return parser
 
 
@@ -97,4 +100,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         serve(args.port, args.address, args.origins, args.show, args.max_running)
     elif args.command == "run":
         return solver_cli.run(args)
+    elif args.command == "sweep":
+        return solver_sweep.main_sweep(args)
     return 0

@@ -42,8 +42,8 @@ SCAN_T_MAX = 40.0
 ZERO_XTOL = 0.01
 """Bracket width (R) at which a zero is refined enough, or ``ZERO_XTOL_REL · ΔX`` if larger."""
 ZERO_XTOL_REL = 2e-3
-FOLD_LEVELS = 3
-"""Bisections in W of a fold's bracket (its W error: the width step / 2^(levels + 1))."""
+FOLD_LEVELS = 4
+"""Widths evaluated inside a fold's bracket, beyond its two ends (see :func:`locate_fold`)."""
 
 
 def scan_grid(W: float | None, dx_min: float = SCAN_DX_MIN, dx_max: float | None = None,
@@ -62,17 +62,19 @@ def scan_grid(W: float | None, dx_min: float = SCAN_DX_MIN, dx_max: float | None
 
 @dataclass
 class Sample:
-    """ΔU (R/τc) of a held pair at ΔX, with its settling error and relaxation time (τc)."""
+    """ΔU (R/τc) of a held pair at ΔX, with its settling error, relaxation time (τc) and relative
+    area error at its end (a warm-started chain of runs inherits its predecessors' drift)."""
 
     delta_x: float
     delta_u: float
     error: float
     t: float
     settled: bool
+    area_err: float = math.nan
 
     def to_dict(self) -> dict:
         return {"delta_x": self.delta_x, "delta_u": self.delta_u, "error": _num(self.error),
-                "t": self.t, "settled": bool(self.settled)}
+                "t": self.t, "settled": bool(self.settled), "area_err": _num(self.area_err)}
 
 
 @dataclass
@@ -110,7 +112,8 @@ class WidthScan:
     @classmethod
     def from_dict(cls, d: dict) -> "WidthScan":
         return cls(d["kind"], float(d["Ca"]), _w_in(d["W"]),
-                   [Sample(**{**s, "error": _inf(s["error"])}) for s in d["samples"]],
+                   [Sample(**{**s, "error": _inf(s["error"]),
+                              "area_err": _nan(s.get("area_err"))}) for s in d["samples"]],
                    [Zero(**{**z, "error": _inf(z["error"])}) for z in d["zeros"]], float(d["wall_s"]), d.get("stopped"),
                    d.get("scene", {}))
 
@@ -118,6 +121,10 @@ class WidthScan:
 def _num(x):
     """A float for JSON: non-finite values (an error never estimated) as None."""
     return float(x) if x is not None and math.isfinite(x) else None
+
+
+def _nan(x):
+    return math.nan if x is None else float(x)
 
 
 def _inf(x):
@@ -197,10 +204,15 @@ def scan_width(scene, W=..., *, xs=None, atol: float = SCAN_ATOL, t_max: float =
             stopped = stopped or f"refining ({a:.4g}, {b:.4g}): {exc}"
             continue
         zeros.append(_zero_with_settling(p, f, slope))
-    samples = [Sample(h.delta_x, h.delta_u, h.error, h.t, h.settled)
+    samples = [Sample(h.delta_x, h.delta_u, h.error, h.t, h.settled, _area_err(h))
                for _, h in sorted(f.runs.items())]
     return WidthScan(scene.kind, float(scene.Ca), scene.W, samples, zeros,
                      time.perf_counter() - t_wall, stopped, scene.to_dict())
+
+
+def _area_err(h) -> float:
+    sim = getattr(h, "simulation", None)
+    return float(sim.history.column("area_err")[-1]) if sim is not None else math.nan
 
 
 def _zero_with_settling(p: StationaryPoint, f: _HeldCurve, slope: float) -> Zero:
@@ -371,38 +383,52 @@ def _adjacent(s: WidthScan, z1: Zero, z2: Zero) -> bool:
     return not any(lo < z.delta_x < hi for z in s.zeros)
 
 
-def locate_fold(scene, bracket: FoldBracket, levels: int = FOLD_LEVELS, samples: int = 8,
-                **scan_kw) -> Fold:
-    """Bisect ``bracket`` in W: at the midpoint, a local scan of ``samples`` ΔX values around the
-    pair's last position says whether the pair still exists. The fold's ΔX is the pair's mean at
-    the closest width where it exists, its error half their distance there."""
-    w_pair, w_none = bracket.W_pair, bracket.W_none
-    pair = bracket.zeros
-    for _ in range(levels):
-        w = 0.5 * (w_pair + w_none)
-        lo, hi = sorted(z.delta_x for z in pair)
-        xs = np.geomspace(max(SCAN_DX_MIN, 0.8 * lo), 1.25 * hi, samples)
-        if xs[-1] < SCAN_DX_MAX:  # the cold start needs ellipses along the flow apart
-            xs = np.append(xs, SCAN_DX_MAX)
-        s = scan_width(scene, w, xs=xs, **scan_kw)
-        found = _pair_near(s.zeros, lo, hi)
-        if found is not None:
-            w_pair, pair = w, found
-        else:
-            w_none = w
-    lo, hi = sorted(z.delta_x for z in pair)
-    side = "below" if w_pair < w_none else "above"
-    return Fold(0.5 * (w_pair + w_none), 0.5 * abs(w_none - w_pair), 0.5 * (lo + hi),
-                0.5 * (hi - lo), bracket.stable_branch, bracket.unstable_branch, side)
+def locate_fold(scene, bracket: FoldBracket, levels: int = FOLD_LEVELS, atol: float = SCAN_ATOL,
+                t_max: float = SCAN_T_MAX, evaluator=None, xatol_rel: float = 2e-3) -> Fold:
+    """The saddle-node in ``bracket``: where the extremum of ΔU between the pair's two zeros (a
+    minimum when the stable zero is the nearer, a maximum otherwise) passes through zero.
 
+    The pair's *depth* at a width — that extremum, signed so that it is positive while the pair
+    exists — is found by a bounded scalar minimisation over held pairs (a window around the pair's
+    last position), and its zero in W by :func:`solver.analysis.refine_zero` from the bracket's
+    two widths, with at most ``levels`` further widths. Unlike counting sign changes on a grid,
+    this does not lose the pair where its two zeros are closer than the grid spacing.
+    ``W_error`` is the final sign-changing bracket of the depth; the fold's ΔX is the extremum's
+    position at the evaluated width nearest the fold, its error half the spread of the positions
+    at the final bracket's ends (plus the minimiser's tolerance).
+    """
+    import scipy.optimize
 
-def _pair_near(zeros: list[Zero], lo: float, hi: float):
-    """An adjacent stable–unstable pair of ``zeros`` within the window scanned around (lo, hi)."""
-    inside = [z for z in zeros if 0.8 * lo <= z.delta_x <= 1.25 * hi]
-    for z1, z2 in zip(inside, inside[1:]):
-        if z1.stable != z2.stable:
-            return (z1, z2)
-    return None
+    z1, z2 = sorted(bracket.zeros, key=lambda z: z.delta_x)
+    sign = -1.0 if z1.stable else 1.0  # ΔU < 0 between a stable and the next unstable zero
+    width = z2.delta_x - z1.delta_x
+    lo, hi = max(SCAN_DX_MIN, z1.delta_x - 0.2 * width), z2.delta_x + 0.2 * width
+    where: dict[float, float] = {}
+
+    def depth(W: float) -> float:
+        f = (evaluator or _HeldCurve)(scene.replace(W=W), atol, t_max)
+        # cold start far away (an ellipse along the flow must fit), then warm steps inwards
+        for x in np.geomspace(max(SCAN_DX_MAX, hi), hi, 4):
+            f(x)
+        r = scipy.optimize.minimize_scalar(lambda x: -sign * f(x), bounds=(lo, hi),
+                                           method="bounded",
+                                           options={"xatol": xatol_rel * lo, "maxiter": 30})
+        where[W] = float(r.x)
+        return float(-r.fun)
+
+    d_pair, d_none = depth(bracket.W_pair), depth(bracket.W_none)
+    if not (d_pair > 0 >= d_none):
+        raise ValueError(f"no fold between W = {bracket.W_pair:g} (depth {d_pair:.3g}) and "
+                         f"W = {bracket.W_none:g} (depth {d_none:.3g})")
+    (wa, da), (wb, db) = sorted([(bracket.W_pair, d_pair), (bracket.W_none, d_none)])
+    p = refine_zero(depth, wa, wb, da, db, xtol=(wb - wa) / 2 ** (levels + 1),
+                    max_evals=levels)
+    ends = [w for w, _ in p.samples if abs(w - p.delta_x) <= p.error + 1e-12]
+    xs = [where[w] for w in ends] or [where[bracket.W_pair]]
+    x_fold = where[min(where, key=lambda w: abs(w - p.delta_x))]
+    side = "below" if bracket.W_pair < bracket.W_none else "above"
+    return Fold(p.delta_x, p.error, x_fold, 0.5 * (max(xs) - min(xs)) + xatol_rel * lo,
+                bracket.stable_branch, bracket.unstable_branch, side)
 
 
 # --- the diagram ------------------------------------------------------------------------------

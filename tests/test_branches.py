@@ -1,0 +1,156 @@
+"""Stationary points, branches and folds (solver.branches): on a synthetic ΔU(ΔX; W) whose zeros
+and fold are known in closed form, and once on the real solver (the W = 13 bistable pair)."""
+from __future__ import annotations
+
+import math
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+import scipy.optimize
+
+from solver import branches
+from solver.branches import PhaseDiagram, WidthScan, Zero
+from solver.scene import Scene
+
+# ΔU = e^{−ΔX/4} (p(ΔX) + k(W)) / 40 with the cubic p = −(x − 3)(x − 8)(x − 20): zeros near 3
+# (stable), 8 (unstable), 20 (stable). k lifts p's local minimum between 3 and 8 through zero as
+# W falls below W_FOLD, where that pair annihilates; the far zero only moves a little.
+W_FOLD = 12.3
+
+
+def p(x):
+    return -(x - 3.0) * (x - 8.0) * (x - 20.0)
+
+
+_r = scipy.optimize.minimize_scalar(p, bounds=(3.0, 8.0), method="bounded",
+                                    options={"xatol": 1e-12})
+X_FOLD, K_FOLD = _r.x, -_r.fun
+
+
+def k(W):
+    return K_FOLD * (1.0 + 0.1 * (W_FOLD - W))
+
+
+def delta_u(x, W):
+    return math.exp(-x / 4.0) * (p(x) + k(W)) / 40.0
+
+
+def synthetic():
+    """An evaluator factory for scan_width: the synthetic ΔU, its calls counted."""
+    calls = []
+
+    class Curve:
+        def __init__(self, scene, atol, t_max):
+            self.W, self.runs = scene.W, {}
+
+        def __call__(self, x, atol=None):
+            x = float(x)
+            if x not in self.runs:
+                calls.append((self.W, x))
+                du = delta_u(x, self.W)
+                self.runs[x] = SimpleNamespace(delta_x=x, delta_u=du, error=0.0, t=0.0,
+                                               settled=True)
+            return self.runs[x].delta_u
+
+    return Curve, calls
+
+
+SCENE = Scene(kind="vesicle", W=13.0, Ca=10.0, dx0=10.0)
+
+
+def scan(W, **kw):
+    ev, _ = synthetic()
+    return branches.scan_width(SCENE, W, evaluator=ev, xs=np.geomspace(2.4, 30.0, 25), **kw)
+
+
+def test_scan_finds_and_classifies_every_zero():
+    s = scan(13.0)
+    expect = [scipy.optimize.brentq(lambda x: delta_u(x, 13.0), a, b)
+              for a, b in ((2.5, X_FOLD), (X_FOLD, 12.0), (12.0, 29.0))]
+    assert [z.stable for z in s.zeros] == [True, False, True]
+    for z, x in zip(s.zeros, expect):
+        assert abs(z.delta_x - x) <= z.error + 1e-12
+        assert z.error <= max(branches.ZERO_XTOL, branches.ZERO_XTOL_REL * x) * 1.01
+    assert s.stopped is None
+
+
+def test_below_the_fold_only_the_far_branch_is_left():
+    s = scan(11.0)
+    assert [z.stable for z in s.zeros] == [True]
+    assert s.zeros[0].delta_x > 12
+
+
+def test_branches_continue_in_W_and_the_fold_is_located():
+    widths = [10.0, 11.0, 12.0, 13.0, 14.0]
+    scans = [scan(W) for W in widths]
+    links = branches.link_branches(scans)
+    by_len = sorted(links, key=lambda b: -len(b.points))
+    far = by_len[0]
+    assert far.stable and [p[0] for p in far.points] == widths  # continuous through the fold
+    short = [b for b in links if b is not far]
+    assert sorted(b.stable for b in short) == [False, True]
+    assert all([p[0] for p in b.points] == [13.0, 14.0] for b in short)
+    (br,) = branches.fold_brackets(scans, links)
+    assert (br.W_pair, br.W_none) == (13.0, 12.0)
+    ev, calls = synthetic()
+    fold = branches.locate_fold(SCENE, br, levels=4, evaluator=ev)
+    assert abs(fold.W - W_FOLD) <= fold.W_error
+    assert fold.W_error < 0.05
+    assert abs(fold.delta_x - X_FOLD) <= fold.delta_x_error
+    assert fold.side == "above"
+    assert {fold.stable_branch, fold.unstable_branch} == {b.id for b in short}
+
+
+def test_a_branch_leaving_the_scanned_range_is_not_a_fold():
+    # the far zero (≈ 20) is outside the second scan's range: its branch ends, but alone
+    ev13, _ = synthetic()
+    s13 = branches.scan_width(SCENE, 13.0, evaluator=ev13, xs=np.geomspace(2.4, 30, 25))
+    s14 = branches.scan_width(SCENE, 14.0, evaluator=ev13, xs=np.geomspace(2.4, 18, 20))
+    links = branches.link_branches([s13, s14])
+    assert branches.fold_brackets([s13, s14], links) == []
+
+
+def test_alignment_prefers_the_nearest_zero_of_the_same_stability():
+    a = [Zero(3.0, 0.01, True), Zero(8.0, 0.01, False), Zero(20.0, 0.01, True)]
+    b = [Zero(21.0, 0.01, True)]
+    assert branches._align(a, b) == [(2, 0)]
+    assert branches._align(b, a) == [(0, 2)]
+    assert branches._align(a, [Zero(3.1, 0.01, False)]) == []  # stability must agree
+
+
+def test_phase_diagram_round_trips_through_json():
+    scans = [scan(W) for W in (12.0, 13.0, 14.0)]
+    fold = branches.Fold(12.5, 0.5, 4.7, 1.0, 1, 2, "above")
+    dg = PhaseDiagram.from_scans(scans, [fold], wall_time_s=3.0)
+    back = PhaseDiagram.from_json(dg.to_json())
+    assert back.to_dict() == dg.to_dict()
+    pts = back.points()
+    assert len(pts) == sum(len(s.zeros) for s in scans)
+    assert {p["kind"] for p in pts} == {"vesicle"} and all(p["Ca"] == 10.0 for p in pts)
+    assert WidthScan.from_dict(scans[0].to_dict()).zeros == scans[0].zeros
+
+
+def test_scan_grid_spacing():
+    xs = branches.scan_grid(13.0)
+    assert xs[0] == branches.SCAN_DX_MIN and xs[-1] == pytest.approx(2.4 * 13)
+    steps = np.diff(xs)
+    assert np.all(steps <= 13.0 / 3 + 1e-12)
+    assert np.all(xs[1:] <= xs[:-1] * branches.SCAN_RATIO + 1e-12)
+    with pytest.raises(ValueError, match="dx_min"):
+        branches.scan_grid(13.0, dx_min=5.0, dx_max=4.0)
+
+
+def test_real_scan_finds_the_bistable_pair_at_W13():
+    """Held pairs of the solver itself (N = 48, three samples then refinement): the short stable
+    branch near 3.19 and the unstable zero near 8.0 (N = 64: 3.194 and 8.026), ΔU going
+    + → − → + as ΔX grows."""
+    s = branches.scan_width(Scene(kind="vesicle", W=13.0, Ca=10.0, N=48, dx0=10.0),
+                            xs=[2.8, 3.6, 10.0])
+    assert s.stopped is None, s.stopped
+    assert [z.stable for z in s.zeros] == [True, False]
+    assert abs(s.zeros[0].delta_x - 3.19) < 0.03
+    assert abs(s.zeros[1].delta_x - 8.0) < 0.1
+    du = {round(x.delta_x, 6): x.delta_u for x in s.samples}
+    assert du[2.8] > 0 > du[3.6] and du[10.0] > 0
+    assert all(x.settled for x in s.samples)

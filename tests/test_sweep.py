@@ -1,0 +1,140 @@
+"""``pairflow sweep`` (solver.sweep): the grid syntax, resuming without recomputing, the Dask path
+against the serial one, the tidy table, the command line's errors."""
+from __future__ import annotations
+
+import csv
+import json
+
+import pytest
+
+from solver import sweep
+from solver.scene import Scene
+
+# free runs of tiny scenes: a fraction of a second each
+BASE = {"kind": "vesicle", "N": 32, "tol": 1e-3, "nu": 0.65}
+
+
+def tiny_specs():
+    return sweep.free_specs(BASE, ["vesicle", "drop"], [10.0], [6.0, 8.0], [5.0], t_end=0.3)
+
+
+def read(path):
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def numbers(rows):
+    """The rows without their wall times (the only column a recomputation may change)."""
+    return [{k: v for k, v in r.items() if k != "wall_s"} for r in rows]
+
+
+def test_parse_values():
+    assert sweep.parse_values("2,3.5", "W") == [2.0, 3.5]
+    assert sweep.parse_values("2:4:0.5", "W") == [2.0, 2.5, 3.0, 3.5, 4.0]
+    assert sweep.parse_values("5, 2:3:1 ,2", "W") == [2.0, 3.0, 5.0]
+    for bad in ("", "2:1:1", "2:4:0", "a", "1:2"):
+        with pytest.raises(ValueError, match="--W"):
+            sweep.parse_values(bad, "W")
+
+
+def test_sweep_resumes_without_recomputing(tmp_path, monkeypatch):
+    specs = tiny_specs()
+    first = sweep.sweep(specs, tmp_path, progress=False)
+    assert first["computed"] == len(specs) == 4 and not first["failures"]
+    table = read(tmp_path / "sweep.csv")
+    assert len(table) == 4 and {r["row"] for r in table} == {"free"}
+
+    calls = []
+    real = sweep.run_task
+    monkeypatch.setattr(sweep, "run_task", lambda spec: calls.append(spec) or real(spec))
+    again = sweep.sweep(specs, tmp_path, progress=False)
+    assert again["computed"] == 0 and calls == []
+    assert read(tmp_path / "sweep.csv") == table
+
+    # a task lost (or killed half-written) is the only one recomputed
+    victim = tmp_path / "tasks" / f"{sweep.task_key(specs[2])}.json"
+    victim.write_text('{"spec": ')
+    third = sweep.sweep(specs, tmp_path, progress=False)
+    assert third["computed"] == 1 and calls == [specs[2]]
+    assert numbers(read(tmp_path / "sweep.csv")) == numbers(table)  # the same numbers again
+
+
+def test_table_rows_reproduce_their_scene(tmp_path):
+    sweep.sweep(tiny_specs(), tmp_path, progress=False)
+    for row in read(tmp_path / "sweep.csv"):
+        sc = Scene.from_json(row["scene"])
+        assert (sc.kind, sc.Ca, sc.W, sc.N) == (row["kind"], float(row["Ca"]), float(row["W"]),
+                                                int(row["N"]))
+        assert float(row["t"]) == pytest.approx(0.3)
+        assert row["stopped"] == ""
+        assert float(row["delta_x"]) > 4.5  # moved from 5, not wildly
+
+
+def test_a_failing_task_is_reported_and_the_rest_finish(tmp_path, monkeypatch):
+    specs = tiny_specs()
+    real = sweep.run_task
+
+    def flaky(spec):
+        if spec is specs[1] or spec == specs[1]:
+            raise RuntimeError("worker lost")
+        return real(spec)
+
+    monkeypatch.setattr(sweep, "run_task", flaky)
+    out = sweep.sweep(specs, tmp_path, progress=False)
+    assert out["computed"] == 3 and len(out["failures"]) == 1
+    assert "worker lost" in out["failures"][0][1]
+    monkeypatch.setattr(sweep, "run_task", real)
+    assert sweep.sweep(specs, tmp_path, progress=False)["computed"] == 1  # retried
+
+
+def test_dask_path_gives_the_serial_table(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    specs = tiny_specs()
+    sweep.sweep(specs, tmp_path / "serial", progress=False)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=":0") as cluster, \
+            distributed.Client(cluster) as client:
+        out = sweep.sweep(specs, tmp_path / "dask", client=client, progress=False)
+    assert out["computed"] == len(specs) and not out["failures"]
+    a, b = read(tmp_path / "serial" / "sweep.csv"), read(tmp_path / "dask" / "sweep.csv")
+    assert numbers(a) == numbers(b)
+
+
+def test_held_sweep_continues_branches_and_locates_the_fold(tmp_path, monkeypatch):
+    """The held path of ``pairflow sweep`` end to end — scans per width, zeros into the table with
+    their branch ids, the fold task, the diagram file — on the synthetic ΔU(ΔX; W) of
+    test_branches (known fold at W = 12.3) in place of held pairs (the held pairs themselves are
+    tested in test_branches and test_analysis)."""
+    from solver import branches
+    from test_branches import W_FOLD, synthetic
+
+    curve, calls = synthetic()
+    monkeypatch.setattr(branches, "_HeldCurve", curve)
+    specs = sweep.scan_specs(BASE, ["vesicle"], [10.0], [11.0, 12.0, 13.0, 14.0], {})
+    out = sweep.sweep(specs, tmp_path, progress=False)
+    assert not out["failures"] and out["tasks"] == 5  # four scans and one fold
+    rows = read(tmp_path / "sweep.csv")
+    zeros = [r for r in rows if r["row"] == "zero"]
+    assert [(r["W"], r["stable"]) for r in zeros if float(r["delta_x"]) < 10] == [
+        ("13.0", "True"), ("13.0", "False"), ("14.0", "True"), ("14.0", "False")]
+    far = {r["branch"] for r in zeros if float(r["delta_x"]) > 10}
+    assert len(far) == 1  # one branch through all four widths
+    (fold,) = [r for r in rows if r["row"] == "fold"]
+    dg = json.loads((tmp_path / sweep.diagram_name("vesicle", 10.0)).read_text())
+    (f,) = dg["folds"]
+    assert abs(f["W"] - W_FOLD) <= f["W_error"] and float(fold["W"]) == f["W"]
+    assert len(dg["branches"]) == 3 and dg["wall_time_s"] > 0
+    n = len(calls)
+    sweep.sweep(specs, tmp_path, progress=False)
+    assert len(calls) == n  # resumed: nothing evaluated again
+
+
+def test_command_line_errors(capsys, tmp_path):
+    from app.cli import main
+
+    assert main(["sweep", "--W", "2:1:1", "--out", str(tmp_path)]) == 2
+    assert "--W '2:1:1'" in capsys.readouterr().err
+    assert main(["sweep", "--kind", "capsule", "--W", "6", "--out", str(tmp_path)]) == 2
+    assert "capsule" in capsys.readouterr().err
+    assert main(["sweep", "--W", "1.0", "--out", str(tmp_path)]) == 2  # narrower than the particle
+    assert "W=1.0" in capsys.readouterr().err
