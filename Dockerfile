@@ -20,6 +20,7 @@ WORKDIR /src
 COPY pyproject.toml README.md ./
 COPY solver ./solver
 COPY app ./app
+COPY static ./static
 RUN pip install . && rm -rf /src
 
 RUN useradd --create-home pairflow

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .analysis import HeldPair, StationaryPoint, hold_pair, refine_zero
+from .analysis import SETTLE_MIN_T, HeldPair, StationaryPoint, hold_pair, refine_zero
 from .simulation import SimulationStopped
 
 SCAN_DX_MIN = 2.4
@@ -38,7 +38,16 @@ SCAN_MAX_STEP_W = 1.0 / 3.0
 SCAN_ATOL = 1e-9
 """Absolute ΔU settling tolerance of the scan's samples (R/τc; relative: ``analysis.SETTLE_RTOL``)."""
 SCAN_T_MAX = 40.0
-"""Longest held relaxation of one sample (τc); warm-started samples settle in ~10."""
+"""Longest held relaxation of one sample (τc) at Ca ≤ 10; warm-started samples settle in ~10.
+Both this and the shortest relaxation (``analysis.SETTLE_MIN_T``) scale with the flow's time
+:func:`flow_time_scale`."""
+
+
+def flow_time_scale(scene) -> float:
+    """How much shorter than at Ca = 10 a held vesicle pair relaxes: ``min(1, 10/Ca)`` (a vesicle
+    under flow relaxes on the shear time ∝ 1/Ca; in weaker flow bending, on ~τc, takes over).
+    Drops relax by their line tension on ~1 τc whatever Ca: 1."""
+    return min(1.0, 10.0 / scene.Ca) if scene.kind == "vesicle" else 1.0
 ZERO_XTOL = 0.01
 """Bracket width (R) at which a zero is refined enough, or ``ZERO_XTOL_REL · ΔX`` if larger."""
 ZERO_XTOL_REL = 2e-3
@@ -143,14 +152,17 @@ class _HeldCurve:
     """ΔU(ΔX) of held pairs of one scene, each run warm-started from the nearest settled run."""
 
     def __init__(self, scene, atol: float, t_max: float):
-        self.scene, self.atol, self.t_max = scene, atol, t_max
+        scale = flow_time_scale(scene)
+        self.scene, self.atol, self.t_max = scene, atol, t_max * scale
+        self.t_min = SETTLE_MIN_T * scale
         self.runs: dict[float, HeldPair] = {}
 
     def __call__(self, x: float, atol: float | None = None) -> float:
         x = float(x)
         if x not in self.runs:
             start = min(self.runs.values(), key=lambda h: abs(h.delta_x - x), default=None)
-            self.runs[x] = hold_pair(self.scene, x, start=start, t_max=self.t_max,
+            self.runs[x] = hold_pair(self.scene, x, start=start, t_min=self.t_min,
+                                     t_max=self.t_max,
                                      tol=self.atol if atol is None else atol)
         return self.runs[x].delta_u
 
@@ -167,6 +179,7 @@ def scan_width(scene, W=..., *, xs=None, atol: float = SCAN_ATOL, t_max: float =
     its bracketing samples divided by the local slope. A run that stops (``SimulationStopped``,
     typically particles touching at small ΔX) ends the descent there, with the reason in
     ``stopped``. ``should_stop()`` (if given) is polled between runs; a True ends the scan early.
+    ``t_max`` is the longest relaxation at Ca ≤ 10 (scaled by :func:`flow_time_scale`).
     ``evaluator(scene, atol, t_max)`` makes the ΔU(ΔX) evaluator (default: held pairs); an
     evaluator is called as ``f(x, atol=None)`` and has ``runs`` (ΔX → object with ``delta_x``,
     ``delta_u``, ``error``, ``t``, ``settled``), as :class:`_HeldCurve` does.

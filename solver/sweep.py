@@ -450,36 +450,56 @@ def add_sweep_subparser(sub) -> argparse.ArgumentParser:
     return p
 
 
-def main_sweep(args: argparse.Namespace) -> int:
-    from .scene import SceneError
+def held_specs(base: dict, kinds, Cas, Ws, dx_max: float | None = None) -> list[dict]:
+    """The ``scan`` tasks of a held sweep (``dx_max``: the farthest ΔX, default per W)."""
+    from .branches import scan_grid
 
-    try:
-        kinds = [k.strip() for k in args.kind.split(",") if k.strip()]
-        Cas = parse_values(args.Ca, "Ca")
-        Ws = parse_values(args.W, "W")
-        base = {"kind": kinds[0], "N": args.N, "tol": args.tol, "nu": args.nu}
-        if args.analysis == "held":
-            from .branches import scan_grid
+    specs = []
+    for W in Ws:
+        kw = {} if dx_max is None else {"xs": [float(x) for x in scan_grid(W, dx_max=dx_max)]}
+        specs += scan_specs(base, kinds, Cas, [W], kw)
+    return specs
 
-            specs = []
-            for W in Ws:
-                kw = {} if args.dx_max is None else {
-                    "xs": [float(x) for x in scan_grid(W, dx_max=args.dx_max)]}
-                specs += scan_specs(base, kinds, Cas, [W], kw)
-        else:
-            specs = free_specs(base, kinds, Cas, Ws, parse_values(args.dx0, "dx0"), args.t_end)
-    except (ValueError, SceneError) as exc:
-        print(f"pairflow sweep: {exc}", file=sys.stderr)
-        return 2
-    client, cluster = make_client(args.scheduler, args.workers)
+
+def run_sweep(specs: list[dict], out: Path, scheduler: str | None = None,
+              workers: int | None = None, progress: bool = True, folds: bool = True) -> dict:
+    """:func:`sweep` on the client :func:`make_client` makes (closed afterwards)."""
+    client, cluster = make_client(scheduler, workers)
     try:
-        summary = sweep(specs, args.out, client, progress=not args.quiet,
-                        folds=not args.no_folds, scan_kw={})
+        return sweep(specs, out, client, progress=progress, folds=folds)
     finally:
         if client is not None:
             client.close()
         if cluster is not None:
             cluster.close()
+
+
+def specs_from_args(args: argparse.Namespace) -> list[dict]:
+    """The tasks ``pairflow sweep``'s options describe (ValueError / SceneError if invalid)."""
+    kinds = [k.strip() for k in args.kind.split(",") if k.strip()]
+    Cas = parse_values(args.Ca, "Ca")
+    Ws = parse_values(args.W, "W")
+    base = {"kind": kinds[0], "N": args.N, "tol": args.tol, "nu": args.nu}
+    if args.analysis == "held":
+        return held_specs(base, kinds, Cas, Ws, args.dx_max)
+    return free_specs(base, kinds, Cas, Ws, parse_values(args.dx0, "dx0"), args.t_end)
+
+
+def main_sweep(args: argparse.Namespace) -> int:
+    from .scene import SceneError
+
+    try:
+        specs = specs_from_args(args)
+    except (ValueError, SceneError) as exc:
+        print(f"pairflow sweep: {exc}", file=sys.stderr)
+        return 2
+    summary = run_sweep(specs, args.out, args.scheduler, args.workers, not args.quiet,
+                        not args.no_folds)
+    print_summary(summary)
+    return 1 if summary["failures"] else 0
+
+
+def print_summary(summary: dict) -> None:
     reused = summary["tasks"] - summary["computed"] - len(summary["failures"])
     print(f"{summary['computed']} tasks computed, {reused} reused, {len(summary['failures'])} "
           f"failed, in {summary['wall_time_s'] / 60:.1f} min; table {summary['table']} "
@@ -497,4 +517,3 @@ def main_sweep(args: argparse.Namespace) -> int:
         sc = spec["scene"]
         print(f"  FAILED {spec['task']} kind={sc['kind']} Ca={sc['Ca']} W={sc['W']}: {err}",
               file=sys.stderr)
-    return 1 if summary["failures"] else 0

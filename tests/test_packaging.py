@@ -139,8 +139,12 @@ def wheel(tmp_path_factory) -> zipfile.ZipFile:
 def test_wheel_holds_the_packages_and_the_entry_point(wheel):
     names = set(wheel.namelist())
     for path in ("solver/__init__.py", "solver/greens/__init__.py", "solver/flow.py",
-                 "app/__init__.py", "app/cli.py", "app/preview.py", "app/__main__.py"):
+                 "solver/sweep.py", "app/__init__.py", "app/cli.py", "app/preview.py",
+                 "app/__main__.py", "app/explorer/page.py", "pairflow_static/README.md"):
         assert path in names, f"{path} is not in the wheel"
+    # the precomputed phase diagrams the explorer shows ship with it
+    for path in (ROOT / "static").glob("phase_diagram_*.json"):
+        assert f"pairflow_static/{path.name}" in names, path.name
     assert not any(n.startswith("tests/") for n in names)
     (entry_points,) = [n for n in names if n.endswith(".dist-info/entry_points.txt")]
     text = wheel.read(entry_points).decode()
@@ -148,5 +152,5 @@ def test_wheel_holds_the_packages_and_the_entry_point(wheel):
     (metadata,) = [n for n in names if n.endswith(".dist-info/METADATA")]
     meta = wheel.read(metadata).decode()
     assert "Requires-Python: >=3.11" in meta
-    for dep in ("numpy", "numba", "scipy", "panel", "bokeh", "holoviews", "param"):
+    for dep in ("numpy", "numba", "scipy", "panel", "bokeh", "holoviews", "param", "dask"):
         assert re.search(rf"^Requires-Dist: {dep}\b", meta, flags=re.M), dep
