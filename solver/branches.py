@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .analysis import SETTLE_MIN_T, HeldPair, StationaryPoint, hold_pair, refine_zero
+from .analysis import HeldPair, StationaryPoint, hold_pair, refine_zero
 from .simulation import SimulationStopped
 
 SCAN_DX_MIN = 2.4
@@ -37,10 +37,13 @@ SCAN_MAX_STEP_W = 1.0 / 3.0
 """... and by at most this fraction of W."""
 SCAN_ATOL = 1e-9
 """Absolute ΔU settling tolerance of the scan's samples (R/τc; relative: ``analysis.SETTLE_RTOL``)."""
+SCAN_T_MIN = 5.0
+"""Shortest held relaxation of one sample (τc) at Ca ≤ 10, half of ``analysis.SETTLE_MIN_T``:
+the scan's samples start from their settled neighbour's shapes (measured at W = 13: the three
+zeros moved by ≤ 1e-3 R between 10, 5 and 3 τc, within their error bars)."""
 SCAN_T_MAX = 40.0
-"""Longest held relaxation of one sample (τc) at Ca ≤ 10; warm-started samples settle in ~10.
-Both this and the shortest relaxation (``analysis.SETTLE_MIN_T``) scale with the flow's time
-:func:`flow_time_scale`."""
+"""Longest held relaxation of one sample (τc) at Ca ≤ 10. Both limits scale with the flow's time
+(:func:`flow_time_scale`)."""
 
 
 def flow_time_scale(scene) -> float:
@@ -154,7 +157,7 @@ class _HeldCurve:
     def __init__(self, scene, atol: float, t_max: float):
         scale = flow_time_scale(scene)
         self.scene, self.atol, self.t_max = scene, atol, t_max * scale
-        self.t_min = SETTLE_MIN_T * scale
+        self.t_min = SCAN_T_MIN * scale
         self.runs: dict[float, HeldPair] = {}
 
     def __call__(self, x: float, atol: float | None = None) -> float:

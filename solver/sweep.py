@@ -33,7 +33,7 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-TASK_VERSION = 1
+TASK_VERSION = 2
 """Part of every task's key: bump it when a task's results would change for the same spec."""
 
 CSV_COLUMNS = ("row", "kind", "Ca", "W", "nu", "N", "tol", "delta_x", "delta_u", "error",
