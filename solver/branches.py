@@ -91,14 +91,19 @@ class Sample:
 
 @dataclass
 class Zero:
-    """A stationary interdistance of one scan: ``delta_x`` ± ``error`` (R), ``stable``."""
+    """A stationary interdistance of one scan: ``delta_x`` ± ``error`` (R), ``stable``, and
+    ``slope`` = dΔU/dΔX there (1/τc; < 0 where stable): ``1/|slope|`` is the time a pair takes
+    to relax back to it. Far out in strong confinement zeros exist where |slope| ~ 1e-7 /τc —
+    stationary points, but ones no pair would reach in any run."""
 
     delta_x: float
     error: float
     stable: bool
+    slope: float = math.nan
 
     def to_dict(self) -> dict:
-        return {"delta_x": self.delta_x, "error": _num(self.error), "stable": bool(self.stable)}
+        return {"delta_x": self.delta_x, "error": _num(self.error), "stable": bool(self.stable),
+                "slope": _num(self.slope)}
 
 
 @dataclass
@@ -126,7 +131,8 @@ class WidthScan:
         return cls(d["kind"], float(d["Ca"]), _w_in(d["W"]),
                    [Sample(**{**s, "error": _inf(s["error"]),
                               "area_err": _nan(s.get("area_err"))}) for s in d["samples"]],
-                   [Zero(**{**z, "error": _inf(z["error"])}) for z in d["zeros"]], float(d["wall_s"]), d.get("stopped"),
+                   [Zero(**{**z, "error": _inf(z["error"]), "slope": _nan(z.get("slope"))})
+                    for z in d["zeros"]], float(d["wall_s"]), d.get("stopped"),
                    d.get("scene", {}))
 
 
@@ -235,7 +241,9 @@ def _zero_with_settling(p: StationaryPoint, f: _HeldCurve, slope: float) -> Zero
     """The refined zero with the settling error of its two closest samples as a ΔX error."""
     near = sorted(f.runs.values(), key=lambda h: abs(h.delta_x - p.delta_x))[:2]
     settle = max(h.error for h in near) / slope if slope > 0 else math.inf
-    return Zero(p.delta_x, float(max(p.error, settle)), p.stable)
+    a, b = near
+    local = (b.delta_u - a.delta_u) / (b.delta_x - a.delta_x) if b.delta_x != a.delta_x else -0.0
+    return Zero(p.delta_x, float(max(p.error, settle)), p.stable, float(local))
 
 
 # --- continuation ---------------------------------------------------------------------------

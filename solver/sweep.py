@@ -33,11 +33,11 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-TASK_VERSION = 2
+TASK_VERSION = 3
 """Part of every task's key: bump it when a task's results would change for the same spec."""
 
 CSV_COLUMNS = ("row", "kind", "Ca", "W", "nu", "N", "tol", "delta_x", "delta_u", "error",
-               "stable", "branch", "t", "settled", "stopped", "task", "wall_s", "scene")
+               "stable", "slope", "branch", "t", "settled", "stopped", "task", "wall_s", "scene")
 """The tidy table's columns: ``row`` is sample | zero | fold | free; ``scene`` is the scene JSON
 (its ``dx0`` the row's ΔX) that reproduces the row."""
 
@@ -119,7 +119,8 @@ def run_task(spec: dict) -> dict:
     elif spec["task"] == "fold":
         bracket = branches.FoldBracket(
             spec["W_pair"], spec["W_none"],
-            tuple(branches.Zero(**z) for z in spec["zeros"]),
+            tuple(branches.Zero(**{**z, "slope": branches._nan(z.get("slope"))})
+                  for z in spec["zeros"]),
             spec["stable_branch"], spec["unstable_branch"])
         result = branches.locate_fold(scene, bracket, **spec.get("scan", {})).to_dict()
     elif spec["task"] == "free":
@@ -306,7 +307,7 @@ def table_rows(results: list[tuple[dict, dict]], diagrams) -> list[dict]:
             for z in res["zeros"]:
                 W = res["W"] if res["W"] != "inf" else None
                 rows.append(_row(kind, scene, row="zero", delta_x=z["delta_x"], error=z["error"],
-                                 stable=z["stable"], task=key, wall_s=wall,
+                                 stable=z["stable"], slope=z.get("slope"), task=key, wall_s=wall,
                                  branch=branch_of.get((kind, scene["Ca"], W, z["delta_x"]))))
         elif spec["task"] == "fold":
             row = _row(kind, scene, row="fold", delta_x=res["delta_x"],

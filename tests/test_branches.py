@@ -71,6 +71,8 @@ def test_scan_finds_and_classifies_every_zero():
     assert [z.stable for z in s.zeros] == [True, False, True]
     for z, x in zip(s.zeros, expect):
         assert abs(z.delta_x - x) <= z.error + 1e-12
+        dudx = (delta_u(x + 1e-6, 13.0) - delta_u(x - 1e-6, 13.0)) / 2e-6
+        assert z.slope == pytest.approx(dudx, rel=0.05) and (z.slope < 0) == z.stable
         assert z.error <= max(branches.ZERO_XTOL, branches.ZERO_XTOL_REL * x) * 1.01
     assert s.stopped is None
 
