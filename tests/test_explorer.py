@@ -400,7 +400,7 @@ def explorer_url():
     server = pn.serve({"/": create_app}, port=port, address="127.0.0.1", threaded=True,
                       show=False, verbose=False, websocket_origin=[f"127.0.0.1:{port}"],
                       liveness=True, check_unused_sessions_milliseconds=200,
-                      unused_session_lifetime_milliseconds=500)
+                      unused_session_lifetime_milliseconds=5000)
     base = f"http://127.0.0.1:{port}"
     wait_for_liveness(f"{base}/liveness")
     yield f"{base}/"

@@ -6,6 +6,8 @@ streams particle contours, streamlines and ΔX(t) to Bokeh plots.
 - :mod:`.slots` — the host-wide cap on running simulations (``--max-running``);
 - :mod:`.streamlines` — stream function ψ on a grid, whose iso-lines are the streamlines;
 - :mod:`.plots` — the Bokeh figures and how a frame updates them;
+- :mod:`.phase` — the "Phase diagram" view: precomputed branches, the running scene on them,
+  a scan of the current W on demand;
 - :mod:`.page` — one session: controls, plots, worker (:func:`create_app`).
 
 ``pairflow serve`` serves :func:`create_app`; ``panel serve app/explorer/serve.py`` works too.

@@ -19,6 +19,7 @@ import panel as pn
 from solver.scene import Scene, SceneError
 
 from .model import ACCURACY, AS_LOADED, ExplorerModel, paper_reference
+from .phase import PhaseView
 from .plots import ExplorerPlots
 from .slots import SLOTS, RunSlots
 from .worker import Frame, Worker
@@ -37,7 +38,8 @@ def _fmt(v, spec=".3g", unit="") -> str:
 
 class ExplorerPage:
     """Controls bound to an :class:`ExplorerModel`, the :class:`ExplorerPlots`, one
-    :class:`Worker`; ``layout`` is the servable page."""
+    :class:`Worker`, the :class:`~app.explorer.phase.PhaseView`; ``layout`` is the servable
+    page."""
 
     def __init__(self, model: ExplorerModel | None = None, doc=None, autorun: bool = False,
                  slots: RunSlots = SLOTS):
@@ -56,6 +58,8 @@ class ExplorerPage:
                              field_mode=self.model.field_mode, speed=self.model.speed_value)
         self.plots.set_reference(paper_reference(self._scene))
         self._describe(self._scene)
+        self.phase = PhaseView(self.model, doc=doc, slots=slots)
+        self.phase.set_scene(self._scene)
         self.layout = self._build_layout()
         self.model.param.watch(self._scene_edited, list(_SCENE_PARAMS))
         self.model.param.watch(lambda e: self.plots.set_units(e.new), ["units"])
@@ -72,6 +76,11 @@ class ExplorerPage:
         self.worker.start()
         if self._autorun:
             self.worker.run()
+
+    def stop(self) -> None:
+        """Stop the worker and a running phase-diagram scan (the session is gone)."""
+        self.worker.stop()
+        self.phase.stop()
 
     # ---- controls ----------------------------------------------------------------------------
     def _build_controls(self) -> None:
@@ -131,6 +140,8 @@ class ExplorerPage:
         diagnostics = pn.Card(
             pn.Row(pn.pane.Bokeh(p.errors), pn.pane.Bokeh(p.steps), self.stats),
             title="Diagnostics", sizing_mode="stretch_width")
+        self.phase_card = pn.Card(self.phase.layout, title="Phase diagram", collapsed=True,
+                                  sizing_mode="stretch_width")
         sidebar = pn.Column(
             pn.pane.HTML("<h2 style='margin:4px 0'>pairflow</h2>"
                          "<div>Soft particles pairing in Poiseuille flow between two walls "
@@ -146,7 +157,7 @@ class ExplorerPage:
             width=320,
         )
         main = pn.Column(self.status, self.alert, self.scene_note, self.channel_card, dynamics,
-                         diagnostics, sizing_mode="stretch_width")
+                         self.phase_card, diagnostics, sizing_mode="stretch_width")
         return pn.Row(sidebar, main, sizing_mode="stretch_width")
 
     # ---- actions -----------------------------------------------------------------------------
@@ -185,6 +196,7 @@ class ExplorerPage:
         self._scene = scene
         self.plots.set_reference(paper_reference(scene))
         self._describe(scene)
+        self.phase.set_scene(scene)
         self.worker.reset(scene)
 
     def _field_changed(self, *events) -> None:
@@ -226,6 +238,7 @@ class ExplorerPage:
 
     def _draw(self, frame: Frame) -> None:
         self.plots.apply(frame)
+        self.phase.show_frame(frame)
         colour = _STATUS_COLOURS.get(frame.status, "#555555")
         msg = f": {html.escape(frame.message)}" if frame.message else ""
         if frame.status == "error":
@@ -314,5 +327,5 @@ def create_app(model: ExplorerModel | None = None, autorun: bool | None = None):
                         autorun=served if autorun is None else autorun)
     if served:
         pn.state.onload(page.start)
-        pn.state.on_session_destroyed(lambda ctx: page.worker.stop())
+        pn.state.on_session_destroyed(lambda ctx: page.stop())
     return page.layout
