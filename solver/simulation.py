@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
+import threadpoolctl
 from threadpoolctl import ThreadpoolController
 
 from . import paper_scheme, stepper
@@ -319,6 +320,7 @@ def _one_blas_thread():
     global _BLAS_USERS, _BLAS_LIMITER
     with _BLAS_LOCK:
         if _BLAS_USERS == 0:
+            _release_blas_control()
             _BLAS_LIMITER = _blas_controller().limit(limits=1, user_api="blas")
         _BLAS_USERS += 1
     try:
@@ -327,8 +329,21 @@ def _one_blas_thread():
         with _BLAS_LOCK:
             _BLAS_USERS -= 1
             if _BLAS_USERS == 0:
+                _release_blas_control()
                 _BLAS_LIMITER.restore_original_limits()
+                _release_blas_control()
                 _BLAS_LIMITER = None
+
+
+def _release_blas_control() -> None:
+    """threadpoolctl ≥ 3.6 lets only the first thread that set an OpenBLAS (pthreads) limit set
+    one again; others silently do nothing. The explorer steps in worker threads after the main
+    thread warmed up: without this their limit was a no-op and 2 BLAS threads fighting on 2 shared
+    cores made the explorer ~30× slower. Under ``_BLAS_LOCK`` only one thread sets limits."""
+    clear = getattr(getattr(threadpoolctl, "OpenBLASController", None),
+                    "clear_controlling_thread", None)
+    if clear is not None:
+        clear(force=True)
 
 
 def _mirror_symmetrise(c: Curve) -> Curve:

@@ -171,3 +171,26 @@ def test_a_step_shortened_to_land_on_a_time_keeps_the_step_size():
     assert sim.dt >= dt  # the next step is not stuck at the landing step's size
     assert sim.advance(t0 + 0.5)
     assert sim.state.t == pytest.approx(t0 + 0.5, abs=1e-12)
+
+
+def test_steps_in_any_thread_run_on_one_blas_thread():
+    """The per-step BLAS limit must hold in a worker thread after the main thread has stepped
+    (threadpoolctl ≥ 3.6 hands OpenBLAS limits to the first thread that set one; the explorer's
+    workers silently ran with every BLAS thread, ~30× slower on 2 shared cores)."""
+    import threading
+
+    from solver import simulation as S
+
+    def threads_inside():
+        with S._one_blas_thread():
+            return [c.get_num_threads() for c in S._blas_controller().lib_controllers
+                    if c.user_api == "blas"]
+
+    sim = S.Simulation(Scene(kind="vesicle", W=6.0, Ca=10.0, N=32, dx0=5.0))
+    assert sim.step()
+    assert set(threads_inside()) <= {1}
+    seen = []
+    t = threading.Thread(target=lambda: seen.append(threads_inside()))
+    t.start()
+    t.join()
+    assert seen and set(seen[0]) <= {1}
