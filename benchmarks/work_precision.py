@@ -1,16 +1,26 @@
 """Work against precision: our semi-implicit scheme against the paper's explicit one (issue 5).
 
-    python benchmarks/work_precision.py [--quick] [--out benchmarks/results/work_precision.json]
+    python benchmarks/work_precision.py [--quick] [--no-relaxed | --relaxed-only]
+                                        [--out benchmarks/results/work_precision.json]
 
 Two scenes: the paper's accuracy scene (two vesicles, ν = 0.65, W = 2, Ca = 10, ΔX_init = 4) and
 a drop pair (Ca = 0.3, W = 6, ΔX_init = 4). Each run goes from the initial ellipses to ``T`` τc;
 measured are ΔX(T) and the relative area and perimeter errors at T. ``T`` is 0.25 τc, during the
-shapes' relaxation, not after it (the W = 2 parachutes form in ~5 τc): the paper's scheme is
-limited by its penalty spring to Δt = 0.7 × 2.9e-5 at N = 120 (5e4 explicit steps, ~50 wall
-minutes, per τc here), so a horizon past the relaxation is out of reach for its sweep. The reference is our scheme at the finest N and tolerance;
-its uncertainty is the largest change of ΔX(T) when either is coarsened one notch, and errors
-below it are not claimed. Our scheme is swept over N and the adaptive tolerance, the paper's over
-N and Δt (its explicit stability bound excludes larger steps: such runs stop, and are listed).
+shapes' relaxation, not after it: the paper's scheme is limited by its penalty spring to
+Δt = 0.7 × 2.9e-5 at N = 120 (5e4 explicit steps, ~25–50 wall minutes, per τc here), so a
+horizon past the relaxation is out of reach for its full sweep. A second horizon, ``RELAXED_T``
+= 2 τc, is run for the W = 2 vesicles only (entry ``"vesicles W=2 Ca=10 T=2"``, speed-ups under
+``speedup_vs_paper_relaxed``): by then the fast relaxation is over (a particle's bending energy
+falls from 7.9 to 6.3 by t = 0.5 and rises to 8.2 by t = 1.5; from t = 2 to 8 it changes by
+2 % and its height by 0.4 %), though ΔX itself keeps drifting for hundreds of τc. There the
+paper's scheme runs at its cheapest N = 48 only, at the same Δt as in the sweep (~4e4 explicit
+steps, ~10 wall minutes); ours over the same N and tol; the reference is built the same way at
+that T. ``--no-relaxed`` skips it; ``--relaxed-only`` runs it alone, keeping the
+primary horizon from the existing ``--out`` file. The reference is our scheme at the finest N
+and tolerance; its uncertainty is the largest change of ΔX(T) when either is coarsened one
+notch, and errors below it are not claimed. Our scheme is swept over N and the adaptive
+tolerance, the paper's over N and Δt (its explicit stability bound excludes larger steps: such
+runs stop, and are listed).
 
 Every point goes into ``benchmarks/results/work_precision.json`` with the speed-ups of ours over
 the paper's at matched relative ΔX error (``speedup_vs_paper``: for each target error, the paper's
@@ -38,25 +48,38 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from solver.scene import Scene  # noqa: E402
-from solver.simulation import Simulation  # noqa: E402
+from solver.simulation import T_EPS, Simulation  # noqa: E402
 
 SCENES = {
     "vesicles W=2 Ca=10": dict(kind="vesicle", W=2.0, Ca=10.0, dx0=4.0),
     "drops W=6 Ca=0.3": dict(kind="drop", W=6.0, Ca=0.3, dx0=4.0),
 }
 TARGETS = (1e-3, 1e-5)
+RELAXED_T = 2.0
+"""The W = 2 vesicle scene's second horizon, past the fast initial relaxation."""
+
+
+def advance_counting(sim: Simulation, t_end: float) -> tuple[bool, int]:
+    """``sim.advance(t_end)`` counting the accepted steps (the History is thinned past
+    ``HISTORY_CAP`` rows, so its length undercounts a long explicit run)."""
+    steps = 0
+    while sim.state.t < t_end - T_EPS:
+        if not sim.step(max_dt=t_end - sim.state.t):
+            return False, steps
+        steps += 1
+    return True, steps
 
 
 def run(opts: dict, T: float, **numerics) -> dict:
     """One run to ``T``; its ΔX, errors, wall time, steps (or why it stopped)."""
     sim = Simulation(Scene(**opts, **numerics, t_end=T))
     t0 = time.perf_counter()
-    ok = sim.advance(T)
+    ok, steps = advance_counting(sim, T)
     wall = time.perf_counter() - t0
     h = sim.history
     return {**numerics, "dt_used": sim.dt, "ok": ok,
             "stopped": None if ok else str(sim.stopped),
-            "delta_x": sim.delta_x(), "t": sim.state.t, "wall_s": wall, "steps": len(h) - 1,
+            "delta_x": sim.delta_x(), "t": sim.state.t, "wall_s": wall, "steps": steps,
             "area_err": float(h.column("area_err")[-1]),
             "perimeter_err": float(h.column("perimeter_err")[-1])}
 
@@ -102,6 +125,31 @@ def speedups(ours, paper, floor):
     return out, detail
 
 
+def compare(opts: dict, title: str, T: float, ref_N: int, ref_tol: float, ours_plan,
+            paper_plan) -> dict:
+    """One scene to ``T``: the reference and its uncertainty, our sweep, the paper's, the
+    speed-ups at matched ΔX error."""
+    print(title, flush=True)
+    ref = run(opts, T, N=ref_N, tol=ref_tol)
+    coarser = [run(opts, T, N=ref_N * 3 // 4, tol=ref_tol), run(opts, T, N=ref_N,
+                                                                tol=ref_tol * 10)]
+    unc = max(abs(c["delta_x"] - ref["delta_x"]) for c in coarser)
+    ref["uncertainty"] = unc
+    ref["uncertainty_rel"] = unc / abs(ref["delta_x"])
+    ref["coarser"] = coarser
+    print(f"  reference N={ref_N} tol={ref_tol:g}: ΔX = {ref['delta_x']:.10f} ± {unc:.1e}"
+          f" ({ref['wall_s']:.1f} s)", flush=True)
+    ours = sweep(opts, T, [dict(p, scheme="implicit") for p in ours_plan])
+    paper = sweep(opts, T, [dict(p, scheme="paper") for p in paper_plan])
+    for r in ours + paper:
+        r["rel_err"] = abs(r["delta_x"] - ref["delta_x"]) / abs(ref["delta_x"])
+    s, detail = speedups(ours, paper, ref["uncertainty_rel"])
+    for k, v in s.items():
+        print(f"  speed-up at relative ΔX error {k}: {v:.0f}×", flush=True)
+    return {"T": T, "options": opts, "reference": ref, "ours": ours, "paper": paper,
+            "speedup_vs_paper": s, "speedup_detail": detail}
+
+
 def plot(results, html: Path, png: Path) -> None:
     from bokeh.io import output_file, save
     from bokeh.layouts import row
@@ -129,7 +177,7 @@ def plot(results, html: Path, png: Path) -> None:
         with sync_playwright() as pw:
             b = pw.chromium.launch(executable_path="/usr/bin/chromium",
                                    args=["--headless", "--no-sandbox", "--disable-gpu"])
-            page = b.new_page(viewport={"width": 1100, "height": 480})
+            page = b.new_page(viewport={"width": 540 * len(figs) + 40, "height": 480})
             page.goto(html.resolve().as_uri())
             page.wait_for_timeout(1500)
             page.screenshot(path=str(png))
@@ -141,6 +189,11 @@ def plot(results, html: Path, png: Path) -> None:
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="T = 0.05 τc and fewer points (about a minute)")
+    ap.add_argument("--no-relaxed", action="store_true",
+                    help=f"skip the W = 2 scene's second horizon T = {RELAXED_T:g} τc (~15 min)")
+    ap.add_argument("--relaxed-only", action="store_true",
+                    help="run only the second horizon; keep the primary one's results from the "
+                         "existing --out file")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "work_precision.json"))
     args = ap.parse_args(argv)
     T = 0.05 if args.quick else 0.25
@@ -156,35 +209,35 @@ def main(argv=None):
                              (((48, 1e-3),) if args.quick else
                               ((48, 1e-3), (64, 1e-3), (64, 1e-4), (96, 1e-4), (120, 1e-4)))],
     }
-    results = {}
-    for name, opts in SCENES.items():
-        paper_plan = paper_plans[name]
-        print(f"{name}, T = {T} τc", flush=True)
-        ref = run(opts, T, N=ref_N, tol=ref_tol)
-        coarser = [run(opts, T, N=ref_N * 3 // 4, tol=ref_tol), run(opts, T, N=ref_N,
-                                                                    tol=ref_tol * 10)]
-        unc = max(abs(c["delta_x"] - ref["delta_x"]) for c in coarser)
-        ref["uncertainty"] = unc
-        ref["uncertainty_rel"] = unc / abs(ref["delta_x"])
-        ref["coarser"] = coarser
-        print(f"  reference N={ref_N} tol={ref_tol:g}: ΔX = {ref['delta_x']:.10f} ± {unc:.1e}"
-              f" ({ref['wall_s']:.1f} s)", flush=True)
-        ours = sweep(opts, T, [dict(p, scheme="implicit") for p in ours_plan])
-        paper = sweep(opts, T, [dict(p, scheme="paper") for p in paper_plan])
-        for r in ours + paper:
-            r["rel_err"] = abs(r["delta_x"] - ref["delta_x"]) / abs(ref["delta_x"])
-        s, detail = speedups(ours, paper, ref["uncertainty_rel"])
-        for k, v in s.items():
-            print(f"  speed-up at relative ΔX error {k}: {v:.0f}×", flush=True)
-        results[name] = {"T": T, "options": opts, "reference": ref, "ours": ours,
-                         "paper": paper, "speedup_vs_paper": s, "speedup_detail": detail}
     out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
+    results = {}
+    if args.relaxed_only:
+        old = json.loads(out.read_text())["scenes"]
+        results = {name: old[name] for name in SCENES}
+    else:
+        for name, opts in SCENES.items():
+            results[name] = compare(opts, f"{name}, T = {T} τc", T, ref_N, ref_tol, ours_plan,
+                                    paper_plans[name])
     main_scene = next(iter(SCENES))
+    relaxed = None
+    if not args.quick and not args.no_relaxed:
+        # past the relaxation: the paper's scheme at its cheapest N only (8× the primary
+        # horizon's explicit steps), ours over the same N and tol, the same reference at T
+        relaxed = f"{main_scene} T={RELAXED_T:g}"
+        results[relaxed] = compare(SCENES[main_scene], f"{relaxed}, T = {RELAXED_T} τc",
+                                   RELAXED_T, ref_N, ref_tol, ours_plan,
+                                   paper_plans[main_scene][:1])
+    out.parent.mkdir(parents=True, exist_ok=True)
+    extra = {} if relaxed is None else {
+        "speedup_vs_paper_relaxed": results[relaxed]["speedup_vs_paper"],
+        "speedup_scene_relaxed": relaxed}
     out.write_text(json.dumps({
         "scenes": results,
         "speedup_vs_paper": results[main_scene]["speedup_vs_paper"],
-        "speedup_scene": main_scene,
+        "speedup_scene": main_scene, **extra,
+        "machine_note": "2 cores, shared with other computations during the run: wall times are "
+                        "upper bounds; each scene's runs are measured one after another in one "
+                        "run",
         "peak_rss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
     }, indent=1, default=lambda v: None if isinstance(v, float) and math.isnan(v) else v))
     plot(results, out.with_suffix(".html"), out.with_suffix(".png"))
