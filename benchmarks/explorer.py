@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import socket
 import subprocess
 import sys
@@ -56,6 +57,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
     from playwright.sync_api import sync_playwright
 
+    load_start = os.getloadavg()
     port = free_port()
     proc = subprocess.Popen([sys.executable, "-m", "app", "serve", "--port", str(port),
                              "--address", "127.0.0.1"], cwd=ROOT,
@@ -106,7 +108,11 @@ def main(argv=None):
         "tau_per_second": (ts[-1] - ts[0]) / wall if len(ts) > 1 else None,
         "t_start": ts[0] if ts else None, "t_end": ts[-1] if ts else None,
         "note": "sampled every 0.05 s, so frames above ~20/s are undercounted; browser and solver "
-                "share this machine's 2 cores",
+                "share this machine's 2 cores, which other computations also shared during the "
+                "run (load_average: 1-minute load at the start and the end)",
+        "load_average": [load_start[0], os.getloadavg()[0]],
+        "blas_env": {k: os.environ[k] for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")
+                     if k in os.environ},
         "screenshot": Path(args.out).with_suffix(".png").name,
     }
     Path(args.out).write_text(json.dumps(result, indent=1))
