@@ -179,7 +179,7 @@ class _HeldCurve:
 
 def scan_width(scene, W=..., *, xs=None, atol: float = SCAN_ATOL, t_max: float = SCAN_T_MAX,
                xtol: float = ZERO_XTOL, xtol_rel: float = ZERO_XTOL_REL,
-               should_stop=None, evaluator=None) -> WidthScan:
+               should_stop=None, evaluator=None, on_sample=None) -> WidthScan:
     """Scan ΔU(ΔX) of ``scene``'s pair at width ``W`` (default the scene's) over ``xs`` (default
     :func:`scan_grid`), from far to near (the first run starts cold from the scene's shapes, an
     ellipse along the flow being valid only far enough apart), then refine every sign change.
@@ -188,6 +188,7 @@ def scan_width(scene, W=..., *, xs=None, atol: float = SCAN_ATOL, t_max: float =
     its bracketing samples divided by the local slope. A run that stops (``SimulationStopped``,
     typically particles touching at small ΔX) ends the descent there, with the reason in
     ``stopped``. ``should_stop()`` (if given) is polled between runs; a True ends the scan early.
+    ``on_sample(n)`` (if given) is called after each new held run, ``n`` runs so far (progress).
     ``t_max`` is the longest relaxation at Ca ≤ 10 (scaled by :func:`flow_time_scale`).
     ``evaluator(scene, atol, t_max)`` makes the ΔU(ΔX) evaluator (default: held pairs); an
     evaluator is called as ``f(x, atol=None)`` and has ``runs`` (ΔX → object with ``delta_x``,
@@ -197,7 +198,15 @@ def scan_width(scene, W=..., *, xs=None, atol: float = SCAN_ATOL, t_max: float =
     if W is not ...:
         scene = scene.replace(W=W)
     xs = scan_grid(scene.W) if xs is None else np.sort(np.asarray(xs, dtype=float))
-    f = (evaluator or _HeldCurve)(scene, atol, t_max)
+    held = (evaluator or _HeldCurve)(scene, atol, t_max)
+
+    def f(x, atol=None):
+        n = len(held.runs)
+        try:
+            return held(x, atol)
+        finally:
+            if on_sample is not None and len(held.runs) != n:
+                on_sample(len(held.runs))
     stopped = None
     for x in xs[::-1]:
         if should_stop is not None and should_stop():
@@ -209,7 +218,7 @@ def scan_width(scene, W=..., *, xs=None, atol: float = SCAN_ATOL, t_max: float =
             stopped = f"at ΔX = {x:.4g}: {exc}"
             break
     zeros = []
-    scan = sorted((h.delta_x, h.delta_u) for h in f.runs.values())
+    scan = sorted((h.delta_x, h.delta_u) for h in held.runs.values())
     for (a, fa), (b, fb) in zip(scan, scan[1:]):
         if should_stop is not None and should_stop():
             stopped = stopped or "interrupted"
@@ -225,9 +234,9 @@ def scan_width(scene, W=..., *, xs=None, atol: float = SCAN_ATOL, t_max: float =
         except SimulationStopped as exc:
             stopped = stopped or f"refining ({a:.4g}, {b:.4g}): {exc}"
             continue
-        zeros.append(_zero_with_settling(p, f, slope))
+        zeros.append(_zero_with_settling(p, held, slope))
     samples = [Sample(h.delta_x, h.delta_u, h.error, h.t, h.settled, _area_err(h))
-               for _, h in sorted(f.runs.items())]
+               for _, h in sorted(held.runs.items())]
     return WidthScan(scene.kind, float(scene.Ca), scene.W, samples, zeros,
                      time.perf_counter() - t_wall, stopped, scene.to_dict())
 

@@ -65,7 +65,9 @@ def scan(W, **kw):
 
 
 def test_scan_finds_and_classifies_every_zero():
-    s = scan(13.0)
+    progress = []
+    s = scan(13.0, on_sample=progress.append)
+    assert progress == list(range(1, len(s.samples) + 1))  # one report per new held run
     expect = [scipy.optimize.brentq(lambda x: delta_u(x, 13.0), a, b)
               for a, b in ((2.5, X_FOLD), (X_FOLD, 12.0), (12.0, 29.0))]
     assert [z.stable for z in s.zeros] == [True, False, True]

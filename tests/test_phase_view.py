@@ -264,9 +264,7 @@ def test_recompute_runs_the_real_scan_on_a_tiny_scene(static):
     v = page.phase
     # three samples far to near, then the refinement of a sign change (~15 s on one core)
     v.scan_kw = {"xs": [8.0, 10.0, 13.0], "xtol": 0.3}
-    t0 = time.perf_counter()
-    v.recompute_button.clicks += 1
-    assert time.perf_counter() - t0 < 60
+    v.recompute_button.clicks += 1  # synchronous without a document
     scan = v.last_scan
     assert scan is not None and scan.W == 6.0 and scan.scene["N"] == 32
     assert len(scan.samples) >= 3

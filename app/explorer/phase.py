@@ -222,26 +222,6 @@ class ScanUpdate:
         return self.state in ("queued", "computing")
 
 
-class _Counted:
-    """scan_width's evaluator with a report after each new ΔX sample (scan_width has no progress
-    hook; its evaluator seam is the one place that sees each run)."""
-
-    def __init__(self, inner, on_sample: Callable[[int], None]):
-        self.inner, self.on_sample = inner, on_sample
-
-    @property
-    def runs(self):
-        return self.inner.runs
-
-    def __call__(self, x, atol=None):
-        n = len(self.inner.runs)
-        try:
-            return self.inner(x, atol)
-        finally:
-            if len(self.inner.runs) != n:
-                self.on_sample(len(self.inner.runs))
-
-
 class ScanJob:
     """At most one :func:`~solver.branches.scan_width` at a time, in a thread (``threaded``) or
     on the caller's. ``deliver(update)`` runs through ``schedule`` (the document's thread when
@@ -315,9 +295,10 @@ class ScanJob:
                                     message="cancelled while waiting for a run slot")
             else:
                 self._post(ScanUpdate("computing", W, 0, time.perf_counter() - t0))
-                kw = dict(scan_kw)
-                kw["evaluator"] = self._counting(kw.pop("evaluator", None), W, t0)
-                scan = branches.scan_width(scene, should_stop=self._cancel.is_set, **kw)
+                scan = branches.scan_width(
+                    scene, should_stop=self._cancel.is_set, **scan_kw,
+                    on_sample=lambda n: self._post(
+                        ScanUpdate("computing", W, n, time.perf_counter() - t0)))
                 state = "cancelled" if self._cancel.is_set() else "done"
                 update = ScanUpdate(state, W, len(scan.samples), time.perf_counter() - t0, scan,
                                     scan.stopped or "")
@@ -341,14 +322,6 @@ class ScanJob:
             if self.slots.acquire(self, timeout=0.25):
                 return True
         return False
-
-    def _counting(self, evaluator, W, t0: float):
-        inner = evaluator or branches._HeldCurve
-
-        def make(scene, atol, t_max):
-            return _Counted(inner(scene, atol, t_max), lambda n: self._post(
-                ScanUpdate("computing", W, n, time.perf_counter() - t0)))
-        return make
 
     def _post(self, update: ScanUpdate) -> None:
         with self._lock:
