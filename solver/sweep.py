@@ -397,9 +397,12 @@ def make_client(scheduler: str | None, workers: int | None):
     if scheduler:
         return Client(scheduler), None
     n = workers or os.cpu_count() or 1
+    # the dashboard on a free port (":0"): a second sweep on the host must not fail on 8787
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                           dashboard_address=None)
-    return Client(cluster), cluster
+                           dashboard_address=":0")
+    client = Client(cluster)
+    print(f"Dask LocalCluster: {n} workers, dashboard {client.dashboard_link}", file=sys.stderr)
+    return client, cluster
 
 
 # --- the command line -----------------------------------------------------------------------------
