@@ -9,7 +9,8 @@ interrupted part; a part's wall time is only a measurement when all its tasks we
 that run, which the JSON says under ``computed`` / ``reused``):
 
 - ``ca10``: vesicles (ν = 0.65), Ca = 10, 24 widths from 2 to 20 (denser near the fold);
-- ``ca100``: the same at Ca = 100 (fewer widths: each costs ~5× more);
+- ``ca100``: the same at Ca = 100, N = 96 (at N = 64 the strong flow's area errors reach 1e-2;
+  fewer widths: each costs ~5× more);
 - ``drops``: drops at Ca = 0.3, widths 3 to 20 (a drop of radius 1 does not fit W < 3);
 - ``ca_path``: W = 13 at Ca = 5, 10, 25, 50, 100, the branches continued in Ca;
 - ``convergence``: W = 3, 13, 20 at N = 96 against N = 64 (the diagram's resolution error).
@@ -38,7 +39,7 @@ from solver import branches, sweep  # noqa: E402
 CA10_W = "2,2.5,3,3.5,4,5,6,7,8,9,10,11,11.5,12,12.5,13,13.5,14,15,16,17,18,19,20"
 PARTS = {
     "ca10": dict(kind="vesicle", Ca="10", W=CA10_W),
-    "ca100": dict(kind="vesicle", Ca="100", W="2,3,4,6,8,10,11,12,13,14,16,18,20"),
+    "ca100": dict(kind="vesicle", Ca="100", W="2,3,4,6,8,10,11,12,13,14,16,18,20", N=96),
     "drops": dict(kind="drop", Ca="0.3", W="3,4,5,6,8,10,11,12,13,14,16,18,20"),
     "ca_path": dict(kind="vesicle", Ca="5,10,25,50,100", W="13"),
     "convergence": dict(kind="vesicle", Ca="10", W="3,13,20", N=96),
