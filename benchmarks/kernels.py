@@ -24,8 +24,7 @@ sys.path.insert(0, str(ROOT))
 
 from solver import potentials as P  # noqa: E402
 from solver.curve import Curve, fourier_eval, fourier_resample  # noqa: E402
-from solver.greens import (channel_green_reference, channel_kernel, decay_cutoff,  # noqa: E402
-                           kernels)
+from solver.greens import (channel_green_reference, channel_kernel, kernels)
 from solver.greens.table import compute_table  # noqa: E402
 
 

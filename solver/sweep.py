@@ -30,7 +30,6 @@ import math
 import os
 import sys
 import time
-from collections.abc import Sequence
 from pathlib import Path
 
 TASK_VERSION = 3
@@ -345,7 +344,7 @@ def sweep(specs: list[dict], out: Path, client=None, progress: bool = True,
           folds: bool = True, scan_kw: dict | None = None) -> dict:
     """Run ``specs`` (and, for scans, the fold tasks they lead to), write the table and the
     diagrams; returns a summary (paths, counts, failures, wall time)."""
-    from .branches import PhaseDiagram, WidthScan
+    from .branches import Fold, PhaseDiagram, WidthScan
 
     t0 = time.perf_counter()
     out = Path(out)
@@ -365,8 +364,6 @@ def sweep(specs: list[dict], out: Path, client=None, progress: bool = True,
     bar.close()
     wall = time.perf_counter() - t0
     diagrams = []
-    from .branches import Fold
-
     for (kind, Ca), group in groups.items():
         scans = [WidthScan.from_dict(d["result"]) for _, d in group]
         fl = [Fold.from_dict(d["result"]) for s, d in fold_done

@@ -3,8 +3,6 @@ end to end in Debian's chromium (served in this process, so the worker registry 
 from __future__ import annotations
 
 import io
-import json
-import math
 import time
 
 import numpy as np
@@ -19,7 +17,6 @@ from app.explorer.page import ExplorerPage, create_app
 from app.explorer.slots import RunSlots
 from app.explorer.worker import DECIMATE_LOG10, Worker, live_workers, warm_up
 from solver.curve import Curve
-from solver.potentials import Kernel
 from solver.scene import Scene
 
 SMALL = dict(W=6.0, N=32, dx0=5.0, tol=1e-3)  # a quick scene for the worker tests

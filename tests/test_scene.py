@@ -9,7 +9,7 @@ import re
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from scipy.integrate import quad
 from scipy.optimize import brentq
@@ -19,7 +19,6 @@ from solver.curve import Curve
 from solver.scene import (
     KINDS,
     SCHEMES,
-    SHAPES,
     PhysicalUnits,
     Scene,
     SceneError,

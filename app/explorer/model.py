@@ -70,7 +70,7 @@ def paper_reference(scene: Scene) -> Reference | None:
     if near(W, 3.0):
         return Reference(5.0, None, "paper, W = 3: ΔX_f ≈ 5")
     if near(W, 6.0):
-        return Reference(dx0 - 1.4, 7000.0, f"paper, W = 6: ΔX shrinks by ≈ 1.4 in ≈ 7000 τc")
+        return Reference(dx0 - 1.4, 7000.0, "paper, W = 6: ΔX shrinks by ≈ 1.4 in ≈ 7000 τc")
     if near(W, 15.25):
         return Reference(dx0 - 7.2, 120.0, "paper, W = 15.25: ΔX shrinks by ≈ 7.2 in ≈ 120 τc")
     return None

@@ -18,7 +18,7 @@ import panel as pn
 
 from solver.scene import Scene, SceneError
 
-from .model import ACCURACY, AS_LOADED, ExplorerModel, paper_reference
+from .model import ACCURACY, ExplorerModel, paper_reference
 from .phase import PhaseView
 from .plots import ExplorerPlots
 from .slots import SLOTS, RunSlots
