@@ -1,13 +1,13 @@
-"""The ``pairflow`` command line: ``pairflow serve`` starts the explorer (:mod:`app.explorer`), ``pairflow run`` runs a
-scene headless (:mod:`solver.cli`, also ``python -m solver run``), ``pairflow sweep`` runs many on
-Dask (:mod:`solver.sweep`)."""
+"""The ``pairflow`` command line (also ``python -m pairflow``): ``pairflow serve`` starts the explorer
+(:mod:`pairflow.app.explorer`), ``pairflow run`` runs a scene headless (:mod:`pairflow.solver.cli`),
+``pairflow sweep`` runs many on Dask (:mod:`pairflow.solver.sweep`)."""
 from __future__ import annotations
 
 import argparse
 from collections.abc import Sequence
 
-from solver import cli as solver_cli  # light: the solver itself is imported by a run only
-from solver import sweep as solver_sweep
+from pairflow.solver import cli as solver_cli  # light: the solver itself is imported by a run only
+from pairflow.solver import sweep as solver_sweep
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -76,9 +76,9 @@ def serve(port: int, address: str, origins: Sequence[str] | None, show: bool,
     # Imported here so that parsing (and ``--help``) stays fast and needs no compiled kernels.
     import panel as pn
 
-    from app.explorer import create_app
-    from app.explorer.slots import SLOTS
-    from app.explorer.worker import warm_up
+    from pairflow.app.explorer import create_app
+    from pairflow.app.explorer.slots import SLOTS
+    from pairflow.app.explorer.worker import warm_up
 
     SLOTS.configure(max_running)
     warm_up()  # load the compiled kernels now, not in the first visitor's session

@@ -3,7 +3,7 @@ the default scene, measured in Debian's chromium through Playwright, plus a scre
 
     python benchmarks/explorer.py [--seconds 20] [--out benchmarks/results/explorer.json]
 
-Starts ``python -m app serve`` (the README's server) on a free port, opens the page, lets the
+Starts ``python -m pairflow serve`` (the README's server) on a free port, opens the page, lets the
 default scene run for ``--seconds``, and samples the page's Bokeh document every 0.25 s: the
 simulated time shown and the number of frames (contour updates) received. The browser renders on
 the same 2 cores as the solver, so the figures are a lower bound for a user whose browser runs on
@@ -59,7 +59,7 @@ def main(argv=None):
 
     load_start = os.getloadavg()
     port = free_port()
-    proc = subprocess.Popen([sys.executable, "-m", "app", "serve", "--port", str(port),
+    proc = subprocess.Popen([sys.executable, "-m", "pairflow", "serve", "--port", str(port),
                              "--address", "127.0.0.1"], cwd=ROOT,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     url = f"http://127.0.0.1:{port}/"

@@ -22,10 +22,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from solver import potentials as P  # noqa: E402
-from solver.curve import Curve, fourier_eval, fourier_resample  # noqa: E402
-from solver.greens import (channel_green_reference, channel_kernel, kernels)
-from solver.greens.table import compute_table  # noqa: E402
+from pairflow.solver import potentials as P  # noqa: E402
+from pairflow.solver.curve import Curve, fourier_eval, fourier_resample  # noqa: E402
+from pairflow.solver.greens import (channel_green_reference, channel_kernel, kernels)
+from pairflow.solver.greens.table import compute_table  # noqa: E402
 
 
 def median_time(fn, repeats=5):

@@ -36,9 +36,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from solver.analysis import hold_pair, refine_zero  # noqa: E402
-from solver.scene import Scene  # noqa: E402
-from solver.simulation import Simulation  # noqa: E402
+from pairflow.solver.analysis import hold_pair, refine_zero  # noqa: E402
+from pairflow.solver.scene import Scene  # noqa: E402
+from pairflow.solver.simulation import Simulation  # noqa: E402
 
 # name, scene options, the paper's ΔX_f (None where the paper gives a shape, not a number)
 W2 = dict(kind="vesicle", W=2.0, Ca=10.0, dx0=4.0, tol=1e-5)

@@ -34,7 +34,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from solver import branches, sweep  # noqa: E402
+from pairflow.solver import branches, sweep  # noqa: E402
 
 CA10_W = "2,2.5,3,3.5,4,5,6,7,8,9,10,11,11.5,12,12.5,13,13.5,14,15,16,17,18,19,20"
 PARTS = {
@@ -67,7 +67,7 @@ PAPER = [
 def run_part(name: str, spec: dict, work: Path, workers: int) -> dict:
     """``pairflow sweep --kind K --Ca C --W WS [--N N] [--no-folds] --out WORK/name`` (the same
     parsing and code path as the command line)."""
-    from app.cli import build_parser
+    from pairflow.app.cli import build_parser
 
     argv = ["sweep", "--kind", spec["kind"], "--Ca", spec["Ca"], "--W", spec["W"],
             "--out", str(work / name), "--workers", str(workers)]

@@ -39,9 +39,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from solver import particles  # noqa: E402
-from solver.scene import Scene  # noqa: E402
-from solver.simulation import Simulation  # noqa: E402
+from pairflow.solver import particles  # noqa: E402
+from pairflow.solver.scene import Scene  # noqa: E402
+from pairflow.solver.simulation import Simulation  # noqa: E402
 from trains import median_step_time  # noqa: E402
 
 PAIR = dict(kind="vesicle", W=6.0, Ca=10.0, dx0=4.0)
@@ -139,7 +139,7 @@ def profile_summary(prof: cProfile.Profile, wall: float, top: int = 15) -> dict:
 
 
 def streamline_frame(sim: Simulation, repeats: int) -> dict:
-    from app.explorer import streamlines
+    from pairflow.app.explorer import streamlines
 
     forces = [sim.kind.force(c, m) for c, m in zip(sim.state.curves, sim.state.multipliers)]
     # the explorer's view: the particles and about W on each side (app.explorer.worker)

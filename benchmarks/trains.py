@@ -29,8 +29,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from solver.scene import Scene  # noqa: E402
-from solver.simulation import Simulation  # noqa: E402
+from pairflow.solver.scene import Scene  # noqa: E402
+from pairflow.solver.simulation import Simulation  # noqa: E402
 
 
 def median_step_time(scene: Scene, steps: int) -> float:

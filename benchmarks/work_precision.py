@@ -46,8 +46,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from solver.scene import Scene  # noqa: E402
-from solver.simulation import T_EPS, Simulation  # noqa: E402
+from pairflow.solver.scene import Scene  # noqa: E402
+from pairflow.solver.simulation import T_EPS, Simulation  # noqa: E402
 
 SCENES = {
     "vesicles W=2 Ca=10": dict(kind="vesicle", W=2.0, Ca=10.0, dx0=4.0),

@@ -6,9 +6,9 @@ import math
 import numpy as np
 import pytest
 
-from solver.analysis import hold_pair, refine_zero, stationary_points
-from solver.scene import Scene
-from solver.simulation import Simulation
+from pairflow.solver.analysis import hold_pair, refine_zero, stationary_points
+from pairflow.solver.scene import Scene
+from pairflow.solver.simulation import Simulation
 
 
 @pytest.mark.parametrize("W, dx0, tol, rel", [(2.0, 4.6, 1e-5, 0.05), (13.0, 10.0, 1e-4, 0.01)],

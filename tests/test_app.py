@@ -11,8 +11,8 @@ import pytest
 from bokeh.models import ContourRenderer
 from conftest import assert_subprocess_serves
 
-from app import cli
-from app.preview import (
+from pairflow.app import cli
+from pairflow.app.preview import (
     WALL_DRAWN,
     PreviewModel,
     create_app,
@@ -125,8 +125,8 @@ def test_a_command_is_required(capsys):
 def test_serve_defaults_and_options(monkeypatch):
     import os
 
-    from app.explorer import create_app as explorer
-    from app.explorer.slots import SLOTS
+    from pairflow.app.explorer import create_app as explorer
+    from pairflow.app.explorer.slots import SLOTS
 
     calls = []
     monkeypatch.setattr(pn, "serve", lambda panels, **kw: calls.append((panels, kw)))
@@ -157,9 +157,9 @@ def test_serve_refuses_a_bad_max_running(value, capsys):
     assert "--max-running" in capsys.readouterr().err
 
 
-def test_python_m_app_serve_answers(free_port):
+def test_python_m_pairflow_serve_answers(free_port):
     """The real command, in a subprocess: /liveness answers and / serves a Bokeh page."""
-    assert_subprocess_serves([sys.executable, "-m", "app", "serve", "--port", str(free_port),
+    assert_subprocess_serves([sys.executable, "-m", "pairflow", "serve", "--port", str(free_port),
                               "--address", "127.0.0.1"], free_port, cwd=ROOT)
 
 

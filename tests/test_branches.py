@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 import scipy.optimize
 
-from solver import branches
-from solver.branches import PhaseDiagram, WidthScan, Zero
-from solver.scene import Scene
+from pairflow.solver import branches
+from pairflow.solver.branches import PhaseDiagram, WidthScan, Zero
+from pairflow.solver.scene import Scene
 
 # ΔU = e^{−ΔX/4} (p(ΔX) + k(W)) / 40 with the cubic p = −(x − 3)(x − 8)(x − 20): zeros near 3
 # (stable), 8 (unstable), 20 (stable). k lifts p's local minimum between 3 and 8 through zero as

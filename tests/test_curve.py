@@ -12,7 +12,7 @@ from scipy.optimize import brentq
 from scipy.signal import resample as scipy_resample
 from scipy.special import ellipe
 
-from solver.curve import (
+from pairflow.solver.curve import (
     Curve,
     ellipse_axes_for_reduced_area,
     fourier_eval,

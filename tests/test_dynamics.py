@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from solver.curve import Curve
-from solver.particles import make_kind
-from solver.potentials import Kernel
-from solver.stepper import State, adaptive_step, euler_step
+from pairflow.solver.curve import Curve
+from pairflow.solver.particles import make_kind
+from pairflow.solver.potentials import Kernel
+from pairflow.solver.stepper import State, adaptive_step, euler_step
 
 
 def state_of(curves, kind):
@@ -131,7 +131,7 @@ def test_first_order_step_and_its_richardson_combination_converge_in_dt():
 def test_implicit_and_explicit_coupling_agree_as_dt_shrinks(monkeypatch):
     """Two close vesicles: the coupled implicit system and the explicit coupling are the same
     first-order scheme up to O(Δt²) per step."""
-    import solver.stepper as st_mod
+    import pairflow.solver.stepper as st_mod
     kind = make_kind("vesicle")
     a = Curve.ellipse_with_reduced_area(0.65, 32, center=(2.1, 0.05)).redistribute()
     b = Curve.ellipse_with_reduced_area(0.65, 32, center=(-2.1, -0.05)).redistribute()
@@ -156,8 +156,8 @@ def test_a_short_run_converges_spectrally_in_N():
     the N = 128 run falls geometrically in N (spectral): every 16 more nodes divide it by more than
     3 (measured 4.8, 4.5), so its apparent algebraic order grows with N (measured 3.9 → 5.2),
     which no fixed-order discretisation does."""
-    from solver.scene import Scene
-    from solver.simulation import Simulation
+    from pairflow.solver.scene import Scene
+    from pairflow.solver.simulation import Simulation
 
     def contour(N):
         sim = Simulation(Scene(n_particles=1, W=3.0, Ca=5.0, N=N, dt=0.01, t_end=0.3))
@@ -176,7 +176,7 @@ def test_a_long_train_skips_far_particles_without_changing_the_velocities(monkey
     """Six drops 4 R apart at W = 2.5: the explicit coupling skips the pairs beyond the kernel's
     decay cut-off (7.05 W = 17.6 R, so each drop sees 4 neighbours or fewer, not 5), and the
     velocities equal those summed over every particle to 1e-10 (the cut-off's own tolerance)."""
-    from solver.stepper import explicit_velocities
+    from pairflow.solver.stepper import explicit_velocities
 
     kind = make_kind("drop")
     kern = Kernel(2.5)
@@ -202,8 +202,8 @@ def test_a_long_train_skips_far_particles_without_changing_the_velocities(monkey
 def _fixed_steps_from_settled(dt, steps, N=48):
     """A W = 6, Ca = 10 pair relaxed adaptively for 10 τc, then ``steps`` steps of ``dt``: the
     first and the last step-doubling error estimates (R)."""
-    from solver.scene import Scene
-    from solver.simulation import Simulation
+    from pairflow.solver.scene import Scene
+    from pairflow.solver.simulation import Simulation
 
     sim = Simulation(Scene(kind="vesicle", W=6.0, Ca=10.0, dx0=4.5, N=N))
     assert sim.advance(10.0)
@@ -227,7 +227,7 @@ def test_tension_coupling_makes_large_steps_stable(monkeypatch):
     first, last = _fixed_steps_from_settled(0.25, 40)
     assert last < 1e-4 and last <= first
 
-    from solver import particles
+    from pairflow.solver import particles
 
     monkeypatch.setattr(particles, "TENSION_COUPLING", False)
     first, last = _fixed_steps_from_settled(0.25, 40)

@@ -10,14 +10,14 @@ import panel as pn
 import pytest
 from conftest import assert_subprocess_serves, find_free_port, wait_for_liveness
 
-from app.explorer import streamlines
-from app.explorer.model import (ACCURACY, AS_LOADED, CUSTOM, DEFAULT_PRESET, ExplorerModel,
+from pairflow.app.explorer import streamlines
+from pairflow.app.explorer.model import (ACCURACY, AS_LOADED, CUSTOM, DEFAULT_PRESET, ExplorerModel,
                                 paper_reference, presets)
-from app.explorer.page import ExplorerPage, create_app
-from app.explorer.slots import RunSlots
-from app.explorer.worker import DECIMATE_LOG10, Worker, live_workers, warm_up
-from solver.curve import Curve
-from solver.scene import Scene
+from pairflow.app.explorer.page import ExplorerPage, create_app
+from pairflow.app.explorer.slots import RunSlots
+from pairflow.app.explorer.worker import DECIMATE_LOG10, Worker, live_workers, warm_up
+from pairflow.solver.curve import Curve
+from pairflow.solver.scene import Scene
 
 SMALL = dict(W=6.0, N=32, dx0=5.0, tol=1e-3)  # a quick scene for the worker tests
 
@@ -276,7 +276,7 @@ def test_threaded_worker_runs_without_blocking_and_stops():
 def _pair(W=6.0, kind="vesicle"):
     """Two particles after a few steps (the initial ellipse's tips carry a bending force so
     concentrated that no grid resolves the flow next to them; it relaxes within a few steps)."""
-    from solver.simulation import Simulation
+    from pairflow.solver.simulation import Simulation
     sim = Simulation(Scene(W=W, N=48, dx0=4.5, kind=kind, Ca=10.0 if kind == "vesicle" else 0.3))
     for _ in range(20):
         sim.step()
@@ -293,7 +293,7 @@ def test_psi_is_a_stream_function_of_the_velocity(W):
                                (321, 161))
     j = np.argmin(np.abs(f.x2 - 1.6))  # a row above the particles
     dpsi = np.gradient(f.psi[j], f.x1)
-    from solver.potentials import induced_velocity
+    from pairflow.solver.potentials import induced_velocity
     u = induced_velocity(np.column_stack((f.x1, np.full_like(f.x1, f.x2[j]))), curves, forces,
                          kernel)
     err = np.max(np.abs(dpsi + u[:, 1])[5:-5]) / np.max(np.abs(u[:, 1]))
@@ -310,7 +310,7 @@ def test_induced_flow_of_force_free_particles_carries_no_net_flux(kind):
 def test_drop_field_recirculates_inside():
     # a drop in Poiseuille flow: ψ inside the (co-moving) drop has interior extrema = closed loops
     sc = Scene(kind="drop", W=6.0, Ca=0.3, N=48, n_particles=1, nu=0.9)
-    from solver.simulation import Simulation
+    from pairflow.solver.simulation import Simulation
     sim = Simulation(sc)
     for _ in range(5):
         sim.step()
@@ -389,7 +389,7 @@ STATE_JS = """
 def explorer_url():
     """The explorer served in this process, with sessions freed 0.5 s after their tab closes;
     two run slots (both sessions of a test run at once), workers left over stopped after."""
-    from app.explorer.slots import SLOTS
+    from pairflow.app.explorer.slots import SLOTS
     warm_up()
     limit, existing = SLOTS.limit, set(live_workers())
     SLOTS.configure(2)

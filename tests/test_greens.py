@@ -8,13 +8,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from solver.greens import (DEFAULT_TOL, channel_green, channel_kernel, channel_regular, channel_green_reference, decay_cutoff,
+from pairflow.solver.greens import (DEFAULT_TOL, channel_green, channel_kernel, channel_regular, channel_green_reference, decay_cutoff,
                            free_space_green, fourier, kernels)
-from solver.greens.table import DECAY_AMPLITUDE, DECAY_RATE
+from pairflow.solver.greens.table import DECAY_AMPLITUDE, DECAY_RATE
 
-SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "reference"
-RECORDS = json.loads((SHARED / "channel_green_values.json").read_text())
-# channel_green.md §7
+DATA = Path(__file__).resolve().parent / "data"
+RECORDS = json.loads((DATA / "channel_green_values.json").read_text())  # provenance: data/README.md
+# the large-W limit of the regular part at the centre line (docs/channel_green.md, "Limits")
 C_LIMIT = np.diag([-2.10883645377207, -1.81339711129020])
 
 
@@ -40,7 +40,7 @@ def _points(rng, W, M, margin=1e-3):
 
 
 @pytest.mark.parametrize("rec", RECORDS, ids=[f"{r['category']}-W{r['W']:g}" for r in RECORDS])
-def test_shared_reference_values(rec):
+def test_reference_values(rec):
     x = np.array([rec["x1"], rec["x2"]])
     y = np.array([rec["y1"], rec["y2"]])
     G = np.array(rec["G"])

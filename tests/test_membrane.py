@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
-from solver.curve import Curve, ellipse_axes_for_reduced_area, spectral_derivative
-from solver.membrane import (
+from pairflow.solver.curve import Curve, ellipse_axes_for_reduced_area, spectral_derivative
+from pairflow.solver.membrane import (
     arclength_derivative_matrix,
     bending_energy,
     bending_operator,

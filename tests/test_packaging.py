@@ -60,8 +60,8 @@ def test_ci_runs_the_readme_test_line():
 
 def test_console_script_is_declared():
     project = pyproject()["project"]
-    assert project["scripts"]["pairflow"] == "app.cli:main"
-    from app.cli import main
+    assert project["scripts"]["pairflow"] == "pairflow.app.cli:main"
+    from pairflow.app.cli import main
 
     assert callable(main)
 
@@ -100,7 +100,7 @@ def test_docker_cmd_runs_the_readme_serve_command():
     serve = shlex.split(SERVE_LINE.split("&&")[-1])
     assert words[: len(serve)] == serve
     # the options are ones `pairflow serve` accepts, with the values the image needs
-    from app.cli import build_parser
+    from pairflow.app.cli import build_parser
 
     args = build_parser().parse_args(words[1:])
     assert (args.command, args.address, args.port) == ("serve", "0.0.0.0", 5006)
@@ -122,7 +122,7 @@ def wheel(tmp_path_factory) -> zipfile.ZipFile:
     src = tmp_path_factory.mktemp("src")
     for name in ("pyproject.toml", "README.md"):
         shutil.copy(ROOT / name, src / name)
-    for pkg in ("solver", "app", "static"):
+    for pkg in ("src", "solver", "app", "static"):
         if (ROOT / pkg).is_dir():
             shutil.copytree(ROOT / pkg, src / pkg, ignore=shutil.ignore_patterns("__pycache__"))
     out = tmp_path_factory.mktemp("dist")
@@ -136,19 +136,21 @@ def wheel(tmp_path_factory) -> zipfile.ZipFile:
     return zipfile.ZipFile(whl)
 
 
-def test_wheel_holds_the_packages_and_the_entry_point(wheel):
+def test_wheel_holds_one_namespace_and_the_entry_point(wheel):
     names = set(wheel.namelist())
-    for path in ("solver/__init__.py", "solver/greens/__init__.py", "solver/flow.py",
-                 "solver/sweep.py", "app/__init__.py", "app/cli.py", "app/preview.py",
-                 "app/__main__.py", "app/explorer/page.py", "pairflow_static/README.md"):
-        assert path in names, f"{path} is not in the wheel"
+    for path in ("__init__.py", "__main__.py", "solver/__init__.py", "solver/greens/__init__.py",
+                 "solver/flow.py", "solver/sweep.py", "app/__init__.py", "app/cli.py",
+                 "app/explorer/page.py", "static/__init__.py", "static/README.md"):
+        assert f"pairflow/{path}" in names, f"pairflow/{path} is not in the wheel"
     # the precomputed phase diagrams the explorer shows ship with it
     for path in (ROOT / "static").glob("phase_diagram_*.json"):
-        assert f"pairflow_static/{path.name}" in names, path.name
-    assert not any(n.startswith("tests/") for n in names)
+        assert f"pairflow/static/{path.name}" in names, path.name
+    # nothing but pairflow (and its metadata) at the top of site-packages: no `solver`, no `app`
+    top = {n.split("/")[0] for n in names if not n.split("/")[0].endswith(".dist-info")}
+    assert top == {"pairflow"}, top
     (entry_points,) = [n for n in names if n.endswith(".dist-info/entry_points.txt")]
     text = wheel.read(entry_points).decode()
-    assert re.search(r"^pairflow\s*=\s*app\.cli:main$", text, flags=re.M)
+    assert re.search(r"^pairflow\s*=\s*pairflow\.app\.cli:main$", text, flags=re.M)
     (metadata,) = [n for n in names if n.endswith(".dist-info/METADATA")]
     meta = wheel.read(metadata).decode()
     assert "Requires-Python: >=3.11" in meta

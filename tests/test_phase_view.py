@@ -8,6 +8,7 @@ is monkeypatched for the in-process page, the ``PAIRFLOW_STATIC_DIR`` variable f
 from __future__ import annotations
 
 import math
+from pathlib import Path
 import threading
 import time
 from types import SimpleNamespace
@@ -17,15 +18,17 @@ import pytest
 from bokeh.models import Line
 from test_explorer import SMALL, click, new_page, series_after_pause, small_page, wait_state
 
-from app.explorer import phase
-from app.explorer.page import create_app
-from app.explorer.phase import ScanJob, available, nearest
-from app.explorer.slots import RunSlots
-from app.explorer.worker import live_workers, warm_up
-from solver import branches
-from solver.branches import Branch, Fold, PhaseDiagram
-from solver.scene import Scene
-from solver.simulation import History
+from pairflow.app.explorer import phase
+from pairflow.app.explorer.page import create_app
+from pairflow.app.explorer.phase import ScanJob, available, nearest
+from pairflow.app.explorer.slots import RunSlots
+from pairflow.app.explorer.worker import live_workers, warm_up
+from pairflow.solver import branches
+from pairflow.solver.branches import Branch, Fold, PhaseDiagram
+from pairflow.solver.scene import Scene
+from pairflow.solver.simulation import History
+
+ROOT = Path(__file__).resolve().parents[1]
 
 DX = History.COLUMNS.index("delta_x")
 
@@ -120,18 +123,14 @@ def test_the_environment_variable_replaces_the_static_dir(tmp_path, monkeypatch)
     assert [f.diagram.kind for f in available()[0]] == ["drop"]
 
 
-def test_installed_the_diagrams_are_the_pairflow_static_package(tmp_path, monkeypatch):
-    # a wheel's layout: site/app/explorer/phase.py, no site/static, site/pairflow_static/*.json
-    site = tmp_path / "site"
-    (site / "app" / "explorer").mkdir(parents=True)
-    (site / "pairflow_static").mkdir()
-    write(site / "pairflow_static", synthetic())
-    monkeypatch.setattr(phase, "__file__", str(site / "app" / "explorer" / "phase.py"))
-    monkeypatch.syspath_prepend(str(site))
-    assert phase._default_static_dir() == site / "pairflow_static"
-    assert [f.diagram.Ca for f in available(phase._default_static_dir())[0]] == [10.0]
-    (site / "static").mkdir()  # the source tree's static/ wins where it exists
-    assert phase._default_static_dir() == site / "static"
+def test_the_installed_diagrams_are_the_pairflow_static_package():
+    # the shipped diagrams are found in the installed data package, whatever the working directory
+    import pairflow.static
+
+    assert phase._default_static_dir() == Path(pairflow.static.__file__).parent
+    shipped = sorted(p.name for p in (ROOT / "static").glob("phase_diagram_*.json"))
+    found = sorted(f.path.name for f in available(phase._default_static_dir())[0])
+    assert shipped and found == shipped
 
 
 # --- the view's sources ------------------------------------------------------------------------

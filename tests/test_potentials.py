@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from solver import potentials as P
-from solver.curve import Curve, fourier_eval, fourier_resample
-from solver.greens import channel_green_reference, free_space_green, kernels
+from pairflow.solver import potentials as P
+from pairflow.solver.curve import Curve, fourier_eval, fourier_resample
+from pairflow.solver.greens import channel_green_reference, free_space_green, kernels
 
 
 def star(N, center=(0.0, 0.0)):

@@ -1,8 +1,8 @@
-"""Headless runs: ``pairflow run`` / ``python -m solver run`` (solver.cli, solver.checkpoint)."""
+"""Headless runs: ``pairflow run`` / ``python -m pairflow run`` (solver.cli, solver.checkpoint)."""
 from __future__ import annotations
 
 import json
-import os
+
 import re
 import signal
 import subprocess
@@ -12,11 +12,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from app.cli import main as pairflow_main
-from solver.checkpoint import CHECKPOINT_FILE, HISTORY_FILE, SCENE_FILE, SHAPES_FILE
-from solver.cli import main as solver_main
-from solver.scene import Scene
-from solver.simulation import History, Simulation
+from pairflow.app.cli import main as pairflow_main
+from pairflow.solver.checkpoint import CHECKPOINT_FILE, HISTORY_FILE, SCENE_FILE, SHAPES_FILE
+from pairflow.solver.cli import main as solver_main
+from pairflow.solver.scene import Scene
+from pairflow.solver.simulation import History, Simulation
 
 ROOT = Path(__file__).resolve().parents[1]
 # two drops, cheap: N = 32, about 20 adaptive steps per 0.5 τc
@@ -199,10 +199,9 @@ def test_a_stop_writes_everything_and_exits_3(tmp_path, capsys):
     assert len(read_history(out)[1]) == 2
 
 
-def test_python_m_solver_run_help():
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
-        [str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])]))
-    p = subprocess.run([sys.executable, "-m", "solver", "run", "--help"], cwd=ROOT, env=env,
+def test_python_m_pairflow_run_help(tmp_path):
+    # run outside the repository: the installed package answers, not the source tree
+    p = subprocess.run([sys.executable, "-m", "pairflow", "run", "--help"], cwd=tmp_path,
                        capture_output=True, text=True, timeout=60)
     assert p.returncode == 0, p.stderr
     for opt in ("--kind", "--W", "--Ca", "--preset", "--scene", "--out", "--resume",

@@ -15,8 +15,8 @@ from scipy.integrate import quad
 from scipy.optimize import brentq
 from scipy.special import ellipe
 
-from solver.curve import Curve
-from solver.scene import (
+from pairflow.solver.curve import Curve
+from pairflow.solver.scene import (
     KINDS,
     SCHEMES,
     PhysicalUnits,

@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from solver import simulation as S
-from solver.curve import Curve
-from solver.scene import Scene
+from pairflow.solver import simulation as S
+from pairflow.solver.curve import Curve
+from pairflow.solver.scene import Scene
 
 
 def small_scene(**kw):
@@ -179,7 +179,7 @@ def test_steps_in_any_thread_run_on_one_blas_thread():
     workers silently ran with every BLAS thread, ~30× slower on 2 shared cores)."""
     import threading
 
-    from solver import simulation as S
+    from pairflow.solver import simulation as S
 
     def threads_inside():
         with S._one_blas_thread():

@@ -7,8 +7,8 @@ import json
 
 import pytest
 
-from solver import sweep
-from solver.scene import Scene
+from pairflow.solver import sweep
+from pairflow.solver.scene import Scene
 
 # free runs of tiny scenes: a fraction of a second each
 BASE = {"kind": "vesicle", "N": 32, "tol": 1e-3, "nu": 0.65}
@@ -105,7 +105,7 @@ def test_held_sweep_continues_branches_and_locates_the_fold(tmp_path, monkeypatc
     their branch ids, the fold task, the diagram file — on the synthetic ΔU(ΔX; W) of
     test_branches (known fold at W = 12.3) in place of held pairs (the held pairs themselves are
     tested in test_branches and test_analysis)."""
-    from solver import branches
+    from pairflow.solver import branches
     from test_branches import W_FOLD, synthetic
 
     curve, calls = synthetic()
@@ -130,7 +130,7 @@ def test_held_sweep_continues_branches_and_locates_the_fold(tmp_path, monkeypatc
 
 
 def test_command_line_errors(capsys, tmp_path):
-    from app.cli import main
+    from pairflow.app.cli import main
 
     assert main(["sweep", "--W", "2:1:1", "--out", str(tmp_path)]) == 2
     assert "--W '2:1:1'" in capsys.readouterr().err

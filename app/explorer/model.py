@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import param
 
-from solver.scene import Scene, SceneError
+from pairflow.solver.scene import Scene, SceneError
 
 ACCURACY = {
     # N = 64 with a loose tolerance: the default scene's 120 τc in 5.3 s on one core (22.6 τc

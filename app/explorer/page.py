@@ -16,7 +16,7 @@ import math
 import numpy as np
 import panel as pn
 
-from solver.scene import Scene, SceneError
+from pairflow.solver.scene import Scene, SceneError
 
 from .model import ACCURACY, ExplorerModel, paper_reference
 from .phase import PhaseView

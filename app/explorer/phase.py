@@ -37,23 +37,16 @@ import panel as pn
 from bokeh.models import ColumnDataSource, HoverTool, Span, TapTool, Whisker
 from bokeh.plotting import figure
 
-from solver import branches
-from solver.branches import PhaseDiagram, WidthScan
+from pairflow.solver import branches
+from pairflow.solver.branches import PhaseDiagram, WidthScan
 
 from .slots import SLOTS, RunSlots
 
 def _default_static_dir() -> Path:
-    """The repository's ``static/`` when running from the sources (or an editable install);
-    in a plain ``pip install .`` the same files are the data-only package ``pairflow_static``
-    (pyproject's ``package-dir``) and no ``static/`` sits next to ``app/``."""
-    repo = Path(__file__).resolve().parents[2] / "static"
-    if repo.is_dir():
-        return repo
-    import importlib.util
-    spec = importlib.util.find_spec("pairflow_static")
-    if spec is not None and spec.submodule_search_locations:
-        return Path(list(spec.submodule_search_locations)[0])
-    return repo  # neither: the caption names this directory as the one searched
+    """The data package :mod:`pairflow.static` (the repository's ``static/``, installed)."""
+    import pairflow.static
+
+    return Path(pairflow.static.__file__).parent
 
 
 STATIC_DIR = _default_static_dir()

@@ -15,7 +15,7 @@ from bokeh.palettes import interp_palette
 from bokeh.plotting import figure
 from bokeh.plotting.contour import contour_data
 
-from solver.scene import physical_units
+from pairflow.solver.scene import physical_units
 
 from . import streamlines
 from .model import UNITS, Reference

@@ -19,9 +19,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.integrate import cumulative_simpson, cumulative_trapezoid
 
-from solver.curve import Curve
-from solver.flow import poiseuille, poiseuille_stream
-from solver.potentials import induced_velocity
+from pairflow.solver.curve import Curve
+from pairflow.solver.flow import poiseuille, poiseuille_stream
+from pairflow.solver.potentials import induced_velocity
 
 MODES = ("induced", "co-moving", "total")
 BAND_FRACTION = 0.6  # share of the x2 samples that go to the band the particles span

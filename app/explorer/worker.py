@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from solver.simulation import Simulation, SimulationStopped
+from pairflow.solver.simulation import Simulation, SimulationStopped
 
 from . import streamlines
 from .slots import SLOTS, RunSlots
@@ -357,7 +357,7 @@ class Worker:
         self._reset_pending = True
 
     def _reset_series(self) -> None:
-        from solver.simulation import History
+        from pairflow.solver.simulation import History
         self._columns = [(n, History.COLUMNS.index(n)) for n in SERIES]
         self._pending = {n: [] for n in SERIES}
         self._last_t = None
@@ -483,7 +483,7 @@ class Worker:
         """The run's full history (every step the solver kept) as CSV, in R and τc."""
         if self.sim is None:
             return ""
-        from solver.simulation import History
+        from pairflow.solver.simulation import History
         rows = list(self.sim.history.rows)
         lines = [",".join(History.COLUMNS)]
         lines += [",".join(f"{v:.17g}" for v in r) for r in rows]
@@ -511,7 +511,7 @@ class Worker:
 def warm_up() -> float:
     """Run one step and one coarse field of a small scene so that Numba's kernels are loaded
     (from its cache, or compiled once) before the first session needs them; -> seconds taken."""
-    from solver.scene import Scene
+    from pairflow.solver.scene import Scene
 
     start = time.perf_counter()
     for W in (6.0, None):  # the channel kernel and the free-space one

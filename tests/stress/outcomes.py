@@ -27,8 +27,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from solver import simulation as S
-from solver.scene import Scene, SceneError
+from pairflow.solver import simulation as S
+from pairflow.solver.scene import Scene, SceneError
 
 OUTCOMES = ("finished", "stopped", "failed")
 FULL_CAP_S = 60.0

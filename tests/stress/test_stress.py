@@ -23,9 +23,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import outcomes as O  # noqa: E402
 
-from solver import simulation as S  # noqa: E402
-from solver.curve import Curve  # noqa: E402
-from solver.scene import Scene  # noqa: E402
+from pairflow.solver import simulation as S  # noqa: E402
+from pairflow.solver.curve import Curve  # noqa: E402
+from pairflow.solver.scene import Scene  # noqa: E402
 
 ALL = O.cases()
 QUICK = [c for c in ALL if c.quick_t_end is not None]
