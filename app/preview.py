@@ -23,9 +23,8 @@ from bokeh.palettes import interp_palette
 from bokeh.plotting import figure
 from bokeh.plotting.contour import contour_data
 
-from pairflow.solver.curve import Curve
-
 from pairflow.app.explorer import streamlines
+from pairflow.solver.curve import Curve
 
 REDUCED_AREA = 0.65  # the paper's vesicles (physics.md)
 GRID_X1 = 120  # samples along the channel

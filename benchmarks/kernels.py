@@ -24,7 +24,7 @@ sys.path.insert(0, str(ROOT))
 
 from pairflow.solver import potentials as P  # noqa: E402
 from pairflow.solver.curve import Curve, fourier_eval, fourier_resample  # noqa: E402
-from pairflow.solver.greens import (channel_green_reference, channel_kernel, kernels)
+from pairflow.solver.greens import channel_green_reference, channel_kernel, kernels
 from pairflow.solver.greens.table import compute_table  # noqa: E402
 
 

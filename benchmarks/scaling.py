@@ -39,10 +39,11 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
+from trains import median_step_time  # noqa: E402
+
 from pairflow.solver import particles  # noqa: E402
 from pairflow.solver.scene import Scene  # noqa: E402
 from pairflow.solver.simulation import Simulation  # noqa: E402
-from trains import median_step_time  # noqa: E402
 
 PAIR = dict(kind="vesicle", W=6.0, Ca=10.0, dx0=4.0)
 REPEATS = 5

@@ -127,7 +127,7 @@ class WidthScan:
                 "stopped": self.stopped, "scene": self.scene}
 
     @classmethod
-    def from_dict(cls, d: dict) -> "WidthScan":
+    def from_dict(cls, d: dict) -> WidthScan:
         return cls(d["kind"], float(d["Ca"]), _w_in(d["W"]),
                    [Sample(**{**s, "error": _inf(s["error"]),
                               "area_err": _nan(s.get("area_err"))}) for s in d["samples"]],
@@ -272,7 +272,7 @@ class Branch:
                 "points": [{self.along: p, "delta_x": x, "error": _num(e)} for p, x, e in self.points]}
 
     @classmethod
-    def from_dict(cls, d: dict) -> "Branch":
+    def from_dict(cls, d: dict) -> Branch:
         along = d.get("along", "W")
         return cls(int(d["id"]), bool(d["stable"]),
                    [(float(q[along]), float(q["delta_x"]), _inf(q["error"])) for q in d["points"]],
@@ -297,7 +297,7 @@ class Fold:
         return dict(self.__dict__)
 
     @classmethod
-    def from_dict(cls, d: dict) -> "Fold":
+    def from_dict(cls, d: dict) -> Fold:
         return cls(**d)
 
 
@@ -482,7 +482,7 @@ class PhaseDiagram:
 
     @classmethod
     def from_scans(cls, scans: list[WidthScan], folds: list[Fold] = (), wall_time_s: float = 0.0,
-                   scene: dict | None = None) -> "PhaseDiagram":
+                   scene: dict | None = None) -> PhaseDiagram:
         s0 = scans[0]
         return cls(s0.kind, s0.Ca, sorted(scans, key=lambda s: math.inf if s.W is None else s.W),
                    link_branches(scans), list(folds), wall_time_s, scene or s0.scene)
@@ -501,7 +501,7 @@ class PhaseDiagram:
                 "scans": [s.to_dict() for s in self.scans]}
 
     @classmethod
-    def from_dict(cls, d: dict) -> "PhaseDiagram":
+    def from_dict(cls, d: dict) -> PhaseDiagram:
         return cls(d["kind"], float(d["Ca"]), [WidthScan.from_dict(s) for s in d["scans"]],
                    [Branch.from_dict(b) for b in d["branches"]],
                    [Fold.from_dict(f) for f in d["folds"]], float(d["wall_time_s"]),
@@ -511,5 +511,5 @@ class PhaseDiagram:
         return json.dumps(self.to_dict(), indent=indent, allow_nan=False)
 
     @classmethod
-    def from_json(cls, text: str) -> "PhaseDiagram":
+    def from_json(cls, text: str) -> PhaseDiagram:
         return cls.from_dict(json.loads(text))

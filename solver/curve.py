@@ -28,8 +28,8 @@ Conventions
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from functools import cached_property
-from typing import Callable
 
 import numpy as np
 from scipy.optimize import brentq
@@ -344,11 +344,11 @@ class Curve:
 
     # --- derived curves -----------------------------------------------------------------------
 
-    def resample(self, M: int) -> "Curve":
+    def resample(self, M: int) -> Curve:
         """The same curve with ``M`` nodes by Fourier up/down-sampling (see fourier_resample)."""
         return Curve(fourier_resample(self.nodes, M, axis=0))
 
-    def redistribute(self, tol: float = 1e-12, max_iter: int = 50) -> "Curve":
+    def redistribute(self, tol: float = 1e-12, max_iter: int = 50) -> Curve:
         """The same shape with its ``N`` nodes moved along it to equal arclength spacing.
 
         Node 0 stays fixed.  The parameters θ_j with ``s(θ_j) = j·L/N`` are found by Newton's
@@ -389,7 +389,7 @@ class Curve:
         nodes[0] = self.nodes[0]  # θ_0 = 0 exactly; avoid the interpolant's rounding there
         return Curve(nodes)
 
-    def without_nyquist(self) -> "Curve":
+    def without_nyquist(self) -> Curve:
         """The curve with the Nyquist (node-to-node zigzag) mode of even N removed.
 
         Odd derivatives drop that mode, so the membrane operators built from them (−∂s⁴ among
@@ -403,14 +403,14 @@ class Curve:
         amp = alt @ self.nodes / self.N
         return Curve(self.nodes - alt[:, None] * amp[None, :])
 
-    def translated(self, shift) -> "Curve":
+    def translated(self, shift) -> Curve:
         """The curve moved by ``shift`` (2,)."""
         return Curve(self.nodes + np.asarray(shift, dtype=float).reshape(1, 2))
 
     # --- constructors -------------------------------------------------------------------------
 
     @classmethod
-    def from_function(cls, fun: Callable[[np.ndarray], tuple], N: int) -> "Curve":
+    def from_function(cls, fun: Callable[[np.ndarray], tuple], N: int) -> Curve:
         """Sample ``fun(theta) -> (x, y)`` at ``θ_k = 2πk/N``."""
         theta = _grid(int(N))
         x, y = fun(theta)
@@ -418,13 +418,13 @@ class Curve:
         return cls(np.column_stack((x, y)))
 
     @classmethod
-    def circle(cls, radius: float, N: int, center=(0.0, 0.0)) -> "Curve":
+    def circle(cls, radius: float, N: int, center=(0.0, 0.0)) -> Curve:
         if not (np.isfinite(radius) and radius > 0):
             raise ValueError(f"radius={radius} must be positive and finite")
         return cls.ellipse(radius, radius, N, center=center)
 
     @classmethod
-    def ellipse(cls, a: float, b: float, N: int, center=(0.0, 0.0), angle: float = 0.0) -> "Curve":
+    def ellipse(cls, a: float, b: float, N: int, center=(0.0, 0.0), angle: float = 0.0) -> Curve:
         """Ellipse of semi-axes ``a`` (along x1 when ``angle = 0``) and ``b``, turned by ``angle``.
 
         Node 0 is the end of the ``a`` axis; ``θ`` is the usual ``(a cos θ, b sin θ)`` parameter.
@@ -441,7 +441,7 @@ class Curve:
     @classmethod
     def ellipse_with_reduced_area(
         cls, nu: float, N: int, area: float = np.pi, center=(0.0, 0.0)
-    ) -> "Curve":
+    ) -> Curve:
         """Ellipse, major axis along x1, of enclosed ``area`` and reduced area ``nu`` ∈ (0, 1]."""
         a, b = ellipse_axes_for_reduced_area(nu, area)
         return cls.ellipse(a, b, N, center=center)

@@ -48,8 +48,7 @@ import numpy as np
 import param
 from scipy.spatial import cKDTree
 
-from .curve import (Curve, ellipse_axes_for_reduced_area,
-                    fourier_resample)
+from .curve import Curve, ellipse_axes_for_reduced_area, fourier_resample
 
 __all__ = [
     "Scene",
@@ -616,7 +615,7 @@ class Scene(param.Parameterized):
 
     # -- changes -------------------------------------------------------------------------------
 
-    def update(self, **changes) -> "Scene":
+    def update(self, **changes) -> Scene:
         """Apply ``changes`` atomically (validated together first); returns ``self``."""
         d = self.to_dict()
         d.update(changes)
@@ -625,13 +624,13 @@ class Scene(param.Parameterized):
             self.param.update({k: getattr(new, k) for k in changes})
         return self
 
-    def replace(self, **changes) -> "Scene":
+    def replace(self, **changes) -> Scene:
         """A new scene: this one with ``changes`` (like ``dataclasses.replace``)."""
         d = self.to_dict()
         d.update(changes)
         return Scene.from_dict(d)
 
-    def copy(self) -> "Scene":
+    def copy(self) -> Scene:
         return Scene.from_dict(self.to_dict())
 
     # -- serialisation -------------------------------------------------------------------------
@@ -651,7 +650,7 @@ class Scene(param.Parameterized):
         return d
 
     @classmethod
-    def from_dict(cls, data: dict) -> "Scene":
+    def from_dict(cls, data: dict) -> Scene:
         """The scene ``data`` describes; missing keys take their defaults, unknown keys are
         refused, ``W`` may be ``"inf"``, ``null`` or ``Infinity`` for unbounded flow."""
         if not isinstance(data, dict):
@@ -674,7 +673,7 @@ class Scene(param.Parameterized):
         return json.dumps(self.to_dict(), indent=indent, allow_nan=False)
 
     @classmethod
-    def from_json(cls, text: str) -> "Scene":
+    def from_json(cls, text: str) -> Scene:
         try:
             data = json.loads(text)
         except json.JSONDecodeError as e:
@@ -700,7 +699,7 @@ class Scene(param.Parameterized):
     # -- the paper's scenes --------------------------------------------------------------------
 
     @classmethod
-    def presets(cls) -> dict[str, "Scene"]:
+    def presets(cls) -> dict[str, Scene]:
         """The paper's scenes (physics.md's table), with N = 64 (the paper: 120), Ca = 10.
 
         Choices where the paper gives no number: ``dx0 = 4`` unless stated, ``t_end`` the time

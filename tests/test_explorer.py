@@ -11,8 +11,15 @@ import pytest
 from conftest import assert_subprocess_serves, find_free_port, wait_for_liveness
 
 from pairflow.app.explorer import streamlines
-from pairflow.app.explorer.model import (ACCURACY, AS_LOADED, CUSTOM, DEFAULT_PRESET, ExplorerModel,
-                                paper_reference, presets)
+from pairflow.app.explorer.model import (
+    ACCURACY,
+    AS_LOADED,
+    CUSTOM,
+    DEFAULT_PRESET,
+    ExplorerModel,
+    paper_reference,
+    presets,
+)
 from pairflow.app.explorer.page import ExplorerPage, create_app
 from pairflow.app.explorer.slots import RunSlots
 from pairflow.app.explorer.worker import DECIMATE_LOG10, Worker, live_workers, warm_up

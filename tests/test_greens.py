@@ -8,8 +8,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pairflow.solver.greens import (DEFAULT_TOL, channel_green, channel_kernel, channel_regular, channel_green_reference, decay_cutoff,
-                           free_space_green, fourier, kernels)
+from pairflow.solver.greens import (
+    DEFAULT_TOL,
+    channel_green,
+    channel_green_reference,
+    channel_kernel,
+    channel_regular,
+    decay_cutoff,
+    fourier,
+    free_space_green,
+    kernels,
+)
 from pairflow.solver.greens.table import DECAY_AMPLITUDE, DECAY_RATE
 
 DATA = Path(__file__).resolve().parent / "data"

@@ -10,9 +10,18 @@ from threadpoolctl import threadpool_limits
 
 from pairflow.solver.curve import Curve
 from pairflow.solver.membrane import vesicle_force_from_zeta, zeta_from_sigma
-from pairflow.solver.paper_scheme import (PAPER_DT, PAPER_N, PAPER_T_TENS, fd_curvature, fd_force,
-                                 fd_geometry, initial_ds0, paper_step, paper_velocities,
-                                 stable_dt)
+from pairflow.solver.paper_scheme import (
+    PAPER_DT,
+    PAPER_N,
+    PAPER_T_TENS,
+    fd_curvature,
+    fd_force,
+    fd_geometry,
+    initial_ds0,
+    paper_step,
+    paper_velocities,
+    stable_dt,
+)
 from pairflow.solver.particles import make_kind
 from pairflow.solver.potentials import Kernel, single_layer_apply
 from pairflow.solver.stepper import State, euler_step

@@ -8,9 +8,9 @@ is monkeypatched for the in-process page, the ``PAIRFLOW_STATIC_DIR`` variable f
 from __future__ import annotations
 
 import math
-from pathlib import Path
 import threading
 import time
+from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np

@@ -105,8 +105,9 @@ def test_held_sweep_continues_branches_and_locates_the_fold(tmp_path, monkeypatc
     their branch ids, the fold task, the diagram file — on the synthetic ΔU(ΔX; W) of
     test_branches (known fold at W = 12.3) in place of held pairs (the held pairs themselves are
     tested in test_branches and test_analysis)."""
-    from pairflow.solver import branches
     from test_branches import W_FOLD, synthetic
+
+    from pairflow.solver import branches
 
     curve, calls = synthetic()
     monkeypatch.setattr(branches, "_HeldCurve", curve)

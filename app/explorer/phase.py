@@ -42,6 +42,7 @@ from pairflow.solver.branches import PhaseDiagram, WidthScan
 
 from .slots import SLOTS, RunSlots
 
+
 def _default_static_dir() -> Path:
     """The data package :mod:`pairflow.static` (the repository's ``static/``, installed)."""
     import pairflow.static

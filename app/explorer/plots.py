@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from bokeh.models import (ColorBar, ColumnDataSource, Label, LinearColorMapper, Range1d, Span)
+from bokeh.models import ColorBar, ColumnDataSource, Label, LinearColorMapper, Range1d, Span
 from bokeh.palettes import interp_palette
 from bokeh.plotting import figure
 from bokeh.plotting.contour import contour_data

@@ -42,11 +42,11 @@ FIELD_SHARE = 0.25
 SERIES = ("t", "delta_x", "delta_u", "area_err", "perimeter_err", "nu_err", "dt")
 """The columns of the ΔX(t) and diagnostics series sent to the page (solver History names)."""
 
-_REGISTRY: "weakref.WeakSet[Worker]" = weakref.WeakSet()
+_REGISTRY: weakref.WeakSet[Worker] = weakref.WeakSet()
 _REGISTRY_LOCK = threading.Lock()
 
 
-def live_workers() -> list["Worker"]:
+def live_workers() -> list[Worker]:
     """The workers whose thread has started and not yet been stopped (all sessions)."""
     with _REGISTRY_LOCK:
         return list(_REGISTRY)
@@ -134,7 +134,7 @@ class Worker:
         self._rebuild(scene)
 
     # ---- commands (any thread) ---------------------------------------------------------------
-    def start(self) -> "Worker":
+    def start(self) -> Worker:
         """Start the thread (idle until :meth:`run` or :meth:`step`)."""
         with _REGISTRY_LOCK:
             _REGISTRY.add(self)
