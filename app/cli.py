@@ -1,13 +1,15 @@
-"""The ``pairflow`` command line (also ``python -m pairflow``): ``pairflow serve`` starts the explorer
-(:mod:`pairflow.app.explorer`), ``pairflow run`` runs a scene headless (:mod:`pairflow.solver.cli`),
-``pairflow sweep`` runs many on Dask (:mod:`pairflow.solver.sweep`)."""
+"""The ``pairflow`` command line (also ``python -m pairflow``), all of its parsing in this package:
+``pairflow serve`` starts the explorer (:mod:`pairflow.app.explorer`; its options here),
+``pairflow run`` runs a scene headless (:mod:`pairflow.app.run_cli` over
+:mod:`pairflow.solver.headless`), ``pairflow sweep`` runs many on Dask
+(:mod:`pairflow.app.sweep_cli` over :mod:`pairflow.solver.sweep`). Both long commands show
+:class:`pairflow.app.progress.Progress` on stderr."""
 from __future__ import annotations
 
 import argparse
 from collections.abc import Sequence
 
-from pairflow.solver import cli as solver_cli  # light: the solver itself is imported by a run only
-from pairflow.solver import sweep as solver_sweep
+from pairflow.app import run_cli, sweep_cli
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -47,8 +49,10 @@ def build_parser() -> argparse.ArgumentParser:
         help="open a browser tab once the server runs (default: --no-show)",
     )
 
-    solver_cli.add_run_subparser(sub)
-    solver_sweep.add_sweep_subparser(sub)
+    from pairflow.solver.particles import KINDS  # the one list of particle kinds
+
+    run_cli.add_run_subparser(sub, tuple(KINDS))
+    sweep_cli.add_sweep_subparser(sub, tuple(KINDS))
     return parser
 
 
@@ -99,7 +103,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command == "serve":
         serve(args.port, args.address, args.origins, args.show, args.max_running)
     elif args.command == "run":
-        return solver_cli.run(args)
+        return run_cli.run(args)
     elif args.command == "sweep":
-        return solver_sweep.main_sweep(args)
+        return sweep_cli.main(args)
     return 0

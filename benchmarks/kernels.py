@@ -1,4 +1,4 @@
-"""Kernel benchmark: channel vs free-space Stokeslet throughput, and error against cost for each
+"""GreensFunction benchmark: channel vs free-space Stokeslet throughput, and error against cost for each
 quadrature (self, near-singular, the remainder table).
 
     python benchmarks/kernels.py [--quick] [--out benchmarks/results/kernels.json]
@@ -80,7 +80,7 @@ def sum_throughput(quick):
         n1, n2 = (80, 30) if quick else (160, 60)
         g1, g2 = np.meshgrid(np.linspace(-1.5 * W, 4 + 1.5 * W, n1), np.linspace(-W / 2, W / 2, n2))
         tg = np.ascontiguousarray(np.c_[g1.ravel(), g2.ravel()])
-        kern = P.Kernel(W)
+        kern = P.GreensFunction(W)
         times = {}
         for name, fn in (
             ("free_space", lambda: kernels.free_sum(tg, src, w, np.zeros_like(tg))),
@@ -195,7 +195,7 @@ def self_quadrature(quick, W=6.0):
 
         def trap():
             v = np.zeros((N, 2))
-            P.Kernel(W).sum(c.nodes, c.nodes, f * c.ds[:, None], v)
+            P.GreensFunction(W).sum(c.nodes, c.nodes, f * c.ds[:, None], v)
             return v / (4 * np.pi)
         e_trap = float(np.abs(trap() - cmp_ref).max() / scale)
         t_trap = median_time(trap, 3)
@@ -228,14 +228,14 @@ def near_singular(quick, W=6.0):
         tg = np.ascontiguousarray(np.r_[p + frac * h * n, p - frac * h * n])
         ref = np.zeros_like(tg)
         kernels.free_sum(tg, fine.nodes, ff * fine.ds[:, None], ref)
-        P.Kernel(W).sum(tg, mid.nodes, mid_w, ref, regular_only=True)
+        P.GreensFunction(W).sum(tg, mid.nodes, mid_w, ref, regular_only=True)
         ref /= 4 * np.pi
         u = P.induced_velocity(tg, [c], [f], W)
         t_near = median_time(lambda: P.induced_velocity(tg, [c], [f], W), 3)
         plain = np.zeros_like(tg)
-        P.Kernel(W).sum(tg, c.nodes, f * c.ds[:, None], plain)
+        P.GreensFunction(W).sum(tg, c.nodes, f * c.ds[:, None], plain)
         plain /= 4 * np.pi
-        t_plain = median_time(lambda: P.Kernel(W).sum(tg, c.nodes, f * c.ds[:, None],
+        t_plain = median_time(lambda: P.GreensFunction(W).sum(tg, c.nodes, f * c.ds[:, None],
                                                       np.zeros_like(tg)), 3)
         scale = np.abs(ref).max()
         rows.append({"distance_over_ds": frac, "targets": len(tg),

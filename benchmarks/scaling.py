@@ -152,7 +152,7 @@ def streamline_frame(sim: Simulation, repeats: int) -> dict:
         times = []
         for _ in range(repeats):
             t0 = time.perf_counter()
-            streamlines.flow_field(sim.state.curves, forces, sim.kernel, sim.scene.Ca,
+            streamlines.flow_field(sim.state.curves, forces, sim.greens, sim.scene.Ca,
                                    sim.scene.W, "induced", (-half, half), shape=shape,
                                    near_tol=tol)
             times.append(time.perf_counter() - t0)

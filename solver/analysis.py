@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from itertools import pairwise
 
 import numpy as np
 import scipy.optimize
@@ -63,7 +64,8 @@ def hold_pair(scene, delta_x: float | None = None, *, t_min: float = SETTLE_MIN_
 
     The scene must have exactly two particles. The run stops once ``t ≥ t_min`` and the mean drift
     over the last quarter of the run differs from the quarter before by less than ``tol`` or
-    ``rtol`` times itself, or at ``t_max``; a solver stop (``SimulationStopped``) propagates with its reason.
+    ``rtol`` times itself, or at ``t_max``; a solver stop (``SimulationStopped``) propagates with
+    its reason.
 
     ``start``: a held pair of the same scene at another ΔX whose settled shapes (and step size)
     this run starts from, moved rigidly to ``delta_x``: along a scan in ΔX the shapes change
@@ -85,6 +87,7 @@ def hold_pair(scene, delta_x: float | None = None, *, t_min: float = SETTLE_MIN_
     while sim.state.t < t_max:
         t0 = sim.state.t
         if not sim.step(max_dt=t_max - t0):
+            assert sim.stopped is not None
             raise sim.stopped
         dt = sim.state.t - t0
         delta = sim.delta_x() - target
@@ -165,7 +168,7 @@ def stationary_points(f, delta_xs, xtol: float = 0.01, max_evals: int = 8):
     scan = [(x, f(x)) for x in xs]
     samples = list(scan)
     points = []
-    for i, ((a, fa), (b, fb)) in enumerate(zip(scan, scan[1:])):
+    for i, ((a, fa), (b, fb)) in enumerate(pairwise(scan)):
         if fa == 0.0:
             points.append(StationaryPoint(a, 0.0, _stable_at(samples, a), [(a, fa)]))
         elif fb == 0.0 and i == len(xs) - 2:  # an exact zero at the last sample

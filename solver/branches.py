@@ -15,11 +15,16 @@ from __future__ import annotations
 import json
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from itertools import pairwise
+from typing import cast
 
 import numpy as np
 
 from .analysis import HeldPair, StationaryPoint, hold_pair, refine_zero
+from .greens import is_unbounded
+from .particles import make_kind
 from .simulation import SimulationStopped
 
 SCAN_DX_MIN = 2.4
@@ -36,7 +41,8 @@ SCAN_RATIO = 1.15
 SCAN_MAX_STEP_W = 1.0 / 3.0
 """... and by at most this fraction of W."""
 SCAN_ATOL = 1e-9
-"""Absolute ΔU settling tolerance of the scan's samples (R/τc; relative: ``analysis.SETTLE_RTOL``)."""
+"""Absolute ΔU settling tolerance of the scan's samples (R/τc; relative:
+``analysis.SETTLE_RTOL``)."""
 SCAN_T_MIN = 5.0
 """Shortest held relaxation of one sample (τc) at Ca ≤ 10, half of ``analysis.SETTLE_MIN_T``:
 the scan's samples start from their settled neighbour's shapes (measured at W = 13: the three
@@ -47,10 +53,9 @@ SCAN_T_MAX = 40.0
 
 
 def flow_time_scale(scene) -> float:
-    """How much shorter than at Ca = 10 a held vesicle pair relaxes: ``min(1, 10/Ca)`` (a vesicle
-    under flow relaxes on the shear time ∝ 1/Ca; in weaker flow bending, on ~τc, takes over).
-    Drops relax by their line tension on ~1 τc whatever Ca: 1."""
-    return min(1.0, 10.0 / scene.Ca) if scene.kind == "vesicle" else 1.0
+    """How much shorter than at Ca = 10 the scene's held pair relaxes
+    (``ParticleKind.flow_time_scale``: vesicles ``min(1, 10/Ca)``, drops 1)."""
+    return make_kind(scene.kind).flow_time_scale(scene.Ca)
 ZERO_XTOL = 0.01
 """Bracket width (R) at which a zero is refined enough, or ``ZERO_XTOL_REL · ΔX`` if larger."""
 ZERO_XTOL_REL = 2e-3
@@ -61,11 +66,12 @@ FOLD_LEVELS = 4
 def scan_grid(W: float | None, dx_min: float = SCAN_DX_MIN, dx_max: float | None = None,
               ratio: float = SCAN_RATIO, max_step_w: float = SCAN_MAX_STEP_W) -> np.ndarray:
     """The ΔX samples of a scan at width ``W``, increasing (see the ``SCAN_*`` defaults)."""
+    width = None if is_unbounded(W) else float(cast(float, W))
     if dx_max is None:
-        dx_max = SCAN_DX_MAX if W is None else max(SCAN_DX_MAX, SCAN_DX_MAX_W * W)
+        dx_max = SCAN_DX_MAX if width is None else max(SCAN_DX_MAX, SCAN_DX_MAX_W * width)
     if not (0 < dx_min < dx_max) or ratio <= 1:
         raise ValueError(f"need 0 < dx_min={dx_min!r} < dx_max={dx_max!r} and ratio={ratio!r} > 1")
-    step = math.inf if W is None else max_step_w * W
+    step = math.inf if width is None else max_step_w * width
     xs = [float(dx_min)]
     while xs[-1] < dx_max:
         xs.append(min(xs[-1] * ratio, xs[-1] + step, dx_max))
@@ -154,7 +160,7 @@ def _w_out(W):
 
 
 def _w_in(W):
-    return None if W in (None, "inf") or (isinstance(W, float) and math.isinf(W)) else float(W)
+    return None if W == "inf" or is_unbounded(W) else float(W)
 
 
 class _HeldCurve:
@@ -219,7 +225,7 @@ def scan_width(scene, W=..., *, xs=None, atol: float = SCAN_ATOL, t_max: float =
             break
     zeros = []
     scan = sorted((h.delta_x, h.delta_u) for h in held.runs.values())
-    for (a, fa), (b, fb) in zip(scan, scan[1:]):
+    for (a, fa), (b, fb) in pairwise(scan):
         if should_stop is not None and should_stop():
             stopped = stopped or "interrupted"
             break
@@ -229,7 +235,7 @@ def scan_width(scene, W=..., *, xs=None, atol: float = SCAN_ATOL, t_max: float =
         # ΔU read to a quarter of what the bracket's resolution moves it by: the sign is right
         atol_here = max(atol, 0.25 * slope * max(xtol, xtol_rel * a))
         try:
-            p = refine_zero(lambda x: f(x, atol_here), a, b, fa, fb,
+            p = refine_zero(lambda x, atol_here=atol_here: f(x, atol_here), a, b, fa, fb,
                             xtol=max(xtol, xtol_rel * a), max_evals=12)
         except SimulationStopped as exc:
             stopped = stopped or f"refining ({a:.4g}, {b:.4g}): {exc}"
@@ -269,7 +275,8 @@ class Branch:
 
     def to_dict(self) -> dict:
         return {"id": self.id, "stable": self.stable, "along": self.along,
-                "points": [{self.along: p, "delta_x": x, "error": _num(e)} for p, x, e in self.points]}
+                "points": [{self.along: p, "delta_x": x, "error": _num(e)}
+                           for p, x, e in self.points]}
 
     @classmethod
     def from_dict(cls, d: dict) -> Branch:
@@ -321,8 +328,9 @@ def _align(a: list[Zero], b: list[Zero]) -> list[tuple[int, int]]:
             cost[i, j] = c
     pairs, i, j = [], n, m
     while i > 0 and j > 0:
-        if (a[i - 1].stable == b[j - 1].stable and math.isclose(
-                cost[i, j], cost[i - 1, j - 1] + abs(math.log(b[j - 1].delta_x / a[i - 1].delta_x)))):
+        step = abs(math.log(b[j - 1].delta_x / a[i - 1].delta_x))
+        if (a[i - 1].stable == b[j - 1].stable
+                and math.isclose(cost[i, j], cost[i - 1, j - 1] + step)):
             pairs.append((i - 1, j - 1))
             i, j = i - 1, j - 1
         elif math.isclose(cost[i, j], cost[i - 1, j] + LINK_PENALTY):
@@ -334,7 +342,7 @@ def _align(a: list[Zero], b: list[Zero]) -> list[tuple[int, int]]:
 
 def link_branches(scans: list[WidthScan], along: str = "W") -> list[Branch]:
     """Continue the zeros of ``scans`` (one per value of ``along``) into branches."""
-    key = (lambda s: math.inf if s.W is None else s.W) if along == "W" else (lambda s: s.Ca)
+    key = _width if along == "W" else (lambda s: s.Ca)
     scans = sorted(scans, key=key)
     branches: list[Branch] = []
     current: dict[int, int] = {}  # zero index in the previous scan -> branch id
@@ -370,23 +378,25 @@ def fold_brackets(scans: list[WidthScan], branches: list[Branch]) -> list[FoldBr
     """Where a branch ends (or starts) between two scanned widths next to a branch of the
     opposite stability that ends (starts) there too: a saddle-node between them. Branches that
     end by leaving the scanned ΔX range are not folds."""
-    scans = sorted((s for s in scans if s.W is not None), key=lambda s: s.W)
+    scans = sorted((s for s in scans if s.W is not None), key=_width)
     out = []
-    ends = {}
+    ends: dict[float, list[tuple[str, Branch]]] = {}
     for b in branches:
         if b.along != "W":
             continue
         ends.setdefault(b.points[0][0], []).append(("start", b))
         ends.setdefault(b.points[-1][0], []).append(("end", b))
-    widths = [s.W for s in scans]
+    widths = [_width(s) for s in scans]
     for k, s in enumerate(scans):
+        W = widths[k]
         for where in ("end", "start"):
             nb = k + 1 if where == "end" else k - 1
             if not 0 <= nb < len(scans):
                 continue
-            here = sorted((b for w, b in ends.get(s.W, []) if w == where),
-                          key=lambda b: _point_at(b, s.W)[1])
-            for b1, b2 in zip(here, here[1:]):
+            # the branches ending here, in order of their ΔX at this width
+            here = [b for _, b in sorted(((_point_at(b, W)[1], b) for w, b in ends.get(W, [])
+                                          if w == where), key=lambda xb: xb[0])]
+            for b1, b2 in pairwise(here):
                 z1, z2 = _zero_of(s, b1), _zero_of(s, b2)
                 if b1.stable == b2.stable or not _adjacent(s, z1, z2):
                     continue
@@ -394,8 +404,13 @@ def fold_brackets(scans: list[WidthScan], branches: list[Branch]) -> list[FoldBr
                 if far > 0.8 * _scan_top(scans[nb]):
                     continue
                 stable, unstable = (b1, b2) if b1.stable else (b2, b1)
-                out.append(FoldBracket(s.W, widths[nb], (z1, z2), stable.id, unstable.id))
+                out.append(FoldBracket(W, widths[nb], (z1, z2), stable.id, unstable.id))
     return out
+
+
+def _width(s: WidthScan) -> float:
+    """The scan's W as a sort key: unbounded flow (``W = None``) sorts last."""
+    return math.inf if s.W is None else s.W
 
 
 def _scan_top(s: WidthScan) -> float:
@@ -407,7 +422,7 @@ def _point_at(b: Branch, p: float):
 
 
 def _zero_of(s: WidthScan, b: Branch) -> Zero:
-    x = _point_at(b, s.W)[1]
+    x = _point_at(b, _width(s))[1]
     return next(z for z in s.zeros if z.delta_x == x)
 
 
@@ -481,10 +496,10 @@ class PhaseDiagram:
     scene: dict = field(default_factory=dict)
 
     @classmethod
-    def from_scans(cls, scans: list[WidthScan], folds: list[Fold] = (), wall_time_s: float = 0.0,
-                   scene: dict | None = None) -> PhaseDiagram:
+    def from_scans(cls, scans: list[WidthScan], folds: Sequence[Fold] = (),
+                   wall_time_s: float = 0.0, scene: dict | None = None) -> PhaseDiagram:
         s0 = scans[0]
-        return cls(s0.kind, s0.Ca, sorted(scans, key=lambda s: math.inf if s.W is None else s.W),
+        return cls(s0.kind, s0.Ca, sorted(scans, key=_width),
                    link_branches(scans), list(folds), wall_time_s, scene or s0.scene)
 
     def points(self) -> list[dict]:

@@ -4,7 +4,7 @@ A checkpoint holds everything a run needs to continue bit-for-bit: the scene (JS
 particle's nodes, multipliers and reference speeds, ``t``, the frame ``offset``, the next step
 ``dt``, the rejected-step count, the initial area / perimeter / reduced area the errors are
 measured against, the whole history and the run driver's position on the output grid
-(``next_output``, see :mod:`solver.cli`). :func:`restore` puts a checkpoint back into a freshly
+(``next_output``, see :mod:`solver.headless`). :func:`restore` puts a checkpoint back into a freshly
 built ``Simulation`` of the same scene.
 
 Files (all written atomically: a temporary file in the same directory, then ``os.replace``, so a
@@ -17,9 +17,9 @@ reader or a crash never sees half a file):
   ``area0``, ``perimeter0``, ``nu0``, ``history_cap``, ``history_<column>`` for every
   ``History.COLUMNS`` and ``history_centroids`` (rows, n, 2; lab frame). Read with
   ``np.load(path, allow_pickle=False)``.
-- ``history.csv``: a header line, then one row per accepted step (and the initial state):
-  ``History.COLUMNS`` then ``x1_k, x2_k`` (lab-frame area centroid of particle k), ``%.17g``
-  (exact round trip; ``nan`` where undefined).
+- ``history.csv``: :meth:`History.to_csv`: a header line, then one row per accepted step (and
+  the initial state): ``History.COLUMNS`` then ``x1_k, x2_k`` (lab-frame area centroid of
+  particle k), ``%.17g`` (exact round trip; ``nan`` where undefined).
 - ``shapes.npz``: ``contour_k`` (N, 2) lab-frame nodes of particle k, ``t``, ``delta_x``.
 - ``scene.json``: :meth:`Scene.to_json`.
 
@@ -213,23 +213,13 @@ def write_checkpoint(path: str | os.PathLike, ckpt: Checkpoint) -> None:
 
 
 def history_header(history, n_particles: int) -> list[str]:
-    """The columns of ``history.csv``."""
-    cents = [f"x{c}_{k}" for k in range(n_particles) for c in (1, 2)]
-    return list(history.COLUMNS) + cents
+    """The columns of ``history.csv`` (:meth:`History.csv_header`)."""
+    return history.csv_header(n_particles)
 
 
 def write_history_csv(path: str | os.PathLike, history, n_particles: int) -> None:
-    """``history.csv``: the columns of :func:`history_header`, ``%.17g``."""
-    cols = list(history.COLUMNS)
-    data = np.array(history.rows, dtype=float).reshape(len(history.rows), len(cols))
-    cents = np.array(history.centroids, dtype=float).reshape(len(history.rows), 2 * n_particles)
-    table = np.hstack([data, cents])
-    header = ",".join(history_header(history, n_particles))
-
-    def write(f):
-        np.savetxt(f, table, fmt="%.17g", delimiter=",", header=header, comments="")
-
-    atomic_write(path, write)
+    """``history.csv``, atomically: :meth:`History.to_csv`."""
+    history.to_csv(path, n_particles)
 
 
 def write_shapes(path: str | os.PathLike, sim) -> None:

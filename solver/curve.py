@@ -13,6 +13,9 @@ Contents
   arclength, translated) and constructors for circles, ellipses and parametric curves;
 - :func:`ellipse_axes_for_reduced_area`: semi-axes of the ellipse of given area and reduced area.
 
+Sign conventions are those of the paper's Eq. (3) (outward normal, ``c > 0`` on a convex curve);
+docs/physics.md, "Membrane forces", and docs/equations.md say which function implements what.
+
 Conventions
 -----------
 - Curves are counter-clockwise (positive signed area); :class:`Curve` refuses clockwise ones.
@@ -165,7 +168,9 @@ def _reduced_area_of_ellipse(q: float) -> float:
 def ellipse_axes_for_reduced_area(nu: float, area: float = np.pi) -> tuple[float, float]:
     """Semi-axes ``(a, b)``, ``a ≥ b``, of the ellipse of enclosed ``area`` and reduced area ``nu``.
 
-    Reduced area ν = 4π·area/perimeter² ∈ (0, 1]; the perimeter is ``4a·ellipe(1 − b²/a²)``.
+    Reduced area ν = 4π·area/perimeter² ∈ (0, 1] (paper Eq. (5)); the perimeter is
+    ``4a·ellipe(1 − b²/a²)``.  The default ``area = π`` is paper Eq. (4) in units of R: for
+    ν = 0.65, ``(a, b) = (1.75725, 0.56907)`` (docs/physics.md, "Numbers from the paper").
     """
     nu_f = float(nu)
     if not (np.isfinite(nu_f) and 0.0 < nu_f <= 1.0):
@@ -266,7 +271,8 @@ class Curve:
 
     @cached_property
     def curvature(self) -> np.ndarray:
-        """Signed curvature (N,): ``dt/ds = −c n``, ``1/r`` on a circle of radius r."""
+        """Signed curvature (N,): ``dt/ds = −c n``, ``1/r`` on a circle of radius r (the ``c`` of
+        paper Eq. (3), with its outward normal)."""
         x1, y1 = self.d1[:, 0], self.d1[:, 1]
         x2, y2 = self.d2[:, 0], self.d2[:, 1]
         return _frozen((x1 * y2 - y1 * x2) / self.speed**3)
@@ -293,12 +299,16 @@ class Curve:
 
     @cached_property
     def reduced_area(self) -> float:
-        """4π·area/perimeter²: 1 for a circle, less for any other shape."""
+        """Reduced area ``ν = 4π·area/perimeter²`` (paper Eq. (5)): 1 for a circle, less for any
+        other shape."""
         return 4.0 * np.pi * self.area / self.perimeter**2
 
     @cached_property
     def centroid(self) -> np.ndarray:
-        """Centre of mass of the enclosed region: (∮ x²/2 dy, −∮ y²/2 dx) / area."""
+        """Centre of mass of the enclosed region: (∮ x²/2 dy, −∮ y²/2 dx) / area.
+
+        The particle position ``X^(i)`` of paper Eq. (19) in our choice (docs/physics.md, "What
+        is measured"); the paper's wording, "of the contour", is :attr:`contour_centroid`."""
         x, y = self.nodes[:, 0], self.nodes[:, 1]
         mx = 0.5 * np.sum(x * x * self.d1[:, 1]) * self.dtheta
         my = -0.5 * np.sum(y * y * self.d1[:, 0]) * self.dtheta

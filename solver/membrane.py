@@ -1,9 +1,12 @@
 """Membrane mechanics on a closed curve: forces, their linearised operators, energies (pure NumPy).
 
-Units of physics.md: bending rigidity ``κ = 1`` for vesicles, line tension ``γ = 1`` for drops
-unless given.  Geometry conventions are those of :mod:`solver.curve`: counter-clockwise nodes,
-tangent ``t = X_s``, OUTWARD normal ``n``, curvature ``c > 0`` on a convex curve with
-``t_s = −c n`` (so ``X_ss = −c n``).
+Units of docs/physics.md: bending rigidity ``κ = 1`` for vesicles, line tension ``γ = 1`` for
+drops unless given (the paper's ``ζ0``).  Names as in docs/equations.md, "Names": ``σ`` is the
+membrane tension of our scheme, ``ζ`` the paper's Lagrange multiplier, ``σ = ζ − (3/2) c²``.
+
+Geometry conventions are those of :mod:`solver.curve`: counter-clockwise nodes, tangent
+``t = X_s``, OUTWARD normal ``n``, curvature ``c > 0`` on a convex curve with ``t_s = −c n``
+(so ``X_ss = −c n``).
 
 Every arclength derivative is ``∂s = (1/|X′|) ∂θ`` with the spectral ``∂θ`` on the curve's own
 equispaced parametrisation (which need not be arclength), applied REPEATEDLY: ``∂s⁴ X`` means
@@ -11,14 +14,15 @@ equispaced parametrisation (which need not be arclength), applied REPEATEDLY: ``
 are this same chain; the paper's closed forms (``c_ss``, ``c³`` ...) agree with them to spectral
 accuracy.
 
-Forces (stepper-notes.md, "The forces in the form an implicit scheme needs"; physics.md,
-"Membrane forces"):
+Forces (paper Eq. (3), dimensionless Eq. (17); docs/stepper.md, "The forces in the form an
+implicit scheme needs"; docs/physics.md, "Membrane forces"):
 
 - vesicle: ``f = (c_ss + c³/2) n − c ζ n + ζ_s t = −X_ssss + ∂s(σ X_s)``, ``σ = ζ − (3/2) c²``;
 - drop: ``f = γ X_ss = −γ c n``.
 
-Both are ``f = −δE/δX`` for ``E = ½∮c² ds + ∮ζ ds`` and ``E = γ·perimeter`` (checked by finite
-differences of the discrete energies in ``tests/test_membrane.py``).
+Both are ``f = −δE/δX`` for ``E = ½∮c² ds + ∮ζ ds`` (paper Eq. (1)) and ``E = γ·perimeter``
+(paper Eq. (2)), checked by finite differences of the discrete energies in
+``tests/test_membrane.py``.
 
 Matrices use the interleaved layout of :mod:`solver.potentials`: a position, velocity or force
 (N, 2) is flattened row-major (index ``2k + component``); a scalar field (tension) is (N,).  The
@@ -120,7 +124,7 @@ def differentiation_matrix(N: int) -> np.ndarray:
     ``D[j, k] = ½ (−1)^{j−k} cot((j−k)π/N)`` for even N (the Nyquist mode's derivative is taken as
     0, the convention of ``spectral_derivative``), ``½ (−1)^{j−k} csc((j−k)π/N)`` for odd N, zero
     diagonal.  Exact for trigonometric polynomials of degree < N/2; exactly skew-symmetric
-    (``D.T == −D`` bit for bit).  Used by stepper-notes.md's ``∂sⁿ`` operators.
+    (``D.T == −D`` bit for bit).  Used by the ``∂sⁿ`` operators of docs/stepper.md.
     """
     if int(N) != N or N < 2:
         raise ValueError(f"N must be an integer >= 2, got N={N!r}")
@@ -151,8 +155,9 @@ def arclength_derivative_matrix(curve: Curve) -> np.ndarray:
 # --- tension variables ------------------------------------------------------------------------
 
 def sigma_from_zeta(curve: Curve, zeta) -> np.ndarray:
-    """``σ = ζ − (3/2) c²`` (stepper-notes.md, vesicle force): the tension of the ``∂s(σX_s)``
-    form from the paper's ``ζ`` (the Lagrange multiplier of ``∮ζ ds``)."""
+    """``σ = ζ − (3/2) c²`` (docs/stepper.md, vesicle force; docs/equations.md, "Names"): the
+    tension of the ``∂s(σX_s)`` form from the paper's ``ζ`` (the Lagrange multiplier of
+    ``∮ζ ds`` in paper Eq. (1)).  The paper's scheme converts its ζ with this at its boundary."""
     curve = _check_curve(curve)
     return _nodal(curve, zeta, "zeta") - 1.5 * curve.curvature**2
 
@@ -166,10 +171,10 @@ def zeta_from_sigma(curve: Curve, sigma) -> np.ndarray:
 # --- forces -----------------------------------------------------------------------------------
 
 def vesicle_force(curve: Curve, sigma) -> np.ndarray:
-    """Vesicle membrane force ``f = −X_ssss + ∂s(σ X_s)`` (N, 2) (stepper-notes.md, "The forces
-    in the form an implicit scheme needs"), κ = 1.
+    """Vesicle membrane force ``f = −X_ssss + ∂s(σ X_s)`` (N, 2): paper Eq. (3) (vesicles) in
+    the tension form of docs/stepper.md, "The forces in the form an implicit scheme needs", κ = 1.
 
-    ``sigma`` is (N,) or a scalar.  With ``σ = ζ − (3/2)c²`` this is physics.md's
+    ``sigma`` (the tension σ) is (N,) or a scalar.  With ``σ = ζ − (3/2)c²`` this is the paper's
     ``(c_ss + c³/2) n − cζ n + ζ_s t``; with ``σ = −(3/2)c²`` (ζ = 0) it is the pure bending force
     ``−δ(½∮c² ds)/δX``.  Equals ``bending_operator(curve) @ X.ravel() + tension_operator(curve) @
     σ`` to round-off.
@@ -182,8 +187,9 @@ def vesicle_force(curve: Curve, sigma) -> np.ndarray:
 
 
 def vesicle_force_from_zeta(curve: Curve, zeta) -> np.ndarray:
-    """The paper's vesicle force ``f = (c_ss + c³/2) n − c ζ n + ζ_s t`` (N, 2) (physics.md,
-    "Membrane forces"), κ = 1, evaluated from the curvature directly.
+    """The paper's vesicle force ``f = (c_ss + c³/2) n − c ζ n + ζ_s t`` (N, 2): paper Eq. (3)
+    (dimensionless: Eq. (17); docs/physics.md, "Membrane forces"), κ = 1, evaluated from the
+    curvature directly, with the paper's multiplier ζ (not the tension σ).
 
     Mathematically identical to ``vesicle_force(curve, sigma_from_zeta(curve, zeta))``;
     numerically the two agree to spectral accuracy (not round-off: different derivative chains).
@@ -197,9 +203,10 @@ def vesicle_force_from_zeta(curve: Curve, zeta) -> np.ndarray:
 
 
 def drop_force(curve: Curve, gamma: float = 1.0) -> np.ndarray:
-    """Drop interface force ``f = γ X_ss = −γ c n`` (N, 2) (physics.md, "Membrane forces";
-    stepper-notes.md), evaluated as ``γ ∂s(X_s)`` so that it equals ``drop_operator(curve, γ) @
-    X.ravel()`` to round-off (and ``−γ c n`` to spectral accuracy)."""
+    """Drop interface force ``f = γ X_ss = −γ c n`` (N, 2): paper Eq. (3) (drops, ``γ = ζ0``;
+    docs/physics.md, "Membrane forces"; docs/stepper.md), evaluated as ``γ ∂s(X_s)`` so that it
+    equals ``drop_operator(curve, γ) @ X.ravel()`` to round-off (and ``−γ c n`` to spectral
+    accuracy)."""
     curve = _check_curve(curve)
     gamma = _positive(gamma, "gamma")
     return gamma * curve.d_ds(np.asarray(curve.tangent))
@@ -208,16 +215,18 @@ def drop_force(curve: Curve, gamma: float = 1.0) -> np.ndarray:
 # --- linear operators on the frozen geometry --------------------------------------------------
 
 def bending_operator(curve: Curve) -> np.ndarray:
-    """(2N, 2N) matrix of ``X ↦ −∂s⁴ X`` per component, interleaved (stepper-notes.md, the
-    ``−∂s⁴ Xⁿ⁺¹`` term of the semi-implicit step), κ = 1.  ``‖·‖ ≈ (N/2 / min|X′|)⁴``."""
+    """(2N, 2N) matrix of ``X ↦ −∂s⁴ X`` per component, interleaved (docs/stepper.md, the
+    ``−∂s⁴ Xⁿ⁺¹`` term of the semi-implicit step; the bending part of paper Eq. (3)), κ = 1.
+    ``‖·‖ ≈ (N/2 / min|X′|)⁴``."""
     Ds = arclength_derivative_matrix(curve)
     Ds2 = Ds @ Ds
     return -np.kron(Ds2 @ Ds2, np.eye(2))
 
 
 def tension_operator(curve: Curve) -> np.ndarray:
-    """(2N, N) matrix of ``σ ↦ ∂s(σ X_s)`` with the frozen tangent ``X_s`` (stepper-notes.md,
-    the ``∂s(σⁿ⁺¹ Xsⁿ)`` term): row ``2k + c`` is ``(∂s diag(t_c))[k]``."""
+    """(2N, N) matrix of ``σ ↦ ∂s(σ X_s)`` with the frozen tangent ``X_s`` (docs/stepper.md,
+    the ``∂s(σⁿ⁺¹ Xsⁿ)`` term; the tension part of paper Eq. (3) in σ form): row ``2k + c`` is
+    ``(∂s diag(t_c))[k]``."""
     Ds = arclength_derivative_matrix(curve)
     t = curve.tangent
     return _interleave_vector_rows((Ds * t[None, :, 0], Ds * t[None, :, 1]))
@@ -225,24 +234,26 @@ def tension_operator(curve: Curve) -> np.ndarray:
 
 def tension_stiffness_operator(curve: Curve, sigma) -> np.ndarray:
     """(2N, 2N) matrix of ``X ↦ ∂s(σ ∂s X)`` per component for a given tension ``σ``: the
-    derivative of the tension force ``∂s(σ X_s)`` with respect to the positions."""
+    derivative of the tension force ``∂s(σ X_s)`` with respect to the positions, i.e. the
+    implicit tension coupling ``∂s(σⁿ ∂s(X^{n+1} − Xⁿ))`` of docs/stepper.md, "A first-order
+    semi-implicit step"."""
     Ds = arclength_derivative_matrix(curve)
     sigma = _nodal(curve, sigma, "sigma")
     return np.kron(Ds @ (sigma[:, None] * Ds), np.eye(2))
 
 
 def surface_divergence_operator(curve: Curve) -> np.ndarray:
-    """(N, 2N) matrix of ``u ↦ X_s·∂s u`` (stepper-notes.md, inextensibility ``X_s·∂s u = 0``)
-    with the frozen tangent; column ``2j + c``.  Its adjoint in ``Σ · ds`` is
-    ``−tension_operator``."""
+    """(N, 2N) matrix of ``u ↦ X_s·∂s u`` (docs/stepper.md, local inextensibility
+    ``X_s·∂s u = 0``, the constraint whose multiplier is σ) with the frozen tangent; column
+    ``2j + c``.  Its adjoint in ``Σ · ds`` is ``−tension_operator``."""
     Ds = arclength_derivative_matrix(curve)
     t = curve.tangent
     return _interleave_vector_cols((t[:, 0, None] * Ds, t[:, 1, None] * Ds))
 
 
 def drop_operator(curve: Curve, gamma: float = 1.0) -> np.ndarray:
-    """(2N, 2N) matrix of ``X ↦ γ ∂s² X`` per component, interleaved (stepper-notes.md, drops:
-    "the same for drops with X_ss")."""
+    """(2N, 2N) matrix of ``X ↦ γ ∂s² X`` per component, interleaved: paper Eq. (3) for drops as
+    a linear operator (docs/stepper.md, "The forces in the form an implicit scheme needs")."""
     gamma = _positive(gamma, "gamma")
     Ds = arclength_derivative_matrix(curve)
     return gamma * np.kron(Ds @ Ds, np.eye(2))
@@ -251,20 +262,22 @@ def drop_operator(curve: Curve, gamma: float = 1.0) -> np.ndarray:
 # --- energies ---------------------------------------------------------------------------------
 
 def bending_energy(curve: Curve) -> float:
-    """Helfrich bending energy ``½∮c² ds`` (physics.md, "Membrane forces"), trapezoid rule,
-    κ = 1."""
+    """Helfrich bending energy ``½∮c² ds``, the first term of paper Eq. (1) (docs/physics.md,
+    "Membrane forces"), trapezoid rule, κ = 1."""
     curve = _check_curve(curve)
     return float(0.5 * np.sum(curve.curvature**2 * curve.ds))
 
 
 def tension_energy(curve: Curve, zeta) -> float:
-    """``∮ζ ds`` with ζ attached to the nodes (physics.md, "Membrane forces"); its
-    ``−δ/δX`` at fixed nodal ζ is ``∂s(ζ X_s)``."""
+    """``∮ζ ds``, the multiplier term of paper Eq. (1), with the paper's ζ attached to the
+    nodes (docs/physics.md, "Membrane forces"); its ``−δ/δX`` at fixed nodal ζ is
+    ``∂s(ζ X_s)``."""
     curve = _check_curve(curve)
     return float(np.sum(_nodal(curve, zeta, "zeta") * curve.ds))
 
 
 def line_energy(curve: Curve, gamma: float = 1.0) -> float:
-    """Drop interface energy ``γ·perimeter``; ``−δ/δX`` is ``drop_force`` (physics.md)."""
+    """Drop interface energy ``γ·perimeter``: paper Eq. (2) with ``ζ0 = γ``; ``−δ/δX`` is
+    ``drop_force`` (docs/physics.md, "Membrane forces")."""
     curve = _check_curve(curve)
     return _positive(gamma, "gamma") * curve.perimeter

@@ -18,10 +18,11 @@ import numpy as np
 
 
 @dataclass(frozen=True)
-class Fold:
-    """Index maps of one vector's reduction: ``keep`` (full indices that stay, which are the
-    reduced unknowns in order), and for the expansion ``full = Σ sign · reduced[col]`` the arrays
-    ``col`` and ``sign`` over the full indices (``sign = 0`` where the full entry is 0)."""
+class MirrorMap:
+    """Index maps of one vector's reduction under the mirror: ``keep`` (full indices that stay,
+    which are the reduced unknowns in order), and for the expansion
+    ``full = Σ sign · reduced[col]`` the arrays ``col`` and ``sign`` over the full indices
+    (``sign = 0`` where the full entry is 0)."""
 
     keep: np.ndarray
     col: np.ndarray
@@ -58,8 +59,8 @@ class Fold:
 
 
 @lru_cache(maxsize=32)
-def position_fold(N: int) -> Fold:
-    """The fold of an interleaved (2N,) position vector of a curve with ``N`` (even) nodes."""
+def position_map(N: int) -> MirrorMap:
+    """The mirror map of an interleaved (2N,) position vector of a curve with ``N`` (even) nodes."""
     _check_even(N)
     h = N // 2
     keep = np.array(sorted([2 * k for k in range(h + 1)] + [2 * k + 1 for k in range(1, h)]))
@@ -72,15 +73,15 @@ def position_fold(N: int) -> Fold:
         if m not in (0, h):
             col[2 * k + 1] = index[2 * m + 1]
             sign[2 * k + 1] = 1.0 if k == m else -1.0
-    return Fold(keep, col, sign)
+    return MirrorMap(keep, col, sign)
 
 
 @lru_cache(maxsize=32)
-def scalar_fold(N: int) -> Fold:
-    """The fold of a nodal (N,) scalar (the tension)."""
+def scalar_map(N: int) -> MirrorMap:
+    """The mirror map of a nodal (N,) scalar (the tension)."""
     _check_even(N)
     k = np.arange(N)
-    return Fold(np.arange(N // 2 + 1), np.minimum(k, N - k), np.ones(N))
+    return MirrorMap(np.arange(N // 2 + 1), np.minimum(k, N - k), np.ones(N))
 
 
 def n_rows(N: int) -> int:

@@ -17,8 +17,8 @@ reimplement as the baseline") and physics.md ("The paper's scheme", "Membrane fo
 
 The log singularity (the ``j = i`` node)
 ----------------------------------------
-``self_term="skip"`` is the plain trapezoid rule that ``Kernel.sum`` gives: the singular node
-``j = i`` is left out (in a channel the sum still holds that node's smooth wall part, minus
+``self_term="skip"`` is the plain trapezoid rule that ``GreensFunction.sum`` gives: the singular
+node ``j = i`` is left out (in a channel the sum still holds that node's smooth wall part, minus
 ``ln W``: see ``greens.kernels._closed_unit``). It is **not usable**: the missing cell is an
 ``O(ds ln N)`` error in the self mobility, and it makes the discrete single-layer operator
 indefinite (on a unit circle its symmetric part has eigenvalues down to ``−ds ln N/4π``, −0.020 at
@@ -51,7 +51,8 @@ With the paper's T_tens = 1e4 the SPRINGS bind for every N below ~400, not bendi
 T_tens = 1e4 blows up within ~10 steps; Δt = 1e-4 is stable for T_tens ≲ 3e3 (τ_tens ≳ 3e-4 τc,
 inside the paper's 1e-4–1e-3 range) where the bending bound 3.1e-4 is next.
 
-Plain NumPy (``np.roll``) plus the Numba kernel sums of ``Kernel.sum``; no dense linear algebra.
+Plain NumPy (``np.roll``) plus the Numba kernel sums of ``GreensFunction.sum``; no dense linear
+algebra.
 """
 from __future__ import annotations
 
@@ -62,7 +63,8 @@ import numpy as np
 from .curve import Curve
 from .flow import poiseuille
 from .greens import is_unbounded
-from .potentials import Kernel
+from .particles import ParticleKind, make_kind
+from .potentials import GreensFunction
 from .stepper import State
 
 __all__ = ["PAPER_N", "PAPER_DT", "PAPER_T_TENS", "SELF_TERMS", "fd_geometry", "fd_curvature",
@@ -94,7 +96,6 @@ BENDING_BOUND = 1.13
 TENSION_BOUND = 4.53
 """Explicit stability of a tension T (springs, drops' line tension): Δt < TENSION_BOUND·ds/T."""
 
-_KINDS = ("vesicle", "drop")
 
 
 # ---- finite-difference geometry --------------------------------------------------------------
@@ -124,16 +125,15 @@ def fd_geometry(nodes) -> dict[str, np.ndarray]:
     """
     X = _nodes(nodes)
     seg = np.roll(X, -1, axis=0) - X
-    l = np.hypot(seg[:, 0], seg[:, 1])
-    seg_t = seg / l[:, None]
-    l_prev = np.roll(l, 1)
-    ds = 0.5 * (l + l_prev)
+    chord = np.hypot(seg[:, 0], seg[:, 1])  # l_{i+1/2}
+    seg_t = seg / chord[:, None]
+    ds = 0.5 * (chord + np.roll(chord, 1))
     d1 = np.roll(X, -1, axis=0) - np.roll(X, 1, axis=0)
     t = d1 / np.hypot(d1[:, 0], d1[:, 1])[:, None]
     n = np.column_stack((t[:, 1], -t[:, 0]))
     xss = (seg_t - np.roll(seg_t, 1, axis=0)) / ds[:, None]
     c = -(n * xss).sum(axis=1)
-    return {"seg": seg, "l": l, "seg_t": seg_t, "ds": ds, "t": t, "n": n, "c": c}
+    return {"seg": seg, "l": chord, "seg_t": seg_t, "ds": ds, "t": t, "n": n, "c": c}
 
 
 def fd_curvature(nodes) -> np.ndarray:
@@ -149,16 +149,14 @@ def _second_difference(f: np.ndarray, g: dict) -> np.ndarray:
     return (df - np.roll(df, 1)) / g["ds"]
 
 
-def _rest_length(ds0, N: int):
+def _rest_length(ds0, N: int) -> float | np.ndarray:
     """A scalar rest length, or one per segment ((N,) array); positive and finite."""
     v = np.asarray(ds0, dtype=float)
-    if v.ndim == 0:
-        v = float(v)
-    elif v.shape != (N,):
+    if v.ndim != 0 and v.shape != (N,):
         raise ValueError(f"ds0 must be a scalar or have shape ({N},), got shape {v.shape}")
     if not (np.all(np.isfinite(v)) and np.all(v > 0.0)):
         raise ValueError(f"ds0={ds0!r} must be positive and finite")
-    return v
+    return float(v) if v.ndim == 0 else v
 
 
 def fd_tension(nodes, T_tens: float = PAPER_T_TENS, ds0=None) -> np.ndarray:
@@ -169,13 +167,11 @@ def fd_tension(nodes, T_tens: float = PAPER_T_TENS, ds0=None) -> np.ndarray:
     return float(T_tens) * (g["l"] / ds0 - 1.0)
 
 
-def _force(X: np.ndarray, kind_name: str, T_tens: float, ds0):
-    """(force (N, 2), segment tension (N,) or None, geometry)."""
-    if kind_name not in _KINDS:
-        raise ValueError(f"unknown particle kind {kind_name!r}: expected one of {list(_KINDS)}")
+def _force(X: np.ndarray, kind: ParticleKind, T_tens: float, ds0):
+    """(force (N, 2), segment penalty tension ζ (N,) or None, geometry)."""
     g = fd_geometry(X)
     c, n = g["c"], g["n"]
-    if kind_name == "drop":
+    if not kind.inextensible:  # a drop: line tension 1
         return -c[:, None] * n, None, g
     T = float(T_tens)
     if not (math.isfinite(T) and T > 0.0):
@@ -192,7 +188,7 @@ def _force(X: np.ndarray, kind_name: str, T_tens: float, ds0):
     return bending + tension, zeta, g
 
 
-def fd_force(nodes, kind_name: str, T_tens: float = PAPER_T_TENS, ds0=None):
+def fd_force(nodes, kind: str | ParticleKind, T_tens: float = PAPER_T_TENS, ds0=None):
     """Membrane force density (N, 2) of the paper by finite differences (physics.md, "Membrane
     forces", κ = 1 or line tension 1):
 
@@ -202,7 +198,7 @@ def fd_force(nodes, kind_name: str, T_tens: float = PAPER_T_TENS, ds0=None):
       perimeter / N);
     - ``"drop"``: ``−c n`` (``T_tens``, ``ds0`` unused).
     """
-    return _force(_nodes(nodes), kind_name, T_tens, ds0)[0]
+    return _force(_nodes(nodes), make_kind(kind), T_tens, ds0)[0]
 
 
 def initial_ds0(curves) -> list[float]:
@@ -220,38 +216,36 @@ def initial_ds0(curves) -> list[float]:
     return out
 
 
-def stable_dt(curves, kind_name: str, T_tens: float = PAPER_T_TENS) -> float:
-    """Largest stable explicit Euler step (τc) for these particles: ``min(1.13 ds³, 4.53 ds/T_tens)``
-    for vesicles, ``4.53 ds`` for drops, with ``ds`` the mean chord (module docstring). Linear
-    stability: a step at this bound neither grows nor decays the zigzag mode; take a margin."""
-    kind_name = getattr(kind_name, "name", kind_name)
-    if kind_name not in _KINDS:
-        raise ValueError(f"unknown particle kind {kind_name!r}: expected one of {list(_KINDS)}")
+def stable_dt(curves, kind: str | ParticleKind, T_tens: float = PAPER_T_TENS) -> float:
+    """Largest stable explicit Euler step (τc) for these particles:
+    ``min(1.13 ds³, 4.53 ds/T_tens)`` for vesicles, ``4.53 ds`` for drops, with ``ds`` the mean
+    chord (module docstring). Linear stability: a step at this bound neither grows nor decays the
+    zigzag mode; take a margin."""
     ds = min(float(fd_geometry(c)["l"].mean()) for c in curves)
-    if kind_name == "drop":
+    if not make_kind(kind).inextensible:
         return TENSION_BOUND * ds
     return min(BENDING_BOUND * ds**3, TENSION_BOUND * ds / float(T_tens))
 
 
 # ---- velocity --------------------------------------------------------------------------------
 
-def paper_velocities(node_sets, forces, geometries, kernel: Kernel, Ca: float, W,
+def paper_velocities(node_sets, forces, geometries, greens: GreensFunction, Ca: float, W,
                      self_term: str = "local") -> list[np.ndarray]:
     """``u∞ + (1/4π) Σ_particles Σ_j G(X_i, Y_j)·f_j ds_j`` at every node: the trapezoid rule over
-    all particles' nodes at once (one ``Kernel.sum``), with the singular node handled as
+    all particles' nodes at once (one ``GreensFunction.sum``), with the singular node handled as
     ``self_term`` says (module docstring)."""
     if self_term not in SELF_TERMS:
         raise ValueError(f"self_term={self_term!r}: expected one of {SELF_TERMS}")
     X = np.ascontiguousarray(np.concatenate(node_sets))
     w = np.ascontiguousarray(np.concatenate([f * g["ds"][:, None]
-                                             for f, g in zip(forces, geometries)]))
+                                             for f, g in zip(forces, geometries, strict=True)]))
     if not np.all(np.isfinite(w)):
         raise ValueError("paper_step: a force density is not finite (the explicit step is "
                          "unstable: dt above the bound of stable_dt?)")
     u = np.zeros_like(X)
-    kernel.sum(X, X, w, u)
+    greens.sum(X, X, w, u)
     if self_term == "local":
-        lnW = 0.0 if kernel.W is None else math.log(kernel.W)
+        lnW = 0.0 if greens.W is None else math.log(greens.W)
         ds = np.concatenate([g["ds"] for g in geometries])
         t = np.concatenate([g["t"] for g in geometries])
         u += (np.log(2.0 * np.pi / ds) + lnW)[:, None] * w + t * (t * w).sum(axis=1)[:, None]
@@ -265,7 +259,7 @@ def paper_velocities(node_sets, forces, geometries, kernel: Kernel, Ca: float, W
 
 def _default_ds0(state: State) -> list[float]:
     out = []
-    for c, ref in zip(state.curves, state.reference_speeds):
+    for c, ref in zip(state.curves, state.reference_speeds, strict=True):
         ref = np.asarray(ref, dtype=float)
         if ref.size:
             out.append(float(ref.mean()) * 2.0 * np.pi / ref.size)   # initial perimeter / N
@@ -274,48 +268,46 @@ def _default_ds0(state: State) -> list[float]:
     return out
 
 
-def paper_step(state: State, kind_name: str, kernel: Kernel, Ca: float, W, dt: float,
-               T_tens: float = PAPER_T_TENS, ds0: list[float] | None = None,
+def paper_step(state: State, kind: str | ParticleKind, greens: GreensFunction, Ca: float, W,
+               dt: float, T_tens: float = PAPER_T_TENS, ds0: list[float] | None = None,
                self_term: str = "local") -> State:
     """One explicit Euler step of the paper's scheme: ``X ← X + dt u(X)`` for every node.
 
-    ``kind_name``: ``"vesicle"`` (bending + springs of stiffness ``T_tens`` and rest length
-    ``ds0[k]`` for particle k: a scalar, or an (N,) array of per-segment rest lengths) or
-    ``"drop"`` (line tension; the new nodes are then moved to equal arclength along the new shape,
-    ``Curve.redistribute``). ``ds0`` defaults to each particle's
-    initial perimeter / N from ``state.reference_speeds`` (``mean(ref)·2π/N``; see
-    :func:`initial_ds0` for the chord alternative). ``kernel`` must be ``Kernel(W)``.
+    ``kind`` (a kind of ``solver.particles`` or its name): an inextensible one (vesicles: bending +
+    springs of stiffness ``T_tens`` and rest length ``ds0[k]`` for particle k, a scalar or an (N,)
+    array of per-segment rest lengths) or not (drops: line tension; the new nodes are then moved
+    to equal arclength along the new shape, ``Curve.redistribute``). ``ds0`` defaults to each
+    particle's initial perimeter / N from ``state.reference_speeds`` (``mean(ref)·2π/N``; see
+    :func:`initial_ds0` for the chord alternative). ``greens`` must be ``GreensFunction(W)``.
 
     Returns a new ``State`` (``t + dt``, same offset and reference speeds) whose multipliers are
-    the penalty tension ζ at each node (mean of its two segments' ζ) for vesicles, empty arrays
-    for drops. Raises ``ValueError`` when the step produces a non-finite or clockwise contour
-    (the explicit instability: see :func:`stable_dt`). ``kind_name`` may also be a kind object of
-    ``solver.particles`` (its ``name`` is used). ``self_term``: the singular node's treatment,
-    ``"local"`` (default) or ``"skip"`` (unstable; module docstring). The step depends on the
-    positions only: the incoming multipliers are not used.
+    the membrane tension ``σ = ζ − (3/2) c²`` at each node (ζ the mean of its two segments'
+    penalty tensions), the same quantity as the implicit scheme's multiplier, for vesicles; empty
+    arrays for drops. Raises ``ValueError`` when the step produces a non-finite or clockwise
+    contour (the explicit instability: see :func:`stable_dt`). ``self_term``: the singular node's
+    treatment, ``"local"`` (default) or ``"skip"`` (unstable; module docstring). The step depends
+    on the positions only: the incoming multipliers are not used.
     """
-    kind_name = getattr(kind_name, "name", kind_name)
-    if kind_name not in _KINDS:
-        raise ValueError(f"unknown particle kind {kind_name!r}: expected one of {list(_KINDS)}")
+    kind = make_kind(kind)
     dt = float(dt)
     if not (math.isfinite(dt) and dt > 0.0):
         raise ValueError(f"dt={dt!r} must be positive and finite")
-    if (kernel.W is None) != is_unbounded(W) or (kernel.W is not None and kernel.W != float(W)):
-        raise ValueError(f"kernel.W={kernel.W!r} does not match W={W!r}")
+    if (greens.W is None) != is_unbounded(W) or (greens.W is not None and greens.W != float(W)):
+        raise ValueError(f"greens.W={greens.W!r} does not match W={W!r}")
     if ds0 is None:
         ds0 = _default_ds0(state)
     if len(ds0) != len(state.curves):
         raise ValueError(f"ds0 has {len(ds0)} entries for {len(state.curves)} particles")
     nodes = [c.nodes for c in state.curves]
     forces, zetas, geoms = [], [], []
-    for X, d0 in zip(nodes, ds0):
-        f, zeta, g = _force(X, kind_name, T_tens, d0)
+    for X, d0 in zip(nodes, ds0, strict=True):
+        f, zeta, g = _force(X, kind, T_tens, d0)
         forces.append(f)
         zetas.append(zeta)
         geoms.append(g)
-    us = paper_velocities(nodes, forces, geoms, kernel, Ca, W, self_term)
+    us = paper_velocities(nodes, forces, geoms, greens, Ca, W, self_term)
     curves, mults = [], []
-    for k, (X, u, zeta) in enumerate(zip(nodes, us, zetas)):
+    for k, (X, u, zeta, g) in enumerate(zip(nodes, us, zetas, geoms, strict=True)):
         new = X + dt * u
         try:
             curve = Curve(new)
@@ -324,10 +316,13 @@ def paper_step(state: State, kind_name: str, kernel: Kernel, Ca: float, W, dt: f
                              f"explicit step is unstable for dt = {dt:g}: see stable_dt, "
                              "1.13 ds³ and 4.53 ds/T_tens for vesicles, 4.53 ds for drops)"
                              ) from None
-        if kind_name == "drop":
+        if zeta is None:  # a drop: no multiplier; equal arclength along the new shape
             curve = curve.redistribute()
             mults.append(np.zeros(0))
         else:
-            mults.append(0.5 * (zeta + np.roll(zeta, 1)))
+            # the state's multiplier is the tension σ under both schemes: the paper's force
+            # (c_ss + c³/2) n − cζ n + ζ_s t is −X_ssss + ∂s(σ X_s) with σ = ζ − (3/2) c²
+            zeta_node = 0.5 * (zeta + np.roll(zeta, 1))
+            mults.append(zeta_node - 1.5 * g["c"] ** 2)
         curves.append(curve)
     return State(curves, mults, state.reference_speeds, state.t + dt, state.offset)

@@ -1,4 +1,6 @@
-"""Particle kinds behind one small interface: what the time stepper needs to know of a membrane.
+"""Particle kinds behind one small interface (:class:`ParticleKind`): what the time stepper, the
+run and the paper's scheme need to know of a membrane. This module is the only place that knows
+the kinds by name; everything else asks a kind object (``make_kind(name)``) for its behaviour.
 
 A kind supplies, for a curve with its geometry frozen at the start of a step,
 
@@ -6,19 +8,24 @@ A kind supplies, for a curve with its geometry frozen at the start of a step,
   linearisation about the frozen state, ``f ≈ L X^{n+1} + C λ^{n+1} + f0`` (``multiplier``: the
   state's λ, for the terms that couple it to the shape);
 - ``constraint(curve, reference)``: the multiplier operator ``C`` (force from the Lagrange
-  multiplier λ, e.g. the tension), the constraint operator ``D`` and its right-hand side ``d`` with
-  ``D X^{n+1} = d`` (empty for kinds without constraints);
+  multiplier λ: for vesicles λ is the membrane tension σ), the constraint operator ``D`` and its
+  right-hand side ``d`` with ``D X^{n+1} = d`` (empty for kinds without constraints);
 - ``force(curve, multiplier)``: the full force density at a state (for explicit evaluation);
 - ``after_step(curve)``: a correction that does not change the shape (drops: equal arclength;
   both: the unresolved zigzag mode removed);
-- ``energy(curve, multiplier)`` for diagnostics.
+- ``energy(curve, multiplier)`` for diagnostics;
+
+and, as plain attributes, what the rest of the code branches on: ``inextensible`` (a local
+arclength constraint with one multiplier per node, a conserved perimeter and a reduced area ν set
+by the scene) and ``multiplier_size(N)``.
 
 Matrices use the interleaved layout of ``solver.potentials`` (index ``2k + component``). A capsule
-(shear-elastic membrane) is one more class with these five methods: nothing else changes.
+(shear-elastic membrane) is one more class with these members: nothing else changes.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
@@ -39,6 +46,38 @@ class Constraint:
         return self.d.shape[0]
 
 
+class ParticleKind(Protocol):
+    """The interface of a particle kind (module docstring)."""
+
+    name: str
+    inextensible: bool
+
+    def multiplier_size(self, N: int) -> int:
+        """Length of the multiplier λ of a curve of ``N`` nodes (0: no constraint)."""
+        ...
+
+    def stiff_operator(self, curve: Curve,
+                       multiplier: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        ...
+
+    def constraint(self, curve: Curve, reference_speed: np.ndarray) -> Constraint:
+        ...
+
+    def force(self, curve: Curve, multiplier: np.ndarray | None = None) -> np.ndarray:
+        ...
+
+    def after_step(self, curve: Curve) -> Curve:
+        ...
+
+    def energy(self, curve: Curve, multiplier: np.ndarray | None = None) -> float:
+        ...
+
+    def flow_time_scale(self, Ca: float) -> float:
+        """How much shorter than at Ca = 10 a held shape relaxes in a flow of capillary number
+        ``Ca`` (the factor on the held relaxations of ``solver.branches``)."""
+        ...
+
+
 TENSION_COUPLING = True
 """Linearise the tension's pull on the shape implicitly (``Vesicle.stiff_operator``). False is
 the frozen-tension step of stepper-notes.md, kept to measure the difference
@@ -56,8 +95,13 @@ class Vesicle:
     """
 
     name = "vesicle"
+    inextensible = True
 
-    def stiff_operator(self, curve: Curve, multiplier=None):
+    def multiplier_size(self, N: int) -> int:
+        return N
+
+    def stiff_operator(self, curve: Curve,
+                       multiplier: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Bending, plus the tension's coupling to the shape: ``∂s(σ X_s)`` at the new state is
         linearised as ``∂s(σ^{n+1} X_sⁿ) + ∂s(σⁿ ∂s(X^{n+1} − Xⁿ))``. Frozen (the first term
         alone, stepper-notes.md) the tension's pull on the curvature is explicit, and under a
@@ -73,15 +117,22 @@ class Vesicle:
                           membrane.surface_divergence_operator(curve),
                           reference_speed / curve.speed)
 
-    def force(self, curve: Curve, multiplier) -> np.ndarray:
+    def force(self, curve: Curve, multiplier: np.ndarray | None = None) -> np.ndarray:
+        if multiplier is None:
+            raise ValueError("a vesicle's force needs its tension σ (the multiplier)")
         return membrane.vesicle_force(curve, multiplier)
 
     def after_step(self, curve: Curve) -> Curve:
         # the zigzag mode has no bending stiffness in the spectral operators (Curve.without_nyquist)
         return curve.without_nyquist()
 
-    def energy(self, curve: Curve, multiplier=None) -> float:
+    def energy(self, curve: Curve, multiplier: np.ndarray | None = None) -> float:
         return membrane.bending_energy(curve)
+
+    def flow_time_scale(self, Ca: float) -> float:
+        # under flow a vesicle relaxes on the shear time ∝ 1/Ca; in weaker flow bending, on ~τc,
+        # takes over
+        return min(1.0, 10.0 / Ca)
 
 
 class Drop:
@@ -90,33 +141,47 @@ class Drop:
     (a tangential correction: physics.md "Drops")."""
 
     name = "drop"
+    inextensible = False
 
     def __init__(self, gamma: float = 1.0):
         self.gamma = gamma
 
-    def stiff_operator(self, curve: Curve, multiplier=None):
+    def multiplier_size(self, N: int) -> int:
+        return 0
+
+    def stiff_operator(self, curve: Curve,
+                       multiplier: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         return membrane.drop_operator(curve, self.gamma), np.zeros(2 * curve.N)
 
     def constraint(self, curve: Curve, reference_speed: np.ndarray) -> Constraint:
         N = curve.N
         return Constraint(np.zeros((2 * N, 0)), np.zeros((0, 2 * N)), np.zeros(0))
 
-    def force(self, curve: Curve, multiplier=None) -> np.ndarray:
+    def force(self, curve: Curve, multiplier: np.ndarray | None = None) -> np.ndarray:
         return membrane.drop_force(curve, self.gamma)
 
     def after_step(self, curve: Curve) -> Curve:
         return curve.redistribute().without_nyquist()
 
-    def energy(self, curve: Curve, multiplier=None) -> float:
+    def energy(self, curve: Curve, multiplier: np.ndarray | None = None) -> float:
         return membrane.line_energy(curve, self.gamma)
 
+    def flow_time_scale(self, Ca: float) -> float:
+        # a drop relaxes by its line tension on ~1 τc whatever Ca
+        return 1.0
 
-KINDS = {"vesicle": Vesicle, "drop": Drop}
+
+KINDS: dict[str, type[Vesicle] | type[Drop]] = {"vesicle": Vesicle, "drop": Drop}
+"""Every particle kind by name: the one list (the Scene's choices, the CLI, the widgets)."""
 
 
-def make_kind(name: str):
-    """The particle kind called ``name``; a clear error lists the known ones."""
+def make_kind(kind: str | ParticleKind) -> ParticleKind:
+    """The particle kind called ``kind`` (a kind object passes through); a clear error lists the
+    known ones."""
+    if not isinstance(kind, str):
+        return kind
     try:
-        return KINDS[name]()
+        return KINDS[kind]()
     except KeyError:
-        raise ValueError(f"unknown particle kind {name!r}: expected one of {sorted(KINDS)}") from None
+        raise ValueError(f"unknown particle kind {kind!r}: expected one of "
+                         f"{sorted(KINDS)}") from None

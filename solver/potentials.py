@@ -14,8 +14,9 @@ Three quadratures, each spectrally accurate for smooth curves and densities:
 - **near** (targets closer than ``β·ds`` to a curve, inside or outside, with ``β = ln(1/tol)/2π``):
   the free-space part is recomputed on the curve and density Fourier-upsampled by a power of two
   ``m ≥ 2β·ds/d`` (``d`` the target's distance to the curve), so the trapezoid error
-  ``~ e^{−2π d m/ds}`` stays below ``tol`` (the factor 2 is ``NEAR_SAFETY``). ``R`` is smooth away from the walls and keeps the
-  N-node rule (a curve within ~ds of a wall would need the same for the images: not done).
+  ``~ e^{−2π d m/ds}`` stays below ``tol`` (the factor 2 is ``NEAR_SAFETY``). ``R`` is smooth away
+  from the walls and keeps the N-node rule (a curve within ~ds of a wall would need the same for
+  the images: not done).
 
 Operators come as dense matrices (for implicit solves; rows and columns interleaved, index
 ``2k + component``) and as matrix-free products; ``tests/test_potentials.py`` checks that they
@@ -32,7 +33,7 @@ import numpy as np
 from .curve import Curve, fourier_resample
 from .greens import DEFAULT_TOL, channel_kernel, is_unbounded, kernels
 
-__all__ = ["Kernel", "kress_log_weights", "self_matrix", "interaction_matrix",
+__all__ = ["GreensFunction", "kress_log_weights", "self_matrix", "interaction_matrix",
            "single_layer_matrix", "single_layer_apply", "induced_velocity", "NEAR_TOL",
            "NEAR_SAFETY", "MAX_UPSAMPLE"]
 
@@ -48,7 +49,7 @@ _DISTANCE_REFINE = 16  # distances to a curve are measured on its 16× upsampled
 
 
 @dataclass(frozen=True)
-class Kernel:
+class GreensFunction:
     """The Green's function of one scene: unbounded (``W=None``) or a channel of width ``W``."""
 
     W: float | None = None
@@ -79,7 +80,8 @@ class Kernel:
         sx = np.ascontiguousarray(sources[order])
         w = np.ascontiguousarray(weights[order])
         if method == "auto":
-            method = "grid" if _grid_cost(targets, sx, ck) < _pairs_cost(targets, sx, ck) else "pairs"
+            cheaper = _grid_cost(targets, sx, ck) < _pairs_cost(targets, sx, ck)
+            method = "grid" if cheaper else "pairs"
         if method == "pairs":
             kernels.channel_sum(targets, sx, w, ck.W, *ck.args, regular_only, out)
         elif method == "grid":
@@ -128,8 +130,8 @@ def _pairs_cost(targets, sources, ck) -> float:
     return 4.0 * ck.table.order ** 3 * len(targets) * len(sources)
 
 
-def _as_kernel(W) -> Kernel:
-    return W if isinstance(W, Kernel) else Kernel(W)
+def _as_greens(W) -> GreensFunction:
+    return W if isinstance(W, GreensFunction) else GreensFunction(W)
 
 
 @lru_cache(maxsize=64)
@@ -158,7 +160,7 @@ def self_matrix(curve: Curve, W=None, n_targets: int | None = None) -> np.ndarra
 
     With ``n_targets`` only the rows of the first ``n_targets`` nodes (``(2 n_targets, 2N)``):
     a mirror-symmetric step needs nothing else (``solver.mirror``)."""
-    kern = _as_kernel(W)
+    kern = _as_greens(W)
     N = curve.N
     M = N if n_targets is None else int(n_targets)
     x = curve.nodes
@@ -270,7 +272,7 @@ def interaction_matrix(targets: np.ndarray, curve: Curve, W=None, tol: float = N
     """``(2M, 2N)`` matrix of the velocity at ``targets`` due to a density on ``curve``.
 
     Targets must not be the curve's own nodes (use ``self_matrix``)."""
-    kern = _as_kernel(W)
+    kern = _as_greens(W)
     targets = np.ascontiguousarray(targets, dtype=float)
     A = kern.matrix(targets, curve.nodes) * np.repeat(curve.ds, 2)[None, :] / (4.0 * np.pi)
     _near_correction_matrix(targets, curve, tol, A)
@@ -279,7 +281,7 @@ def interaction_matrix(targets: np.ndarray, curve: Curve, W=None, tol: float = N
 
 def single_layer_matrix(curves: list[Curve], W=None, tol: float = NEAR_TOL) -> np.ndarray:
     """The full ``(2ΣN, 2ΣN)`` operator: self blocks on the diagonal, interactions elsewhere."""
-    kern = _as_kernel(W)
+    kern = _as_greens(W)
     sizes = [2 * c.N for c in curves]
     off = np.concatenate([[0], np.cumsum(sizes)])
     A = np.zeros((off[-1], off[-1]))
@@ -288,7 +290,8 @@ def single_layer_matrix(curves: list[Curve], W=None, tol: float = NEAR_TOL) -> n
             if i == j:
                 A[off[i]:off[i + 1], off[j]:off[j + 1]] = self_matrix(ci, kern)
             elif not kern.separated(ci, cj):  # far blocks of a train stay zero
-                A[off[i]:off[i + 1], off[j]:off[j + 1]] = interaction_matrix(ci.nodes, cj, kern, tol)
+                A[off[i]:off[i + 1], off[j]:off[j + 1]] = interaction_matrix(ci.nodes, cj, kern,
+                                                                             tol)
     return A
 
 
@@ -296,7 +299,7 @@ def _check_densities(curves, densities):
     if len(curves) != len(densities):
         raise ValueError(f"got {len(densities)} densities for {len(curves)} curves")
     out = []
-    for c, f in zip(curves, densities):
+    for c, f in zip(curves, densities, strict=True):
         f = np.ascontiguousarray(f, dtype=float)
         if f.shape != (c.N, 2):
             raise ValueError(f"a density has shape {f.shape}, its curve needs ({c.N}, 2)")
@@ -313,7 +316,7 @@ def induced_velocity(targets, curves: list[Curve], densities, W=None,
     Targets may be anywhere in the channel, inside particles or close to membranes (near
     correction); for the curves' own nodes use ``single_layer_apply``.
     """
-    kern = _as_kernel(W)
+    kern = _as_greens(W)
     targets = np.ascontiguousarray(np.asarray(targets, dtype=float).reshape(-1, 2))
     densities = _check_densities(curves, densities)
     u = np.zeros_like(targets)
@@ -321,15 +324,16 @@ def induced_velocity(targets, curves: list[Curve], densities, W=None,
         # one sum over every source at once: the grid path then costs O(M + N), not O(M·N)
         kern.sum(targets, *_stacked(curves, densities), u)
     u /= 4.0 * np.pi
-    for c, f in zip(curves, densities):
+    for c, f in zip(curves, densities, strict=True):
         _near_correction_apply(targets, c, f, tol, u)
     return u
 
 
-def _stacked(curves, densities):
+def _stacked(curves, densities) -> tuple[np.ndarray, np.ndarray]:
     """All nodes and weighted densities ``f·ds`` of ``curves``, stacked."""
     return (np.ascontiguousarray(np.concatenate([c.nodes for c in curves])),
-            np.ascontiguousarray(np.concatenate([f * c.ds[:, None] for c, f in zip(curves, densities)])))
+            np.ascontiguousarray(np.concatenate(
+                [f * c.ds[:, None] for c, f in zip(curves, densities, strict=True)])))
 
 
 def single_layer_apply(curves: list[Curve], densities, W=None, tol: float = NEAR_TOL):
@@ -338,10 +342,10 @@ def single_layer_apply(curves: list[Curve], densities, W=None, tol: float = NEAR
     The same numbers as ``single_layer_matrix(curves, W) @ concat(f)`` without forming it: the self
     part is the Kress rule applied directly, the rest kernel sums plus near corrections.
     """
-    kern = _as_kernel(W)
+    kern = _as_greens(W)
     densities = _check_densities(curves, densities)
     out = []
-    for i, (ci, fi) in enumerate(zip(curves, densities)):
+    for i, (ci, fi) in enumerate(zip(curves, densities, strict=True)):
         u = _self_apply(ci, fi, kern)
         others = [j for j in range(len(curves)) if j != i and not kern.separated(ci, curves[j])]
         if others:
@@ -355,7 +359,7 @@ def single_layer_apply(curves: list[Curve], densities, W=None, tol: float = NEAR
     return out
 
 
-def _self_apply(curve: Curve, f: np.ndarray, kern: Kernel) -> np.ndarray:
+def _self_apply(curve: Curve, f: np.ndarray, kern: GreensFunction) -> np.ndarray:
     """Self velocity at the nodes: the Kress log part by FFT, the smooth parts by kernel sums."""
     N = curve.N
     phi = f * curve.speed[:, None]

@@ -15,6 +15,7 @@ import threading
 from contextlib import contextmanager
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import Any
 
 import numpy as np
 import threadpoolctl
@@ -22,8 +23,9 @@ from threadpoolctl import ThreadpoolController
 
 from . import paper_scheme, stepper
 from .curve import Curve
+from .greens import is_unbounded
 from .particles import make_kind
-from .potentials import Kernel
+from .potentials import GreensFunction
 from .scene import SceneError
 
 HISTORY_CAP = 20_000
@@ -81,6 +83,39 @@ class History:
         out["centroids"] = np.array(self.centroids)
         return out
 
+    def csv_header(self, n_particles: int | None = None) -> list[str]:
+        """The columns of :meth:`to_csv`: ``COLUMNS``, then ``x1_k, x2_k`` (the lab-frame area
+        centroid of particle k; ``n_particles`` defaults to the recorded centroids' count)."""
+        if n_particles is None:
+            n_particles = len(self.centroids[0]) if self.centroids else 0
+        return list(self.COLUMNS) + [f"x{c}_{k}" for k in range(n_particles) for c in (1, 2)]
+
+    def to_csv(self, target, n_particles: int | None = None) -> None:
+        """Write the history as CSV (``history.csv``): a header line (:meth:`csv_header`), then
+        one row per kept step, ``%.17g`` (an exact round trip; ``nan`` where undefined).
+
+        ``target``: a path (written atomically: a reader never sees half a file) or an open
+        text or binary file."""
+        # copies first: another thread may append (and thin) while this one writes; the two
+        # lists are appended one after the other, so cut both to the shorter
+        rows, cents = list(self.rows), list(self.centroids)
+        n = min(len(rows), len(cents))
+        header = self.csv_header(n_particles)
+        data = np.array(rows[:n], dtype=float).reshape(n, len(self.COLUMNS))
+        xy = np.array(cents[:n], dtype=float).reshape(n, len(header) - len(self.COLUMNS))
+        table = np.hstack([data, xy])
+
+        def write(f):
+            np.savetxt(f, table, fmt="%.17g", delimiter=",", header=",".join(header),
+                       comments="")
+
+        if hasattr(target, "write"):
+            write(target)
+        else:
+            from .checkpoint import atomic_write  # the run directory's one way to write a file
+
+            atomic_write(target, write)
+
     def __len__(self):
         return len(self.rows)
 
@@ -92,13 +127,13 @@ class Simulation:
     def __init__(self, scene):
         self.scene = scene
         self.kind = make_kind(scene.kind)
-        self.kernel = Kernel(scene.W, scene.kernel_tol)
+        self.greens = GreensFunction(scene.W, scene.kernel_tol)
         # equal arclength: inextensibility then keeps the nodes equally spaced
         curves = [c.redistribute() for c in scene.initial_curves()]
         x1 = float(np.mean([c.centroid[0] for c in curves]))
         curves = [c.translated((-x1, 0.0)) for c in curves]
-        m = curves[0].N if self.kind.name == "vesicle" else 0
-        self.state = stepper.State(curves, [np.zeros(m) for _ in curves],
+        self.state = stepper.State(curves,
+                                   [np.zeros(self.kind.multiplier_size(c.N)) for c in curves],
                                    [c.speed.copy() for c in curves], 0.0, x1)
         self.symmetric = scene.mirror_symmetric()
         if self.symmetric:
@@ -118,7 +153,7 @@ class Simulation:
         if scene.scheme == "paper":
             # explicit: a fixed step, the paper's 1e-4 unless above the stability bound
             self.ds0 = paper_scheme.initial_ds0(curves)
-            bound = 0.7 * paper_scheme.stable_dt(curves, self.kind.name)
+            bound = 0.7 * paper_scheme.stable_dt(curves, self.kind)
             self.dt = scene.dt if scene.dt is not None else min(paper_scheme.PAPER_DT, bound)
         else:
             self.dt = scene.dt if scene.dt is not None else min(1e-3, scene.dt_max)
@@ -138,7 +173,8 @@ class Simulation:
         area = np.array([c.area for c in st.curves])
         per = np.array([c.perimeter for c in st.curves])
         nu = np.array([c.reduced_area for c in st.curves])
-        lam = np.concatenate([np.atleast_1d(m) for m in st.multipliers]) if st.multipliers else []
+        lam = (np.concatenate([np.atleast_1d(m) for m in st.multipliers]) if st.multipliers
+               else np.zeros(0))
         tmin = float(np.min(lam)) if len(lam) else float("nan")
         tmax = float(np.max(lam)) if len(lam) else float("nan")
         cents = np.array([c.centroid for c in st.curves]) + [st.offset, 0.0]
@@ -158,7 +194,7 @@ class Simulation:
             if area_err > AREA_TOL:
                 raise SimulationStopped("area error", st.t, f"particle {i}: {area_err:.2e} > "
                                         f"{AREA_TOL:g}", hint_dt)
-            if self.kind.name == "vesicle":
+            if self.kind.inextensible:
                 per_err = abs(c.perimeter - self.perimeter0[i]) / self.perimeter0[i]
                 if per_err > PERIMETER_TOL:
                     raise SimulationStopped("perimeter error", st.t, f"particle {i}: "
@@ -167,7 +203,7 @@ class Simulation:
                 raise SimulationStopped("self-intersecting contour", st.t, f"particle {i}",
                                         hint_dt)
             W = self.scene.W
-            if W is not None and not math.isinf(W):
+            if not is_unbounded(W):
                 gap = 0.5 * W - float(np.abs(c.nodes[:, 1]).max())
                 if gap < WALL_GAP * float(c.ds.max()):
                     raise SimulationStopped("particle touching a wall", st.t,
@@ -212,7 +248,7 @@ class Simulation:
             dt = self.dt
             try:
                 new, stats, dt_next = stepper.adaptive_step(
-                    self.state, self.kind, self.kernel, sc.Ca, sc.W, dt,
+                    self.state, self.kind, self.greens, sc.Ca, sc.W, dt,
                     math.inf if fixed else sc.tol, mirror=self.symmetric)
                 if new is not None:
                     self._check(new)
@@ -246,7 +282,7 @@ class Simulation:
     def _paper_step(self) -> bool:
         """The paper's explicit Euler step (``solver.paper_scheme``) at the fixed ``self.dt``."""
         try:
-            new = paper_scheme.paper_step(self.state, self.kind.name, self.kernel, self.scene.Ca,
+            new = paper_scheme.paper_step(self.state, self.kind, self.greens, self.scene.Ca,
                                           self.scene.W, self.dt, ds0=self.ds0)
             self._check(new)
         except SimulationStopped as exc:
@@ -281,7 +317,8 @@ class Simulation:
         return True
 
     def snapshots(self, output_dt: float | None = None, t_end: float | None = None):
-        """Yield a ``Snapshot`` every ``output_dt`` until ``t_end`` (scene's by default) or a stop."""
+        """Yield a ``Snapshot`` every ``output_dt`` until ``t_end`` (the scene's by default) or a
+        stop."""
         output_dt = output_dt or self.scene.output_dt
         t_end = self.scene.t_end if t_end is None else t_end
         yield self.snapshot()
@@ -308,7 +345,7 @@ def _blas_controller() -> ThreadpoolController:
 
 _BLAS_LOCK = threading.Lock()
 _BLAS_USERS = 0
-_BLAS_LIMITER = None
+_BLAS_LIMITER: Any = None
 
 
 @contextmanager
@@ -381,7 +418,8 @@ def _self_intersects(c: Curve) -> bool:
     cross = _segments_cross(seg, seg)
     N = c.N
     idx = np.arange(N)
-    near = (np.abs(idx[:, None] - idx[None, :]) <= 1) | (np.abs(idx[:, None] - idx[None, :]) == N - 1)
+    gap = np.abs(idx[:, None] - idx[None, :])
+    near = (gap <= 1) | (gap == N - 1)
     return bool(np.any(cross & ~near))
 
 

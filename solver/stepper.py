@@ -21,10 +21,10 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from . import mirror as mirror_fold
 from . import potentials
 from .curve import Curve
 from .flow import poiseuille
+from .mirror import n_rows, position_map, scalar_map
 
 
 @dataclass
@@ -57,22 +57,22 @@ them is future work. (Measured: at W = 2, Ca = 10 the step size was the same eit
 limit there is elsewhere, see the closing note of issue 3's first session.)"""
 
 
-def explicit_velocities(state: State, kind, kernel: potentials.Kernel, Ca: float, W,
+def explicit_velocities(state: State, kind, greens: potentials.GreensFunction, Ca: float, W,
                         implicit_coupling: bool):
     """``u∞`` at every particle's nodes, plus the other particles' velocity from their forces at
     the current state when the coupling is explicit."""
     out = [poiseuille(c.nodes, W, Ca) for c in state.curves]
     if implicit_coupling or len(state.curves) < 2:
         return out
-    forces = [kind.force(c, lam) for c, lam in zip(state.curves, state.multipliers)]
+    forces = [kind.force(c, lam) for c, lam in zip(state.curves, state.multipliers, strict=True)]
     curves = state.curves
     for i, c in enumerate(curves):
         # particles beyond the kernel's decay cut-off contribute exactly nothing: skipping them
         # makes a train's step linear in its length
-        others = [j for j in range(len(curves)) if j != i and not kernel.separated(c, curves[j])]
+        others = [j for j in range(len(curves)) if j != i and not greens.separated(c, curves[j])]
         if others:
             out[i] = out[i] + potentials.induced_velocity(
-                c.nodes, [curves[j] for j in others], [forces[j] for j in others], kernel)
+                c.nodes, [curves[j] for j in others], [forces[j] for j in others], greens)
     return out
 
 
@@ -92,17 +92,17 @@ class Frozen:
     mirror: bool = False
 
 
-def freeze(state: State, kind, kernel: potentials.Kernel, Ca: float, W,
+def freeze(state: State, kind, greens: potentials.GreensFunction, Ca: float, W,
            mirror: bool = False) -> Frozen:
     """The frozen operators of ``state`` (stepper-notes.md, "A first-order semi-implicit step");
     ``mirror=True`` for a mirror-symmetric state builds only the rows the reduced solve needs."""
     n = len(state.curves)
     coupled = 1 < n <= IMPLICIT_COUPLING_MAX
-    fz = Frozen(explicit_velocities(state, kind, kernel, Ca, W, coupled), {}, {}, [], [], mirror)
+    fz = Frozen(explicit_velocities(state, kind, greens, Ca, W, coupled), {}, {}, [], [], mirror)
     Ls, Cs, f0s = [], [], []
-    for c, ref, lam in zip(state.curves, state.reference_speeds, state.multipliers):
+    for c, ref, lam in zip(state.curves, state.reference_speeds, state.multipliers, strict=True):
         con = kind.constraint(c, ref)
-        rows = mirror_fold.n_rows(c.N) if mirror and con.m else con.m
+        rows = n_rows(c.N) if mirror and con.m else con.m
         L, f0 = kind.stiff_operator(c, lam)
         Ls.append(L)
         f0s.append(f0)
@@ -110,12 +110,12 @@ def freeze(state: State, kind, kernel: potentials.Kernel, Ca: float, W,
         fz.D.append(con.D[:rows])
         fz.d.append(con.d[:rows])
     for i, ci in enumerate(state.curves):
-        nt = mirror_fold.n_rows(ci.N) if mirror else ci.N
+        nt = n_rows(ci.N) if mirror else ci.N
         for j, cj in enumerate(state.curves):
             if i == j:
-                S = potentials.self_matrix(ci, kernel, nt)
-            elif coupled and not kernel.separated(ci, cj):
-                S = potentials.interaction_matrix(ci.nodes[:nt], cj, kernel)
+                S = potentials.self_matrix(ci, greens, nt)
+            elif coupled and not greens.separated(ci, cj):
+                S = potentials.interaction_matrix(ci.nodes[:nt], cj, greens)
             else:
                 continue
             fz.SL[i, j] = S @ Ls[j]
@@ -126,13 +126,14 @@ def freeze(state: State, kind, kernel: potentials.Kernel, Ca: float, W,
     return fz
 
 
-def _folds(c: Curve, m: int, mirror: bool):
-    """Row selections and column folds of one particle's block (identity without mirror)."""
+def _mirror_maps(c: Curve, m: int, mirror: bool):
+    """Row selections and mirror maps (column folds) of one particle's block (identity without
+    mirror)."""
     if not mirror:
         return np.arange(2 * c.N), np.arange(m), None, None
-    px = mirror_fold.position_fold(c.N)
-    ps = mirror_fold.scalar_fold(c.N) if m else None
-    return px.keep, (ps.keep if m else np.arange(0)), px, ps
+    px = position_map(c.N)
+    ps = scalar_map(c.N) if m else None
+    return px.keep, (ps.keep if ps is not None else np.arange(0)), px, ps
 
 
 def _fold(M: np.ndarray, fold) -> np.ndarray:
@@ -150,11 +151,12 @@ def solve_step(state: State, fz: Frozen, dt: float) -> State:
     expanded back: exactly symmetric.
     """
     n = len(state.curves)
-    folds = [_folds(c, fz.d[i].shape[0], fz.mirror) for i, c in enumerate(state.curves)]
+    folds = [_mirror_maps(c, fz.d[i].shape[0], fz.mirror) for i, c in enumerate(state.curves)]
     sizes = [len(rx) + len(rs) for rx, rs, _, _ in folds]
     coupled = any(i != j for i, j in fz.SL)
     groups = [list(range(n))] if coupled else [[i] for i in range(n)]
-    curves, mults = [None] * n, [None] * n
+    curves: list = [None] * n
+    mults: list = [None] * n
     for group in groups:
         off = np.concatenate([[0], np.cumsum([sizes[i] for i in group])])
         A = np.zeros((off[-1], off[-1]))
@@ -191,10 +193,10 @@ def solve_step(state: State, fz: Frozen, dt: float) -> State:
     return state.copy_with(curves, mults, state.t + dt)
 
 
-def euler_step(state: State, kind, kernel: potentials.Kernel, Ca: float, W, dt: float,
+def euler_step(state: State, kind, greens: potentials.GreensFunction, Ca: float, W, dt: float,
                mirror: bool = False) -> State:
     """The first-order semi-implicit step from ``state`` over ``dt``, then ``kind.after_step``."""
-    new = solve_step(state, freeze(state, kind, kernel, Ca, W, mirror), dt)
+    new = solve_step(state, freeze(state, kind, greens, Ca, W, mirror), dt)
     new.curves = [kind.after_step(c) for c in new.curves]
     return new
 
@@ -205,13 +207,13 @@ def _shape_distance(a: State, b: State) -> float:
     vesicle at Ca = 10 moves them at ~10 R/τc even when its shape is steady) and would otherwise
     hold Δt down to where the tangential error is small, which no measured quantity needs."""
     worst = 0.0
-    for ca, cb in zip(a.curves, b.curves):
+    for ca, cb in zip(a.curves, b.curves, strict=True):
         d = ca.nodes - cb.nodes
         worst = max(worst, float(np.abs((d * cb.normal).sum(axis=1)).max()))
     return worst
 
 
-def adaptive_step(state: State, kind, kernel, Ca, W, dt: float, tol: float,
+def adaptive_step(state: State, kind, greens, Ca, W, dt: float, tol: float,
                   mirror: bool = False):
     """One full and two half steps. Returns ``(new_state or None, StepStats, dt_next)``.
 
@@ -221,16 +223,16 @@ def adaptive_step(state: State, kind, kernel, Ca, W, dt: float, tol: float,
     accepted if it is ≤ ``tol`` and the returned state is the Richardson combination
     ``2·half − full`` (second order), then ``kind.after_step`` (drops: equal arclength).
     """
-    fz = freeze(state, kind, kernel, Ca, W, mirror)
+    fz = freeze(state, kind, greens, Ca, W, mirror)
     full = solve_step(state, fz, dt)
     half = solve_step(state, fz, 0.5 * dt)
-    half = solve_step(half, freeze(half, kind, kernel, Ca, W, mirror), 0.5 * dt)
+    half = solve_step(half, freeze(half, kind, greens, Ca, W, mirror), 0.5 * dt)
     err = _shape_distance(full, half)
     factor = 0.9 * math.sqrt(tol / err) if err > 0 else 2.0
     dt_next = dt * min(2.0, max(0.2, factor))
     if not math.isfinite(err) or err > tol:
         return None, StepStats(dt, err), dt_next
     curves = [kind.after_step(Curve(2.0 * h.nodes - f.nodes))
-              for h, f in zip(half.curves, full.curves)]
-    mults = [2.0 * mh - mf for mh, mf in zip(half.multipliers, full.multipliers)]
+              for h, f in zip(half.curves, full.curves, strict=True)]
+    mults = [2.0 * mh - mf for mh, mf in zip(half.multipliers, full.multipliers, strict=True)]
     return state.copy_with(curves, mults, state.t + dt), StepStats(dt, err), dt_next

@@ -1,4 +1,5 @@
-"""``pairflow sweep``: many scenes at once, on Dask distributed, resumable, as one tidy table.
+"""Sweeps: many scenes at once, on Dask distributed, resumable, as one tidy table (the
+computation of ``pairflow sweep``, whose options :mod:`pairflow.app.sweep_cli` parses).
 
 A sweep is a grid kind × Ca × W (× ΔX_init for free runs) turned into *tasks*, each a JSON spec:
 
@@ -9,31 +10,33 @@ A sweep is a grid kind × Ca × W (× ΔX_init for free runs) turned into *tasks
   (:func:`solver.branches.locate_fold`);
 - ``free`` (``--analysis free``): a free run from ΔX_init to t_end (the paper's way).
 
-Each finished task is written to ``OUT/tasks/<key>.json`` (``key``: a hash of its spec), so a sweep
-run again skips what is done and recomputes only what is missing or failed. Results:
-``OUT/sweep.csv`` (one row per held sample, stationary point, fold or free run, with the scene
-JSON that reproduces it) and, for held sweeps, ``OUT/phase_diagram_<kind>_Ca<Ca>.json``
-(:class:`solver.branches.PhaseDiagram`, the explorer's format).
+Each finished task is written to ``OUT/tasks/<key>.json`` (``key``: a hash of its spec;
+:mod:`solver.taskstore`), so a sweep run again skips what is done and recomputes only what is
+missing or failed. Results: ``OUT/sweep.csv`` (one row per held sample, stationary point, fold or
+free run, with the scene JSON that reproduces it) and, for held sweeps,
+``OUT/phase_diagram_<kind>_Ca<Ca>.json`` (:class:`solver.branches.PhaseDiagram`, the explorer's
+format).
 
-Tasks run on a ``distributed.LocalCluster`` (one single-threaded worker process per core) unless
-``--scheduler ADDRESS`` names a running scheduler, or ``--scheduler serial`` runs them one after
-another in this process (no Dask: for debugging, and the reference the Dask path is tested
-against).
+Tasks run (:func:`run_sweep`) on a ``distributed.LocalCluster`` (one single-threaded worker
+process per core) unless ``scheduler`` names a running scheduler, or ``scheduler="serial"`` runs
+them one after another in this process (no Dask: for debugging, and the reference the Dask path
+is tested against).
 """
 from __future__ import annotations
 
-import argparse
 import csv
-import hashlib
 import json
 import math
 import os
-import sys
 import time
 from pathlib import Path
 
-TASK_VERSION = 3
-"""Part of every task's key: bump it when a task's results would change for the same spec."""
+from .greens import is_unbounded
+from .taskstore import TASK_VERSION, ProgressCallback, TaskRunner, TaskStore, task_key
+
+__all__ = ["CSV_COLUMNS", "TASK_VERSION", "task_key", "TaskStore", "parse_values", "scan_specs",
+           "held_specs", "free_specs", "grid_specs", "specs_from_args", "run_task", "fold_specs",
+           "diagram_name", "table_rows", "write_table", "sweep", "make_client", "run_sweep"]
 
 CSV_COLUMNS = ("row", "kind", "Ca", "W", "nu", "N", "tol", "delta_x", "delta_u", "error",
                "stable", "slope", "branch", "t", "settled", "stopped", "task", "wall_s", "scene")
@@ -45,7 +48,7 @@ CSV_COLUMNS = ("row", "kind", "Ca", "W", "nu", "N", "tol", "delta_x", "delta_u",
 
 def parse_values(text: str, name: str) -> list[float]:
     """``"2,3.5,5"`` or ``"2:20:0.5"`` (start:stop:step, stop included) or a mix, as floats."""
-    out = []
+    out: list[float] = []
     for part in str(text).split(","):
         part = part.strip()
         if not part:
@@ -65,11 +68,6 @@ def parse_values(text: str, name: str) -> list[float]:
     if not out:
         raise ValueError(f"--{name} {text!r} gives no values")
     return sorted(set(out))
-
-
-def task_key(spec: dict) -> str:
-    text = json.dumps({**spec, "version": TASK_VERSION}, sort_keys=True)
-    return hashlib.sha1(text.encode()).hexdigest()[:16]
 
 
 def scan_specs(base: dict, kinds, Cas, Ws, scan_kw: dict) -> list[dict]:
@@ -101,6 +99,48 @@ def free_specs(base: dict, kinds, Cas, Ws, dx0s, t_end: float) -> list[dict]:
     return specs
 
 
+def held_specs(base: dict, kinds, Cas, Ws, dx_max: float | None = None) -> list[dict]:
+    """The ``scan`` tasks of a held sweep (``dx_max``: the farthest ΔX, default per W)."""
+    from .branches import scan_grid
+
+    specs = []
+    for W in Ws:
+        kw = {} if dx_max is None else {"xs": [float(x) for x in scan_grid(W, dx_max=dx_max)]}
+        specs += scan_specs(base, kinds, Cas, [W], kw)
+    return specs
+
+
+def grid_specs(kind: str = "vesicle", Ca: str = "10", W: str = "2:20:1", *,
+               analysis: str = "held", N: int = 64, tol: float = 1e-4, nu: float = 0.65,
+               dx_max: float | None = None, dx0: str = "4,10", t_end: float = 200.0
+               ) -> list[dict]:
+    """The tasks of a grid given as ``pairflow sweep`` takes it: ``kind`` comma-separated,
+    ``Ca``, ``W`` and ``dx0`` as :func:`parse_values` reads them; ``analysis`` held (scans,
+    ``dx_max``) or free (runs from each ``dx0`` to ``t_end``). ValueError / SceneError if
+    invalid (the message names the option and the value)."""
+    kinds = [k.strip() for k in str(kind).split(",") if k.strip()]
+    if not kinds:
+        raise ValueError(f"--kind {kind!r} gives no particle kind")
+    Cas = parse_values(Ca, "Ca")
+    Ws = parse_values(W, "W")
+    base = {"kind": kinds[0], "N": N, "tol": tol, "nu": nu}
+    if analysis == "held":
+        return held_specs(base, kinds, Cas, Ws, dx_max)
+    if analysis == "free":
+        return free_specs(base, kinds, Cas, Ws, parse_values(dx0, "dx0"), t_end)
+    raise ValueError(f"--analysis {analysis!r}: expected held or free")
+
+
+GRID_OPTIONS = ("kind", "Ca", "W", "analysis", "N", "tol", "nu", "dx_max", "dx0", "t_end")
+"""The parameters of :func:`grid_specs`, the attributes :func:`specs_from_args` reads."""
+
+
+def specs_from_args(args) -> list[dict]:
+    """:func:`grid_specs` of the attributes :data:`GRID_OPTIONS` of ``args`` (``pairflow
+    sweep``'s parsed options, or any namespace holding them)."""
+    return grid_specs(**{name: getattr(args, name) for name in GRID_OPTIONS})
+
+
 # --- what a worker runs -------------------------------------------------------------------------
 
 def run_task(spec: dict) -> dict:
@@ -116,11 +156,11 @@ def run_task(spec: dict) -> dict:
             kw["xs"] = list(kw["xs"])
         result = branches.scan_width(scene, **kw).to_dict()
     elif spec["task"] == "fold":
-        bracket = branches.FoldBracket(
-            spec["W_pair"], spec["W_none"],
-            tuple(branches.Zero(**{**z, "slope": branches._nan(z.get("slope"))})
-                  for z in spec["zeros"]),
-            spec["stable_branch"], spec["unstable_branch"])
+        # the bracket's pair of zeros at W_pair (two: unpacking checks it)
+        z0, z1 = (branches.Zero(**{**z, "slope": branches._nan(z.get("slope"))})
+                  for z in spec["zeros"])
+        bracket = branches.FoldBracket(spec["W_pair"], spec["W_none"], (z0, z1),
+                                       spec["stable_branch"], spec["unstable_branch"])
         result = branches.locate_fold(scene, bracket, **spec.get("scan", {})).to_dict()
     elif spec["task"] == "free":
         result = _free_run(scene)
@@ -141,112 +181,7 @@ def _free_run(scene) -> dict:
             "stopped": None if sim.stopped is None else str(sim.stopped)}
 
 
-# --- running tasks --------------------------------------------------------------------------------
-
-class TaskStore:
-    """``OUT/tasks/<key>.json``: a finished task's spec and result (written atomically)."""
-
-    def __init__(self, out: Path):
-        self.dir = Path(out) / "tasks"
-        self.dir.mkdir(parents=True, exist_ok=True)
-
-    def load(self, spec: dict):
-        path = self.dir / f"{task_key(spec)}.json"
-        if not path.exists():
-            return None
-        try:
-            data = json.loads(path.read_text())
-        except (OSError, json.JSONDecodeError):
-            return None  # a file cut short by a killed sweep: recompute
-        return data if data.get("spec") == spec else None
-
-    def save(self, spec: dict, done: dict) -> None:
-        path = self.dir / f"{task_key(spec)}.json"
-        tmp = path.with_suffix(".tmp")
-        tmp.write_text(json.dumps({"spec": spec, **done}, allow_nan=False))
-        os.replace(tmp, path)
-
-
-class Progress:
-    """A one-line progress bar on a stream (a no-op when ``enabled`` is False)."""
-
-    def __init__(self, total: int, stream=sys.stderr, enabled: bool = True):
-        self.total, self.done, self.failed, self.stream = total, 0, 0, stream
-        self.enabled, self.t0 = enabled, time.perf_counter()
-
-    def add(self, n: int) -> None:
-        self.total += n
-        self.show()
-
-    def tick(self, failed: bool = False) -> None:
-        self.done += 1
-        self.failed += failed
-        self.show()
-
-    def show(self) -> None:
-        if not self.enabled:
-            return
-        width = 30
-        filled = int(width * self.done / max(self.total, 1))
-        el = time.perf_counter() - self.t0
-        fail = f", {self.failed} failed" if self.failed else ""
-        self.stream.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {self.done}/{self.total} "
-                          f"tasks{fail}, {el / 60:.1f} min")
-        self.stream.flush()
-
-    def close(self) -> None:
-        if self.enabled:
-            self.stream.write("\n")
-            self.stream.flush()
-
-
-class Runner:
-    """Runs task specs, skipping stored ones: serially here, or on a Dask client."""
-
-    def __init__(self, store: TaskStore, client=None, progress: Progress | None = None):
-        self.store, self.client = store, client
-        self.progress = progress or Progress(0, enabled=False)
-        self.computed = 0
-        self.failures: list[tuple[dict, str]] = []
-
-    def run(self, specs: list[dict]) -> list[dict | None]:
-        """The stored or computed result of every spec, in order (None for a failed task)."""
-        out: list[dict | None] = [None] * len(specs)
-        todo = []
-        for i, spec in enumerate(specs):
-            done = self.store.load(spec)
-            if done is not None:
-                out[i] = done
-            else:
-                todo.append(i)
-        self.progress.add(len(specs))
-        for _ in range(len(specs) - len(todo)):
-            self.progress.tick()
-        if self.client is None:
-            for i in todo:
-                out[i] = self._finish(specs[i], lambda i=i: run_task(specs[i]))
-            return out
-        from distributed import as_completed
-
-        futures = {self.client.submit(run_task, specs[i], key=f"pairflow-{task_key(specs[i])}",
-                                      pure=False): i for i in todo}
-        for fut in as_completed(futures):
-            i = futures[fut]
-            out[i] = self._finish(specs[i], fut.result)
-        return out
-
-    def _finish(self, spec: dict, get) -> dict | None:
-        try:
-            done = get()
-        except Exception as exc:  # a task's own failure must not end the sweep
-            self.failures.append((spec, f"{type(exc).__name__}: {exc}"))
-            self.progress.tick(failed=True)
-            return None
-        self.store.save(spec, done)
-        self.computed += 1
-        self.progress.tick()
-        return done
-
+# --- the fold tasks -------------------------------------------------------------------------------
 
 def fold_specs(scan_results: list[tuple[dict, dict]], scan_kw: dict) -> list[dict]:
     """The ``fold`` tasks of one (kind, Ca): brackets of the branches through its scans."""
@@ -304,7 +239,7 @@ def table_rows(results: list[tuple[dict, dict]], diagrams) -> list[dict]:
                                  settled=s["settled"], stopped=res["stopped"], task=key,
                                  wall_s=wall))
             for z in res["zeros"]:
-                W = res["W"] if res["W"] != "inf" else None
+                W = _width(res["W"])
                 rows.append(_row(kind, scene, row="zero", delta_x=z["delta_x"], error=z["error"],
                                  stable=z["stable"], slope=z.get("slope"), task=key, wall_s=wall,
                                  branch=branch_of.get((kind, scene["Ca"], W, z["delta_x"]))))
@@ -325,8 +260,15 @@ def table_rows(results: list[tuple[dict, dict]], diagrams) -> list[dict]:
     return rows
 
 
-def _wkey(W):
-    return math.inf if W in (None, "inf") else float(W)
+def _width(W) -> float | None:
+    """A width as the scans write it (a number, ``"inf"`` or None) as the branches hold it: None
+    for unbounded flow."""
+    return None if W is None or is_unbounded(float(W)) else float(W)
+
+
+def _wkey(W) -> float:
+    w = _width(W)
+    return math.inf if w is None else w
 
 
 def write_table(path: Path, rows: list[dict]) -> None:
@@ -340,37 +282,36 @@ def write_table(path: Path, rows: list[dict]) -> None:
 
 # --- the whole sweep ------------------------------------------------------------------------------
 
-def sweep(specs: list[dict], out: Path, client=None, progress: bool = True,
-          folds: bool = True, scan_kw: dict | None = None) -> dict:
-    """Run ``specs`` (and, for scans, the fold tasks they lead to), write the table and the
-    diagrams; returns a summary (paths, counts, failures, wall time)."""
+def sweep(specs: list[dict], out: str | os.PathLike, client=None,
+          progress: ProgressCallback | None = None, folds: bool = True,
+          scan_kw: dict | None = None) -> dict:
+    """Run ``specs`` (and, for scans, the fold tasks they lead to) serially or on the Dask
+    ``client``, write the table and the diagrams; returns a summary (paths, counts, failures,
+    wall time). ``progress(finished, total, failed)`` is called as tasks finish."""
     from .branches import Fold, PhaseDiagram, WidthScan
 
     t0 = time.perf_counter()
     out = Path(out)
-    store = TaskStore(out)
-    bar = Progress(0, enabled=progress)
-    runner = Runner(store, client, bar)
+    # run_task looked up now, not bound at import: a test may replace it (serial runs)
+    runner = TaskRunner(TaskStore(out), run_task, client, progress)
     done = runner.run(specs)
-    results = [(s, d) for s, d in zip(specs, done) if d is not None]
+    results = [(s, d) for s, d in zip(specs, done, strict=True) if d is not None]
     groups: dict[tuple, list] = {}
     for s, d in results:
         if s["task"] == "scan":
-            groups.setdefault((s["scene"]["kind"], float(s["scene"]["Ca"])), []).append((s, d))
+            groups.setdefault(_group(s), []).append((s, d))
     fold_done = []
     if folds and groups:
         fspecs = [f for g in groups.values() for f in fold_specs(g, scan_kw or {})]
-        fold_done = [(s, d) for s, d in zip(fspecs, runner.run(fspecs)) if d is not None]
-    bar.close()
+        fold_done = [(s, d) for s, d in zip(fspecs, runner.run(fspecs), strict=True)
+                     if d is not None]
     wall = time.perf_counter() - t0
     diagrams = []
     for (kind, Ca), group in groups.items():
         scans = [WidthScan.from_dict(d["result"]) for _, d in group]
-        fl = [Fold.from_dict(d["result"]) for s, d in fold_done
-              if (s["scene"]["kind"], float(s["scene"]["Ca"])) == (kind, Ca)]
+        fl = [Fold.from_dict(d["result"]) for s, d in fold_done if _group(s) == (kind, Ca)]
         task_s = sum(d["wall_s"] for _, d in group) + sum(
-            d["wall_s"] for s, d in fold_done if (s["scene"]["kind"], float(s["scene"]["Ca"]))
-            == (kind, Ca))
+            d["wall_s"] for s, d in fold_done if _group(s) == (kind, Ca))
         dg = PhaseDiagram.from_scans(scans, fl, wall_time_s=wall, scene=group[0][0]["scene"])
         diagrams.append(dg)
         text = json.dumps({**dg.to_dict(), "task_time_s": task_s}, allow_nan=False)
@@ -379,14 +320,20 @@ def sweep(specs: list[dict], out: Path, client=None, progress: bool = True,
     write_table(out / "sweep.csv", rows)
     return {"out": str(out), "table": str(out / "sweep.csv"),
             "diagrams": [str(out / diagram_name(d.kind, d.Ca)) for d in diagrams],
-            "tasks": len(specs) + sum(1 for _ in fold_done), "computed": runner.computed,
+            "tasks": len(specs) + len(fold_done), "computed": runner.computed,
             "failures": runner.failures, "wall_time_s": wall, "rows": len(rows),
             "diagram_objects": diagrams}
 
 
+def _group(spec: dict) -> tuple[str, float]:
+    """The (kind, Ca) of a task: one phase diagram each."""
+    return spec["scene"]["kind"], float(spec["scene"]["Ca"])
+
+
 def make_client(scheduler: str | None, workers: int | None):
-    """``None``: a LocalCluster (``workers`` single-threaded processes, default: the cores);
-    ``"serial"``: no Dask; else the address of a running scheduler."""
+    """``(client, cluster)``: ``scheduler=None``: a LocalCluster (``workers`` single-threaded
+    processes, default: the cores; its dashboard at ``client.dashboard_link``); ``"serial"``: no
+    Dask, ``(None, None)``; else the address of a running scheduler (cluster None)."""
     if scheduler == "serial":
         return None, None
     from distributed import Client, LocalCluster
@@ -397,124 +344,21 @@ def make_client(scheduler: str | None, workers: int | None):
     # the dashboard on a free port (":0"): a second sweep on the host must not fail on 8787
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                            dashboard_address=":0")
-    client = Client(cluster)
-    print(f"Dask LocalCluster: {n} workers, dashboard {client.dashboard_link}", file=sys.stderr)
-    return client, cluster
+    return Client(cluster), cluster
 
 
-# --- the command line -----------------------------------------------------------------------------
-
-_EPILOG = """\
-examples:
-  pairflow sweep --W 2:20:1 --Ca 10 --out runs/diagram          # the Ca = 10 vesicle diagram
-  pairflow sweep --kind drop --Ca 0.3 --W 3:20:1 --out runs/drops
-  pairflow sweep --analysis free --W 6,13 --dx0 3,6,10 --t-end 500 --out runs/free
-  pairflow sweep ... --scheduler tcp://10.0.0.5:8786             # an existing Dask cluster
-Run it again with the same options to resume: finished tasks (OUT/tasks/) are not recomputed.
-exit status: 0 done, 1 some tasks failed (listed; run again to retry them), 2 invalid input."""
-
-
-def add_sweep_subparser(sub) -> argparse.ArgumentParser:
-    from .scene import KINDS
-
-    p = sub.add_parser("sweep", help="sweep W × Ca × kind (× ΔX_init) on Dask: stationary points "
-                                     "and phase diagrams, or free runs",
-                       description="Many scenes at once on Dask distributed; resumable; one tidy "
-                                   "table.", epilog=_EPILOG,
-                       formatter_class=argparse.RawDescriptionHelpFormatter, allow_abbrev=False)
-    g = p.add_argument_group("the grid")
-    g.add_argument("--kind", default="vesicle",
-                   help=f"particle kinds, comma-separated ({', '.join(KINDS)}; default vesicle)")
-    g.add_argument("--Ca", default="10", help="capillary numbers (default 10)")
-    g.add_argument("--W", default="2:20:1", help="channel widths in R (default 2:20:1)")
-    g.add_argument("--analysis", choices=("held", "free"), default="held",
-                   help="held: ΔU(ΔX) scans of held pairs, stationary points, branches, folds "
-                        "(default); free: free runs from each --dx0 to --t-end")
-    g.add_argument("--dx0", default="4,10", help="initial distances for --analysis free")
-    g.add_argument("--t-end", type=float, default=200.0, help="end time of free runs (τc)")
-    a = p.add_argument_group("accuracy (held analysis: see solver.branches)")
-    a.add_argument("--N", type=int, default=64, help="nodes per particle (default 64)")
-    a.add_argument("--tol", type=float, default=1e-4, help="step tolerance (default 1e-4)")
-    a.add_argument("--nu", type=float, default=0.65, help="reduced area (default 0.65)")
-    a.add_argument("--dx-max", type=float, default=None,
-                   help="farthest ΔX scanned (default max(10, 2.4 W))")
-    a.add_argument("--no-folds", action="store_true", help="do not locate folds")
-    r = p.add_argument_group("where it runs")
-    r.add_argument("--scheduler", default=None, metavar="ADDRESS|serial",
-                   help="a Dask scheduler address; 'serial' = in this process, no Dask "
-                        "(default: a LocalCluster here)")
-    r.add_argument("--workers", type=int, default=None,
-                   help="LocalCluster worker processes (default: the cores)")
-    r.add_argument("--out", type=Path, required=True, help="directory for tasks/, sweep.csv and "
-                                                           "the phase_diagram_*.json")
-    r.add_argument("--quiet", action="store_true", help="no progress bar")
-    return p
-
-
-def held_specs(base: dict, kinds, Cas, Ws, dx_max: float | None = None) -> list[dict]:
-    """The ``scan`` tasks of a held sweep (``dx_max``: the farthest ΔX, default per W)."""
-    from .branches import scan_grid
-
-    specs = []
-    for W in Ws:
-        kw = {} if dx_max is None else {"xs": [float(x) for x in scan_grid(W, dx_max=dx_max)]}
-        specs += scan_specs(base, kinds, Cas, [W], kw)
-    return specs
-
-
-def run_sweep(specs: list[dict], out: Path, scheduler: str | None = None,
-              workers: int | None = None, progress: bool = True, folds: bool = True) -> dict:
-    """:func:`sweep` on the client :func:`make_client` makes (closed afterwards)."""
+def run_sweep(specs: list[dict], out: str | os.PathLike, scheduler: str | None = None,
+              workers: int | None = None, progress: ProgressCallback | None = None,
+              folds: bool = True, on_client=None) -> dict:
+    """:func:`sweep` on the client :func:`make_client` makes (closed afterwards);
+    ``on_client(client)`` once it runs (``pairflow sweep`` shows its dashboard link)."""
     client, cluster = make_client(scheduler, workers)
     try:
+        if on_client is not None and client is not None:
+            on_client(client)
         return sweep(specs, out, client, progress=progress, folds=folds)
     finally:
         if client is not None:
             client.close()
         if cluster is not None:
             cluster.close()
-
-
-def specs_from_args(args: argparse.Namespace) -> list[dict]:
-    """The tasks ``pairflow sweep``'s options describe (ValueError / SceneError if invalid)."""
-    kinds = [k.strip() for k in args.kind.split(",") if k.strip()]
-    Cas = parse_values(args.Ca, "Ca")
-    Ws = parse_values(args.W, "W")
-    base = {"kind": kinds[0], "N": args.N, "tol": args.tol, "nu": args.nu}
-    if args.analysis == "held":
-        return held_specs(base, kinds, Cas, Ws, args.dx_max)
-    return free_specs(base, kinds, Cas, Ws, parse_values(args.dx0, "dx0"), args.t_end)
-
-
-def main_sweep(args: argparse.Namespace) -> int:
-    from .scene import SceneError
-
-    try:
-        specs = specs_from_args(args)
-    except (ValueError, SceneError) as exc:
-        print(f"pairflow sweep: {exc}", file=sys.stderr)
-        return 2
-    summary = run_sweep(specs, args.out, args.scheduler, args.workers, not args.quiet,
-                        not args.no_folds)
-    print_summary(summary)
-    return 1 if summary["failures"] else 0
-
-
-def print_summary(summary: dict) -> None:
-    reused = summary["tasks"] - summary["computed"] - len(summary["failures"])
-    print(f"{summary['computed']} tasks computed, {reused} reused, {len(summary['failures'])} "
-          f"failed, in {summary['wall_time_s'] / 60:.1f} min; table {summary['table']} "
-          f"({summary['rows']} rows)")
-    for d in summary["diagram_objects"]:
-        n_st = sum(len(b.points) for b in d.branches if b.stable)
-        n_un = sum(len(b.points) for b in d.branches if not b.stable)
-        print(f"  {d.kind}, Ca = {d.Ca:g}: {len(d.branches)} branches ({n_st} stable, {n_un} "
-              f"unstable points), {len(d.folds)} folds"
-              + "".join(f"; fold at W = {f.W:.3g} ± {f.W_error:.2g}, ΔX ≈ {f.delta_x:.3g}"
-                        for f in d.folds))
-    for path in summary["diagrams"]:
-        print(f"  wrote {path}")
-    for spec, err in summary["failures"]:
-        sc = spec["scene"]
-        print(f"  FAILED {spec['task']} kind={sc['kind']} Ca={sc['Ca']} W={sc['W']}: {err}",
-              file=sys.stderr)

@@ -7,7 +7,7 @@ import pytest
 
 from pairflow.solver.curve import Curve
 from pairflow.solver.particles import make_kind
-from pairflow.solver.potentials import Kernel
+from pairflow.solver.potentials import GreensFunction
 from pairflow.solver.stepper import State, adaptive_step, euler_step
 
 
@@ -17,7 +17,7 @@ def state_of(curves, kind):
 
 
 def run(state, kind, W, Ca, t_end, tol=1e-4, dt=1e-3, max_steps=2000, energies=None):
-    kern = Kernel(W)
+    kern = GreensFunction(W)
     n = 0
     while state.t < t_end and n < max_steps:
         dt = min(dt, t_end - state.t)
@@ -101,7 +101,7 @@ def _shape_distance(c: Curve, ref: Curve) -> float:
 def test_first_order_step_and_its_richardson_combination_converge_in_dt():
     """Euler steps converge at order 1 and the accepted (extrapolated) steps at order 2."""
     kind = make_kind("drop")
-    kern = Kernel(4.0)
+    kern = GreensFunction(4.0)
     # N = 64: at N = 32 the per-step redistribution's resolution error (~1e-6 per step, independent
     # of dt) already caps the extrapolated order near 1.3
     c = Curve.ellipse(1.4, 1 / 1.4, 64).redistribute()
@@ -135,7 +135,7 @@ def test_implicit_and_explicit_coupling_agree_as_dt_shrinks(monkeypatch):
     kind = make_kind("vesicle")
     a = Curve.ellipse_with_reduced_area(0.65, 32, center=(2.1, 0.05)).redistribute()
     b = Curve.ellipse_with_reduced_area(0.65, 32, center=(-2.1, -0.05)).redistribute()
-    kern = Kernel(3.0)
+    kern = GreensFunction(3.0)
     # the explicit coupling needs the tensions at tⁿ: take them from one coupled step
     st0 = euler_step(state_of([a, b], kind), kind, kern, 1.0, 3.0, 1e-3)
     diffs = []
@@ -179,21 +179,21 @@ def test_a_long_train_skips_far_particles_without_changing_the_velocities(monkey
     from pairflow.solver.stepper import explicit_velocities
 
     kind = make_kind("drop")
-    kern = Kernel(2.5)
+    kern = GreensFunction(2.5)
     curves = [Curve.circle(0.9, 32).translated((4.0 * k, 0.0)) for k in range(6)]
     st = state_of(curves, kind)
     calls = []
-    real = Kernel.separated
+    real = GreensFunction.separated
 
     def counting(self, a, b):
         out = real(self, a, b)
         calls.append(out)
         return out
 
-    monkeypatch.setattr(Kernel, "separated", counting)
+    monkeypatch.setattr(GreensFunction, "separated", counting)
     skipped = explicit_velocities(st, kind, kern, 1.0, 2.5, implicit_coupling=False)
     assert sum(calls) > 0  # some pairs really are beyond the cut-off
-    monkeypatch.setattr(Kernel, "separated", lambda self, a, b: False)
+    monkeypatch.setattr(GreensFunction, "separated", lambda self, a, b: False)
     full = explicit_velocities(st, kind, kern, 1.0, 2.5, implicit_coupling=False)
     for a, b in zip(skipped, full):
         assert np.abs(a - b).max() < 1e-10
@@ -211,7 +211,7 @@ def _fixed_steps_from_settled(dt, steps, N=48):
     errors = []
     for _ in range(steps):
         try:
-            new, stats, _ = adaptive_step(st, sim.kind, sim.kernel, 10.0, 6.0, dt, np.inf,
+            new, stats, _ = adaptive_step(st, sim.kind, sim.greens, 10.0, 6.0, dt, np.inf,
                                           mirror=True)
         except ValueError:  # a contour the step turned inside out
             return errors[0], np.inf

@@ -23,7 +23,7 @@ from pairflow.solver.paper_scheme import (
     stable_dt,
 )
 from pairflow.solver.particles import make_kind
-from pairflow.solver.potentials import Kernel, single_layer_apply
+from pairflow.solver.potentials import GreensFunction, single_layer_apply
 from pairflow.solver.stepper import State, euler_step
 
 
@@ -34,12 +34,13 @@ def one_blas_thread():
 
 
 def state_of(curves, kind_name):
-    m = curves[0].N if kind_name == "vesicle" else 0
-    return State(list(curves), [np.zeros(m) for _ in curves], [c.speed.copy() for c in curves])
+    kind = make_kind(kind_name)
+    return State(list(curves), [np.zeros(kind.multiplier_size(c.N)) for c in curves],
+                 [c.speed.copy() for c in curves])
 
 
 def run(state, kind_name, W, Ca, dt, steps, **kw):
-    kern = Kernel(W)
+    kern = GreensFunction(W)
     for _ in range(steps):
         state = paper_step(state, kind_name, kern, Ca, W, dt, **kw)
     return state
@@ -127,9 +128,9 @@ def test_drop_circle_drives_no_flow_only_with_the_corrected_singular_node():
     g = fd_geometry(c.nodes)
     f = fd_force(c.nodes, "drop")
     for W in (None, 4.0):
-        u = paper_velocities([c.nodes], [f], [g], Kernel(W), 0.0, W, "local")[0]
+        u = paper_velocities([c.nodes], [f], [g], GreensFunction(W), 0.0, W, "local")[0]
         assert np.abs(u).max() < 1e-5                # 5e-6: chord weights in ln(2π/ds)
-        skip = paper_velocities([c.nodes], [f], [g], Kernel(W), 0.0, W, "skip")[0]
+        skip = paper_velocities([c.nodes], [f], [g], GreensFunction(W), 0.0, W, "skip")[0]
         un = (skip * g["n"]).sum(axis=1)
         if W is None:  # the missing cell: the circle inflates at ds ln N / 4π
             np.testing.assert_allclose(un, 2 * np.pi / N * np.log(N) / (4 * np.pi), rtol=1e-3)
@@ -144,7 +145,7 @@ def test_trapezoid_rule_converges_to_the_spectral_single_layer():
         th = 2 * np.pi * np.arange(N) / N
         f = np.column_stack((np.cos(th) + 0.3 * np.sin(2 * th), np.sin(3 * th)))
         g = fd_geometry(c.nodes)
-        u = paper_velocities([c.nodes], [f], [g], Kernel(4.0), 0.0, 4.0)[0]
+        u = paper_velocities([c.nodes], [f], [g], GreensFunction(4.0), 0.0, 4.0)[0]
         errs.append(np.abs(u - single_layer_apply([c], [f], 4.0)[0]).max())
     assert errs[1] < 0.3 * errs[0] and errs[1] < 1e-4, errs
 
@@ -179,8 +180,10 @@ def test_vesicle_keeps_perimeter_to_the_spring_compliance_and_area():
                  T_tens=T, ds0=initial_ds0([c]))
         v = st.curves[0]
         assert abs(v.area - c.area) / c.area < 1e-4      # (1.4e-5)
-        zeta = st.multipliers[0]
-        assert zeta.shape == (64,) and np.all(np.isfinite(zeta))
+        sigma = st.multipliers[0]
+        assert sigma.shape == (64,) and np.all(np.isfinite(sigma))
+        # the state holds the tension σ = ζ − (3/2) c², as the implicit scheme's does
+        zeta = sigma + 1.5 * fd_geometry(v.nodes)["c"] ** 2
         errs[T] = abs(polygon_perimeter(v.nodes) - Pp0) / Pp0
         # the springs' stretch is ζ/T: the polygon's perimeter is off by mean(ζ)/T
         assert errs[T] == pytest.approx(abs(zeta.mean()) / T, rel=0.05)
@@ -196,7 +199,7 @@ def test_agreement_with_the_semi_implicit_scheme_drop():
     W, Ca = 4.0, 1.0                                     # to t = 0.02
     c = Curve.ellipse(1.3, 1 / 1.3, 64).redistribute().translated((0.0, 0.3))
     paper = run(state_of([c], "drop"), "drop", W, Ca, 1e-3, 20)
-    kind, kern, st = make_kind("drop"), Kernel(W), state_of([c], "drop")
+    kind, kern, st = make_kind("drop"), GreensFunction(W), state_of([c], "drop")
     for _ in range(20):
         st = euler_step(st, kind, kern, Ca, W, 1e-3)
     moved = np.abs(st.curves[0].nodes - c.nodes).max()
@@ -216,7 +219,7 @@ def test_agreement_with_the_semi_implicit_scheme_vesicle():
     assert dt < 0.5 * stable_dt([c], "vesicle")
     paper = run(state_of([c], "vesicle"), "vesicle", W, Ca, dt, int(round(t_end / dt)),
                 ds0=initial_ds0([c]))
-    kind, kern, st = make_kind("vesicle"), Kernel(W), state_of([c2], "vesicle")
+    kind, kern, st = make_kind("vesicle"), GreensFunction(W), state_of([c2], "vesicle")
     for _ in range(20):
         st = euler_step(st, kind, kern, Ca, W, 1e-3)
     a, b = paper.curves[0], st.curves[0]
@@ -227,14 +230,19 @@ def test_agreement_with_the_semi_implicit_scheme_vesicle():
     assert np.abs(a.centroid - b.centroid).max() < 5e-4  # (2.3e-4)
     # the spring tension is the physical ζ (the implicit scheme's σ + 3c²/2): 0.1 of 5.2
     zeta_imp = zeta_from_sigma(b, st.multipliers[0])[::2]
-    assert np.abs(paper.multipliers[0] - zeta_imp).max() < 0.05 * np.abs(zeta_imp).max()
+    zeta_paper = paper.multipliers[0] + 1.5 * fd_geometry(a.nodes)["c"] ** 2  # its own c
+    assert np.abs(zeta_paper - zeta_imp).max() < 0.05 * np.abs(zeta_imp).max()
+    # and both states hold the tension σ itself (so a history column means one quantity under
+    # both schemes): 0.33 of 21 at the tips, where the finite-difference curvature differs
+    sigma_imp = st.multipliers[0][::2]
+    assert np.abs(paper.multipliers[0] - sigma_imp).max() < 0.05 * np.abs(sigma_imp).max()
 
 
 # ---- the explicit instability ----------------------------------------------------------------
 
 def _blows_up(c, dt, steps, T):
     st = state_of([c], "vesicle")
-    kern = Kernel(None)
+    kern = GreensFunction(None)
     try:
         for _ in range(steps):
             st = paper_step(st, "vesicle", kern, 0.0, None, dt, T_tens=T, ds0=initial_ds0([c]))
@@ -274,12 +282,12 @@ def test_bad_arguments():
     c = Curve.circle(1.0, 16)
     st = state_of([c], "vesicle")
     with pytest.raises(ValueError, match="kind"):
-        paper_step(st, "capsule", Kernel(None), 0.0, None, 1e-4)
-    with pytest.raises(ValueError, match="kernel.W"):
-        paper_step(st, "vesicle", Kernel(4.0), 0.0, None, 1e-4)
+        paper_step(st, "capsule", GreensFunction(None), 0.0, None, 1e-4)
+    with pytest.raises(ValueError, match="greens.W"):
+        paper_step(st, "vesicle", GreensFunction(4.0), 0.0, None, 1e-4)
     with pytest.raises(ValueError, match="ds0"):
-        paper_step(st, "vesicle", Kernel(None), 0.0, None, 1e-4, ds0=[1.0, 2.0])
+        paper_step(st, "vesicle", GreensFunction(None), 0.0, None, 1e-4, ds0=[1.0, 2.0])
     with pytest.raises(ValueError, match="self_term"):
-        paper_step(st, "vesicle", Kernel(None), 0.0, None, 1e-4, self_term="kress")
+        paper_step(st, "vesicle", GreensFunction(None), 0.0, None, 1e-4, self_term="kress")
     with pytest.raises(ValueError, match="dt"):
-        paper_step(st, "vesicle", Kernel(None), 0.0, None, -1.0)
+        paper_step(st, "vesicle", GreensFunction(None), 0.0, None, -1.0)

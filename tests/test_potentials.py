@@ -134,7 +134,7 @@ def _brute_force(targets, curve, f, W, m=1024):
     if W is not None:  # R is smooth: a 4× finer rule is already converged
         mid = curve.resample(4 * curve.N)
         v = np.zeros_like(targets)
-        P.Kernel(W).sum(targets, mid.nodes, fourier_resample(f, mid.N) * mid.ds[:, None], v,
+        P.GreensFunction(W).sum(targets, mid.nodes, fourier_resample(f, mid.N) * mid.ds[:, None], v,
                         regular_only=True)
         u += v
     return u / (4 * np.pi)
@@ -155,7 +155,7 @@ def test_near_singular_targets_inside_and_outside(W, frac, shape):
         # and without the correction the close targets would be far off
         if frac <= 0.2:
             plain = np.zeros_like(tg)
-            P.Kernel(W).sum(tg, c.nodes, f * c.ds[:, None], plain)
+            P.GreensFunction(W).sum(tg, c.nodes, f * c.ds[:, None], plain)
             assert np.abs(plain / (4 * np.pi) - ref).max() > 1e-3 * np.abs(ref).max()
 
 
@@ -209,7 +209,7 @@ def test_grid_sum_equals_pairwise_sum(W):
     span = sources[:, 0].max() + 2 * W
     targets = np.c_[rng.uniform(-2 * W, span, 600), rng.uniform(-W / 2, W / 2, 600)]
     targets[:50, 1] = W / 2
-    kern = P.Kernel(W)
+    kern = P.GreensFunction(W)
     for regular in (False, True):
         a = kern.sum(targets, sources, w, np.zeros_like(targets), regular, method="pairs")
         b = kern.sum(targets, sources, w, np.zeros_like(targets), regular, method="grid")
@@ -236,7 +236,7 @@ def test_near_singular_evaluation_converges_spectrally_in_N(W):
         return np.c_[g, g * np.sin(t)]
     fine = Curve.ellipse(a, b, 8192)
     ref = np.zeros_like(tg)
-    P.Kernel(W).sum(tg, fine.nodes, dens(8192) * fine.ds[:, None], ref)
+    P.GreensFunction(W).sum(tg, fine.nodes, dens(8192) * fine.ds[:, None], ref)
     ref /= 4 * np.pi
     errs = [np.abs(P.induced_velocity(tg, [Curve.ellipse(a, b, N)], [dens(N)], W) - ref).max()
             for N in (16, 32, 64)]

@@ -1,6 +1,8 @@
-"""Headless runs: ``pairflow run`` / ``python -m pairflow run`` (solver.cli, solver.checkpoint)."""
+"""Headless runs: ``pairflow run`` / ``python -m pairflow run`` (app.run_cli over solver.headless
+and solver.checkpoint; the progress line of app.progress)."""
 from __future__ import annotations
 
+import io
 import json
 import re
 import signal
@@ -12,8 +14,9 @@ import numpy as np
 import pytest
 
 from pairflow.app.cli import main as pairflow_main
+from pairflow.app.progress import Progress
+from pairflow.solver import headless
 from pairflow.solver.checkpoint import CHECKPOINT_FILE, HISTORY_FILE, SCENE_FILE, SHAPES_FILE
-from pairflow.solver.cli import main as solver_main
 from pairflow.solver.scene import Scene
 from pairflow.solver.simulation import History, Simulation
 
@@ -24,8 +27,11 @@ DROPS = ["--kind", "drop", "--W", "6", "--Ca", "0.3", "--N", "32", "--dx0", "5",
 T2 = 0.3
 
 
-def run(capsys, *argv, entry=solver_main):
-    status = entry(["run", *map(str, argv)])
+def run(capsys, *argv):
+    try:
+        status = pairflow_main(["run", *map(str, argv)])
+    except SystemExit as e:  # a value argparse refuses itself (--kind): exit status 2 as well
+        status = e.code
     out, err = capsys.readouterr()
     assert "Traceback" not in err
     return status, out, err
@@ -52,13 +58,13 @@ def assert_same_run(a: Path, b: Path, tol: float = 1e-12):
 def reference(tmp_path_factory):
     """One uninterrupted run to T2."""
     d = tmp_path_factory.mktemp("whole")
-    assert solver_main(["run", *DROPS, "--t-end", str(T2), "--out", str(d)]) == 0
+    assert pairflow_main(["run", *DROPS, "--t-end", str(T2), "--out", str(d)]) == 0
     return d
 
 
 def test_drop_run_end_to_end(tmp_path, capsys):
     out = tmp_path / "run"
-    status, stdout, _ = run(capsys, *DROPS, "--t-end", 0.2, "--out", out, entry=pairflow_main)
+    status, stdout, _ = run(capsys, *DROPS, "--t-end", 0.2, "--out", out)
     assert status == 0
     assert {p.name for p in out.iterdir()} == {SCENE_FILE, HISTORY_FILE, SHAPES_FILE,
                                               CHECKPOINT_FILE}  # no temporary files left
@@ -111,7 +117,7 @@ def test_bad_input_exits_2_with_the_value(tmp_path, capsys, argv, value):
 
 
 def test_bad_input_through_pairflow(tmp_path, capsys):
-    status, _, err = run(capsys, "--W", "0.5", "--out", tmp_path / "x", entry=pairflow_main)
+    status, _, err = run(capsys, "--W", "0.5", "--out", tmp_path / "x")
     assert status == 2 and "W=0.5 is too narrow" in err
 
 
@@ -219,3 +225,60 @@ def test_vesicle_resume_keeps_tensions_and_stretches(tmp_path, capsys):
     assert_same_run(whole, split)
     header, hist = read_history(whole)
     assert np.all(np.isfinite(hist[1:, header.index("tension_max")]))
+
+
+def test_the_run_loop_without_the_command_line(reference, tmp_path):
+    """solver.headless takes plain arguments: the same files as ``pairflow run``, the same
+    refusals (a used directory), a stop request honoured with a checkpoint to resume from."""
+    scene = Scene.from_json((reference / SCENE_FILE).read_text())
+    out = tmp_path / "api"
+    asked = []
+    run = headless.open_run(scene, out)
+    assert run.run(stop_requested=lambda: asked.append(1) or len(asked) > 5) == \
+        headless.INTERRUPTED
+    with pytest.raises(headless.RunExists):
+        headless.open_run(scene, out)
+    with pytest.raises(headless.SceneMismatch, match="Ca"):
+        headless.open_run(scene.replace(Ca=0.5), out, resume=True)
+    steps = []
+    resumed = headless.open_run(scene, out, resume=True)
+    assert resumed.run(on_step=lambda sim: steps.append(sim.state.t)) == headless.DONE
+    assert steps and steps[-1] == pytest.approx(T2, abs=1e-12)
+    assert_same_run(reference, out)
+
+
+def test_history_to_csv_is_the_history_file(reference):
+    """One writer: ``History.to_csv`` on an open text file gives history.csv's bytes."""
+    from pairflow.solver import checkpoint as ck
+
+    sim = Simulation(Scene.from_json((reference / SCENE_FILE).read_text()))
+    ck.restore(sim, ck.load(reference / CHECKPOINT_FILE))
+    buf = io.StringIO()
+    sim.history.to_csv(buf)
+    # the checkpoint holds the history up to its state: the file's, or (a t_end off the output
+    # grid, as 3·0.1 ≠ 0.3 is) all of it but the last step
+    text = buf.getvalue()
+    written = (reference / HISTORY_FILE).read_text()
+    assert written.startswith(text) and written.count("\n") - text.count("\n") in (0, 1)
+    assert buf.getvalue().splitlines()[0].split(",") == sim.history.csv_header()
+
+
+def test_progress_line():
+    log = io.StringIO()  # not a terminal: a line when forced, and the last one on close
+    p = Progress(10.0, "τc", label="t = ", per="steps", stream=log)
+    p.update(1.0, note="ΔX = 5", force=True)
+    p.update(2.5, note="ΔX = 4.9")
+    assert log.getvalue().count("\n") == 1 and "t = 1 / 10 τc" in log.getvalue()
+    p.close()
+    last = log.getvalue().splitlines()[-1]
+    assert "t = 2.5 / 10 τc" in last and "steps/s" in last and "ETA" in last
+    assert last.endswith("ΔX = 4.9")
+    bar = io.StringIO()
+    p = Progress(0, "tasks", bar=True, stream=bar)
+    p.update(3, total=4, force=True)
+    assert bar.getvalue().startswith("[" + "#" * 22 + "." * 8 + "] 3 / 4 tasks")
+    quiet = io.StringIO()
+    p = Progress(10.0, "τc", stream=quiet, quiet=True)
+    p.update(5.0, force=True)
+    p.close()
+    assert quiet.getvalue() == ""

@@ -110,8 +110,8 @@ def test_the_mirror_reduced_step_equals_the_full_step(kind):
     sim = S.Simulation(small_scene(kind=kind, N=32, symmetric=True, Ca=5.0))
     assert sim.step() and sim.step()
     st, sc = sim.state, sim.scene
-    full = S.stepper.solve_step(st, S.stepper.freeze(st, sim.kind, sim.kernel, sc.Ca, sc.W), 0.02)
-    fz = S.stepper.freeze(st, sim.kind, sim.kernel, sc.Ca, sc.W, mirror=True)
+    full = S.stepper.solve_step(st, S.stepper.freeze(st, sim.kind, sim.greens, sc.Ca, sc.W), 0.02)
+    fz = S.stepper.freeze(st, sim.kind, sim.greens, sc.Ca, sc.W, mirror=True)
     assert fz.SL[0, 0].shape[0] == 2 * (32 // 2 + 1)  # only the kept nodes' rows are built
     half = S.stepper.solve_step(st, fz, 0.02)
     for a, b in zip(full.curves, half.curves):

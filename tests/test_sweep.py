@@ -1,5 +1,6 @@
-"""``pairflow sweep`` (solver.sweep): the grid syntax, resuming without recomputing, the Dask path
-against the serial one, the tidy table, the command line's errors."""
+"""``pairflow sweep`` (solver.sweep, solver.taskstore, app.sweep_cli): the grid syntax, resuming
+without recomputing, the Dask path against the serial one, the tidy table, the command line's
+errors."""
 from __future__ import annotations
 
 import csv
@@ -39,7 +40,7 @@ def test_parse_values():
 
 def test_sweep_resumes_without_recomputing(tmp_path, monkeypatch):
     specs = tiny_specs()
-    first = sweep.sweep(specs, tmp_path, progress=False)
+    first = sweep.sweep(specs, tmp_path)
     assert first["computed"] == len(specs) == 4 and not first["failures"]
     table = read(tmp_path / "sweep.csv")
     assert len(table) == 4 and {r["row"] for r in table} == {"free"}
@@ -47,20 +48,20 @@ def test_sweep_resumes_without_recomputing(tmp_path, monkeypatch):
     calls = []
     real = sweep.run_task
     monkeypatch.setattr(sweep, "run_task", lambda spec: calls.append(spec) or real(spec))
-    again = sweep.sweep(specs, tmp_path, progress=False)
+    again = sweep.sweep(specs, tmp_path)
     assert again["computed"] == 0 and calls == []
     assert read(tmp_path / "sweep.csv") == table
 
     # a task lost (or killed half-written) is the only one recomputed
     victim = tmp_path / "tasks" / f"{sweep.task_key(specs[2])}.json"
     victim.write_text('{"spec": ')
-    third = sweep.sweep(specs, tmp_path, progress=False)
+    third = sweep.sweep(specs, tmp_path)
     assert third["computed"] == 1 and calls == [specs[2]]
     assert numbers(read(tmp_path / "sweep.csv")) == numbers(table)  # the same numbers again
 
 
 def test_table_rows_reproduce_their_scene(tmp_path):
-    sweep.sweep(tiny_specs(), tmp_path, progress=False)
+    sweep.sweep(tiny_specs(), tmp_path)
     for row in read(tmp_path / "sweep.csv"):
         sc = Scene.from_json(row["scene"])
         assert (sc.kind, sc.Ca, sc.W, sc.N) == (row["kind"], float(row["Ca"]), float(row["W"]),
@@ -80,21 +81,21 @@ def test_a_failing_task_is_reported_and_the_rest_finish(tmp_path, monkeypatch):
         return real(spec)
 
     monkeypatch.setattr(sweep, "run_task", flaky)
-    out = sweep.sweep(specs, tmp_path, progress=False)
+    out = sweep.sweep(specs, tmp_path)
     assert out["computed"] == 3 and len(out["failures"]) == 1
     assert "worker lost" in out["failures"][0][1]
     monkeypatch.setattr(sweep, "run_task", real)
-    assert sweep.sweep(specs, tmp_path, progress=False)["computed"] == 1  # retried
+    assert sweep.sweep(specs, tmp_path)["computed"] == 1  # retried
 
 
 def test_dask_path_gives_the_serial_table(tmp_path):
     distributed = pytest.importorskip("distributed")
     specs = tiny_specs()
-    sweep.sweep(specs, tmp_path / "serial", progress=False)
+    sweep.sweep(specs, tmp_path / "serial")
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                   dashboard_address=":0") as cluster, \
             distributed.Client(cluster) as client:
-        out = sweep.sweep(specs, tmp_path / "dask", client=client, progress=False)
+        out = sweep.sweep(specs, tmp_path / "dask", client=client)
     assert out["computed"] == len(specs) and not out["failures"]
     a, b = read(tmp_path / "serial" / "sweep.csv"), read(tmp_path / "dask" / "sweep.csv")
     assert numbers(a) == numbers(b)
@@ -112,7 +113,7 @@ def test_held_sweep_continues_branches_and_locates_the_fold(tmp_path, monkeypatc
     curve, calls = synthetic()
     monkeypatch.setattr(branches, "_HeldCurve", curve)
     specs = sweep.scan_specs(BASE, ["vesicle"], [10.0], [11.0, 12.0, 13.0, 14.0], {})
-    out = sweep.sweep(specs, tmp_path, progress=False)
+    out = sweep.sweep(specs, tmp_path)
     assert not out["failures"] and out["tasks"] == 5  # four scans and one fold
     rows = read(tmp_path / "sweep.csv")
     zeros = [r for r in rows if r["row"] == "zero"]
@@ -126,7 +127,7 @@ def test_held_sweep_continues_branches_and_locates_the_fold(tmp_path, monkeypatc
     assert abs(f["W"] - W_FOLD) <= f["W_error"] and float(fold["W"]) == f["W"]
     assert len(dg["branches"]) == 3 and dg["wall_time_s"] > 0
     n = len(calls)
-    sweep.sweep(specs, tmp_path, progress=False)
+    sweep.sweep(specs, tmp_path)
     assert len(calls) == n  # resumed: nothing evaluated again
 
 
@@ -139,3 +140,42 @@ def test_command_line_errors(capsys, tmp_path):
     assert "capsule" in capsys.readouterr().err
     assert main(["sweep", "--W", "1.0", "--out", str(tmp_path)]) == 2  # narrower than the particle
     assert "W=1.0" in capsys.readouterr().err
+    assert main(["sweep", "--kind", " , ", "--W", "6", "--out", str(tmp_path)]) == 2
+    assert "no particle kind" in capsys.readouterr().err
+
+
+def test_progress_is_reported_as_tasks_finish(tmp_path):
+    specs = tiny_specs()
+    seen = []
+    sweep.sweep(specs, tmp_path, progress=lambda *a: seen.append(a))
+    assert seen[0] == (0, 4, 0) and seen[-1] == (4, 4, 0)
+    assert [f for f, _, _ in seen] == sorted(f for f, _, _ in seen)  # never backwards
+    seen.clear()
+    sweep.sweep(specs, tmp_path, progress=lambda *a: seen.append(a))
+    assert seen == [(4, 4, 0)]  # all reused, at once
+
+
+def test_the_grid_from_options_or_from_python():
+    from pairflow.app.cli import build_parser
+
+    ns = build_parser().parse_args(["sweep", "--kind", "vesicle,drop", "--Ca", "10", "--W",
+                                    "6,8", "--analysis", "free", "--dx0", "5", "--t-end", "0.3",
+                                    "--N", "32", "--tol", "1e-3", "--out", "x"])
+    assert sweep.specs_from_args(ns) == tiny_specs() == sweep.grid_specs(
+        "vesicle,drop", "10", "6,8", analysis="free", dx0="5", t_end=0.3, N=32, tol=1e-3)
+
+
+def test_command_line_sweep_serial(capsys, tmp_path):
+    from pairflow.app.cli import main
+
+    argv = ["sweep", "--analysis", "free", "--kind", "drop", "--Ca", "0.3", "--W", "6",
+            "--dx0", "5", "--t-end", "0.1", "--N", "32", "--tol", "1e-3", "--scheduler",
+            "serial", "--out", str(tmp_path)]
+    assert main(argv) == 0
+    out, err = capsys.readouterr()
+    assert "1 tasks computed, 0 reused, 0 failed" in out
+    assert "1 / 1 tasks" in err  # the bar's last state
+    assert main([*argv, "--quiet"]) == 0
+    out, err = capsys.readouterr()
+    assert "0 tasks computed, 1 reused" in out and err == ""
+    assert len(read(tmp_path / "sweep.csv")) == 1

@@ -1,13 +1,18 @@
 """Green's functions of 2D Stokes flow: free space and between two no-slip walls.
 
-Normalisation (physics.md, channel_green.md): the velocity of a point force ``F`` at ``y`` is
-``u_i(x) = G_ij(x, y) F_j / (4πμ)`` with, near the source, ``G_ij ≈ −δ_ij ln r + r_i r_j / r²``.
+This is the kernel ``G^{2W}`` of paper Eqs. (12) and (16): it satisfies the no-slip condition
+on the walls (paper Eq. (9)) and decays along the channel (Eq. (10)) by construction.
+
+Normalisation (docs/physics.md, docs/channel_green.md §0): the velocity of a point force ``F`` at
+``y`` is ``u_i(x) = G_ij(x, y) F_j / (4πμ)`` with, near the source,
+``G_ij ≈ −δ_ij ln r + r_i r_j / r²``.
 
 - Channel (walls at ``x2 = ±W/2``): ``G`` vanishes on both walls and decays to 0 along the channel,
   which fixes the additive constant.
 - Unbounded (``W=None`` or ``inf``): the free-space Stokeslet ``G0 = −I ln r + r r / r²`` with no
-  added constant (``r`` in units of R, so the log vanishes at ``r = R``). A constant changes nothing for force densities of zero total force, as every free
-  particle's membrane force is (channel_green.md §7).
+  added constant (``r`` in units of R, so the log vanishes at ``r = R``). A constant changes
+  nothing for force densities of zero total force, as every free particle's membrane force is
+  (docs/channel_green.md §7).
 
 ``channel_green`` is the fast path (Numba: images in closed form + a tabulated smooth remainder);
 ``channel_green_reference`` the slow one (the remainder by quadrature of its Fourier integral).
@@ -22,8 +27,8 @@ import numpy as np
 from . import fourier, kernels
 from .table import DEFAULT_TOL, RemainderTable, decay_cutoff, remainder_table
 
-__all__ = ["channel_green", "channel_regular", "channel_green_reference", "free_space_green", "ChannelKernel",
-           "channel_kernel", "decay_cutoff", "is_unbounded", "DEFAULT_TOL"]
+__all__ = ["channel_green", "channel_regular", "channel_green_reference", "free_space_green",
+           "ChannelKernel", "channel_kernel", "decay_cutoff", "is_unbounded", "DEFAULT_TOL"]
 
 
 def is_unbounded(W) -> bool:
@@ -44,7 +49,8 @@ class ChannelKernel:
     """What the Numba channel kernels need: the width and the table of the smooth part.
 
     Pairs with ``|x1 − y1| ≥ xb·W`` are skipped: there ``|G| < tol``; over ``[xa, xb]`` the
-    closed-form part is blended smoothly into the tabulated one (see ``kernels``).
+    closed-form part is blended smoothly into the tabulated one (see ``kernels``;
+    docs/channel_green.md §6).
     """
 
     W: float
@@ -107,18 +113,20 @@ def _channel_eval(x, y, W, tol, regular_only):
 
 
 def channel_regular(x, y, W, tol: float = DEFAULT_TOL) -> np.ndarray:
-    """``R = G − G0``, the smooth wall correction (finite at ``x = y``), shape ``(..., 2, 2)``."""
+    """``R = G − G0``, the smooth wall correction (finite at ``x = y``), shape ``(..., 2, 2)``
+    (docs/channel_green.md §0)."""
     return _channel_eval(x, y, _check_width(W), tol, True)
 
 
 def channel_green(x, y, W, tol: float = DEFAULT_TOL) -> np.ndarray:
-    """``G_ij(x, y)`` between walls at ``x2 = ±W/2`` (fast path), shape ``(..., 2, 2)``.
+    """``G_ij(x, y)`` between walls at ``x2 = ±W/2`` (fast path), shape ``(..., 2, 2)``: the
+    ``G^{2W}`` of paper Eq. (12) (docs/channel_green.md §6).
 
     ``x`` (targets) and ``y`` (sources) broadcast as ``(..., 2)`` arrays; ``W=None`` or ``inf``
     gives the free-space Stokeslet. Beyond the distance along the channel where the slowest decay
-    mode falls below ``tol`` (``decay_cutoff(tol)·W``) the value is exactly 0. Accuracy: ≤ 1e-8·max(1, |G|) for points
-    inside the channel (measured ≤ ~1e-10, see ``benchmarks/kernels.py``). Points must lie in
-    the closed channel ``|x2|, |y2| ≤ W/2``.
+    mode falls below ``tol`` (``decay_cutoff(tol)·W``) the value is exactly 0. Accuracy:
+    ≤ 1e-8·max(1, |G|) for points inside the channel (measured ≤ ~1e-10, see
+    ``benchmarks/kernels.py``). Points must lie in the closed channel ``|x2|, |y2| ≤ W/2``.
     """
     if is_unbounded(W):
         return free_space_green(x, y)
@@ -126,8 +134,9 @@ def channel_green(x, y, W, tol: float = DEFAULT_TOL) -> np.ndarray:
 
 
 def channel_green_reference(x, y, W, panel: float = 0.5, order: int = 16) -> np.ndarray:
-    """Slow reference for ``channel_green``: the remainder by Fourier quadrature, no table, no
-    cut-off. Agrees with the shared reference values to ~1e-14."""
+    """Slow reference for ``channel_green``: the images in closed form plus the remainder by
+    Fourier quadrature (docs/channel_green.md §2-§4), no table, no cut-off. Agrees with the
+    reference values of ``tests/data/channel_green_values.json`` to ~1e-14."""
     if is_unbounded(W):
         return free_space_green(x, y)
     W = _check_width(W)

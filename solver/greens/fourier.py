@@ -1,16 +1,19 @@
-"""The channel Green's function in Fourier space (channel_green.md §2-§4), pure NumPy.
+"""The channel Green's function in Fourier space (docs/channel_green.md §2-§4), pure NumPy.
 
-Everything here is in the unit channel (walls at ``x2 = ±h``, ``h = 1/2``, i.e. ``W = 1``); the
-scaling ``R_W(x, y) = R_1(x/W, y/W) + ln W · I`` (channel_green.md §6) serves every other width.
+The paper uses this kernel (its ``G^{2W}``, Eq. (12)) without giving it; it is derived in
+docs/channel_green.md.  Everything here is in the unit channel (walls at ``x2 = ±h``, ``h = 1/2``,
+i.e. ``W = 1``); the scaling ``R_W(x, y) = R_1(x/W, y/W) + ln W · I`` (docs/channel_green.md §6)
+serves every other width.
 
-Notation of channel_green.md: ``X = x1 − y1``, ``s = y2``, ``a = h − s``, ``b = h + s``, ``κ = |k|``.
+Notation of docs/channel_green.md: ``X = x1 − y1``, ``s = y2``, ``a = h − s``, ``b = h + s``,
+``κ = |k|``.
 The regular part ``R = G − G0`` has, for ``k > 0``,
 
     R̂_11 = ψ⁽¹⁾′(x2),  R̂_21 = −iκ ψ⁽¹⁾(x2),  R̂_12 = i φ⁽²⁾′(x2),  R̂_22 = κ φ⁽²⁾(x2),
 
 where ψ⁽¹⁾, φ⁽²⁾ solve ``(∂² − κ²)² ψ = 0`` with wall data ``ψ(±h) = P±``, ``ψ′(±h) = Q±``.
 
-Why not the closed forms of §2 verbatim: they cancel like κ⁻⁴ as κ → 0. Here each parity is
+Why not the closed forms of §2 verbatim (§3): they cancel like κ⁻⁴ as κ → 0. Here each parity is
 solved as a 2×2 system in a basis that stays linearly independent as κ → 0,
 
     even: cosh κx,  x sinh(κx)/κ                       (→ 1, x²)
@@ -83,8 +86,10 @@ def _parity_solve(k, x2, Pp, Pm, Qp, Qm, h):
 
 
 def regular_part_hat(k, x2, s, h=H):
-    """``(R̂_11, A_12, A_21, R̂_22)`` at ``κ = k > 0`` with ``R̂_12 = i A_12``, ``R̂_21 = i A_21``."""
-    k, x2, s = np.broadcast_arrays(np.asarray(k, float), np.asarray(x2, float), np.asarray(s, float))
+    """``(R̂_11, A_12, A_21, R̂_22)`` at ``κ = k > 0`` with ``R̂_12 = i A_12``, ``R̂_21 = i A_21``
+    (docs/channel_green.md §2, with the wall data listed there)."""
+    k, x2, s = np.broadcast_arrays(np.asarray(k, float), np.asarray(x2, float),
+                                   np.asarray(s, float))
     a, b = h - s, h + s
     ea, eb = np.exp(-k * a), np.exp(-k * b)
     pi = np.pi
@@ -122,7 +127,7 @@ def remainder_hat(k, x2, s, h=H):
     """``R̂ − images``: decays like ``e^{−κ W}`` for every x2, s in the channel."""
     r = regular_part_hat(k, x2, s, h)
     im = images_hat(k, x2, s, h)
-    return tuple(ri - ii for ri, ii in zip(r, im))
+    return tuple(ri - ii for ri, ii in zip(r, im, strict=True))
 
 
 def top_image(X, x2, s, h=H):
@@ -169,12 +174,14 @@ REMAINDER_KMAX = 50.0
 
 
 def remainder(X, x2, s, kmax=REMAINDER_KMAX, panel=0.5, order=16, h=H):
-    """``R − images`` in real space, by Gauss–Legendre quadrature of its Fourier integral.
+    """``R − images`` in real space, by Gauss–Legendre quadrature of its Fourier integral
+    (docs/channel_green.md §4, with the ``−1`` of ``R_11`` and the regularising ``π e^{−κ}/κ``).
 
     ``X``, ``x2``, ``s`` broadcast; returns ``(R11, R12, R21, R22)`` of that shape. The panel width
     must resolve ``cos κX``: ``panel · |X|`` of a few radians at most (the default suits |X| ≤ 8).
     """
-    X, x2, s = np.broadcast_arrays(np.asarray(X, float), np.asarray(x2, float), np.asarray(s, float))
+    X, x2, s = np.broadcast_arrays(np.asarray(X, float), np.asarray(x2, float),
+                                   np.asarray(s, float))
     k, w = gauss_panels(kmax, panel, order)
     kk = k.reshape((-1,) + (1,) * X.ndim)
     r11, a12, a21, r22 = remainder_hat(kk, x2[None], s[None], h)

@@ -1,8 +1,9 @@
 """Numba kernels of the Green's functions: point pairs in, 2×2 tensors out, nothing of particles.
 
-Conventions (channel_green.md): ``G0_ij = −δ_ij ln r + r_i r_j / r²``, ``r = x − y``; the channel
-function ``G = G0 + R`` vanishes on the walls ``x2 = ±W/2`` and decays along the channel. In the unit
-channel (walls at ±1/2, ``X = (x1 − y1)/W``)
+Conventions (docs/channel_green.md §0): ``G0_ij = −δ_ij ln r + r_i r_j / r²``, ``r = x − y``; the
+channel function ``G = G0 + R`` (the ``G^{2W}`` of paper Eq. (12)) vanishes on the walls
+``x2 = ±W/2`` and decays along the channel. In the unit channel (walls at ±1/2,
+``X = (x1 − y1)/W``; the fast-evaluation structure of docs/channel_green.md §6)
 
     G = χ(X)·(G0 + I_top + I_bot) + F,      F = Rrem + (1 − χ)(G0 + I_top + I_bot),
 
@@ -16,12 +17,15 @@ skipped exactly and consistently. Components are returned in the order (11, 12, 
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from numba import njit
 
-# error_model="numpy": IEEE inf/nan instead of a Python ZeroDivisionError check in every loop
-_JIT = dict(cache=True, nogil=True, fastmath=False, error_model="numpy")
+# error_model="numpy": IEEE inf/nan instead of a Python ZeroDivisionError check in every loop.
+# nogil: the explorer steps in worker threads and the server's event loop must keep running
+# (docs/explorer.md). Typed Any so that mypy matches the ``**_JIT`` keywords to njit's overloads.
+_JIT: dict[str, Any] = dict(cache=True, nogil=True, fastmath=False, error_model="numpy")
 
 
 @njit(inline="always", **_JIT)
@@ -68,10 +72,10 @@ def _lagrange(t, p, w):
     (barycentric form: one division per node instead of p)."""
     prod = 1.0
     hit = -1
-    for l in range(p):
-        d = t - l
+    for node in range(p):
+        d = t - node
         if d == 0.0:
-            hit = l
+            hit = node
         else:
             prod *= d
     if hit >= 0:
@@ -81,8 +85,8 @@ def _lagrange(t, p, w):
         return
     # c_m = 1/Π_{l≠m}(m − l) = (−1)^{p−1−m} / (m! (p−1−m)!)
     fact = 1.0
-    for l in range(1, p):
-        fact *= l
+    for node in range(1, p):
+        fact *= node
     c = ((-1.0) ** (p - 1)) / fact  # m = 0
     for m in range(p):
         w[m] = prod * c / (t - m)
@@ -149,8 +153,9 @@ def smooth_part(X, x2, s, values, x0, y0, hx, hy, p, wbuf):
 @njit(inline="always", **_JIT)
 def _closed_unit(X, x2, s, lnW, regular_only, xa, xb):
     """``χ·(G0 + I)`` at unit coordinates, or for ``regular_only`` its share of ``R = G − G0``:
-    ``χ·I − (1 − χ)·G0 + ln W·I`` (``R_W = R_1 + ln W·I``; G0 in unit coordinates already carries
-    the ln W). Coincident points (χ = 1) give the images alone: their G0 is the self-quadrature's."""
+    ``χ·I − (1 − χ)·G0 + ln W·I`` (``R_W = R_1 + ln W·I``, docs/channel_green.md §6; G0 in unit
+    coordinates already carries the ln W). Coincident points (χ = 1) give the images alone:
+    their G0 is the self-quadrature's."""
     c = blend(abs(X), xa, xb)
     t11, t12, t21, t22 = _top_image(X, x2, s)
     b11, b12, b21, b22 = _top_image(X, -x2, -s)
@@ -434,7 +439,6 @@ def channel_matrix_fast(tx, sx, W, xa, xb, values, x0, y0, hx, hy, p, regular_on
     """The same matrix as ``channel_matrix``, with the table's x2 interpolation done once per
     target (over the rows and s-columns its sources need) instead of once per pair: p² instead of
     p³ table reads per pair, for coherent blocks (a particle's nodes against another's)."""
-    wbuf = np.empty(3 * p)
     inv = 1.0 / W
     lnW = math.log(W)
     M, N = tx.shape[0], sx.shape[0]

@@ -4,9 +4,10 @@
 ``R − images``, whose nearest singularities are second mirror images at least ``W`` from the
 channel, so it is analytic with radius ~W in every variable and a uniform grid with local Lagrange
 interpolation reaches ~1e-10; over ``xa < |X| < xb`` it blends smoothly into ``G`` itself, which
-is below the cut-off tolerance from ``xb`` on. One table (W = 1) serves every width through the scaling of
-channel_green.md §6. It is computed by ``fourier.remainder``'s quadrature on a tensor grid (a matrix
-product) in a few seconds and cached on disk; ``PAIRFLOW_CACHE_DIR`` moves the cache.
+is below the cut-off tolerance from ``xb`` on. One table (W = 1) serves every width through the
+scaling of docs/channel_green.md §6. It is computed by ``fourier.remainder``'s quadrature on a
+tensor grid (a matrix product) in a few seconds and cached on disk; ``PAIRFLOW_CACHE_DIR`` moves
+the cache.
 
 Accuracy against the reference and cost per pair for other spacings and orders:
 ``benchmarks/kernels.py`` (``table_tradeoff``); the defaults (spacing 1/32, order 8) give ~4e-10.
@@ -25,7 +26,8 @@ from scipy.special import erfc
 
 from . import fourier
 
-# The slowest Papkovich–Fadle mode (channel_green.md §5): |G| ≤ DECAY_AMPLITUDE·e^{−DECAY_RATE·|X|/W}.
+# The slowest Papkovich–Fadle mode (docs/channel_green.md §5):
+# |G| ≤ DECAY_AMPLITUDE·e^{−DECAY_RATE·|X|/W}.
 DECAY_RATE = 4.2123922305
 # Measured: max over x2, s of |G|·e^{DECAY_RATE·X} is ≤ 4.3 for X = 1..5 (see tests); 8 is a margin.
 DECAY_AMPLITUDE = 8.0
@@ -100,12 +102,12 @@ def compute_table(tol: float = DEFAULT_TOL, hx: float = 1 / 32, hy: float = 1 / 
     sin_kX = np.sin(np.outer(k, X)) * wk[:, None]
     reg = np.sum(w * np.exp(-k) / k)  # the κ-integral of §4's regularising term π e^{−κ}/κ, /π
     flat = [h.reshape(len(k), -1) for h in hat]
-    out = np.empty((len(X), ny * ny, 4))
-    out[..., 0] = cos_kX.T @ flat[0] - reg - 1.0
-    out[..., 1] = -(sin_kX.T @ flat[1])
-    out[..., 2] = -(sin_kX.T @ flat[2])
-    out[..., 3] = cos_kX.T @ flat[3] - reg
-    out = out.reshape(len(X), ny, ny, 4)
+    flat_out = np.empty((len(X), ny * ny, 4))
+    flat_out[..., 0] = cos_kX.T @ flat[0] - reg - 1.0
+    flat_out[..., 1] = -(sin_kX.T @ flat[1])
+    flat_out[..., 2] = -(sin_kX.T @ flat[2])
+    flat_out[..., 3] = cos_kX.T @ flat[3] - reg
+    out = flat_out.reshape(len(X), ny, ny, 4)
     # beyond xa, blend into G itself: F = Rrem + (1 − χ)(G0 + I)
     far = np.flatnonzero(X > xa)
     Xf = X[far][:, None, None]
