@@ -18,25 +18,27 @@ ENV PYTHONDONTWRITEBYTECODE=1 \
 
 WORKDIR /src
 COPY pyproject.toml README.md ./
+COPY src ./src
 COPY solver ./solver
 COPY app ./app
 COPY static ./static
 RUN pip install . && rm -rf /src
 
-RUN useradd --create-home pairflow
-USER pairflow
+# A numeric uid, so that the host (and Kubernetes' runAsNonRoot) can tell it is not root.
+RUN useradd --create-home --uid 1000 pairflow
+USER 1000
 WORKDIR /home/pairflow
 
 # Build the channel kernel's table (~/.cache/pairflow) and Numba's cache (a step and a
 # streamline field of the explorer) now, not in the first visitor's session.
-RUN python -c "from solver.greens import channel_green; channel_green([0.0, 0.0], [1.0, 0.5], 2.0)" \
- && python -c "from app.explorer.worker import warm_up; warm_up()"
+RUN python -c "from pairflow.solver.greens import channel_green; channel_green([0.0, 0.0], [1.0, 0.5], 2.0)" \
+ && python -c "from pairflow.app.explorer.worker import warm_up; warm_up()"
 
 EXPOSE 5006
 
 # Slim images have no curl: ask the server's /liveness endpoint with Python's urllib.
 HEALTHCHECK --interval=30s --timeout=5s --start-period=60s --retries=3 \
-    CMD python -c "import urllib.request, sys; sys.exit(urllib.request.urlopen('http://127.0.0.1:5006/liveness', timeout=4).status != 200)"
+    CMD ["python", "-c", "import urllib.request, sys; sys.exit(urllib.request.urlopen('http://127.0.0.1:5006/liveness', timeout=4).status != 200)"]
 
 # A shell so that $PAIRFLOW_ORIGIN is expanded; exec so that the server gets the stop signals.
 # The cap on simulations running at once defaults to os.cpu_count(), which in a container is the

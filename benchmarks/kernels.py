@@ -1,5 +1,5 @@
-"""GreensFunction benchmark: channel vs free-space Stokeslet throughput, and error against cost for each
-quadrature (self, near-singular, the remainder table).
+"""Green's function kernels benchmark: channel vs free-space Stokeslet throughput, and error against
+cost for each quadrature (self, near-singular, the remainder table).
 
     python benchmarks/kernels.py [--quick] [--out benchmarks/results/kernels.json]
 
@@ -13,19 +13,17 @@ import json
 import os
 import platform
 import resource
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-from pairflow.solver import potentials as P  # noqa: E402
-from pairflow.solver.curve import Curve, fourier_eval, fourier_resample  # noqa: E402
+from pairflow.solver import potentials as P
+from pairflow.solver.curve import Curve, fourier_eval, fourier_resample
 from pairflow.solver.greens import channel_green_reference, channel_kernel, kernels
-from pairflow.solver.greens.table import compute_table  # noqa: E402
+from pairflow.solver.greens.table import compute_table
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def median_time(fn, repeats=5):
@@ -261,7 +259,8 @@ def train_scaling(quick, W=2.5, N=64):
         rows.append({"particles": n, "channel_s": t_ch, "free_space_s": t_fr})
         print(f"  n = {n:2d}: channel {t_ch:.3f} s, free space {t_fr:.3f} s")
     n = np.log([r["particles"] for r in rows])
-    fit = lambda key: float(np.polyfit(n, np.log([r[key] for r in rows]), 1)[0])
+    def fit(key):
+        return float(np.polyfit(n, np.log([r[key] for r in rows]), 1)[0])
     tail = rows[len(rows) // 2:]
     nt = np.log([r["particles"] for r in tail])
     slope_tail = float(np.polyfit(nt, np.log([r["channel_s"] for r in tail]), 1)[0])

@@ -1,5 +1,6 @@
-"""The paper's scenes (physics.md, "Numbers from the paper"): what our solver reaches, beside the
-paper's value, with the simulated time, the wall time and whether ΔX has settled.
+"""The paper's scenes (solver.paper; docs/physics.md, "Numbers from the paper"): what our solver
+reaches, beside the paper's value and where the paper gives it, with the simulated time, the wall
+time and whether ΔX has settled.
 
     python benchmarks/paper_scenes.py [--quick] [--budget SECONDS] [--only NAME ...]
                                       [--out benchmarks/results/paper_scenes.json]
@@ -27,32 +28,33 @@ from __future__ import annotations
 import argparse
 import json
 import resource
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
+from pairflow.solver import paper
+from pairflow.solver.analysis import hold_pair, refine_zero
+from pairflow.solver.scene import Scene
+from pairflow.solver.simulation import Simulation
+
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
-from pairflow.solver.analysis import hold_pair, refine_zero  # noqa: E402
-from pairflow.solver.scene import Scene  # noqa: E402
-from pairflow.solver.simulation import Simulation  # noqa: E402
-
-# name, scene options, the paper's ΔX_f (None where the paper gives a shape, not a number)
-W2 = dict(kind="vesicle", W=2.0, Ca=10.0, dx0=4.0, tol=1e-5)
+P = paper.REPORTED
+PAIR = paper.VESICLE_PAIR
+# name, scene options, the paper's number (solver.paper: None where the paper gives a shape, not a
+# number); each scene is the paper's except for N and the tolerances
+W2 = dict(PAIR, W=P["accuracy W=2"].W, dx0=4.0, tol=1e-5)
 SCENES = [
-    # the paper's accuracy table: its runs were 10⁶ steps of 1e-4 = 100 τc
-    ("accuracy W=2, N=120, t=100", dict(W2, N=120, t_end=100.0), 5.83),
-    ("accuracy W=2, N=180, t=100", dict(W2, N=180, t_end=100.0), 5.83),
-    ("accuracy W=2, N=240, t=100", dict(W2, N=240, t_end=100.0), 5.83),
-    ("W=20", dict(kind="vesicle", W=20.0, Ca=10.0, dx0=4.0, N=64), 2.53),
-    ("unbounded", dict(kind="vesicle", W=None, Ca=10.0, dx0=4.0, N=64), 2.4),
-    ("W=3", dict(kind="vesicle", W=3.0, Ca=10.0, dx0=3.9, N=64), 5.0),
-    ("drops W=6 Ca=0.3", dict(kind="drop", W=6.0, Ca=0.3, dx0=4.0, N=64), None),
+    # the paper's accuracy table (Table I): its runs were 10⁶ steps of 1e-4 = 100 τc
+    *[(f"accuracy W=2, N={N}, t=100", dict(W2, N=N, t_end=100.0), P["accuracy W=2"])
+      for N in paper.ACCURACY_TABLE],
+    ("W=20", dict(PAIR, W=P["W=20"].W, dx0=4.0, N=64), P["W=20"]),
+    ("unbounded", dict(PAIR, W=None, dx0=4.0, N=64), P["unbounded"]),
+    ("W=3", dict(PAIR, W=P["W=3"].W, dx0=3.9, N=64), P["W=3"]),  # Fig. 8's ΔX_init = 3.9
+    ("drops W=6 Ca=0.3", dict(kind="drop", W=6.0, Ca=paper.DROP_CA, dx0=4.0, N=64), P["drops"]),
     # the paper's ΔX_init = 2.2 needs the preset's ellipses turned across the flow
-    ("W=13 short branch", dict(preset="W=13 short branch"), 3.4),
+    ("W=13 short branch", dict(preset="W=13 short branch"), P["W=13 short branch"]),
 ]
 # scene options, brackets of the zero (from coarse held-pair samples), the N to check it at
 STATIONARY = [
@@ -63,10 +65,10 @@ STATIONARY = [
 
 
 def make_scene(opts: dict) -> Scene:
-    """A Scene from options, optionally on top of one of ``Scene.presets()`` (key ``preset``)."""
+    """A Scene from options, optionally on top of one of ``paper.presets()`` (key ``preset``)."""
     opts = dict(opts)
     name = opts.pop("preset", None)
-    return Scene.presets()[name].replace(**opts) if name else Scene(**opts)
+    return paper.presets()[name].replace(**opts) if name else Scene(**opts)
 
 
 def settled(sim: Simulation, threshold: float, t_min: float) -> bool:
@@ -78,7 +80,7 @@ def settled(sim: Simulation, threshold: float, t_min: float) -> bool:
     return bool(np.nanmax(np.abs(du[tail])) < threshold)
 
 
-def run_scene(name, opts, paper, budget, t_end, settle, t_min):
+def run_scene(name, opts, reported: paper.Reported, budget, t_end, settle, t_min):
     """A free run; a scene with its own ``t_end`` (the accuracy table) runs to it, unsettled."""
     opts = dict(opts)
     fixed_end = "t_end" in opts
@@ -99,7 +101,8 @@ def run_scene(name, opts, paper, budget, t_end, settle, t_min):
     wall = time.perf_counter() - t0
     h = sim.history
     row = {
-        "scene": name, "options": dict(opts, t_end=t_end), "paper_delta_x": paper,
+        "scene": name, "options": dict(opts, t_end=t_end), "paper_delta_x": reported.value,
+        "paper_source": reported.source,
         "delta_x": sim.delta_x(), "settled": why == "settled", "ended_by": why,
         "t": sim.state.t, "steps": len(h), "wall_s": wall, "tau_per_second": sim.state.t / wall,
         "area_err": float(np.nanmax(h.column("area_err"))),
@@ -107,7 +110,11 @@ def run_scene(name, opts, paper, budget, t_end, settle, t_min):
         "nu_err": float(np.nanmax(h.column("nu_err"))),
         "last_delta_u": float(h.column("delta_u")[-1]),
     }
-    print(f"{name:28s} ΔX = {row['delta_x']:.4f} (paper {paper}) at t = {row['t']:.1f} τc, "
+    if reported.key == "accuracy W=2":  # Table I's errors at this N, in percent
+        row["paper_errors_percent"] = dict(zip(("area", "perimeter", "nu"),
+                                               paper.ACCURACY_TABLE[opts["N"]], strict=True))
+    print(f"{name:28s} ΔX = {row['delta_x']:.4f} (paper {reported.value}, {reported.source}) "
+          f"at t = {row['t']:.1f} τc, "
           f"{row['ended_by']}, {wall:.0f} s wall, {row['tau_per_second']:.2f} τc/s, "
           f"area err {row['area_err']:.1e}", flush=True)
     return row
@@ -184,12 +191,13 @@ def main(argv=None):
 
     kept = {r["scene"]: r for r in old.get("scenes", [])}
     rows = []
-    for name, opts, paper in SCENES:
+    for name, opts, reported in SCENES:
         if args.skip_free or not chosen(name):
             if name in kept:
                 rows.append(kept[name])
         else:
-            rows.append(run_scene(name, opts, paper, budget, args.t_end, args.settle, args.t_min))
+            rows.append(run_scene(name, opts, reported, budget, args.t_end, args.settle,
+                                  args.t_min))
     kept_points = [p for p in old.get("stationary", []) if not chosen(p["scene"])]
     points = kept_points + [stationary(name, opts, bracket, N, xtol=0.005)
                             for name, opts, bracket, Ns in STATIONARY if chosen(name)

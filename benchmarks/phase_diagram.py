@@ -17,8 +17,9 @@ that run, which the JSON says under ``computed`` / ``reused``):
 
 Writes ``benchmarks/results/phase_diagram.json`` (every stationary point under ``branches`` as
 ``{kind, Ca, W, delta_x, stable, error, branch}``, ``folds``, the Ca = 10 diagram's wall time under
-``wall_time_s``, the comparison with physics.md, the convergence and the Ca path) and copies the
-diagrams to ``static/phase_diagram_<kind>_Ca<Ca>.json`` for the explorer.
+``wall_time_s``, the comparison with the paper's numbers (solver.paper, each with its source), the
+convergence and the Ca path) and copies the diagrams to ``static/phase_diagram_<kind>_Ca<Ca>.json``
+for the explorer.
 """
 from __future__ import annotations
 
@@ -27,14 +28,13 @@ import json
 import math
 import resource
 import shutil
-import sys
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from pairflow.app import sweep_cli
+from pairflow.solver import branches, paper, sweep
 
-from pairflow.solver import branches, sweep  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 CA10_W = "2,2.5,3,3.5,4,5,6,7,8,9,10,11,11.5,12,12.5,13,13.5,14,15,16,17,18,19,20"
 PARTS = {
@@ -52,16 +52,28 @@ QUICK = {
     "convergence": dict(kind="vesicle", Ca="10", W="13", N=96),
 }
 
-# physics.md, "Numbers from the paper" (vesicles, Ca = 10)
-PAPER = [
-    {"what": "W = 20, stable", "W": 20.0, "paper": 2.53, "near": 2.5},
-    {"what": "W = 13, short stable branch", "W": 13.0, "paper": 3.4, "near": 3.3},
-    {"what": "W = 13, long stable branch", "W": 13.0, "paper": 23.0, "near": 23.0},
-    {"what": "W = 13, unstable between 7.75 and 10 (ΔX_init 7.75 → 3.4, 10 → 23)", "W": 13.0,
-     "paper": 8.9, "near": 8.9, "stable": False},
-    {"what": "W = 3, stable", "W": 3.0, "paper": 5.0, "near": 5.5},
-    {"what": "W = 2, stable (accuracy scene)", "W": 2.0, "paper": 5.83, "near": 5.5},
-]
+# the paper's numbers (solver.paper) and where on our diagram to look for each: the stationary
+# point of that width and stability nearest to ``near``
+COMPARE = [("W=20", 2.5), ("W=13 short branch", 3.3), ("W=13 long branch", 23.0),
+           ("W=13 unstable", 8.9), ("W=3", 5.5), ("accuracy W=2", 5.5)]
+
+
+def paper_value(r: paper.Reported):
+    """The paper's number, or its bracket as text where it gives no number."""
+    if r.value is not None:
+        return r.value
+    lo, hi = r.bracket or (math.nan, math.nan)
+    return f"{lo:g}–{hi:g}"
+
+
+def paper_rows() -> list[dict]:
+    rows = []
+    for key, near in COMPARE:
+        r = paper.REPORTED[key]
+        rows.append({"what": f"W = {r.W:g}, {'stable' if r.stable else 'unstable'}: {r.what}",
+                     "source": r.source, "W": r.W, "paper": paper_value(r), "near": near,
+                     "stable": r.stable})
+    return rows
 
 
 def run_part(name: str, spec: dict, work: Path, workers: int) -> dict:
@@ -78,10 +90,10 @@ def run_part(name: str, spec: dict, work: Path, workers: int) -> dict:
     print("pairflow " + " ".join(argv), flush=True)
     ns = build_parser().parse_args(argv)
     t0 = time.perf_counter()
-    summary = sweep.run_sweep(sweep.specs_from_args(ns), ns.out, None, workers, True,
-                              not ns.no_folds)
+    summary = sweep_cli.run_sweep(sweep.specs_from_args(ns), ns.out, None, workers, True,
+                                  not ns.no_folds)
     wall = time.perf_counter() - t0
-    sweep.print_summary(summary)
+    sweep_cli.print_summary(summary)
     n = summary["tasks"]
     return {"summary": summary, "wall_s": wall, "computed": summary["computed"],
             "reused": n - summary["computed"] - len(summary["failures"]),
@@ -144,14 +156,15 @@ def main(argv=None):
                                  f"in that run, {args.workers} Dask workers on this 2-core machine")
         pts = [p for d in c["diagrams"] for p in d["points"]]
         out["comparison"] = []
-        for row in PAPER:
-            p = nearest(pts, row["W"], row["near"], row.get("stable", True))
+        for row in paper_rows():
+            p = nearest(pts, row["W"], row["near"], row["stable"])
             out["comparison"].append({**row, "ours": None if p is None else p["delta_x"],
                                       "error": None if p is None else p["error"]})
+        fold = paper.FOLD
         for f in out["folds"]:
-            if f["kind"] == "vesicle" and f["Ca"] == 10.0:
-                out["comparison"].append({"what": "fold (saddle-node), paper W ≈ 12–14",
-                                          "paper": "12–14", "ours": f["W"],
+            if f["kind"] == fold.scene["kind"] and f["Ca"] == fold.scene["Ca"]:
+                out["comparison"].append({"what": fold.what, "source": fold.source,
+                                          "paper": paper_value(fold), "ours": f["W"],
                                           "error": f["W_error"], "delta_x": f["delta_x"]})
     if "convergence" in out["parts"] and "ca10" in out["parts"]:
         hi = [p for d in out["parts"]["convergence"]["diagrams"] for p in d["points"]]

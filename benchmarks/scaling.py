@@ -29,21 +29,17 @@ import json
 import pstats
 import resource
 import statistics
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
-
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "benchmarks"))
-
 from trains import median_step_time  # noqa: E402
 
 from pairflow.solver import particles  # noqa: E402
 from pairflow.solver.scene import Scene  # noqa: E402
 from pairflow.solver.simulation import Simulation  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
 
 PAIR = dict(kind="vesicle", W=6.0, Ca=10.0, dx0=4.0)
 REPEATS = 5
@@ -141,8 +137,10 @@ def profile_summary(prof: cProfile.Profile, wall: float, top: int = 15) -> dict:
 
 def streamline_frame(sim: Simulation, repeats: int) -> dict:
     from pairflow.app.explorer import streamlines
+    from pairflow.solver.flowfield import flow_field
 
-    forces = [sim.kind.force(c, m) for c, m in zip(sim.state.curves, sim.state.multipliers)]
+    st = sim.state
+    forces = [sim.kind.force(c, m) for c, m in zip(st.curves, st.multipliers, strict=True)]
     # the explorer's view: the particles and about W on each side (app.explorer.worker)
     nodes = np.concatenate([c.nodes for c in sim.state.curves])
     half = float(np.abs(nodes[:, 0]).max()) + 0.75 * sim.scene.W
@@ -152,9 +150,8 @@ def streamline_frame(sim: Simulation, repeats: int) -> dict:
         times = []
         for _ in range(repeats):
             t0 = time.perf_counter()
-            streamlines.flow_field(sim.state.curves, forces, sim.greens, sim.scene.Ca,
-                                   sim.scene.W, "induced", (-half, half), shape=shape,
-                                   near_tol=tol)
+            flow_field(sim.state.curves, forces, sim.greens, sim.scene.Ca, "induced",
+                       (-half, half), shape, near_tol=tol)
             times.append(time.perf_counter() - t0)
         out[f"{name}_s"] = statistics.median(times)
         out[f"{name}_grid"] = list(shape)

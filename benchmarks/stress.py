@@ -21,10 +21,10 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+# the scenes and the classifier are shared with tests/stress (one definition of each)
 sys.path.insert(0, str(ROOT / "tests" / "stress"))
 
-import outcomes as O  # noqa: E402
+import outcomes as O  # noqa: E402  (found through the path set just above)
 
 RANDOM_FULL = 20
 RANDOM_QUICK = 3

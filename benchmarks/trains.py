@@ -20,17 +20,15 @@ import argparse
 import json
 import resource
 import statistics
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
 from pairflow.solver.scene import Scene  # noqa: E402
 from pairflow.solver.simulation import Simulation  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def median_step_time(scene: Scene, steps: int) -> float:

@@ -38,15 +38,13 @@ import argparse
 import json
 import math
 import resource
-import sys
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
 from pairflow.solver.scene import Scene  # noqa: E402
 from pairflow.solver.simulation import T_EPS, Simulation  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
 
 SCENES = {
     "vesicles W=2 Ca=10": dict(kind="vesicle", W=2.0, Ca=10.0, dx0=4.0),
@@ -186,7 +184,8 @@ def plot(results, html: Path, png: Path) -> None:
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="T = 0.05 τc and fewer points (about a minute)")
+    ap.add_argument("--quick", action="store_true",
+                    help="T = 0.05 τc and fewer points (about a minute)")
     ap.add_argument("--no-relaxed", action="store_true",
                     help=f"skip the W = 2 scene's second horizon T = {RELAXED_T:g} τc (~15 min)")
     ap.add_argument("--relaxed-only", action="store_true",

@@ -1,12 +1,12 @@
-"""The pair's relative velocity ΔU(ΔX) without waiting for the pair to drift (physics.md, "What is
-measured": ΔU = dΔX/dt, stable where it goes from + to − as ΔX grows).
+"""The pair's relative velocity ΔU(ΔX) (paper Eq. (20)) without waiting for the pair to drift
+(docs/physics.md, "What is measured": ΔU = dΔX/dt, stable where it goes from + to − as ΔX grows).
 
 A free pair drifts with ΔU ~ 1e-4 R/τc and takes thousands of τc to cross a unit of ΔX. Holding
 ΔX fixed instead (after every accepted step the two particles are moved back along x1, each by half
 of the step's change of ΔX, which is a rigid translation: the dynamics is x1-invariant) lets the
 shapes settle in the few τc of their own relaxation at that ΔX; the drift removed per unit time is
 then ΔU(ΔX) of the quasi-static pair, the curve the paper reads off its slow transients (its
-Figs. 5, 8, 10).
+Figs. 5, 10, 13).
 """
 from __future__ import annotations
 
@@ -70,6 +70,8 @@ def hold_pair(scene, delta_x: float | None = None, *, t_min: float = SETTLE_MIN_
     ``start``: a held pair of the same scene at another ΔX whose settled shapes (and step size)
     this run starts from, moved rigidly to ``delta_x``: along a scan in ΔX the shapes change
     little, so the relaxation is a fraction of a cold start's (the limit ``tol`` is the same).
+
+    ΔU is paper Eq. (20) at a ΔX (Eq. (19)) held fixed.
     """
     if scene.n_particles != 2:
         raise ValueError(f"hold_pair needs a pair, got n_particles={scene.n_particles}")
@@ -134,7 +136,10 @@ def refine_zero(f, lo: float, hi: float, f_lo: float | None = None, f_hi: float 
     Brent's method (ΔU(ΔX) is steep on one side of its zeros and flat on the other, where plain
     false position crawls); each evaluation is a held-pair run. The error bar is the distance from
     the returned zero to the far end of the tightest sign-changing pair of evaluated points, so
-    the zero lies within it whatever the method did."""
+    the zero lies within it whatever the method did.
+
+    Used for the zeros of ΔU (paper Eq. (20)): the stationary interdistances.
+    """
     f_lo = f(lo) if f_lo is None else f_lo
     f_hi = f(hi) if f_hi is None else f_hi
     samples = {lo: f_lo, hi: f_hi}
@@ -161,7 +166,10 @@ def stationary_points(f, delta_xs, xtol: float = 0.01, max_evals: int = 8):
     refined by :func:`refine_zero`, and the zeros come back in increasing ΔX, alternately stable
     and unstable as ΔU changes sign. Returns ``(points, samples)``; ``samples`` holds every
     ``(ΔX, ΔU)`` evaluated. A zero between two samples of the same sign is not seen: the sample
-    spacing is the resolution of the scan."""
+    spacing is the resolution of the scan.
+
+    The zeros of ΔU (paper Eq. (20)) are the stationary interdistances.
+    """
     xs = sorted(float(x) for x in delta_xs)
     if len(xs) < 2:
         raise ValueError(f"need at least two ΔX samples, got {len(xs)}")

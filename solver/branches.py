@@ -1,5 +1,5 @@
 """Branches of stationary interdistances against the channel width: the paper's phase diagram
-(its Figs. 9, 11, 14 and 17; physics.md, "Numbers from the paper").
+(its Figs. 7, 11, 14, 16 and 19; docs/physics.md, "Numbers from the paper").
 
 For one channel width a *scan* samples ΔU(ΔX) with held pairs (:func:`solver.analysis.hold_pair`),
 each sample starting from the settled shapes of its neighbour, brackets every sign change and
@@ -7,15 +7,14 @@ refines it (:func:`solver.analysis.refine_zero`): the stationary interdistances 
 where ΔU goes from + to −. Scans at a sequence of widths are then *continued*: the zeros of
 neighbouring widths are matched into branches (order-preserving, same stability, nearest in
 log ΔX), and where an adjacent stable–unstable pair exists at one width and has vanished at the
-next, a saddle-node *fold* lies between; :func:`locate_fold` narrows it by bisection in W.
-The same matching continues branches in Ca (``link_branches(..., along="Ca")``).
+next, a saddle-node *fold* lies between (:mod:`solver.folds` locates it; :mod:`solver.phase_diagram`
+holds the whole diagram). The same matching continues branches in Ca
+(``link_branches(..., along="Ca")``).
 """
 from __future__ import annotations
 
-import json
 import math
 import time
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 from itertools import pairwise
 from typing import cast
@@ -59,8 +58,6 @@ def flow_time_scale(scene) -> float:
 ZERO_XTOL = 0.01
 """Bracket width (R) at which a zero is refined enough, or ``ZERO_XTOL_REL · ΔX`` if larger."""
 ZERO_XTOL_REL = 2e-3
-FOLD_LEVELS = 4
-"""Widths evaluated inside a fold's bracket, beyond its two ends (see :func:`locate_fold`)."""
 
 
 def scan_grid(W: float | None, dx_min: float = SCAN_DX_MIN, dx_max: float | None = None,
@@ -163,7 +160,7 @@ def _w_in(W):
     return None if W == "inf" or is_unbounded(W) else float(W)
 
 
-class _HeldCurve:
+class HeldCurve:
     """ΔU(ΔX) of held pairs of one scene, each run warm-started from the nearest settled run."""
 
     def __init__(self, scene, atol: float, t_max: float):
@@ -198,13 +195,13 @@ def scan_width(scene, W=..., *, xs=None, atol: float = SCAN_ATOL, t_max: float =
     ``t_max`` is the longest relaxation at Ca ≤ 10 (scaled by :func:`flow_time_scale`).
     ``evaluator(scene, atol, t_max)`` makes the ΔU(ΔX) evaluator (default: held pairs); an
     evaluator is called as ``f(x, atol=None)`` and has ``runs`` (ΔX → object with ``delta_x``,
-    ``delta_u``, ``error``, ``t``, ``settled``), as :class:`_HeldCurve` does.
+    ``delta_u``, ``error``, ``t``, ``settled``), as :class:`HeldCurve` does.
     """
     t_wall = time.perf_counter()
     if W is not ...:
         scene = scene.replace(W=W)
     xs = scan_grid(scene.W) if xs is None else np.sort(np.asarray(xs, dtype=float))
-    held = (evaluator or _HeldCurve)(scene, atol, t_max)
+    held = (evaluator or HeldCurve)(scene, atol, t_max)
 
     def f(x, atol=None):
         n = len(held.runs)
@@ -252,7 +249,7 @@ def _area_err(h) -> float:
     return float(sim.history.column("area_err")[-1]) if sim is not None else math.nan
 
 
-def _zero_with_settling(p: StationaryPoint, f: _HeldCurve, slope: float) -> Zero:
+def _zero_with_settling(p: StationaryPoint, f: HeldCurve, slope: float) -> Zero:
     """The refined zero with the settling error of its two closest samples as a ΔX error."""
     near = sorted(f.runs.values(), key=lambda h: abs(h.delta_x - p.delta_x))[:2]
     settle = max(h.error for h in near) / slope if slope > 0 else math.inf
@@ -284,28 +281,6 @@ class Branch:
         return cls(int(d["id"]), bool(d["stable"]),
                    [(float(q[along]), float(q["delta_x"]), _inf(q["error"])) for q in d["points"]],
                    along)
-
-
-@dataclass
-class Fold:
-    """A saddle-node: the stable branch ``stable_branch`` and the unstable ``unstable_branch``
-    meet at ``W`` ± ``W_error``, near ``delta_x`` ± ``delta_x_error``; ``side`` tells on which
-    side of it the pair of zeros exists ("below": for W < fold W)."""
-
-    W: float
-    W_error: float
-    delta_x: float
-    delta_x_error: float
-    stable_branch: int
-    unstable_branch: int
-    side: str
-
-    def to_dict(self) -> dict:
-        return dict(self.__dict__)
-
-    @classmethod
-    def from_dict(cls, d: dict) -> Fold:
-        return cls(**d)
 
 
 LINK_PENALTY = math.log(1.35)
@@ -342,7 +317,7 @@ def _align(a: list[Zero], b: list[Zero]) -> list[tuple[int, int]]:
 
 def link_branches(scans: list[WidthScan], along: str = "W") -> list[Branch]:
     """Continue the zeros of ``scans`` (one per value of ``along``) into branches."""
-    key = _width if along == "W" else (lambda s: s.Ca)
+    key = width_order if along == "W" else (lambda s: s.Ca)
     scans = sorted(scans, key=key)
     branches: list[Branch] = []
     current: dict[int, int] = {}  # zero index in the previous scan -> branch id
@@ -363,168 +338,6 @@ def link_branches(scans: list[WidthScan], along: str = "W") -> list[Branch]:
     return branches
 
 
-@dataclass
-class FoldBracket:
-    """An adjacent stable–unstable pair present at ``W_pair`` and gone at ``W_none``."""
-
-    W_pair: float
-    W_none: float
-    zeros: tuple[Zero, Zero]
-    stable_branch: int
-    unstable_branch: int
-
-
-def fold_brackets(scans: list[WidthScan], branches: list[Branch]) -> list[FoldBracket]:
-    """Where a branch ends (or starts) between two scanned widths next to a branch of the
-    opposite stability that ends (starts) there too: a saddle-node between them. Branches that
-    end by leaving the scanned ΔX range are not folds."""
-    scans = sorted((s for s in scans if s.W is not None), key=_width)
-    out = []
-    ends: dict[float, list[tuple[str, Branch]]] = {}
-    for b in branches:
-        if b.along != "W":
-            continue
-        ends.setdefault(b.points[0][0], []).append(("start", b))
-        ends.setdefault(b.points[-1][0], []).append(("end", b))
-    widths = [_width(s) for s in scans]
-    for k, s in enumerate(scans):
-        W = widths[k]
-        for where in ("end", "start"):
-            nb = k + 1 if where == "end" else k - 1
-            if not 0 <= nb < len(scans):
-                continue
-            # the branches ending here, in order of their ΔX at this width
-            here = [b for _, b in sorted(((_point_at(b, W)[1], b) for w, b in ends.get(W, [])
-                                          if w == where), key=lambda xb: xb[0])]
-            for b1, b2 in pairwise(here):
-                z1, z2 = _zero_of(s, b1), _zero_of(s, b2)
-                if b1.stable == b2.stable or not _adjacent(s, z1, z2):
-                    continue
-                far = max(z1.delta_x, z2.delta_x)
-                if far > 0.8 * _scan_top(scans[nb]):
-                    continue
-                stable, unstable = (b1, b2) if b1.stable else (b2, b1)
-                out.append(FoldBracket(W, widths[nb], (z1, z2), stable.id, unstable.id))
-    return out
-
-
-def _width(s: WidthScan) -> float:
+def width_order(s: WidthScan) -> float:
     """The scan's W as a sort key: unbounded flow (``W = None``) sorts last."""
     return math.inf if s.W is None else s.W
-
-
-def _scan_top(s: WidthScan) -> float:
-    return max((x.delta_x for x in s.samples), default=0.0)
-
-
-def _point_at(b: Branch, p: float):
-    return next(q for q in b.points if q[0] == p)
-
-
-def _zero_of(s: WidthScan, b: Branch) -> Zero:
-    x = _point_at(b, _width(s))[1]
-    return next(z for z in s.zeros if z.delta_x == x)
-
-
-def _adjacent(s: WidthScan, z1: Zero, z2: Zero) -> bool:
-    lo, hi = sorted((z1.delta_x, z2.delta_x))
-    return not any(lo < z.delta_x < hi for z in s.zeros)
-
-
-def locate_fold(scene, bracket: FoldBracket, levels: int = FOLD_LEVELS, atol: float = SCAN_ATOL,
-                t_max: float = SCAN_T_MAX, evaluator=None, xatol_rel: float = 2e-3) -> Fold:
-    """The saddle-node in ``bracket``: where the extremum of ΔU between the pair's two zeros (a
-    minimum when the stable zero is the nearer, a maximum otherwise) passes through zero.
-
-    The pair's *depth* at a width — that extremum, signed so that it is positive while the pair
-    exists — is found by a bounded scalar minimisation over held pairs (a window around the pair's
-    last position), and its zero in W by :func:`solver.analysis.refine_zero` from the bracket's
-    two widths, with at most ``levels`` further widths. Unlike counting sign changes on a grid,
-    this does not lose the pair where its two zeros are closer than the grid spacing.
-    ``W_error`` is the final sign-changing bracket of the depth; the fold's ΔX is the extremum's
-    position at the evaluated width nearest the fold, its error half the spread of the positions
-    at the final bracket's ends (plus the minimiser's tolerance).
-    """
-    import scipy.optimize
-
-    z1, z2 = sorted(bracket.zeros, key=lambda z: z.delta_x)
-    sign = -1.0 if z1.stable else 1.0  # ΔU < 0 between a stable and the next unstable zero
-    width = z2.delta_x - z1.delta_x
-    lo, hi = max(SCAN_DX_MIN, z1.delta_x - 0.2 * width), z2.delta_x + 0.2 * width
-    where: dict[float, float] = {}
-
-    def depth(W: float) -> float:
-        f = (evaluator or _HeldCurve)(scene.replace(W=W), atol, t_max)
-        # cold start far away (an ellipse along the flow must fit), then warm steps inwards
-        for x in np.geomspace(max(SCAN_DX_MAX, hi), hi, 4):
-            f(x)
-        r = scipy.optimize.minimize_scalar(lambda x: -sign * f(x), bounds=(lo, hi),
-                                           method="bounded",
-                                           options={"xatol": xatol_rel * lo, "maxiter": 30})
-        where[W] = float(r.x)
-        return float(-r.fun)
-
-    d_pair, d_none = depth(bracket.W_pair), depth(bracket.W_none)
-    if not (d_pair > 0 >= d_none):
-        raise ValueError(f"no fold between W = {bracket.W_pair:g} (depth {d_pair:.3g}) and "
-                         f"W = {bracket.W_none:g} (depth {d_none:.3g})")
-    (wa, da), (wb, db) = sorted([(bracket.W_pair, d_pair), (bracket.W_none, d_none)])
-    p = refine_zero(depth, wa, wb, da, db, xtol=(wb - wa) / 2 ** (levels + 1),
-                    max_evals=levels)
-    ends = [w for w, _ in p.samples if abs(w - p.delta_x) <= p.error + 1e-12]
-    xs = [where[w] for w in ends] or [where[bracket.W_pair]]
-    x_fold = where[min(where, key=lambda w: abs(w - p.delta_x))]
-    side = "below" if bracket.W_pair < bracket.W_none else "above"
-    return Fold(p.delta_x, p.error, x_fold, 0.5 * (max(xs) - min(xs)) + xatol_rel * lo,
-                bracket.stable_branch, bracket.unstable_branch, side)
-
-
-# --- the diagram ------------------------------------------------------------------------------
-
-@dataclass
-class PhaseDiagram:
-    """Stationary interdistances of one (kind, Ca) against W: the scans, the branches continued
-    through them, the folds, the base scene (``scene``: a dict, ``Scene.from_dict``) and the wall
-    time of the whole computation."""
-
-    kind: str
-    Ca: float
-    scans: list[WidthScan]
-    branches: list[Branch]
-    folds: list[Fold]
-    wall_time_s: float
-    scene: dict = field(default_factory=dict)
-
-    @classmethod
-    def from_scans(cls, scans: list[WidthScan], folds: Sequence[Fold] = (),
-                   wall_time_s: float = 0.0, scene: dict | None = None) -> PhaseDiagram:
-        s0 = scans[0]
-        return cls(s0.kind, s0.Ca, sorted(scans, key=_width),
-                   link_branches(scans), list(folds), wall_time_s, scene or s0.scene)
-
-    def points(self) -> list[dict]:
-        """Every stationary point as ``{kind, Ca, W, delta_x, stable, error, branch}``."""
-        return [{"kind": self.kind, "Ca": self.Ca, "W": w, "delta_x": x, "stable": b.stable,
-                 "error": e, "branch": b.id} for b in self.branches for w, x, e in b.points]
-
-    def to_dict(self) -> dict:
-        return {"kind": self.kind, "Ca": self.Ca, "scene": self.scene,
-                "wall_time_s": self.wall_time_s,
-                "widths": [_w_out(s.W) for s in self.scans],
-                "branches": [b.to_dict() for b in self.branches],
-                "folds": [f.to_dict() for f in self.folds],
-                "scans": [s.to_dict() for s in self.scans]}
-
-    @classmethod
-    def from_dict(cls, d: dict) -> PhaseDiagram:
-        return cls(d["kind"], float(d["Ca"]), [WidthScan.from_dict(s) for s in d["scans"]],
-                   [Branch.from_dict(b) for b in d["branches"]],
-                   [Fold.from_dict(f) for f in d["folds"]], float(d["wall_time_s"]),
-                   d.get("scene", {}))
-
-    def to_json(self, indent: int | None = None) -> str:
-        return json.dumps(self.to_dict(), indent=indent, allow_nan=False)
-
-    @classmethod
-    def from_json(cls, text: str) -> PhaseDiagram:
-        return cls.from_dict(json.loads(text))

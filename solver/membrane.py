@@ -178,6 +178,8 @@ def vesicle_force(curve: Curve, sigma) -> np.ndarray:
     ``(c_ss + c³/2) n − cζ n + ζ_s t``; with ``σ = −(3/2)c²`` (ζ = 0) it is the pure bending force
     ``−δ(½∮c² ds)/δX``.  Equals ``bending_operator(curve) @ X.ravel() + tension_operator(curve) @
     σ`` to round-off.
+
+    Dimensionless (κ = 1): paper Eq. (17).
     """
     curve = _check_curve(curve)
     sigma = _nodal(curve, sigma, "sigma")
@@ -206,7 +208,10 @@ def drop_force(curve: Curve, gamma: float = 1.0) -> np.ndarray:
     """Drop interface force ``f = γ X_ss = −γ c n`` (N, 2): paper Eq. (3) (drops, ``γ = ζ0``;
     docs/physics.md, "Membrane forces"; docs/stepper.md), evaluated as ``γ ∂s(X_s)`` so that it
     equals ``drop_operator(curve, γ) @ X.ravel()`` to round-off (and ``−γ c n`` to spectral
-    accuracy)."""
+    accuracy).
+
+    Dimensionless (γ = 1): paper Eq. (17).
+    """
     curve = _check_curve(curve)
     gamma = _positive(gamma, "gamma")
     return gamma * curve.d_ds(np.asarray(curve.tangent))

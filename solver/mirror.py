@@ -1,13 +1,14 @@
 """The mirror symmetry x2 → −x2 of a centred scene, used to halve a step's work.
 
-physics.md ("Symmetry worth using"): particles centred on ``x2 = 0`` with mirror-symmetric shapes
-stay so in exact arithmetic. With node 0 on the axis, node ``k`` mirrors node ``N − k``: a
-symmetric position field has ``x1[N−k] = x1[k]``, ``x2[N−k] = −x2[k]`` (so ``x2 = 0`` at nodes 0
-and N/2) and a symmetric tension ``σ[N−k] = σ[k]``. The step's linear operator commutes with the
-mirror, so its solution is symmetric and only the equations at nodes ``0 … N/2`` are independent:
-the reduced system keeps those rows (``x1`` at nodes 0…N/2, ``x2`` at nodes 1…N/2−1, ``σ`` at
-nodes 0…N/2) and folds each mirrored column pair into one. That is ``N + N/2 + 1`` unknowns for
-``3N``: an LU 8× cheaper, and the operators are needed on the first ``N/2 + 1`` nodes' rows only.
+docs/physics.md ("Symmetry worth using"; docs/stepper.md, "The mirror reduction"): particles centred
+on ``x2 = 0`` with mirror-symmetric shapes stay so in exact arithmetic. With node 0 on the axis,
+node ``k`` mirrors node ``N − k``: a symmetric position field has ``x1[N−k] = x1[k]``, ``x2[N−k] =
+−x2[k]`` (so ``x2 = 0`` at nodes 0 and N/2) and a symmetric tension ``σ[N−k] = σ[k]``. The step's
+linear operator commutes with the mirror, so its solution is symmetric and only the equations at
+nodes ``0 … N/2`` are independent: the reduced system keeps those rows (``x1`` at nodes 0…N/2,
+``x2`` at nodes 1…N/2−1, ``σ`` at nodes 0…N/2) and folds each mirrored column pair into one. That is
+``N + N/2 + 1`` unknowns for ``3N``: an LU 8× cheaper, and the operators are needed on the first
+``N/2 + 1`` nodes' rows only.
 """
 from __future__ import annotations
 

@@ -1,8 +1,8 @@
 """The paper's explicit scheme (Aouane et al. 2017, "Numerical method for the vesicle dynamics"):
-the baseline every benchmark compares against.
+the baseline every benchmark compares against; paper Eqs. (3), (12), (21) and (22).
 
-Faithful to the paper as restated in stepper-notes.md ("The paper's scheme, precisely enough to
-reimplement as the baseline") and physics.md ("The paper's scheme", "Membrane forces"):
+Faithful to the paper as restated in docs/stepper.md ("The paper's scheme, precisely enough to
+reimplement as the baseline") and docs/physics.md ("The paper's scheme", "Membrane forces"):
 
 - ``N`` equispaced Lagrangian nodes per particle (:data:`PAPER_N` = 120);
 - centred finite differences for every derivative (tangent, normal, curvature, ``c_ss``, ``ζ_s``),
@@ -160,7 +160,8 @@ def _rest_length(ds0, N: int) -> float | np.ndarray:
 
 
 def fd_tension(nodes, T_tens: float = PAPER_T_TENS, ds0=None) -> np.ndarray:
-    """Penalty tension ``ζ_{i+1/2} = T_tens (l_{i+1/2}/ds0 − 1)`` on each segment (N,): segment
+    """The paper's springs in place of its multiplier ζ (§II.C.2): penalty tension
+    ``ζ_{i+1/2} = T_tens (l_{i+1/2}/ds0 − 1)`` on each segment (N,): segment
     ``i`` joins nodes ``i`` and ``i+1``. ``ds0`` defaults to the polygon's mean chord."""
     g = fd_geometry(nodes)
     ds0 = float(g["l"].mean()) if ds0 is None else _rest_length(ds0, len(g["l"]))
@@ -189,8 +190,8 @@ def _force(X: np.ndarray, kind: ParticleKind, T_tens: float, ds0):
 
 
 def fd_force(nodes, kind: str | ParticleKind, T_tens: float = PAPER_T_TENS, ds0=None):
-    """Membrane force density (N, 2) of the paper by finite differences (physics.md, "Membrane
-    forces", κ = 1 or line tension 1):
+    """Membrane force density (N, 2) of paper Eq. (3) by finite differences (docs/physics.md,
+    "Membrane forces", κ = 1 or line tension 1):
 
     - ``"vesicle"``: ``(c_ss + c³/2) n + ∂s(ζ t)`` = ``(c_ss + c³/2) n − c ζ n + ζ_s t`` with the
       spring tension ``ζ_{i+1/2} = T_tens (l_{i+1/2}/ds0 − 1)`` on the segments (``ds0`` a scalar
@@ -231,7 +232,8 @@ def stable_dt(curves, kind: str | ParticleKind, T_tens: float = PAPER_T_TENS) ->
 
 def paper_velocities(node_sets, forces, geometries, greens: GreensFunction, Ca: float, W,
                      self_term: str = "local") -> list[np.ndarray]:
-    """``u∞ + (1/4π) Σ_particles Σ_j G(X_i, Y_j)·f_j ds_j`` at every node: the trapezoid rule over
+    """Paper Eq. (16) by the trapezoid rule:
+    ``u∞ + (1/4π) Σ_particles Σ_j G(X_i, Y_j)·f_j ds_j`` at every node: the trapezoid rule over
     all particles' nodes at once (one ``GreensFunction.sum``), with the singular node handled as
     ``self_term`` says (module docstring)."""
     if self_term not in SELF_TERMS:
@@ -271,7 +273,8 @@ def _default_ds0(state: State) -> list[float]:
 def paper_step(state: State, kind: str | ParticleKind, greens: GreensFunction, Ca: float, W,
                dt: float, T_tens: float = PAPER_T_TENS, ds0: list[float] | None = None,
                self_term: str = "local") -> State:
-    """One explicit Euler step of the paper's scheme: ``X ← X + dt u(X)`` for every node.
+    """One explicit Euler step of the paper's scheme, paper Eq. (22): ``X ← X + dt u(X)`` for every
+    node.
 
     ``kind`` (a kind of ``solver.particles`` or its name): an inextensible one (vesicles: bending +
     springs of stiffness ``T_tens`` and rest length ``ds0[k]`` for particle k, a scalar or an (N,)
@@ -287,6 +290,8 @@ def paper_step(state: State, kind: str | ParticleKind, greens: GreensFunction, C
     contour (the explicit instability: see :func:`stable_dt`). ``self_term``: the singular node's
     treatment, ``"local"`` (default) or ``"skip"`` (unstable; module docstring). The step depends
     on the positions only: the incoming multipliers are not used.
+
+    It advances the material nodes of paper Eq. (21).
     """
     kind = make_kind(kind)
     dt = float(dt)

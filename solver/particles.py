@@ -80,18 +80,19 @@ class ParticleKind(Protocol):
 
 TENSION_COUPLING = True
 """Linearise the tension's pull on the shape implicitly (``Vesicle.stiff_operator``). False is
-the frozen-tension step of stepper-notes.md, kept to measure the difference
+the frozen-tension step of docs/stepper.md, kept to measure the difference
 (``benchmarks/scaling.py``): it is stable only below Δt ≈ 0.06 τc at W = 6, Ca = 10."""
 
 
 class Vesicle:
-    """Inextensible membrane with bending rigidity κ = 1 (physics.md "Membrane forces").
+    """Inextensible membrane with bending rigidity κ = 1: paper Eq. (3) in the σ form, its
+    multiplier λ ≡ σ the tension (docs/physics.md "Membrane forces"; docs/equations.md "Names").
 
-    ``f = −X_ssss + ∂s(σ X_s)`` (stepper-notes.md) with the tension σ the multiplier of local
+    ``f = −X_ssss + ∂s(σ X_s)`` (docs/stepper.md) with the tension σ the multiplier of local
     inextensibility ``X_s·∂s u = 0``. Discretely the constraint reads, on the frozen geometry,
     ``X_sⁿ·∂s X^{n+1} = |X_θ|₀ / |X_θ|ⁿ``: to first order that is ``|X_θ^{n+1}| = |X_θ|₀``, so the
     local stretch relaxes back to the initial one every step instead of drifting (the restoring
-    term of stepper-notes.md, with no extra parameter).
+    term of docs/stepper.md, with no extra parameter).
     """
 
     name = "vesicle"
@@ -104,7 +105,7 @@ class Vesicle:
                        multiplier: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Bending, plus the tension's coupling to the shape: ``∂s(σ X_s)`` at the new state is
         linearised as ``∂s(σ^{n+1} X_sⁿ) + ∂s(σⁿ ∂s(X^{n+1} − Xⁿ))``. Frozen (the first term
-        alone, stepper-notes.md) the tension's pull on the curvature is explicit, and under a
+        alone, docs/stepper.md) the tension's pull on the curvature is explicit, and under a
         tension of ~40 κ/R² (W = 6, Ca = 10) that limited the step to Δt ≈ 0.06 τc."""
         L = membrane.bending_operator(curve)
         if not TENSION_COUPLING or multiplier is None or not np.any(multiplier):
@@ -127,6 +128,7 @@ class Vesicle:
         return curve.without_nyquist()
 
     def energy(self, curve: Curve, multiplier: np.ndarray | None = None) -> float:
+        """The bending term of paper Eq. (1)."""
         return membrane.bending_energy(curve)
 
     def flow_time_scale(self, Ca: float) -> float:
@@ -136,9 +138,9 @@ class Vesicle:
 
 
 class Drop:
-    """Drop with line tension γ = 1: ``f = X_ss = −c n``; no constraint. With plain advection the
-    nodes bunch up; ``after_step`` moves them back to equal arclength along the same shape
-    (a tangential correction: physics.md "Drops")."""
+    """Drop with line tension γ = 1: ``f = X_ss = −c n`` (paper Eq. (3), drops); no constraint.
+    With plain advection the nodes bunch up; ``after_step`` moves them back to equal arclength
+    along the same shape (a tangential correction: docs/physics.md "Drops")."""
 
     name = "drop"
     inextensible = False
@@ -161,9 +163,15 @@ class Drop:
         return membrane.drop_force(curve, self.gamma)
 
     def after_step(self, curve: Curve) -> Curve:
+        """The paper's tangential redistribution (§II.C.2): equal arclength, same shape.
+
+        The nodes stay material in the normal direction only (paper Eq. (21) up to a tangential
+        velocity).
+        """
         return curve.redistribute().without_nyquist()
 
     def energy(self, curve: Curve, multiplier: np.ndarray | None = None) -> float:
+        """Paper Eq. (2): γ times the perimeter."""
         return membrane.line_energy(curve, self.gamma)
 
     def flow_time_scale(self, Ca: float) -> float:

@@ -1,5 +1,5 @@
-"""Single-layer velocity of force densities on closed curves (physics.md, "Velocity of every
-membrane point"):
+"""Single-layer velocity of force densities on closed curves: paper Eqs. (12) and (16)
+(docs/physics.md, "Velocity of every membrane point"; the quadratures: docs/quadrature.md):
 
     u(x) = (1/4π) Σ_curves ∮ G(x, y)·f(y) ds(y),       G = G0 + R  (channel)  or  G0 (unbounded).
 
@@ -50,7 +50,8 @@ _DISTANCE_REFINE = 16  # distances to a curve are measured on its 16× upsampled
 
 @dataclass(frozen=True)
 class GreensFunction:
-    """The Green's function of one scene: unbounded (``W=None``) or a channel of width ``W``."""
+    """The Green's function of one scene: unbounded (``W=None``) or a channel of width ``W`` (the
+    G^{2W} of paper Eq. (12); docs/channel_green.md)."""
 
     W: float | None = None
     tol: float = DEFAULT_TOL
@@ -136,7 +137,8 @@ def _as_greens(W) -> GreensFunction:
 
 @lru_cache(maxsize=64)
 def kress_log_weights(N: int) -> np.ndarray:
-    """``R[k]``: ``∫₀^{2π} ln(4 sin²((θ_i − τ)/2)) φ(τ) dτ ≈ Σ_j R[(i − j) mod N] φ(θ_j)``.
+    """``R[k]``: ``∫₀^{2π} ln(4 sin²((θ_i − τ)/2)) φ(τ) dτ ≈ Σ_j R[(i − j) mod N] φ(θ_j)`` (Kress
+    weights; docs/quadrature.md, "Self").
 
     Exact for trigonometric polynomials of degree < N/2, using ``ln 4sin²(t/2) = −2 Σ cos(mt)/m``;
     for even N the Nyquist mode enters with half weight, as in the interpolant.
@@ -156,7 +158,8 @@ def _circulant(c: np.ndarray) -> np.ndarray:
 
 
 def self_matrix(curve: Curve, W=None, n_targets: int | None = None) -> np.ndarray:
-    """``(2N, 2N)`` matrix ``S`` with ``u = S f`` the curve's own velocity at its nodes.
+    """``(2N, 2N)`` matrix ``S`` with ``u = S f`` the curve's own velocity at its nodes (paper
+    Eq. (12), a curve on itself; docs/quadrature.md, "Self").
 
     With ``n_targets`` only the rows of the first ``n_targets`` nodes (``(2 n_targets, 2N)``):
     a mirror-symmetric step needs nothing else (``solver.mirror``)."""
@@ -269,7 +272,8 @@ def _near_correction_matrix(targets, curve, tol, A):
 # ---- public operators ------------------------------------------------------------------------
 
 def interaction_matrix(targets: np.ndarray, curve: Curve, W=None, tol: float = NEAR_TOL):
-    """``(2M, 2N)`` matrix of the velocity at ``targets`` due to a density on ``curve``.
+    """``(2M, 2N)`` matrix of the velocity at ``targets`` due to a density on ``curve`` (paper
+    Eq. (12); docs/quadrature.md, "Near-singular").
 
     Targets must not be the curve's own nodes (use ``self_matrix``)."""
     kern = _as_greens(W)
@@ -280,7 +284,8 @@ def interaction_matrix(targets: np.ndarray, curve: Curve, W=None, tol: float = N
 
 
 def single_layer_matrix(curves: list[Curve], W=None, tol: float = NEAR_TOL) -> np.ndarray:
-    """The full ``(2ΣN, 2ΣN)`` operator: self blocks on the diagonal, interactions elsewhere."""
+    """The full ``(2ΣN, 2ΣN)`` operator of paper Eq. (12) at the nodes (Eq. (16) in our units):
+    self blocks on the diagonal, interactions elsewhere."""
     kern = _as_greens(W)
     sizes = [2 * c.N for c in curves]
     off = np.concatenate([[0], np.cumsum(sizes)])
@@ -311,10 +316,14 @@ def _check_densities(curves, densities):
 
 def induced_velocity(targets, curves: list[Curve], densities, W=None,
                      tol: float = NEAR_TOL) -> np.ndarray:
-    """``(1/4π) Σ ∮ G(x, y)·f(y) ds(y)`` at arbitrary ``targets`` (M, 2), matrix-free.
+    """``(1/4π) Σ ∮ G(x, y)·f(y) ds(y)`` at arbitrary ``targets`` (M, 2), matrix-free: the
+    integral of paper Eq. (12) at any points.
 
     Targets may be anywhere in the channel, inside particles or close to membranes (near
     correction); for the curves' own nodes use ``single_layer_apply``.
+
+    With viscosity ratio 1 the single layer is continuous across the membranes (paper Eq. (11)): one
+    formula holds inside and outside.
     """
     kern = _as_greens(W)
     targets = np.ascontiguousarray(np.asarray(targets, dtype=float).reshape(-1, 2))
@@ -337,7 +346,8 @@ def _stacked(curves, densities) -> tuple[np.ndarray, np.ndarray]:
 
 
 def single_layer_apply(curves: list[Curve], densities, W=None, tol: float = NEAR_TOL):
-    """Velocity at every curve's nodes, matrix-free (list of (N_i, 2) arrays).
+    """Velocity at every curve's nodes, matrix-free (list of (N_i, 2) arrays): paper Eq. (12) at
+    the nodes (Eq. (16) in our units).
 
     The same numbers as ``single_layer_matrix(curves, W) @ concat(f)`` without forming it: the self
     part is the Kress rule applied directly, the rest kernel sums plus near corrections.

@@ -11,17 +11,12 @@ and the whole history; nothing is silently wrong.
 from __future__ import annotations
 
 import math
-import threading
-from contextlib import contextmanager
 from dataclasses import dataclass
-from functools import lru_cache
-from typing import Any
 
 import numpy as np
-import threadpoolctl
-from threadpoolctl import ThreadpoolController
 
 from . import paper_scheme, stepper
+from .blas import one_blas_thread
 from .curve import Curve
 from .greens import is_unbounded
 from .particles import make_kind
@@ -164,6 +159,7 @@ class Simulation:
 
     # ---- diagnostics -------------------------------------------------------------------------
     def delta_x(self, state=None) -> float:
+        """The interdistance ΔX of paper Eq. (19): particle 0's area centroid minus particle 1's."""
         st = state or self.state
         if len(st.curves) < 2:
             return float("nan")
@@ -234,9 +230,7 @@ class Simulation:
         return ok
 
     def _step_blas1(self) -> bool:
-        # one BLAS thread: the small dense solves gain nothing from threads, and on 2 shared cores
-        # OpenBLAS's threads fighting made a 192×192 solve 70× slower (performance-notes.md)
-        with _one_blas_thread():
+        with one_blas_thread():
             return self._step()
 
     def _step(self) -> bool:
@@ -297,7 +291,8 @@ class Simulation:
         return True
 
     def _accept(self, new, dt: float) -> None:
-        """Make ``new`` the state: symmetry, re-centred frame, history."""
+        """Make ``new`` the state: symmetry, re-centred frame, history (with ΔU of paper
+        Eq. (20) as the step's mean dΔX/dt)."""
         if self.symmetric:
             # the reduced solve is symmetric by construction; the paper's scheme is not
             new.curves = [_mirror_symmetrise(c) for c in new.curves]
@@ -334,53 +329,6 @@ class Simulation:
     def state_lab(self) -> list[np.ndarray]:
         """Contours in lab coordinates."""
         return [c.nodes + [self.state.offset, 0.0] for c in self.state.curves]
-
-
-@lru_cache(maxsize=1)
-def _blas_controller() -> ThreadpoolController:
-    """The process's thread-pool controller, built once: building one scans the loaded
-    libraries (~1 ms, which ``threadpool_limits`` paid on every step)."""
-    return ThreadpoolController()
-
-
-_BLAS_LOCK = threading.Lock()
-_BLAS_USERS = 0
-_BLAS_LIMITER: Any = None
-
-
-@contextmanager
-def _one_blas_thread():
-    """BLAS on one thread while any simulation steps. The limit is process-wide, so it is
-    reference-counted: with several explorer workers stepping at once, the first to enter sets
-    it and the last to leave restores it (nested per-step limits would restore the old count
-    while another worker is still solving)."""
-    global _BLAS_USERS, _BLAS_LIMITER
-    with _BLAS_LOCK:
-        if _BLAS_USERS == 0:
-            _release_blas_control()
-            _BLAS_LIMITER = _blas_controller().limit(limits=1, user_api="blas")
-        _BLAS_USERS += 1
-    try:
-        yield
-    finally:
-        with _BLAS_LOCK:
-            _BLAS_USERS -= 1
-            if _BLAS_USERS == 0:
-                _release_blas_control()
-                _BLAS_LIMITER.restore_original_limits()
-                _release_blas_control()
-                _BLAS_LIMITER = None
-
-
-def _release_blas_control() -> None:
-    """threadpoolctl ≥ 3.6 lets only the first thread that set an OpenBLAS (pthreads) limit set
-    one again; others silently do nothing. The explorer steps in worker threads after the main
-    thread warmed up: without this their limit was a no-op and 2 BLAS threads fighting on 2 shared
-    cores made the explorer ~30× slower. Under ``_BLAS_LOCK`` only one thread sets limits."""
-    clear = getattr(getattr(threadpoolctl, "OpenBLASController", None),
-                    "clear_controlling_thread", None)
-    if clear is not None:
-        clear(force=True)
 
 
 def _mirror_symmetrise(c: Curve) -> Curve:

@@ -1,6 +1,7 @@
-"""Time stepping of the membranes (physics.md "Velocity of every membrane point": dX/dt = u(X)).
+"""Time stepping of the membranes: the material nodes of paper Eq. (21), dX/dt = u(X), semi-implicit
+(docs/physics.md "Velocity of every membrane point"; docs/stepper.md).
 
-The semi-implicit step of stepper-notes.md: for each particle, with its geometry frozen at tⁿ
+The semi-implicit step of docs/stepper.md: for each particle, with its geometry frozen at tⁿ
 (the single-layer operator ``Sⁿ`` through the full channel kernel, walls included; the arclength
 derivatives; the tangent), solve
 
@@ -59,8 +60,12 @@ limit there is elsewhere, see the closing note of issue 3's first session.)"""
 
 def explicit_velocities(state: State, kind, greens: potentials.GreensFunction, Ca: float, W,
                         implicit_coupling: bool):
-    """``u∞`` at every particle's nodes, plus the other particles' velocity from their forces at
-    the current state when the coupling is explicit."""
+    """``u∞`` (paper Eq. (6)) at every particle's nodes, plus the explicit part of Eq. (12): the
+    other particles' velocity from their forces at the current state when the coupling is
+    explicit.
+
+    Part of the dimensionless boundary integral, paper Eq. (16).
+    """
     out = [poiseuille(c.nodes, W, Ca) for c in state.curves]
     if implicit_coupling or len(state.curves) < 2:
         return out
@@ -94,8 +99,11 @@ class Frozen:
 
 def freeze(state: State, kind, greens: potentials.GreensFunction, Ca: float, W,
            mirror: bool = False) -> Frozen:
-    """The frozen operators of ``state`` (stepper-notes.md, "A first-order semi-implicit step");
-    ``mirror=True`` for a mirror-symmetric state builds only the rows the reduced solve needs."""
+    """The frozen operators of ``state`` (docs/stepper.md, "A first-order semi-implicit step");
+    ``mirror=True`` for a mirror-symmetric state builds only the rows the reduced solve needs.
+
+    The operators of the dimensionless boundary integral, paper Eq. (16), on the frozen geometry.
+    """
     n = len(state.curves)
     coupled = 1 < n <= IMPLICIT_COUPLING_MAX
     fz = Frozen(explicit_velocities(state, kind, greens, Ca, W, coupled), {}, {}, [], [], mirror)
@@ -141,7 +149,8 @@ def _fold(M: np.ndarray, fold) -> np.ndarray:
 
 
 def solve_step(state: State, fz: Frozen, dt: float) -> State:
-    """The first-order semi-implicit step over ``dt`` with the operators ``fz`` of ``state``
+    """The first-order semi-implicit step of paper Eq. (21) (docs/stepper.md, "A first-order
+    semi-implicit step") over ``dt`` with the operators ``fz`` of ``state``
     (material nodes: no ``after_step`` correction, so that steps can be compared node by node).
 
     Unknowns ``[X_1, λ_1, X_2, λ_2, …]``; rows ``X_i − Δt Σ_j S_ij (L_j X_j + C_j λ_j) =
@@ -149,6 +158,8 @@ def solve_step(state: State, fz: Frozen, dt: float) -> State:
     small system per particle. With ``fz.mirror`` each block is the reduced one of
     ``solver.mirror`` (rows of nodes 0 … N/2, mirrored columns folded), and the solution is
     expanded back: exactly symmetric.
+
+    It solves paper Eq. (16) for the velocities, with the forces of Eq. (17) taken implicitly.
     """
     n = len(state.curves)
     folds = [_mirror_maps(c, fz.d[i].shape[0], fz.mirror) for i, c in enumerate(state.curves)]
@@ -215,13 +226,16 @@ def _shape_distance(a: State, b: State) -> float:
 
 def adaptive_step(state: State, kind, greens, Ca, W, dt: float, tol: float,
                   mirror: bool = False):
-    """One full and two half steps. Returns ``(new_state or None, StepStats, dt_next)``.
+    """One full and two half steps (docs/stepper.md, adaptivity by step doubling and Richardson
+    extrapolation). Returns ``(new_state or None, StepStats, dt_next)``.
 
     The error estimate is the largest normal component of the node differences between the two
     results (≈ the local shape error of the full Euler step, in units of R; the nodes are
     material within the step, see ``_shape_distance``); the step is
     accepted if it is ≤ ``tol`` and the returned state is the Richardson combination
     ``2·half − full`` (second order), then ``kind.after_step`` (drops: equal arclength).
+
+    Advances the material nodes of paper Eq. (21).
     """
     fz = freeze(state, kind, greens, Ca, W, mirror)
     full = solve_step(state, fz, dt)

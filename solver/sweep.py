@@ -7,14 +7,14 @@ A sweep is a grid kind × Ca × W (× ΔX_init for free runs) turned into *tasks
   (kind, Ca, W): the held-pair ΔU(ΔX) samples and the stationary points of that width;
 - ``fold``: once every width of a (kind, Ca) is scanned, the branches are continued through them
   (:func:`solver.branches.link_branches`) and every fold bracket is narrowed by bisection in W
-  (:func:`solver.branches.locate_fold`);
+  (:func:`solver.folds.locate_fold`);
 - ``free`` (``--analysis free``): a free run from ΔX_init to t_end (the paper's way).
 
 Each finished task is written to ``OUT/tasks/<key>.json`` (``key``: a hash of its spec;
 :mod:`solver.taskstore`), so a sweep run again skips what is done and recomputes only what is
 missing or failed. Results: ``OUT/sweep.csv`` (one row per held sample, stationary point, fold or
 free run, with the scene JSON that reproduces it) and, for held sweeps,
-``OUT/phase_diagram_<kind>_Ca<Ca>.json`` (:class:`solver.branches.PhaseDiagram`, the explorer's
+``OUT/phase_diagram_<kind>_Ca<Ca>.json`` (:class:`solver.phase_diagram.PhaseDiagram`, the explorer's
 format).
 
 Tasks run (:func:`run_sweep`) on a ``distributed.LocalCluster`` (one single-threaded worker
@@ -145,7 +145,7 @@ def specs_from_args(args) -> list[dict]:
 
 def run_task(spec: dict) -> dict:
     """Compute one task (in a worker process); returns its JSON-ready result."""
-    from . import branches
+    from . import branches, folds
     from .scene import Scene
 
     t0 = time.perf_counter()
@@ -159,9 +159,9 @@ def run_task(spec: dict) -> dict:
         # the bracket's pair of zeros at W_pair (two: unpacking checks it)
         z0, z1 = (branches.Zero(**{**z, "slope": branches._nan(z.get("slope"))})
                   for z in spec["zeros"])
-        bracket = branches.FoldBracket(spec["W_pair"], spec["W_none"], (z0, z1),
-                                       spec["stable_branch"], spec["unstable_branch"])
-        result = branches.locate_fold(scene, bracket, **spec.get("scan", {})).to_dict()
+        bracket = folds.FoldBracket(spec["W_pair"], spec["W_none"], (z0, z1),
+                                    spec["stable_branch"], spec["unstable_branch"])
+        result = folds.locate_fold(scene, bracket, **spec.get("scan", {})).to_dict()
     elif spec["task"] == "free":
         result = _free_run(scene)
     else:
@@ -185,14 +185,14 @@ def _free_run(scene) -> dict:
 
 def fold_specs(scan_results: list[tuple[dict, dict]], scan_kw: dict) -> list[dict]:
     """The ``fold`` tasks of one (kind, Ca): brackets of the branches through its scans."""
-    from . import branches
+    from . import branches, folds
 
     scans = [branches.WidthScan.from_dict(r["result"]) for _, r in scan_results]
     links = branches.link_branches(scans)
     base = scan_results[0][0]["scene"]
     specs = []
     kw = {k: v for k, v in scan_kw.items() if k != "xs"}
-    for b in branches.fold_brackets(scans, links):
+    for b in folds.fold_brackets(scans, links):
         specs.append({"task": "fold", "scene": base, "W_pair": b.W_pair, "W_none": b.W_none,
                       "zeros": [z.to_dict() for z in b.zeros], "stable_branch": b.stable_branch,
                       "unstable_branch": b.unstable_branch, "scan": kw})
@@ -288,7 +288,9 @@ def sweep(specs: list[dict], out: str | os.PathLike, client=None,
     """Run ``specs`` (and, for scans, the fold tasks they lead to) serially or on the Dask
     ``client``, write the table and the diagrams; returns a summary (paths, counts, failures,
     wall time). ``progress(finished, total, failed)`` is called as tasks finish."""
-    from .branches import Fold, PhaseDiagram, WidthScan
+    from .branches import WidthScan
+    from .folds import Fold
+    from .phase_diagram import PhaseDiagram
 
     t0 = time.perf_counter()
     out = Path(out)

@@ -11,7 +11,7 @@ from collections.abc import Callable, Iterator
 import pytest
 
 CHROMIUM = "/usr/bin/chromium"
-# Flags that work on these machines (explorer-notes.md): no sandbox as root, no GPU, and nothing
+# Flags that work on these machines (docs/explorer.md): no sandbox as root, no GPU, and nothing
 # that tries to reach the network.
 CHROMIUM_ARGS = [
     "--headless",

@@ -72,7 +72,7 @@ def test_stationary_points_finds_every_bracketed_zero_alternately_stable():
     assert [round(p.delta_x, 2) for p in points] == [3.4, 8.0, 23.0]
     assert [p.stable for p in points] == [True, False, True]
     assert all(abs(p.delta_x - z) <= max(p.error, 1e-9)
-               for p, z in zip(points, (3.4, 8.0, 23.0)))
+               for p, z in zip(points, (3.4, 8.0, 23.0), strict=True))
     assert samples == sorted(samples) and len(samples) > 19
 
 

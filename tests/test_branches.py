@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 import scipy.optimize
 
-from pairflow.solver import branches
-from pairflow.solver.branches import PhaseDiagram, WidthScan, Zero
+from pairflow.solver import branches, folds
+from pairflow.solver.branches import WidthScan, Zero
+from pairflow.solver.phase_diagram import PhaseDiagram
 from pairflow.solver.scene import Scene
 
 # ΔU = e^{−ΔX/4} (p(ΔX) + k(W)) / 40 with the cubic p = −(x − 3)(x − 8)(x − 20): zeros near 3
@@ -71,7 +72,7 @@ def test_scan_finds_and_classifies_every_zero():
     expect = [scipy.optimize.brentq(lambda x: delta_u(x, 13.0), a, b)
               for a, b in ((2.5, X_FOLD), (X_FOLD, 12.0), (12.0, 29.0))]
     assert [z.stable for z in s.zeros] == [True, False, True]
-    for z, x in zip(s.zeros, expect):
+    for z, x in zip(s.zeros, expect, strict=True):
         assert abs(z.delta_x - x) <= z.error + 1e-12
         dudx = (delta_u(x + 1e-6, 13.0) - delta_u(x - 1e-6, 13.0)) / 2e-6
         assert z.slope == pytest.approx(dudx, rel=0.05) and (z.slope < 0) == z.stable
@@ -95,10 +96,10 @@ def test_branches_continue_in_W_and_the_fold_is_located():
     short = [b for b in links if b is not far]
     assert sorted(b.stable for b in short) == [False, True]
     assert all([p[0] for p in b.points] == [13.0, 14.0] for b in short)
-    (br,) = branches.fold_brackets(scans, links)
+    (br,) = folds.fold_brackets(scans, links)
     assert (br.W_pair, br.W_none) == (13.0, 12.0)
     ev, calls = synthetic()
-    fold = branches.locate_fold(SCENE, br, levels=4, evaluator=ev)
+    fold = folds.locate_fold(SCENE, br, levels=4, evaluator=ev)
     assert abs(fold.W - W_FOLD) <= fold.W_error
     assert fold.W_error < 0.05
     assert abs(fold.delta_x - X_FOLD) <= fold.delta_x_error
@@ -112,7 +113,7 @@ def test_a_branch_leaving_the_scanned_range_is_not_a_fold():
     s13 = branches.scan_width(SCENE, 13.0, evaluator=ev13, xs=np.geomspace(2.4, 30, 25))
     s14 = branches.scan_width(SCENE, 14.0, evaluator=ev13, xs=np.geomspace(2.4, 18, 20))
     links = branches.link_branches([s13, s14])
-    assert branches.fold_brackets([s13, s14], links) == []
+    assert folds.fold_brackets([s13, s14], links) == []
 
 
 def test_alignment_prefers_the_nearest_zero_of_the_same_stability():
@@ -125,7 +126,7 @@ def test_alignment_prefers_the_nearest_zero_of_the_same_stability():
 
 def test_phase_diagram_round_trips_through_json():
     scans = [scan(W) for W in (12.0, 13.0, 14.0)]
-    fold = branches.Fold(12.5, 0.5, 4.7, 1.0, 1, 2, "above")
+    fold = folds.Fold(12.5, 0.5, 4.7, 1.0, 1, 2, "above")
     dg = PhaseDiagram.from_scans(scans, [fold], wall_time_s=3.0)
     back = PhaseDiagram.from_json(dg.to_json())
     assert back.to_dict() == dg.to_dict()

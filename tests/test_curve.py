@@ -349,11 +349,11 @@ def test_star_non_uniform_parametrisation_converges_geometrically():
         area_err.append(abs(c.area - STAR_AREA))
         curv_err.append(np.abs(c.curvature - star_curvature(star_phi(grid(N), eps))).max())
     assert curv_err[0] > 1.0 and curv_err[-1] < 1e-11
-    assert all(e1 > 100 * e2 for e1, e2 in zip(curv_err[:-1], curv_err[1:]))
+    assert all(e1 > 100 * e2 for e1, e2 in zip(curv_err[:-1], curv_err[1:], strict=True))
     assert area_err[0] > 1e-3 and area_err[2] < 1e-13 and area_err[3] < 1e-13
     assert area_err[0] > 1e3 * area_err[1]
     perim_err = [abs(star(N, eps).perimeter - STAR_PERIMETER) for N in (64, 128, 192, 256)]
-    assert all(e1 > 1e3 * e2 for e1, e2 in zip(perim_err[:-2], perim_err[1:-1]))
+    assert all(e1 > 1e3 * e2 for e1, e2 in zip(perim_err[:-2], perim_err[1:-1], strict=True))
     assert perim_err[-1] < 1e-12
 
 
@@ -423,7 +423,7 @@ def test_redistribute_ellipse_matches_inverse_arclength():
     speed = lambda u: np.hypot(a * np.sin(u), b * np.cos(u))  # noqa: E731
     L = 4 * a * ellipe(1 - b * b / (a * a))
     for j in (5, 17, 40):
-        tj = brentq(lambda u: quad(speed, 0.0, u, epsabs=1e-14)[0] - j * L / N, 0.0, TWO_PI)
+        tj = brentq(lambda u, j=j: quad(speed, 0.0, u, epsabs=1e-14)[0] - j * L / N, 0.0, TWO_PI)
         np.testing.assert_allclose(r.nodes[j], [a * np.cos(tj), b * np.sin(tj)], atol=1e-12)
 
 

@@ -87,7 +87,7 @@ def test_translation_invariance_along_the_channel():
     s0 = run(state_of([a, b], kind), kind, W, Ca, 0.1, dt=0.01, tol=np.inf)
     s1 = run(state_of([a.translated((shift, 0)), b.translated((shift, 0))], kind), kind, W, Ca,
              0.1, dt=0.01, tol=np.inf)
-    for c0, c1 in zip(s0.curves, s1.curves):
+    for c0, c1 in zip(s0.curves, s1.curves, strict=True):
         assert np.abs(c1.nodes - c0.nodes - [shift, 0]).max() < 1e-9
 
 
@@ -146,7 +146,7 @@ def test_implicit_and_explicit_coupling_agree_as_dt_shrinks(monkeypatch):
         explicit = euler_step(st, kind, kern, 1.0, 3.0, dt)
         monkeypatch.setattr(st_mod, "IMPLICIT_COUPLING_MAX", 4)
         diffs.append(max(np.abs(c.nodes - e.nodes).max()
-                         for c, e in zip(coupled.curves, explicit.curves)))
+                         for c, e in zip(coupled.curves, explicit.curves, strict=True)))
     assert diffs[1] < diffs[0] / 8  # ∝ Δt²
     assert diffs[0] > 0  # the two paths really differ
 
@@ -195,7 +195,7 @@ def test_a_long_train_skips_far_particles_without_changing_the_velocities(monkey
     assert sum(calls) > 0  # some pairs really are beyond the cut-off
     monkeypatch.setattr(GreensFunction, "separated", lambda self, a, b: False)
     full = explicit_velocities(st, kind, kern, 1.0, 2.5, implicit_coupling=False)
-    for a, b in zip(skipped, full):
+    for a, b in zip(skipped, full, strict=True):
         assert np.abs(a - b).max() < 1e-10
 
 

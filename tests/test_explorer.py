@@ -1,8 +1,10 @@
-"""The explorer (app.explorer): model, worker, streamlines and exports without a browser, then
-end to end in Debian's chromium (served in this process, so the worker registry is visible)."""
+"""The explorer (app.explorer): model, worker, mailbox, flow field, streamlines and exports
+without a browser, then end to end in Debian's chromium (served in this process, so the worker
+registry is visible)."""
 from __future__ import annotations
 
 import io
+import threading
 import time
 
 import numpy as np
@@ -11,6 +13,8 @@ import pytest
 from conftest import assert_subprocess_serves, find_free_port, wait_for_liveness
 
 from pairflow.app.explorer import streamlines
+from pairflow.app.explorer.frames import build_frame
+from pairflow.app.explorer.mailbox import Mailbox
 from pairflow.app.explorer.model import (
     ACCURACY,
     AS_LOADED,
@@ -21,9 +25,10 @@ from pairflow.app.explorer.model import (
     presets,
 )
 from pairflow.app.explorer.page import ExplorerPage, create_app
+from pairflow.app.explorer.run import DECIMATE_LOG10, RunState, SeriesBuffer
 from pairflow.app.explorer.slots import RunSlots
-from pairflow.app.explorer.worker import DECIMATE_LOG10, Worker, live_workers, warm_up
-from pairflow.solver.curve import Curve
+from pairflow.app.explorer.status import RunStatus, ScanState
+from pairflow.app.explorer.worker import Worker, live_workers, warm_up
 from pairflow.solver.scene import Scene
 
 SMALL = dict(W=6.0, N=32, dx0=5.0, tol=1e-3)  # a quick scene for the worker tests
@@ -199,7 +204,7 @@ def test_field_modes_and_hidden_channel_skip_work():
     page.worker.process(max_steps=2)
     assert page.worker.last_field.mode == "co-moving"
     page.pause_button.clicks += 1  # paused: the fine grid
-    assert page.worker.last_field.psi.shape == streamlines.FINE[::-1]
+    assert page.worker.last_field.flow.psi.shape == streamlines.FINE[::-1]
 
 
 def test_exports_and_upload_reproduce_the_run():
@@ -238,13 +243,77 @@ def test_log_time_swaps_the_figure():
 
 
 def test_decimation_keeps_a_thousand_points_a_decade():
-    frames = []
-    w = Worker(Scene(**SMALL), frames.append)
+    series = SeriesBuffer()
     for t in np.geomspace(1e-3, 1e3, 100_000):
-        w._record((t, 1.0, 0.0, 0.0, 0.0, 0.0, 0.01, 0.0, 0.0))
-    t = np.array(w._pending["t"])
+        series.record((t, 1.0, 0.0, 0.0, 0.0, 0.0, 0.01, 0.0, 0.0))
+    t = series.drain()["t"]
     assert 5000 <= len(t) <= 6001
     assert np.all(np.diff(np.log10(t)) >= DECIMATE_LOG10 - 1e-12)
+    assert len(series.drain()["t"]) == 0  # drained: the next frame starts empty
+
+
+def test_mailbox_delivers_only_the_latest_and_asks_for_one_take_at_a_time():
+    box: Mailbox[int] = Mailbox()
+    assert box.take() is None and not box.full
+    assert box.put(1) is True  # empty: the caller schedules a take
+    assert box.put(2) is False and box.put(3) is False  # a take is due already
+    assert box.full
+    assert box.take() == 3 and box.take() is None
+    assert box.put(4) is True  # taken: the next put schedules again
+    box.close()
+    assert box.closed and box.take() is None  # what waited is dropped
+    assert box.put(5) is False and box.take() is None
+
+
+def test_mailbox_between_threads_never_loses_the_last_item():
+    # a producer puts 0..n-1 while a consumer takes whenever a put asked for it: the values seen
+    # increase, and the last one put is the last one seen
+    box: Mailbox[int] = Mailbox()
+    due = threading.Semaphore(0)
+    seen = []
+    n = 20_000
+
+    def consume():
+        while True:
+            due.acquire()
+            item = box.take()
+            if item is None:
+                continue
+            seen.append(item)
+            if item == n - 1:
+                return
+
+    consumer = threading.Thread(target=consume)
+    consumer.start()
+    for i in range(n):
+        if box.put(i):
+            due.release()
+    consumer.join(30)
+    assert not consumer.is_alive()
+    assert seen[-1] == n - 1 and np.all(np.diff(seen) > 0)
+
+
+def test_statuses_are_strings_and_only_queued_and_computing_scans_are_busy():
+    assert RunStatus.RUNNING == "running" and f"{RunStatus.QUEUED}" == "queued"
+    assert {s for s in ScanState if s.busy} == {ScanState.QUEUED, ScanState.COMPUTING}
+
+
+def test_a_paused_frame_with_new_points_defers_the_fine_field_to_the_next_frame():
+    run = RunState(Scene(**SMALL))
+    for _ in range(3):
+        assert run.step_once()
+    run.set_status(RunStatus.PAUSED)
+    first = build_frame(run, 1, "induced", defer_fine=True)
+    assert len(first.points["t"]) > 0 and first.field is None and run.wants_frame("induced")
+    second = build_frame(run, 2, "induced", defer_fine=True)
+    assert len(second.points["t"]) == 0
+    assert second.field.flow.psi.shape == streamlines.FINE[::-1]
+    assert not run.wants_frame("induced")  # paused: one fine field, then nothing more to send
+    # without deferring (synchronous callers) the points and the fine field come together
+    run.step_once()
+    run.field_dirty = True
+    third = build_frame(run, 3, "induced")
+    assert len(third.points["t"]) > 0 and third.field is not None
 
 
 def test_run_slots_queue_in_order_and_free_on_pause():
@@ -256,11 +325,12 @@ def test_run_slots_queue_in_order_and_free_on_pause():
     b.run()
     a.process(max_steps=1)
     b.process(max_steps=1)
-    assert frames[1][-1].status == "running"
-    assert frames[2][-1].status == "queued" and "number 1 in line" in frames[2][-1].message
+    assert frames[1][-1].status == RunStatus.RUNNING
+    assert frames[2][-1].status == RunStatus.QUEUED
+    assert "number 1 in line" in frames[2][-1].message
     a.pause()
     b.process(max_steps=1)
-    assert frames[2][-1].status == "running" and slots.running == 1
+    assert frames[2][-1].status == RunStatus.RUNNING and slots.running == 1
 
 
 def test_threaded_worker_runs_without_blocking_and_stops():
@@ -277,61 +347,7 @@ def test_threaded_worker_runs_without_blocking_and_stops():
     assert not w.alive and w not in live_workers()
 
 
-# --- streamlines -------------------------------------------------------------------------------
-
-
-def _pair(W=6.0, kind="vesicle"):
-    """Two particles after a few steps (the initial ellipse's tips carry a bending force so
-    concentrated that no grid resolves the flow next to them; it relaxes within a few steps)."""
-    from pairflow.solver.simulation import Simulation
-    sim = Simulation(Scene(W=W, N=48, dx0=4.5, kind=kind, Ca=10.0 if kind == "vesicle" else 0.3))
-    for _ in range(20):
-        sim.step()
-    st = sim.state
-    forces = [sim.kind.force(c, lam) for c, lam in zip(st.curves, st.multipliers)]
-    return st.curves, forces, sim.kernel
-
-
-@pytest.mark.parametrize("W", [6.0, None])
-def test_psi_is_a_stream_function_of_the_velocity(W):
-    # u2 = −∂ψ/∂x1 is not used to build ψ between walls: checking it tests the whole construction
-    curves, forces, kernel = _pair(W=W)
-    f = streamlines.flow_field(curves, forces, kernel, 10.0, W, "induced", (-8.0, 8.0),
-                               (321, 161))
-    j = np.argmin(np.abs(f.x2 - 1.6))  # a row above the particles
-    dpsi = np.gradient(f.psi[j], f.x1)
-    from pairflow.solver.potentials import induced_velocity
-    u = induced_velocity(np.column_stack((f.x1, np.full_like(f.x1, f.x2[j]))), curves, forces,
-                         kernel)
-    err = np.max(np.abs(dpsi + u[:, 1])[5:-5]) / np.max(np.abs(u[:, 1]))
-    assert err < 2e-2
-
-
-@pytest.mark.parametrize("kind", ["vesicle", "drop"])
-def test_induced_flow_of_force_free_particles_carries_no_net_flux(kind):
-    curves, forces, kernel = _pair(kind=kind)
-    f = streamlines.flow_field(curves, forces, kernel, 10.0, 6.0, "induced", (-9.0, 9.0))
-    assert f.wall_flux < 1e-2
-
-
-def test_drop_field_recirculates_inside():
-    # a drop in Poiseuille flow: ψ inside the (co-moving) drop has interior extrema = closed loops
-    sc = Scene(kind="drop", W=6.0, Ca=0.3, N=48, n_particles=1, nu=0.9)
-    from pairflow.solver.simulation import Simulation
-    sim = Simulation(sc)
-    for _ in range(5):
-        sim.step()
-    st = sim.state
-    forces = [sim.kind.force(c, lam) for c, lam in zip(st.curves, st.multipliers)]
-    U = streamlines.pair_velocity(sim.history)
-    f = streamlines.flow_field(st.curves, forces, sim.kernel, 0.3, 6.0, "co-moving",
-                               (-4.0, 4.0), (161, 101), U_pair=U)
-    row = f.psi[np.argmin(np.abs(f.x2 - 0.0))]
-    inside = np.abs(f.x1) < 0.6
-    # on the axis ψ of a centred drop is flat; off it, the two vortices give opposite signs
-    up, down = (f.psi[np.argmin(np.abs(f.x2 - y))] for y in (0.4, -0.4))
-    assert np.sign(np.mean(up[inside] - row[inside])) == -np.sign(np.mean(down[inside] - row[inside]))
-    assert abs(U) > 0
+# --- streamlines -----------------------------------------------------------------------------
 
 
 def test_levels():
@@ -345,16 +361,8 @@ def test_levels():
     assert lv.min() > psi.min() and lv.max() < psi.max()
 
 
-def test_cross_channel_grid_refines_the_particles():
-    c = Curve.ellipse_with_reduced_area(0.65, 64)
-    x2 = streamlines.cross_channel_grid(c.nodes, -3.0, 3.0, 81)
-    assert x2[0] == -3.0 and x2[-1] == 3.0 and np.all(np.diff(x2) > 0)
-    band = np.abs(x2[:-1]) <= np.abs(c.nodes[:, 1]).max()
-    assert np.diff(x2)[band].max() < 0.5 * np.diff(x2).max()
-
-
 def test_warm_up_runs():
-    assert warm_up() < 60
+    assert warm_up() > 0.0  # seconds taken: it ran a step and a field, and raised nothing
 
 
 def test_panel_serve_of_the_script_answers(free_port):

@@ -1,4 +1,5 @@
-"""The channel Green's function: reference values, walls, symmetry, incompressibility, limits, decay."""
+"""The channel Green's function: reference values, walls, symmetry, incompressibility, limits and
+decay."""
 from __future__ import annotations
 
 import json
@@ -41,7 +42,8 @@ def _points(rng, W, M, margin=1e-3):
     q = M // 5
     y[:q] = x[:q] + rng.normal(0, 0.02 * W, (q, 2))
     y[:q, 1] = np.clip(y[:q, 1], lo, hi)
-    near = lambda n: margin * W * rng.uniform(1, 5, n)
+    def near(n):
+        return margin * W * rng.uniform(1, 5, n)
     x[q:2 * q, 1], y[q:2 * q, 1] = hi - near(q) + margin * W, hi - near(q) + margin * W
     x[2 * q:3 * q, 1], y[2 * q:3 * q, 1] = lo + near(q) - margin * W, hi - near(q) + margin * W
     x[2 * q:3 * q, 0] = y[2 * q:3 * q, 0] + rng.normal(0, 0.05 * W, q)
@@ -75,8 +77,10 @@ def test_reference_agrees_with_direct_fourier_integral():
         r11, a12, a21, r22 = fourier.regular_part_hat(k, x2, s)
         reg = np.pi * np.exp(-k) / k
         direct = np.array([
-            [-1.0 + np.sum(w * (r11 * np.cos(k * X) + reg)) / np.pi, -np.sum(w * a12 * np.sin(k * X)) / np.pi],
-            [-np.sum(w * a21 * np.sin(k * X)) / np.pi, np.sum(w * (r22 * np.cos(k * X) + reg)) / np.pi]])
+            [-1.0 + np.sum(w * (r11 * np.cos(k * X) + reg)) / np.pi,
+             -np.sum(w * a12 * np.sin(k * X)) / np.pi],
+            [-np.sum(w * a21 * np.sin(k * X)) / np.pi,
+             np.sum(w * (r22 * np.cos(k * X) + reg)) / np.pi]])
         G = channel_green_reference(np.array([X, x2]), np.array([0.0, s]), 1.0)
         G0 = free_space_green(np.array([X, x2]), np.array([0.0, s]))
         assert np.abs(G - G0 - direct).max() < 1e-12
@@ -121,7 +125,8 @@ def test_divergence_free(W):
 
 
 def test_free_space_limit_large_W():
-    """R − (ln W) I → C like ρ²/W² (channel_green.md §7); at the centre R_1(0, 0) = C exactly."""
+    """R − (ln W) I → C like ρ²/W² (docs/channel_green.md §7); at the centre R_1(0, 0) = C
+    exactly."""
     for W in (2.0, 37.0):
         R0 = channel_regular(np.zeros(2), np.zeros(2), W)
         assert np.abs(R0 - math.log(W) * np.eye(2) - C_LIMIT).max() < 1e-9
@@ -145,7 +150,7 @@ def _mode_fit(X, g, k):
 
 
 def test_decay_along_the_channel_is_the_slowest_papkovich_fadle_mode():
-    """channel_green.md §5: G ~ e^{−4.21239|X|/W} cos(2.25073|X|/W + φ); a centred source's
+    """docs/channel_green.md §5: G ~ e^{−4.21239|X|/W} cos(2.25073|X|/W + φ); a centred source's
     x1-force column has only the odd modes, e^{−7.4977|X|/W}."""
     W = 3.0
     z_even = 2.2507286116 + 4.2123922305j
@@ -192,7 +197,8 @@ def test_unbounded_and_shapes():
     assert np.array_equal(g, channel_green(x, y, math.inf))
     r = x
     rn = np.linalg.norm(r, axis=-1)
-    expect = -np.log(rn)[..., None, None] * np.eye(2) + r[..., :, None] * r[..., None, :] / rn[..., None, None] ** 2
+    rr = r[..., :, None] * r[..., None, :] / rn[..., None, None] ** 2
+    expect = -np.log(rn)[..., None, None] * np.eye(2) + rr
     assert np.abs(g - expect).max() < 1e-13
     assert channel_green(np.zeros((5, 2)), np.array([[1.0, 0.1]]), 3.0).shape == (5, 2, 2)
 

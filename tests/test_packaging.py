@@ -108,6 +108,26 @@ def test_docker_cmd_runs_the_readme_serve_command():
     assert re.search(r"^ENV\b[^#]*PAIRFLOW_ORIGIN=", dockerfile(), flags=re.M | re.S)
 
 
+def test_docker_copies_every_folder_the_package_is_built_from():
+    # a folder missing from the build context makes `pip install .` in the image fail, which no
+    # test here can build to see
+    sources = {d.split("/")[0] for d in pyproject()["tool"]["setuptools"]["package-dir"].values()}
+    copied = set(re.findall(r"^COPY\s+(\S+)\s+\./", dockerfile(), flags=re.M))
+    assert sources and sources <= copied, sources - copied
+    # the image's warm-up imports name modules the package has
+    import importlib.util
+
+    warm = re.findall(r"from (pairflow[\w.]*) import", dockerfile())
+    assert warm and all(importlib.util.find_spec(m) is not None for m in warm), warm
+
+
+def test_ci_lints_and_type_checks_before_the_tests():
+    ci = (ROOT / ".ci" / "run").read_text()
+    lint, types, tests = (ci.index("ruff check"), ci.index("mypy"),
+                          ci.index('bash -c "set -euo pipefail; $test_cmd"'))
+    assert lint < tests and types < tests
+
+
 def test_docker_image_is_checked_and_configured():
     text = dockerfile()
     assert re.search(r"^HEALTHCHECK\b.*\n?.*/liveness", text, flags=re.M)

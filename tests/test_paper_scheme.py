@@ -88,7 +88,7 @@ def test_fd_geometry_tangent_normal_and_weights():
 
 
 def test_vesicle_force_vanishes_on_a_circle_at_tension_one_half():
-    """(c_ss + c³/2) n − cζ n + ζ_s t = 0 for c = 1, ζ = 1/2 (stepper-notes.md's sign check)."""
+    """(c_ss + c³/2) n − cζ n + ζ_s t = 0 for c = 1, ζ = 1/2 (docs/stepper.md's sign check)."""
     N, T = 48, 1e4
     X = Curve.circle(1.0, N).nodes
     chord = 2.0 * np.sin(np.pi / N)

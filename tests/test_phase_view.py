@@ -1,8 +1,8 @@
-"""The explorer's Phase diagram view (app.explorer.phase): the diagram files, what the sources
-hold, tapping a point, the moving point, "Recompute this W" (synthetic and real scans), and the
-view in Debian's chromium.
+"""The explorer's Phase diagram view (app.explorer.phase, .diagrams, .scan): the diagram files,
+what the sources hold, tapping a point, the moving point, "Recompute this W" (synthetic and real
+scans), and the view in Debian's chromium.
 
-The precomputed diagrams are synthetic, written to a temporary directory: ``phase.STATIC_DIR``
+The precomputed diagrams are synthetic, written to a temporary directory: ``diagrams.STATIC_DIR``
 is monkeypatched for the in-process page, the ``PAIRFLOW_STATIC_DIR`` variable for the served one.
 """
 from __future__ import annotations
@@ -18,13 +18,16 @@ import pytest
 from bokeh.models import Line
 from test_explorer import SMALL, click, new_page, series_after_pause, small_page, wait_state
 
-from pairflow.app.explorer import phase
+from pairflow.app.explorer import diagrams, phase
 from pairflow.app.explorer.page import create_app
 from pairflow.app.explorer.phase import ScanJob, available, nearest
 from pairflow.app.explorer.slots import RunSlots
+from pairflow.app.explorer.status import ScanState
 from pairflow.app.explorer.worker import live_workers, warm_up
 from pairflow.solver import branches
-from pairflow.solver.branches import Branch, Fold, PhaseDiagram
+from pairflow.solver.branches import Branch
+from pairflow.solver.folds import Fold
+from pairflow.solver.phase_diagram import PhaseDiagram
 from pairflow.solver.scene import Scene
 from pairflow.solver.simulation import History
 
@@ -52,7 +55,7 @@ def write(directory, d: PhaseDiagram) -> None:
 def static(tmp_path, monkeypatch):
     """An empty diagram directory the in-process loader reads (the variable unset)."""
     monkeypatch.delenv(phase.STATIC_ENV, raising=False)
-    monkeypatch.setattr(phase, "STATIC_DIR", tmp_path)
+    monkeypatch.setattr(diagrams, "STATIC_DIR", tmp_path)
     return tmp_path
 
 
@@ -127,9 +130,9 @@ def test_the_installed_diagrams_are_the_pairflow_static_package():
     # the shipped diagrams are found in the installed data package, whatever the working directory
     import pairflow.static
 
-    assert phase._default_static_dir() == Path(pairflow.static.__file__).parent
+    assert diagrams._default_static_dir() == Path(pairflow.static.__file__).parent
     shipped = sorted(p.name for p in (ROOT / "static").glob("phase_diagram_*.json"))
-    found = sorted(f.path.name for f in available(phase._default_static_dir())[0])
+    found = sorted(f.path.name for f in available(diagrams._default_static_dir())[0])
     assert shipped and found == shipped
 
 
@@ -140,7 +143,7 @@ def test_the_sources_hold_exactly_the_branch_points_and_the_fold(diagram):
     page = new_page()  # vesicle, Ca = 10: the diagram's
     v = page.phase
     got = sorted(zip(v.points.data["W"], v.points.data["delta_x"], v.points.data["stable"],
-                     v.points.data["branch"]))
+                     v.points.data["branch"], strict=True))
     want = sorted((p["W"], p["delta_x"], p["stable"], p["branch"]) for p in diagram.points())
     assert got == want and len(got) == 9
     # the error bars: finite errors as whiskers, the unknown one none
@@ -245,7 +248,7 @@ def test_recompute_overlays_the_scan_of_a_synthetic_evaluator(diagram):
     assert [z.delta_x for z in scan.zeros] == pytest.approx([5.0, 8.0], abs=0.02)
     assert list(v.scan_zeros.data["W"]) == [6.0, 6.0]
     assert list(v.scan_zeros.data["delta_x"]) == [z.delta_x for z in scan.zeros]
-    assert v.scan_zeros.data["fill"] == ["white", phase.SCAN_COLOUR]  # unstable open
+    assert v.scan_zeros.data["fill"] == ["white", diagrams.SCAN_COLOUR]  # unstable open
     assert list(v.scan_samples.data["delta_x"]) == [s.delta_x for s in scan.samples]
     assert list(v.scan_samples.data["delta_u"]) == [s.delta_u for s in scan.samples]
     assert any(s.startswith("computing W = 6 R (") for s in seen)
@@ -303,7 +306,7 @@ def test_stopping_the_session_stops_the_scan_and_delivers_nothing_more(static):
     deadline = time.monotonic() + 10
     while not updates and time.monotonic() < deadline:
         time.sleep(0.01)
-    assert updates[-1].state == "computing"
+    assert updates[-1].state == ScanState.COMPUTING
     threading.Timer(0.2, GatedCurve.gate.set).start()
     n = len(updates)
     job.stop()
@@ -326,10 +329,10 @@ def test_a_busy_host_queues_the_threaded_scan_until_a_slot_frees():
     deadline = time.monotonic() + 10
     while not updates and time.monotonic() < deadline:
         time.sleep(0.01)
-    assert updates[0].state == "queued"
+    assert updates[0].state == ScanState.QUEUED
     slots.release("someone")
     job._thread.join(10)
-    assert updates[-1].state == "done" and len(updates[-1].scan.zeros) == 2
+    assert updates[-1].state == ScanState.DONE and len(updates[-1].scan.zeros) == 2
 
 
 # --- end to end --------------------------------------------------------------------------------
@@ -423,7 +426,7 @@ def test_phase_diagram_renders_follows_the_run_and_a_click_loads_a_point(phase_u
     wait_phase(page, "s.current[0] === 12")
     # "Recompute this W" in the server's scan thread, held pairs replaced by FakeCurve: the
     # progress and the result come back through the document's next-tick callbacks
-    monkeypatch.setattr(branches, "_HeldCurve", FakeCurve)
+    monkeypatch.setattr(branches, "HeldCurve", FakeCurve)
     page.locator("button", has_text="Recompute this W").first.click()
     page.get_by_text("done, W = 12 R: 2 stationary point(s)").first.wait_for(timeout=30_000)
     wait_phase(page, "s.zeros === 2 && s.samples > 10")

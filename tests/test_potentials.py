@@ -11,8 +11,10 @@ from pairflow.solver.greens import channel_green_reference, free_space_green, ke
 
 
 def star(N, center=(0.0, 0.0)):
-    r = lambda t: 1.0 + 0.2 * np.cos(5 * t)
-    return Curve.from_function(lambda t: (center[0] + r(t) * np.cos(t), center[1] + r(t) * np.sin(t)), N)
+    def r(t):
+        return 1.0 + 0.2 * np.cos(5 * t)
+    return Curve.from_function(
+        lambda t: (center[0] + r(t) * np.cos(t), center[1] + r(t) * np.sin(t)), N)
 
 
 def density(curve):
@@ -168,7 +170,8 @@ def test_dense_operator_equals_matrix_free_product(W):
     dense = A @ np.r_[fa.ravel(), fb.ravel()]
     free = P.single_layer_apply([a, b], [fa, fb], W)
     # the products may take the grid path for the smooth part: equal to the table's accuracy
-    assert np.abs(dense - np.r_[free[0].ravel(), free[1].ravel()]).max() < 1e-9 * np.abs(dense).max()
+    matfree = np.r_[free[0].ravel(), free[1].ravel()]
+    assert np.abs(dense - matfree).max() < 1e-9 * np.abs(dense).max()
     tg = np.array([[0.0, 0.0], [0.05, 0.1], [-1.6, 0.2]])
     M = P.interaction_matrix(tg, b, W)
     assert np.abs(M @ fb.ravel() - P.induced_velocity(tg, [b], [fb], W).ravel()).max() < 1e-9

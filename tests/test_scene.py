@@ -6,8 +6,10 @@ polygon shoelace formula), not from the module under test.
 import json
 import math
 import re
+from pathlib import Path
 
 import numpy as np
+import param
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -16,14 +18,7 @@ from scipy.optimize import brentq
 from scipy.special import ellipe
 
 from pairflow.solver.curve import Curve
-from pairflow.solver.scene import (
-    KINDS,
-    SCHEMES,
-    PhysicalUnits,
-    Scene,
-    SceneError,
-    physical_units,
-)
+from pairflow.solver.scene import KINDS, SCHEMES, Scene, SceneError
 
 NU = 0.65
 
@@ -96,13 +91,13 @@ def assert_round_trip(s):
     back = Scene.from_json(text)
     assert back.to_dict() == s.to_dict()
     assert back.to_json() == text
-    for k, v in s.to_dict().items():
+    for k in s.to_dict():
         if k == "version":
             continue
         got = getattr(back, k)
         if k == "contours":
             assert len(got) == len(s.contours)
-            for g, c in zip(got, s.contours):
+            for g, c in zip(got, s.contours, strict=True):
                 np.testing.assert_array_equal(g, c)
         else:
             assert got == getattr(s, k), k
@@ -346,7 +341,8 @@ def test_gap_below_two_ds_refused_and_the_hint_is_sufficient():
 def test_three_particles_every_pair_checked():
     # non-neighbours: particle 0 and 2 collide through large offsets while 0-1, 1-2 are fine
     with pytest.raises(SceneError, match="particles 0 and 2"):
-        Scene(kind="drop", n_particles=3, dx0=1.05, shape="circle", W=None, x2_offset=[0.0, 2.7, 0.0])
+        Scene(kind="drop", n_particles=3, dx0=1.05, shape="circle", W=None,
+              x2_offset=[0.0, 2.7, 0.0])
     Scene(kind="drop", n_particles=3, dx0=1.05, shape="circle", W=None, x2_offset=[0.0, 2.7, 5.4])
 
 
@@ -479,7 +475,7 @@ def test_reduced_area_one_ulp_below_one():
 def test_paper_ellipse_axes():
     c = Scene(n_particles=1).initial_curves()[0]
     ext = c.nodes.max(axis=0) - c.nodes.min(axis=0)
-    np.testing.assert_allclose(ext / 2, [1.75725, 0.56907], atol=5e-6)  # physics.md
+    np.testing.assert_allclose(ext / 2, [1.75725, 0.56907], atol=5e-6)  # docs/physics.md
     assert c.perimeter == pytest.approx(7.79333, abs=5e-6)
 
 
@@ -490,7 +486,10 @@ def test_equal_arclength_option():
     # the exact ellipse's arclength between consecutive nodes is perimeter/N
     t = np.unwrap(np.arctan2(rel[:, 1] / B, rel[:, 0] / A))
     t = np.append(t, t[0] + 2 * math.pi)
-    speed = lambda u: np.hypot(A * np.sin(u), B * np.cos(u))
+
+    def speed(u):
+        return np.hypot(A * np.sin(u), B * np.cos(u))
+
     arcs = [quad(speed, t[k], t[k + 1], epsabs=1e-14)[0] for k in range(64)]
     # to the resolution of the speed's Fourier series at N = 64 (its branch points are at
     # Im θ = atanh(b/a) ≈ 0.34, so ~e^(-0.34·32)); the default sampling varies by a factor a/b
@@ -540,6 +539,50 @@ def test_batched_update_is_all_or_nothing():
     assert s.n_particles == 3 and s.x2_offset == [0.0, 0.1, -0.1]
 
 
+def test_refusal_inside_batch_call_watchers_restores_the_batch():
+    s = Scene(W=2.0)
+    seen = []
+    s.param.watch(lambda *ev: seen.extend((e.name, e.new) for e in ev), ["W", "N"])
+    with param.parameterized.batch_call_watchers(s):
+        s.W = 4.0
+        with pytest.raises(SceneError, match="N=3"):
+            s.N = 3
+        assert s.W == 2.0  # already restored, inside the batch
+    assert (s.W, s.N) == (2.0, 64)
+    assert dict(seen).get("W", 2.0) == 2.0  # watchers end on the restored value, if told at all
+
+
+def test_a_failed_batch_leaves_nothing_to_undo_later():
+    s = Scene(W=2.0)
+    with pytest.raises(SceneError):
+        s.param.update(W=3.0, N=63)
+    s.param.update(W=5.0, N=96)  # valid: the refused batch's W must not come back
+    assert (s.W, s.N) == (5.0, 96)
+    with pytest.raises(SceneError, match="overlap"):
+        s.param.update(W=6.0, dx0=1.0)
+    assert (s.W, s.dx0) == (5.0, 4.0)  # the last valid state, not the one before the failed batch
+
+
+def test_validate_after_discard_events_checks_the_linked_rules():
+    s = Scene(W=2.0)
+    with param.parameterized.discard_events(s):
+        s.W = 1.5  # no watcher runs: the linked rules are not checked here
+    with pytest.raises(SceneError, match="too narrow"):
+        s.validate()
+    s.W = 3.0
+    s.validate()
+    with pytest.raises(SceneError):
+        s.N = 63
+    assert s.W == 3.0  # a refusal does not go back past the last valid state
+
+
+def test_the_scene_leaves_params_private_state_alone():
+    import pairflow.solver.scene as scene_module
+
+    source = Path(scene_module.__file__).read_text()
+    assert not re.search(r"\.param\._|\._events\b|_state_watchers|_param__private", source)
+
+
 def test_update_and_replace():
     s = Scene()
     t = s.replace(dx0=10.0, W=13.0)
@@ -555,27 +598,7 @@ def test_update_and_replace():
     assert s.copy().to_dict() == s.to_dict()
 
 
-# --- presets and units ------------------------------------------------------------------------
-
-
-def test_presets_are_the_papers():
-    p = Scene.presets()
-    assert set(p) == {"accuracy W=2", "W=20", "unbounded", "W=13 short branch",
-                      "W=13 long branch", "W=3", "W=6", "W=15.25", "drops Ca=0.3"}
-    for name, s in p.items():
-        assert s.N == 64 and s.n_particles == 2, name
-        s.validate()
-    assert p["accuracy W=2"].W == 2.0 and p["accuracy W=2"].Ca == 10.0
-    assert p["unbounded"].W is None
-    assert (p["W=13 short branch"].W, p["W=13 short branch"].dx0) == (13.0, 2.2)
-    assert (p["W=13 long branch"].W, p["W=13 long branch"].dx0) == (13.0, 10.0)
-    assert (p["W=3"].W, p["W=3"].dx0) == (3.0, 3.9)
-    assert p["W=6"].W == 6.0
-    assert (p["W=15.25"].W, p["W=15.25"].dx0) == (15.25, 10.0)
-    d = p["drops Ca=0.3"]
-    assert (d.kind, d.Ca, d.W) == ("drop", 0.3, 6.0)
-    assert all(s.kind == "vesicle" and s.Ca == 10.0 and s.nu == 0.65
-               for n, s in p.items() if n != "drops Ca=0.3")
+# --- presets --------------------------------------------------------------------------------------
 
 
 def test_short_branch_preset_starts_across_the_flow():
@@ -583,17 +606,3 @@ def test_short_branch_preset_starts_across_the_flow():
     ext = c[0].nodes.max(axis=0) - c[0].nodes.min(axis=0)
     np.testing.assert_allclose(ext / 2, [B, A], rtol=1e-9)
     assert c[0].reduced_area == pytest.approx(NU, rel=1e-10)
-
-
-def test_physical_units():
-    u = physical_units()
-    assert isinstance(u, PhysicalUnits)
-    assert (u.R_m, u.tau_c_s) == (3e-6, 0.25)
-    assert u.length_um == pytest.approx(3.0)
-    assert u.velocity_um_per_s == pytest.approx(12.0)
-    assert u.seconds(100.0) == pytest.approx(25.0)
-    assert u.micrometres(2.53) == pytest.approx(7.59)
-    assert u.shear_rate_per_s(10.0) == pytest.approx(40.0)
-    assert physical_units(tau_c_s=0.1).shear_rate_per_s(10.0) == pytest.approx(100.0)
-    with pytest.raises(ValueError, match="tau_c_s=0"):
-        physical_units(tau_c_s=0)

@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from pairflow.solver import blas
 from pairflow.solver import simulation as S
 from pairflow.solver.curve import Curve
 from pairflow.solver.scene import Scene
@@ -27,7 +28,7 @@ def test_moving_frame_keeps_every_digit_far_down_the_channel():
     for _ in range(5):
         a.step()
         b.step()
-    for ca, cb in zip(a.state.curves, b.state.curves):
+    for ca, cb in zip(a.state.curves, b.state.curves, strict=True):
         assert np.array_equal(ca.nodes, cb.nodes)
     assert a.delta_x() == b.delta_x()
     lab_a, lab_b = a.state_lab(), b.state_lab()
@@ -98,7 +99,7 @@ def test_a_bad_step_stops_with_a_reason_and_keeps_the_last_good_state(monkeypatc
     assert sim.step() is False
     assert sim.stopped is not None and sim.stopped.reason == reason
     assert "Recover" in str(sim.stopped)
-    assert all(np.array_equal(g, c.nodes) for g, c in zip(good, sim.state.curves))
+    assert all(np.array_equal(g, c.nodes) for g, c in zip(good, sim.state.curves, strict=True))
     assert len(sim.history) == n
     assert sim.step() is False  # stays stopped
 
@@ -114,10 +115,10 @@ def test_the_mirror_reduced_step_equals_the_full_step(kind):
     fz = S.stepper.freeze(st, sim.kind, sim.greens, sc.Ca, sc.W, mirror=True)
     assert fz.SL[0, 0].shape[0] == 2 * (32 // 2 + 1)  # only the kept nodes' rows are built
     half = S.stepper.solve_step(st, fz, 0.02)
-    for a, b in zip(full.curves, half.curves):
+    for a, b in zip(full.curves, half.curves, strict=True):
         assert np.abs(a.nodes - b.nodes).max() < 1e-12
         assert S.mirror_asymmetry(b) == 0.0
-    for a, b in zip(full.multipliers, half.multipliers):
+    for a, b in zip(full.multipliers, half.multipliers, strict=True):
         assert a.shape == b.shape
         assert np.abs(a - b).max(initial=0.0) <= 1e-9 * max(1.0, np.abs(a).max(initial=0.0))
 
@@ -155,7 +156,7 @@ def test_paper_scheme_runs_through_simulation_and_agrees_with_ours():
     assert paper.state.t == pytest.approx(0.05)
     assert len(paper.history) > 10 * len(ours.history)  # the explicit scheme's many small steps
     assert abs(ours.delta_x() - paper.delta_x()) < 1e-3
-    for a, b in zip(ours.state_lab(), paper.state_lab()):
+    for a, b in zip(ours.state_lab(), paper.state_lab(), strict=True):
         ca, cb = Curve(a).centroid, Curve(b).centroid
         assert np.abs(ca - cb).max() < 2e-3
 
@@ -182,8 +183,8 @@ def test_steps_in_any_thread_run_on_one_blas_thread():
     from pairflow.solver import simulation as S
 
     def threads_inside():
-        with S._one_blas_thread():
-            return [c.get_num_threads() for c in S._blas_controller().lib_controllers
+        with blas.one_blas_thread():
+            return [c.get_num_threads() for c in blas.blas_controller().lib_controllers
                     if c.user_api == "blas"]
 
     sim = S.Simulation(Scene(kind="vesicle", W=6.0, Ca=10.0, N=32, dx0=5.0))

@@ -111,7 +111,7 @@ def test_held_sweep_continues_branches_and_locates_the_fold(tmp_path, monkeypatc
     from pairflow.solver import branches
 
     curve, calls = synthetic()
-    monkeypatch.setattr(branches, "_HeldCurve", curve)
+    monkeypatch.setattr(branches, "HeldCurve", curve)
     specs = sweep.scan_specs(BASE, ["vesicle"], [10.0], [11.0, 12.0, 13.0, 14.0], {})
     out = sweep.sweep(specs, tmp_path)
     assert not out["failures"] and out["tasks"] == 5  # four scans and one fold

@@ -2,10 +2,16 @@
 streams particle contours, streamlines and ΔX(t) to Bokeh plots.
 
 - :mod:`.model` — the scene parameters (widgets), accuracy presets, the paper's reference numbers;
-- :mod:`.worker` — the per-session simulation thread and the frames it hands to the page;
+- :mod:`.run` — the state of one run: simulation, status, decimated ΔX(t) points, rates;
+- :mod:`.frames` — the :class:`~.frames.Frame` of plain arrays built from a run for the page;
+- :mod:`.worker` — the per-session simulation thread and its commands;
+- :mod:`.mailbox` — the single-slot "latest wins" hand-over from a thread to the document;
+- :mod:`.status` — the run's and the scan's states (string enums);
 - :mod:`.slots` — the host-wide cap on running simulations (``--max-running``);
-- :mod:`.streamlines` — stream function ψ on a grid, whose iso-lines are the streamlines;
+- :mod:`.streamlines` — which iso-lines of ψ to draw (the field: :mod:`solver.flowfield`);
 - :mod:`.plots` — the Bokeh figures and how a frame updates them;
+- :mod:`.diagrams` — the precomputed phase diagrams and the data drawn from them;
+- :mod:`.scan` — "Recompute this W" in a background thread;
 - :mod:`.phase` — the "Phase diagram" view: precomputed branches, the running scene on them,
   a scan of the current W on demand;
 - :mod:`.page` — one session: controls, plots, worker (:func:`create_app`).

@@ -1,5 +1,6 @@
-"""The explorer's scene model: the parameters a user sets (they become widgets), the accuracy
-presets, the paper's scenes and its reported numbers (the reference lines of the ΔX(t) plot).
+"""The explorer's scene model: the parameters a user sets (they become widgets) and the accuracy
+presets. The scene fields' bounds, steps and labels are solver.fields'; the paper's scenes and
+its reported numbers (the reference lines of the ΔX(t) plot) are solver.paper's, re-exported.
 
 :meth:`ExplorerModel.scene` turns the parameters into a validated :class:`solver.scene.Scene`
 (or raises its :class:`~solver.scene.SceneError`, whose message names the value and the limit).
@@ -9,11 +10,18 @@ in ``base`` so that a downloaded scene JSON, uploaded again, reproduces the run 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import param
 
+from pairflow.solver.fields import TABLE, param_for
+from pairflow.solver.greens import is_unbounded
+from pairflow.solver.paper import Reference, paper_reference
+from pairflow.solver.paper import presets as paper_presets
 from pairflow.solver.scene import Scene, SceneError
+from pairflow.solver.units import UNIT_SYSTEMS
+
+__all__ = ["ExplorerModel", "ACCURACY", "AS_LOADED", "CUSTOM", "DEFAULT_PRESET", "SPEEDS",
+           "FIELDS_SHOWN", "UNITS", "Reference", "paper_reference", "presets"]
 
 ACCURACY = {
     # N = 64 with a loose tolerance: the default scene's 120 τc in 5.3 s on one core (22.6 τc
@@ -30,85 +38,50 @@ DEFAULT_PRESET = "W=15.25"
 SPEEDS = {"as fast as possible": math.inf, "10 τc/s": 10.0, "2 τc/s": 2.0, "0.5 τc/s": 0.5}
 FIELDS_SHOWN = {"induced (u − u∞)": "induced", "co-moving (u − U_pair)": "co-moving",
                 "total (u)": "total", "none": None}
-UNITS = ("dimensionless (R, τc)", "red blood cell (µm, s)")
+UNITS = UNIT_SYSTEMS
 _WIDGET_FIELDS = ("kind", "W", "Ca", "nu", "n_particles", "dx0", "shape", "t_end")
-
-
-@dataclass(frozen=True)
-class Reference:
-    """A number the paper reports for a scene: ΔX reaches ``delta_x`` (at ``t`` if given)."""
-
-    delta_x: float
-    t: float | None
-    text: str
-
-
-def paper_reference(scene: Scene) -> Reference | None:
-    """The paper's reported ΔX for ``scene`` (physics.md's table), if it has one.
-
-    Only for two vesicles of reduced area 0.65 at the paper's Ca = 10; the stationary values hold
-    for any initial distance on their branch, the timed ones for the quoted ΔX_init.
-    """
-    if (scene.kind != "vesicle" or scene.n_particles != 2 or abs(scene.nu - 0.65) > 1e-9
-            or abs(scene.Ca - 10.0) > 1e-9):
-        return None
-    W, dx0 = scene.W, scene.dx0
-
-    def near(a, b):
-        return a is not None and abs(a - b) < 1e-9
-
-    if W is None:
-        return Reference(2.4, None, "unbounded flow, earlier work: ΔX_f ≈ 2.4")
-    if near(W, 2.0):
-        return Reference(5.83, None, "paper, W = 2: ΔX_f = 5.83")
-    if near(W, 20.0):
-        return Reference(2.53, None, "paper, W = 20: ΔX_f ≈ 2.53")
-    if near(W, 13.0):
-        if dx0 < 8.5:
-            return Reference(3.4, None, "paper, W = 13, short branch: ΔX_f ≈ 3.4")
-        return Reference(23.0, 25000.0, "paper, W = 13, long branch: ΔX ≈ 23 at 25 000 τc")
-    if near(W, 3.0):
-        return Reference(5.0, None, "paper, W = 3: ΔX_f ≈ 5")
-    if near(W, 6.0):
-        return Reference(dx0 - 1.4, 7000.0, "paper, W = 6: ΔX shrinks by ≈ 1.4 in ≈ 7000 τc")
-    if near(W, 15.25):
-        return Reference(dx0 - 7.2, 120.0, "paper, W = 15.25: ΔX shrinks by ≈ 7.2 in ≈ 120 τc")
-    return None
+"""The scene fields that have a widget; their bounds, steps and labels are solver.fields'."""
 
 
 def presets() -> dict[str, Scene]:
-    """The paper's scenes (:meth:`Scene.presets`), built once."""
+    """The paper's scenes (:func:`solver.paper.presets`), built once."""
     global _PRESETS
     if _PRESETS is None:
-        _PRESETS = Scene.presets()
+        _PRESETS = paper_presets()
     return _PRESETS
 
 
 _PRESETS: dict[str, Scene] | None = None
 
 
-class ExplorerModel(param.Parameterized):
-    """What the user chooses. Limits are loose on purpose: the Scene's validation refuses what
-    cannot run, with a message that names the value and the limit."""
+def _widget(name: str, **overrides):
+    """The parameter of scene field ``name`` (solver.fields), starting at the default preset's
+    value; ``W`` never None (the unbounded flow is its own checkbox)."""
+    value = getattr(presets()[DEFAULT_PRESET], name)
+    if name == "W":
+        overrides["allow_None"] = False
+        value = TABLE["W"].default if is_unbounded(value) else value
+    return param_for(name, default=value, **overrides)
 
-    preset = param.Selector(default=DEFAULT_PRESET, objects=[CUSTOM, *Scene.presets()],
-                            doc="One of the paper's scenes (physics.md's table)")
-    kind = param.Selector(default="vesicle", objects=["vesicle", "drop"], label="Particle")
+
+class ExplorerModel(param.Parameterized):
+    """What the user chooses. The scene fields' widgets refuse only what their field refuses on
+    its own (solver.fields); the rules linking fields are the Scene's, whose message names the
+    value and the limit."""
+
+    preset = param.Selector(default=DEFAULT_PRESET, objects=[CUSTOM, *presets()],
+                            doc="One of the paper's scenes (solver.paper)")
+    kind = _widget("kind")
     unbounded = param.Boolean(default=False, label="Unbounded flow (no walls)")
-    W = param.Number(default=15.25, bounds=(0.0, None), inclusive_bounds=(False, True),
-                     step=0.25, label="Channel width W (R)")
-    Ca = param.Number(default=10.0, bounds=(0.0, None), inclusive_bounds=(False, True),
-                      step=0.5, label="Capillary number Ca")
-    dx0 = param.Number(default=10.0, bounds=(0.0, None), inclusive_bounds=(False, True),
-                       step=0.25, label="Initial separation ΔX_init (R)")
-    nu = param.Number(default=0.65, bounds=(0.0, 1.0), step=0.01, label="Reduced area ν")
-    n_particles = param.Integer(default=2, bounds=(1, 32), label="Number of particles")
-    shape = param.Selector(default="ellipse", objects=["ellipse", "circle", "contour"],
-                           label="Initial shape")
+    W = _widget("W")
+    Ca = _widget("Ca")
+    dx0 = _widget("dx0")
+    nu = _widget("nu")
+    n_particles = _widget("n_particles")
+    shape = _widget("shape")
     accuracy = param.Selector(default="draft", objects=[*ACCURACY, AS_LOADED],
                               label="Accuracy (N, tol)")
-    t_end = param.Number(default=120.0, bounds=(0.0, None), inclusive_bounds=(False, True),
-                         label="Pause at t (τc)")
+    t_end = _widget("t_end", label="Pause at t (τc)")
     speed = param.Selector(default="as fast as possible", objects=list(SPEEDS),
                            label="Playback speed")
     field = param.Selector(default="induced (u − u∞)", objects=list(FIELDS_SHOWN),
@@ -148,7 +121,7 @@ class ExplorerModel(param.Parameterized):
         d = scene.to_dict()
         d.pop("version", None)
         values = {k: d[k] for k in _WIDGET_FIELDS}
-        values["unbounded"] = d["W"] is None or d["W"] == "inf"
+        values["unbounded"] = is_unbounded(scene.W)
         values["W"] = self.W if values["unbounded"] else float(d["W"])
         match = [k for k, v in ACCURACY.items()
                  if v["N"] == scene.N and v["tol"] == scene.tol]

@@ -16,18 +16,22 @@ import math
 import numpy as np
 import panel as pn
 
+from pairflow.solver.greens import is_unbounded
 from pairflow.solver.scene import Scene, SceneError
 
+from .frames import Frame
 from .model import ACCURACY, ExplorerModel, paper_reference
 from .phase import PhaseView
 from .plots import ExplorerPlots
 from .slots import SLOTS, RunSlots
-from .worker import Frame, Worker
+from .status import RunStatus
+from .worker import Worker
 
 _SCENE_PARAMS = ("kind", "unbounded", "W", "Ca", "dx0", "nu", "n_particles", "shape",
                  "accuracy", "t_end")
-_STATUS_COLOURS = {"running": "#2a7d2a", "queued": "#b8860b", "paused": "#1f4e8c",
-                   "starting": "#555555", "stopped": "#b03a2e", "error": "#b03a2e"}
+_STATUS_COLOURS = {RunStatus.RUNNING: "#2a7d2a", RunStatus.QUEUED: "#b8860b",
+                   RunStatus.PAUSED: "#1f4e8c", RunStatus.STARTING: "#555555",
+                   RunStatus.STOPPED: "#b03a2e", RunStatus.ERROR: "#b03a2e"}
 
 
 def _fmt(v, spec=".3g", unit="") -> str:
@@ -105,10 +109,10 @@ class ExplorerPage:
         }
         self.w["W"].disabled = m.unbounded
         m.param.watch(lambda e: setattr(self.w["W"], "disabled", e.new), ["unbounded"])
-        self.run_button = W.Button(name="▶ Run", color="success", width=70)
-        self.pause_button = W.Button(name="❚❚ Pause", color="primary", width=80)
-        self.step_button = W.Button(name="Step", width=60)
-        self.reset_button = W.Button(name="⟲ Reset", color="warning", width=70)
+        self.run_button = W.Button(label="▶ Run", color="success", width=70)
+        self.pause_button = W.Button(label="❚❚ Pause", color="primary", width=80)
+        self.step_button = W.Button(label="Step", width=60)
+        self.reset_button = W.Button(label="⟲ Reset", color="warning", width=70)
         self.run_button.on_click(lambda e: self.run())
         self.pause_button.on_click(lambda e: self.worker.pause())
         self.step_button.on_click(lambda e: self.worker.step(1))
@@ -209,8 +213,8 @@ class ExplorerPage:
         self.dx_pane.object = self.plots.dx_log if event.new else self.plots.dx_linear
 
     def _show_error(self, exc: Exception) -> None:
-        self.alert.object = (f"**Not applied — {html.escape(str(exc), quote=False)}**\n\nThe run keeps the "
-                             "last valid scene.")
+        reason = html.escape(str(exc), quote=False)
+        self.alert.object = f"**Not applied — {reason}**\n\nThe run keeps the last valid scene."
         self.alert.visible = True
 
     def _hide_error(self) -> None:
@@ -218,7 +222,7 @@ class ExplorerPage:
         self.alert.object = ""
 
     def _describe(self, scene: Scene) -> None:
-        W = "unbounded flow" if scene.W is None else f"W = {scene.W:g} R"
+        W = "unbounded flow" if is_unbounded(scene.W) else f"W = {scene.W:g} R"
         ref = paper_reference(scene)
         self.scene_note.object = (
             f"<div style='color:#444'>{scene.n_particles} {scene.kind}(s), {W}, Ca = "
@@ -241,7 +245,7 @@ class ExplorerPage:
         self.phase.show_frame(frame)
         colour = _STATUS_COLOURS.get(frame.status, "#555555")
         msg = f": {html.escape(frame.message)}" if frame.message else ""
-        if frame.status == "error":
+        if frame.status == RunStatus.ERROR:
             msg = ": " + html.escape(frame.message.split("\n\n")[0])
         s = self.plots.scales
         self.status.object = (
@@ -256,7 +260,8 @@ class ExplorerPage:
                 f"<tr><td>simulated time</td><td>{_fmt(frame.t * s.T, '.5g', s.time)}</td></tr>"
                 f"<tr><td>steps</td><td>{st['steps']} (rejected {st['rejected']})</td></tr>"
                 f"<tr><td>steps / s</td><td>{_fmt(st['steps_per_s'], '.3g')}</td></tr>"
-                f"<tr><td>{s.time} / s (wall)</td><td>{_fmt(st['tau_per_s'] * s.T, '.3g')}</td></tr>"
+                f"<tr><td>{s.time} / s (wall)</td>"
+                f"<td>{_fmt(st['tau_per_s'] * s.T, '.3g')}</td></tr>"
                 f"<tr><td>Δt</td><td>{_fmt(st['dt'] * s.T, '.3g', s.time)}</td></tr>"
                 f"<tr><td>area error</td><td>{_fmt(st['area_err'], '.2e')}</td></tr>"
                 f"<tr><td>perimeter error</td><td>{_fmt(st['perimeter_err'], '.2e')}</td></tr>"

@@ -2,345 +2,64 @@
 channel width W (the paper's Figs. 9, 11, 14, 17), the running scene placed on it, and a scan of
 the current W recomputed on demand.
 
-- The diagrams are precomputed (:class:`solver.branches.PhaseDiagram` as JSON,
-  ``static/phase_diagram_<kind>_Ca<Ca:g>.json``): a full diagram costs tens of minutes of CPU,
-  far too much to compute per session. The directory is :data:`STATIC_DIR` (the installed
-  package ``pairflow_static`` outside the source tree), or the environment
-  variable ``PAIRFLOW_STATIC_DIR`` (:data:`STATIC_ENV`) when set (tests, deployments that keep
-  the data elsewhere). Of the diagrams there, the view shows the one of the scene's kind with the
-  nearest Ca (nearest in log Ca: the diagrams span decades of Ca) and says so when Ca differs.
+- The diagram files and the data drawn from them: :mod:`.diagrams`. Of the precomputed diagrams
+  the view shows the one of the scene's kind with the nearest Ca, and says so when Ca differs.
 - Tapping a diagram point only sets the model's parameters (kind, Ca, W, ΔX_init): the page's
   usual path then validates the scene, shows a refusal as for typed input, and restarts the
   worker with it.
-- "Recompute this W" runs :func:`solver.branches.scan_width` in a background thread
-  (:class:`ScanJob`, one per session, holding a run slot like a simulation) and hands its
-  progress to the document through ``doc.add_next_tick_callback``, as the worker does with
-  frames; without a document (unit tests) it runs synchronously on the caller's thread.
+- "Recompute this W" runs a :class:`.scan.ScanJob` (a background thread when served) whose
+  progress comes back through the document's next-tick callbacks.
 
 The diagram is drawn in the solver's units (R) whatever the page's unit choice: it is a map of
 dimensionless parameters, and its files are in R.
 """
 from __future__ import annotations
 
-import functools
 import html
 import math
-import os
-import threading
-import time
 from collections.abc import Callable
-from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import panel as pn
 from bokeh.models import ColumnDataSource, HoverTool, Span, TapTool, Whisker
 from bokeh.plotting import figure
 
-from pairflow.solver import branches
-from pairflow.solver.branches import PhaseDiagram, WidthScan
+from pairflow.solver.branches import WidthScan
+from pairflow.solver.greens import is_unbounded
 
+from .diagrams import (
+    PATTERN,
+    SCAN_COLOUR,
+    STABLE_COLOUR,
+    STATIC_ENV,
+    UNSTABLE_COLOUR,
+    DiagramFile,
+    available,
+    branch_lines,
+    branch_points,
+    fold_points,
+    nearest,
+    sample_points,
+    static_dir,
+    zero_points,
+)
+from .scan import ScanJob, ScanUpdate
 from .slots import SLOTS, RunSlots
+from .status import ScanState
 
+# the names other modules and tests reach through this view's module
+__all__ = ["PhaseView", "ScanJob", "ScanUpdate", "available", "nearest", "static_dir",
+           "STATIC_ENV"]
 
-def _default_static_dir() -> Path:
-    """The data package :mod:`pairflow.static` (the repository's ``static/``, installed)."""
-    import pairflow.static
-
-    return Path(pairflow.static.__file__).parent
-
-
-STATIC_DIR = _default_static_dir()
-"""Where the precomputed diagrams are looked for (see :func:`_default_static_dir`)."""
-STATIC_ENV = "PAIRFLOW_STATIC_DIR"
-"""Environment variable that, when set, replaces :data:`STATIC_DIR`."""
-PATTERN = "phase_diagram_*.json"
-
-STABLE_COLOUR = "#1f4e8c"
-UNSTABLE_COLOUR = "#c0504d"
 FOLD_COLOUR = "#f2b705"
 CURRENT_COLOUR = "#e7298a"
-SCAN_COLOUR = "#1b9e77"
 TOOLS = "pan,wheel_zoom,box_zoom,reset,save"
-
-
-# ---- the precomputed diagrams -------------------------------------------------------------------
-
-@dataclass(frozen=True)
-class DiagramFile:
-    """A diagram and the file it came from."""
-
-    path: Path
-    diagram: PhaseDiagram
-
-
-def static_dir() -> Path:
-    """The directory of the precomputed diagrams (read on each call: tests and deployments
-    may point :data:`STATIC_ENV` elsewhere after import)."""
-    env = os.environ.get(STATIC_ENV)
-    return Path(env) if env else Path(STATIC_DIR)
-
-
-def available(directory: Path | None = None) -> tuple[list[DiagramFile], list[str]]:
-    """Every readable diagram in ``directory`` (default :func:`static_dir`), and one message per
-    file that could not be read: a broken file must not hide the others."""
-    folder = static_dir() if directory is None else Path(directory)
-    found, bad = [], []
-    for path in sorted(folder.glob(PATTERN)):
-        try:
-            st = path.stat()
-            d = _read(str(path), st.st_mtime_ns, st.st_size)
-            if not d.Ca > 0:
-                raise ValueError(f"Ca={d.Ca!r} is not > 0")
-            found.append(DiagramFile(path, d))
-        except (OSError, ValueError, KeyError, TypeError) as exc:
-            bad.append(f"{path.name}: {type(exc).__name__}: {exc}")
-    return found, bad
-
-
-@functools.lru_cache(maxsize=32)
-def _read(path: str, mtime_ns: int, size: int) -> PhaseDiagram:
-    """Parse once per process and file version (the key holds the mtime): every session and
-    every change of Ca would otherwise re-read megabytes of JSON. Never mutated after."""
-    return PhaseDiagram.from_json(Path(path).read_text(encoding="utf-8"))
-
-
-def nearest(files: list[DiagramFile], kind: str, Ca: float) -> DiagramFile | None:
-    """The diagram of ``kind`` whose Ca is nearest ``Ca`` in log scale (ties: the smaller Ca)."""
-    same = [f for f in files if f.diagram.kind == kind]
-    return min(same, key=lambda f: (abs(math.log(f.diagram.Ca / Ca)), f.diagram.Ca),
-               default=None)
-
-
-# ---- data for the sources (pure: tested without figures) ----------------------------------------
-
-def _err_text(e: float) -> str:
-    return f"{e:.2g}" if math.isfinite(e) else "? (not estimated)"
-
-
-def branch_points(d: PhaseDiagram | None) -> dict:
-    """One row per point of every W-branch; an error never estimated (inf) draws no whisker."""
-    rows = [] if d is None else [(b, w, x, e) for b in d.branches if b.along == "W"
-                                 for w, x, e in b.points]
-    err = np.array([e for _, _, _, e in rows], dtype=float)
-    dx = np.array([x for _, _, x, _ in rows], dtype=float)
-    finite = np.isfinite(err)
-    return {
-        "W": np.array([w for _, w, _, _ in rows], dtype=float),
-        "delta_x": dx,
-        "error": np.where(finite, err, np.nan),
-        "lower": np.where(finite, dx - np.where(finite, err, 0.0), np.nan),
-        "upper": np.where(finite, dx + np.where(finite, err, 0.0), np.nan),
-        "err_text": [_err_text(e) for e in err],
-        "stable": [bool(b.stable) for b, _, _, _ in rows],
-        "state": ["stable" if b.stable else "unstable" for b, _, _, _ in rows],
-        "branch": [int(b.id) for b, _, _, _ in rows],
-        "color": [STABLE_COLOUR if b.stable else UNSTABLE_COLOUR for b, _, _, _ in rows],
-    }
-
-
-def branch_lines(d: PhaseDiagram | None, stable: bool) -> dict:
-    """All branches of one stability as one line with NaN separators (Bokeh breaks a line at
-    NaN): one glyph per stability, however many branches a diagram has."""
-    xs, ys = [], []
-    for b in ([] if d is None else d.branches):
-        if b.along != "W" or b.stable != stable:
-            continue
-        if xs:
-            xs.append(math.nan)
-            ys.append(math.nan)
-        xs += [w for w, _, _ in b.points]
-        ys += [x for _, x, _ in b.points]
-    return {"W": np.array(xs, dtype=float), "delta_x": np.array(ys, dtype=float)}
-
-
-def fold_points(d: PhaseDiagram | None) -> dict:
-    folds = [] if d is None else d.folds
-    W = np.array([f.W for f in folds], dtype=float)
-    We = np.array([f.W_error for f in folds], dtype=float)
-    return {
-        "W": W, "delta_x": np.array([f.delta_x for f in folds], dtype=float),
-        "W_error": We, "delta_x_error": np.array([f.delta_x_error for f in folds], dtype=float),
-        "left": W - We, "right": W + We,
-        "W_text": [f"{f.W:.4g} ± {f.W_error:.2g}" for f in folds],
-        "dx_text": [f"{f.delta_x:.4g} ± {f.delta_x_error:.2g}" for f in folds],
-        "branches": [f"{f.stable_branch} (stable) and {f.unstable_branch} (unstable), pair "
-                     f"exists {f.side} this W" for f in folds],
-    }
-
-
-def zero_points(scan: WidthScan | None) -> dict:
-    """The scan's zeros at its W, stable filled and unstable open (white fill)."""
-    zeros = [] if scan is None or scan.W is None else scan.zeros
-    return {
-        "W": np.full(len(zeros), np.nan if scan is None or scan.W is None else scan.W),
-        "delta_x": np.array([z.delta_x for z in zeros], dtype=float),
-        "delta_u": np.zeros(len(zeros)),
-        "error": np.array([z.error if math.isfinite(z.error) else np.nan for z in zeros],
-                          dtype=float),
-        "err_text": [_err_text(z.error) for z in zeros],
-        "stable": [bool(z.stable) for z in zeros],
-        "state": ["stable" if z.stable else "unstable" for z in zeros],
-        "fill": [SCAN_COLOUR if z.stable else "white" for z in zeros],
-    }
-
-
-def sample_points(scan: WidthScan | None) -> dict:
-    samples = [] if scan is None else scan.samples
-    return {"delta_x": np.array([s.delta_x for s in samples], dtype=float),
-            "delta_u": np.array([s.delta_u for s in samples], dtype=float),
-            "settled": ["yes" if s.settled else "no" for s in samples]}
 
 
 def _minutes(seconds: float) -> str:
     m = seconds / 60.0
     return f"{m:.1f} min" if m >= 0.05 else "< 0.1 min"
 
-
-# ---- the background scan ------------------------------------------------------------------------
-
-@dataclass
-class ScanUpdate:
-    """What the page shows of a scan: ``state`` one of "queued", "computing", "done",
-    "cancelled", "error"; ``samples`` held-pair runs so far; ``scan`` once it has ended."""
-
-    state: str
-    W: float
-    samples: int
-    elapsed: float
-    scan: WidthScan | None = None
-    message: str = ""
-
-    @property
-    def busy(self) -> bool:
-        return self.state in ("queued", "computing")
-
-
-class ScanJob:
-    """At most one :func:`~solver.branches.scan_width` at a time, in a thread (``threaded``) or
-    on the caller's. ``deliver(update)`` runs through ``schedule`` (the document's thread when
-    served); updates are coalesced, at most one in flight, so a slow browser only skips
-    intermediate progress, never the final result. The scan holds a run slot of ``slots`` while
-    it computes: it loads a core as a simulation does."""
-
-    def __init__(self, deliver: Callable[[ScanUpdate], None],
-                 schedule: Callable[[Callable[[], None]], None] | None = None,
-                 slots: RunSlots = SLOTS, threaded: bool = False):
-        self._deliver = deliver
-        self._schedule = schedule or (lambda fn: fn())
-        self.slots = slots
-        self.threaded = threaded
-        self._lock = threading.Lock()
-        self._cancel = threading.Event()
-        self._thread: threading.Thread | None = None
-        self._busy = False
-        self._closed = False
-        self._latest: ScanUpdate | None = None
-        self._queued = False
-
-    @property
-    def busy(self) -> bool:
-        return self._busy
-
-    def start(self, scene, **scan_kw) -> bool:
-        """Scan ``scene`` at its W (``scan_kw`` go to ``scan_width``); False, doing nothing, if
-        a scan is already running or the job is stopped."""
-        with self._lock:
-            if self._busy or self._closed:
-                return False
-            self._busy = True
-            self._cancel.clear()
-        if not self.threaded:
-            self._run(scene, scan_kw)
-            return True
-        self._thread = threading.Thread(target=self._run, args=(scene, scan_kw),
-                                        name="pairflow-scan", daemon=True)
-        self._thread.start()
-        return True
-
-    def cancel(self) -> None:
-        """Ask the scan to end after its current held-pair run (scan_width's ``should_stop``)."""
-        self._cancel.set()
-
-    def stop(self, timeout: float = 10.0) -> None:
-        """Cancel, wait up to ``timeout`` s for the thread, and deliver nothing more (the
-        session is gone). A thread still in its last held-pair run ends after it, giving its
-        slot back then."""
-        with self._lock:
-            self._closed = True
-        self._cancel.set()
-        t = self._thread
-        if t is not None and t is not threading.current_thread():
-            t.join(timeout)
-        if not self.alive:
-            self.slots.release(self)
-
-    @property
-    def alive(self) -> bool:
-        return self._thread is not None and self._thread.is_alive()
-
-    def _run(self, scene, scan_kw: dict) -> None:
-        t0 = time.perf_counter()
-        W = scene.W
-        update = ScanUpdate("error", W, 0, 0.0, message="the scan ended without a result")
-        try:
-            if not self._acquire(W, t0):
-                update = ScanUpdate("cancelled", W, 0, time.perf_counter() - t0,
-                                    message="cancelled while waiting for a run slot")
-            else:
-                self._post(ScanUpdate("computing", W, 0, time.perf_counter() - t0))
-                scan = branches.scan_width(
-                    scene, should_stop=self._cancel.is_set, **scan_kw,
-                    on_sample=lambda n: self._post(
-                        ScanUpdate("computing", W, n, time.perf_counter() - t0)))
-                state = "cancelled" if self._cancel.is_set() else "done"
-                update = ScanUpdate(state, W, len(scan.samples), time.perf_counter() - t0, scan,
-                                    scan.stopped or "")
-        except Exception as exc:  # shown in the page; the session stays usable
-            update = ScanUpdate("error", W, 0, time.perf_counter() - t0,
-                                message=f"{type(exc).__name__}: {exc}")
-        finally:
-            self.slots.release(self)
-            with self._lock:
-                self._busy = False  # before the last update: its delivery re-enables the button
-        self._post(update)
-
-    def _acquire(self, W, t0: float) -> bool:
-        if self.slots.acquire(self, timeout=0):
-            return True
-        if not self.threaded:  # nobody could free a slot while the caller's thread waits
-            raise RuntimeError(f"no free run slot ({self.slots.running} of {self.slots.limit} "
-                               "running): pause the simulation and try again")
-        self._post(ScanUpdate("queued", W, 0, time.perf_counter() - t0))
-        while not self._cancel.is_set():
-            if self.slots.acquire(self, timeout=0.25):
-                return True
-        return False
-
-    def _post(self, update: ScanUpdate) -> None:
-        with self._lock:
-            if self._closed:
-                return
-            self._latest = update
-            if self._queued:
-                return
-            self._queued = True
-        try:
-            self._schedule(self._deliver_latest)
-        except Exception:  # the session's document is gone; stop() follows
-            with self._lock:
-                self._queued = False
-
-    def _deliver_latest(self) -> None:
-        with self._lock:
-            update, self._latest = self._latest, None
-            self._queued = False
-            closed = self._closed
-        if update is not None and not closed:
-            self._deliver(update)
-
-
-# ---- the view -----------------------------------------------------------------------------------
 
 class PhaseView:
     """The diagram figure, the ΔU(ΔX) figure of a recomputed scan, their caption, status and
@@ -355,7 +74,8 @@ class PhaseView:
         # named: the browser tests find them in Bokeh's document by name
         self.points = ColumnDataSource(branch_points(None), name="phase_points")
         self.stable_line = ColumnDataSource(branch_lines(None, True), name="phase_stable_line")
-        self.unstable_line = ColumnDataSource(branch_lines(None, False), name="phase_unstable_line")
+        self.unstable_line = ColumnDataSource(branch_lines(None, False),
+                                              name="phase_unstable_line")
         self.folds = ColumnDataSource(fold_points(None), name="phase_folds")
         self.current = ColumnDataSource({"W": [], "delta_x": []}, name="phase_current")
         self.scan_zeros = ColumnDataSource(zero_points(None), name="phase_scan_zeros")
@@ -452,10 +172,10 @@ class PhaseView:
             if self.last_scan is not None and (self.last_scan.kind, self.last_scan.Ca) != key:
                 self._show_scan(None)
         self._diagram_note = self._describe()
-        self._run_note = ("" if scene.W is not None else
-                          "The current run is in unbounded flow (no walls, W = ∞): it is not "
-                          "placed on the diagram.")
-        if scene.W is None:
+        unbounded = is_unbounded(scene.W)
+        self._run_note = ("The current run is in unbounded flow (no walls, W = ∞): it is not "
+                          "placed on the diagram." if unbounded else "")
+        if unbounded:
             self._set_point(None, None)
         self._render_caption()
 
@@ -515,7 +235,7 @@ class PhaseView:
     def show_frame(self, frame) -> None:
         """Place the run at (scene's W, current ΔX): one point, replaced each frame."""
         dx = frame.stats.get("delta_x", math.nan) if frame.stats else math.nan
-        ok = frame.W is not None and math.isfinite(frame.W) and math.isfinite(dx)
+        ok = not is_unbounded(frame.W) and math.isfinite(dx)
         self._set_point(frame.W if ok else None, dx if ok else None)
 
     def _set_point(self, W, dx) -> None:
@@ -553,7 +273,7 @@ class PhaseView:
         scene = self._scene
         if scene is None or self.job.busy:
             return
-        if scene.W is None:
+        if is_unbounded(scene.W):
             self.status.object = ("<span style='color:#b03a2e'>The scene is unbounded (no "
                                   "W): nothing to recompute on this diagram.</span>")
             return
@@ -577,18 +297,18 @@ class PhaseView:
         self.recompute_button.disabled = u.busy
         self.cancel_button.disabled = not u.busy
         W = f"W = {u.W:g} R"
-        if u.state == "queued":
+        if u.state == ScanState.QUEUED:
             s = self.job.slots
             text = (f"{W}: waiting for a run slot ({s.running} of {s.limit} simulations allowed "
                     "on this host are running)")
-        elif u.state == "computing":
+        elif u.state == ScanState.COMPUTING:
             text = (f"computing {W} ({u.samples} samples, {u.elapsed:.0f} s) … "
                     "Cancel ends it after the current sample")
-        elif u.state == "error":
+        elif u.state == ScanState.ERROR:
             text = f"<span style='color:#b03a2e'>{W}: {html.escape(u.message)}</span>"
         else:
             zeros = len(u.scan.zeros) if u.scan is not None else 0
-            head = "cancelled" if u.state == "cancelled" else "done"
+            head = u.state.value  # done or cancelled
             text = (f"{head}, {W}: {zeros} stationary point(s) from {u.samples} samples in "
                     f"{u.elapsed:.0f} s")
             if u.message and u.message != "interrupted":

@@ -1,8 +1,8 @@
-"""The explorer's Bokeh figures and how a :class:`~app.explorer.worker.Frame` updates them.
+"""The explorer's Bokeh figures and how a :class:`~app.explorer.frames.Frame` updates them.
 
 Per-frame updates go straight to Bokeh data sources (``stream`` for the series, ``.data`` for
 shapes, ``ContourRenderer.set_data`` for the streamlines): through HoloViews streams the same
-update costs ~200× more Python under the GIL (explorer-notes.md). The series are kept here in
+update costs ~200× more Python under the GIL (docs/explorer.md). The series are kept here in
 dimensionless units as well, so that a change of units rescales the whole history at once.
 """
 from __future__ import annotations
@@ -15,25 +15,26 @@ from bokeh.palettes import interp_palette
 from bokeh.plotting import figure
 from bokeh.plotting.contour import contour_data
 
-from pairflow.solver.scene import physical_units
+from pairflow.solver.greens import is_unbounded
+from pairflow.solver.paper import Reference
+from pairflow.solver.units import RBC, UNIT_SYSTEMS
 
 from . import streamlines
-from .model import UNITS, Reference
-from .worker import SERIES, Frame
+from .frames import Frame
+from .run import SERIES
 
 FRAME_WIDTH = 900  # px; the channel's height follows from its aspect ratio (equal axes)
 WALL_DRAWN = 0.06  # drawn wall thickness, in units of the channel's height
 PARTICLE_COLOURS = ("#e8a33d", "#4a90c2", "#7bb661", "#c25b8a")
 LINE_COLOUR = "#1b2a49"
 SPEED_PALETTE = interp_palette(("#ffffff", "#fbe3c8", "#f4a582", "#d6604d"), 256)
-RBC = physical_units()
 
 
 class Scales:
     """Factors from the solver's units (R, τc) to the displayed ones."""
 
     def __init__(self, units: str):
-        self.physical = units == UNITS[1]
+        self.physical = units == UNIT_SYSTEMS[1]
         self.L = RBC.length_um if self.physical else 1.0
         self.T = RBC.tau_c_s if self.physical else 1.0
         self.length = "µm" if self.physical else "R"
@@ -54,7 +55,7 @@ class ExplorerPlots:
     """The figures: channel (walls, particles, streamlines over |u|), ΔX(t) on a linear and a
     log time axis, ΔU against ΔX, errors and Δt against t."""
 
-    def __init__(self, units: str = UNITS[0]):
+    def __init__(self, units: str = UNIT_SYSTEMS[0]):
         self.scales = Scales(units)
         self.series = ColumnDataSource(_empty_series())
         self.now = ColumnDataSource({"t": [], "delta_x": [], "delta_u": []})
@@ -99,8 +100,8 @@ class ExplorerPlots:
         return p
 
     def _dx_figure(self, axis: str):
-        p = figure(height=300, width=440, x_axis_type=axis, tools="pan,wheel_zoom,box_zoom,reset,save",
-                   title="Interdistance ΔX(t)")
+        p = figure(height=300, width=440, x_axis_type=axis,
+                   tools="pan,wheel_zoom,box_zoom,reset,save", title="Interdistance ΔX(t)")
         p.line("t", "delta_x", source=self.series, line_width=2, color="#1f4e8c")
         p.scatter("t", "delta_x", source=self.now, size=7, color="#d1495b")
         p.scatter("t", "delta_x", source=self.ref_point, size=10, marker="diamond",
@@ -223,7 +224,7 @@ class ExplorerPlots:
         """Ranges on the channel, and a frame height that keeps the axes' scales equal."""
         self._W, self._window, self._half = frame.W, frame.window, frame.half_height
         s = self.scales
-        walls = frame.W is not None and math.isfinite(frame.W)
+        walls = not is_unbounded(frame.W)
         h = frame.half_height
         t = WALL_DRAWN * 2 * h if walls else 0.0
         x_lo, x_hi = frame.window[0] * s.L, frame.window[1] * s.L
@@ -251,11 +252,13 @@ class ExplorerPlots:
         s = self.scales
         # ψ scales as length × velocity; levels scale with it, the lines do not move
         k = s.L * s.L / s.T
-        data = contour_data(x=f.x1 * s.L, y=f.x2 * s.L, z=f.psi * k, levels=f.levels * k,
-                            want_fill=False, want_line=True)
+        flow = f.flow
+        data = contour_data(x=flow.x1 * s.L, y=flow.x2 * s.L, z=flow.psi * k,
+                            levels=f.levels * k, want_fill=False, want_line=True)
         self.contour.set_data(data)
-        y, speed = streamlines.uniform_rows(f)
+        y, speed = streamlines.uniform_rows(flow)
         speed = speed * (s.L / s.T)
         self.speed_map.update(low=0.0, high=float(np.percentile(speed, 98)) or 1.0)
-        self.image.data = {"image": [speed], "x": [f.x1[0] * s.L], "y": [y[0] * s.L],
-                           "dw": [(f.x1[-1] - f.x1[0]) * s.L], "dh": [(y[-1] - y[0]) * s.L]}
+        x1 = flow.x1
+        self.image.data = {"image": [speed], "x": [x1[0] * s.L], "y": [y[0] * s.L],
+                           "dw": [(x1[-1] - x1[0]) * s.L], "dh": [(y[-1] - y[0]) * s.L]}

@@ -127,6 +127,9 @@ def channel_green(x, y, W, tol: float = DEFAULT_TOL) -> np.ndarray:
     mode falls below ``tol`` (``decay_cutoff(tol)·W``) the value is exactly 0. Accuracy:
     ≤ 1e-8·max(1, |G|) for points inside the channel (measured ≤ ~1e-10, see
     ``benchmarks/kernels.py``). Points must lie in the closed channel ``|x2|, |y2| ≤ W/2``.
+
+    It vanishes on both walls (no slip, paper Eq. (9)) and decays along the channel, so the flow
+    tends to u∞ far away (paper Eq. (10)).
     """
     if is_unbounded(W):
         return free_space_green(x, y)

@@ -39,7 +39,10 @@ step, 1e-5 errors; 3 W with an erfc step, 2e-8; 4 W, ≤ 1e-9, see tests/test_gr
 
 
 def decay_cutoff(tol: float = DEFAULT_TOL) -> float:
-    """|X|/W beyond which ``|G| < tol``, from the slowest decay mode (``xa`` of the kernel)."""
+    """|X|/W beyond which ``|G| < tol``, from the slowest decay mode (``xa`` of the kernel).
+
+    Beyond it the flow is u∞ to ``tol`` (paper Eq. (10)).
+    """
     if not (1e-16 <= tol < 1.0):
         raise ValueError(f"cut-off tolerance tol={tol!r} must lie in [1e-16, 1) (double precision "
                          "resolves nothing smaller)")
