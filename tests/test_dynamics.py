@@ -199,14 +199,19 @@ def test_a_long_train_skips_far_particles_without_changing_the_velocities(monkey
         assert np.abs(a - b).max() < 1e-10
 
 
-def _fixed_steps_from_settled(dt, steps, N=48):
-    """A W = 6, Ca = 10 pair relaxed adaptively for 10 τc, then ``steps`` steps of ``dt``: the
-    first and the last step-doubling error estimates (R)."""
+def _settled_pair(N=48):
+    """A W = 6, Ca = 10 pair relaxed adaptively for 10 τc (with the tension coupling)."""
     from pairflow.solver.scene import Scene
     from pairflow.solver.simulation import Simulation
 
     sim = Simulation(Scene(kind="vesicle", W=6.0, Ca=10.0, dx0=4.5, N=N))
     assert sim.advance(10.0)
+    return sim
+
+
+def _fixed_steps(sim, dt, steps):
+    """``steps`` steps of ``dt`` from ``sim``'s state: the first and the last step-doubling error
+    estimates (R)."""
     st = sim.state
     errors = []
     for _ in range(steps):
@@ -223,12 +228,14 @@ def _fixed_steps_from_settled(dt, steps, N=48):
 def test_tension_coupling_makes_large_steps_stable(monkeypatch):
     """Under the tension of Ca = 10 flow (σ ~ 40 κ/R²), the step with the tension's pull on the
     shape frozen diverged above Δt ≈ 0.06 τc whatever the tolerance; linearised implicitly
-    (``Vesicle.stiff_operator``) 40 steps of Δt = 0.25 τc keep an error estimate of ~4e-5 R."""
-    first, last = _fixed_steps_from_settled(0.25, 40)
+    (``Vesicle.stiff_operator``) 40 steps of Δt = 0.25 τc keep an error estimate of ~4e-5 R.
+    Both variants step from the same settled state."""
+    sim = _settled_pair()
+    first, last = _fixed_steps(sim, 0.25, 40)
     assert last < 1e-4 and last <= first
 
     from pairflow.solver import particles
 
     monkeypatch.setattr(particles, "TENSION_COUPLING", False)
-    first, last = _fixed_steps_from_settled(0.25, 40)
+    first, last = _fixed_steps(sim, 0.25, 40)
     assert last > 100 * first  # growing without bound
