@@ -35,7 +35,6 @@ from collections.abc import Callable
 from functools import cached_property
 
 import numpy as np
-from scipy.optimize import brentq
 from scipy.special import ellipe
 
 __all__ = [
@@ -184,6 +183,10 @@ def ellipse_axes_for_reduced_area(nu: float, area: float = np.pi) -> tuple[float
         # E ∈ [1, π/2] gives q ≤ ν(q) ≤ π²q/4, hence the root q lies in [4ν/π², ν]; the upper end
         # is widened to 1 because for ν within rounding of 1 the bracket [.., ν] can miss the root
         lo, hi = 4.0 * nu_f / np.pi**2, 1.0
+        # imported here: scipy.optimize takes ~1 s to import, which every `pairflow` command
+        # (and --help) would pay through the list of particle kinds
+        from scipy.optimize import brentq
+
         q = brentq(lambda x: _reduced_area_of_ellipse(x) - nu_f, lo, hi, xtol=1e-300, rtol=1e-15)
     a = np.sqrt(area_f / (np.pi * q))
     return float(a), float(q * a)
