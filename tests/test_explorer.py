@@ -424,9 +424,22 @@ def explorer_url():
     SLOTS.configure(limit)
 
 
+def pause(page, timeout: float = 30.0) -> None:
+    """Click Pause and wait until one more of the server's workers has stopped running: on a
+    loaded machine the click can wait behind frame deliveries on the server's event loop for
+    several seconds (the workers of every session live in this process)."""
+    running = sum(w.running for w in live_workers())
+    click(page, "Pause")
+    deadline = time.monotonic() + timeout
+    while running and sum(w.running for w in live_workers()) >= running:
+        if time.monotonic() > deadline:
+            raise AssertionError(f"no worker took the Pause within {timeout} s")
+        time.sleep(0.1)
+
+
 def series_after_pause(page, quiet: float = 1.0, timeout: float = 15.0) -> int:
     """The ΔX(t) series length once it has stopped changing for ``quiet`` seconds: a frame
-    already in flight when Pause was pressed may land a little later on a loaded machine."""
+    already in flight when the worker paused may land a little later on a loaded machine."""
     last, since = page.evaluate(STATE_JS)["series"], time.monotonic()
     deadline = since + timeout
     while time.monotonic() < deadline:
@@ -457,7 +470,7 @@ def test_explorer_runs_pauses_resets_and_refuses_invalid_input(explorer_url, pag
     s0 = wait_state(page, "s.series > 3 && s.lines > 0 && s.particles === 2")  # autorun
     s1 = wait_state(page, f"s.series > {s0['series']}")
     assert s1["lines"] > 0
-    click(page, "Pause")
+    pause(page)
     a = series_after_pause(page)
     time.sleep(1.0)
     assert page.evaluate(STATE_JS)["series"] == a
@@ -493,7 +506,7 @@ def test_two_sessions_run_independently_and_closing_one_frees_its_worker(explore
         wait_state(p, "s.series > 3", timeout=60_000)
     assert len(live_workers()) == before + 2
     # pausing one leaves the other running
-    click(pages[0][1], "Pause")
+    pause(pages[0][1])
     n0 = series_after_pause(pages[0][1])
     n1 = pages[1][1].evaluate(STATE_JS)["series"]
     time.sleep(1.5)

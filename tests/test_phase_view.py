@@ -16,7 +16,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 from bokeh.models import Line
-from test_explorer import SMALL, click, new_page, series_after_pause, small_page, wait_state
+from test_explorer import SMALL, new_page, pause, series_after_pause, small_page, wait_state
 
 from pairflow.app.explorer import diagrams, phase
 from pairflow.app.explorer.page import create_app
@@ -413,7 +413,7 @@ def test_phase_diagram_renders_follows_the_run_and_a_click_loads_a_point(phase_u
     # a real click on the canvas at the point (12, 20): the TapTool selects it, the server
     # loads its scene and the W box shows 12. Paused first: the moving point must not rescale
     # the axes between reading the point's pixel and clicking it
-    click(page, "Pause")
+    pause(page)
     series_after_pause(page)
     x, y = page.evaluate(POINT_XY_JS, [12.0, 20.0])
     page.mouse.click(x, y)
