@@ -66,10 +66,7 @@ from .fields import (
 from .greens import is_unbounded
 from .placement import AREA_RTOL, CENTRE_TOL, GAP_IN_DS, SYMMETRY_TOL
 
-# re-exported for the callers that import them from here (they are solver.units')
-from .units import PhysicalUnits, physical_units
-
-__all__ = ["Scene", "SceneError", "PhysicalUnits", "physical_units", "SCENE_VERSION", "FIELDS",
+__all__ = ["Scene", "SceneError", "SCENE_VERSION", "FIELDS",
            "KINDS", "SHAPES", "SCHEMES", "MIN_NODES", "MAX_NODES", "MAX_PARTICLES", "GAP_IN_DS",
            "AREA_RTOL", "CENTRE_TOL", "SYMMETRY_TOL", "MIN_KERNEL_TOL", "INEXTENSIBLE_NU_MAX"]
 

@@ -21,7 +21,6 @@ from pairflow.app.explorer.model import (
     CUSTOM,
     DEFAULT_PRESET,
     ExplorerModel,
-    paper_reference,
     presets,
 )
 from pairflow.app.explorer.page import ExplorerPage, create_app
@@ -29,6 +28,7 @@ from pairflow.app.explorer.run import DECIMATE_LOG10, RunState, SeriesBuffer
 from pairflow.app.explorer.slots import RunSlots
 from pairflow.app.explorer.status import RunStatus, ScanState
 from pairflow.app.explorer.worker import Worker, live_workers, warm_up
+from pairflow.solver.paper import paper_reference
 from pairflow.solver.scene import Scene
 
 SMALL = dict(W=6.0, N=32, dx0=5.0, tol=1e-3)  # a quick scene for the worker tests

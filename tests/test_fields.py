@@ -229,9 +229,9 @@ def test_accuracy_table_errors_fall_with_N():
 
 
 def test_display_units():
-    from pairflow.app.explorer.model import UNITS
+    from pairflow.app.explorer.model import ExplorerModel
 
-    assert UNITS == UNIT_SYSTEMS and len(UNIT_SYSTEMS) == 2
+    assert ExplorerModel.param.units.objects == list(UNIT_SYSTEMS) and len(UNIT_SYSTEMS) == 2
     assert RBC == physical_units()
     assert RBC.micrometres(1.0) == pytest.approx(3.0)
 

@@ -18,9 +18,10 @@ import pytest
 from bokeh.models import Line
 from test_explorer import SMALL, new_page, pause, series_after_pause, small_page, wait_state
 
-from pairflow.app.explorer import diagrams, phase
+from pairflow.app.explorer import diagrams
+from pairflow.app.explorer.diagrams import available, nearest
 from pairflow.app.explorer.page import create_app
-from pairflow.app.explorer.phase import ScanJob, available, nearest
+from pairflow.app.explorer.scan import ScanJob
 from pairflow.app.explorer.slots import RunSlots
 from pairflow.app.explorer.status import ScanState
 from pairflow.app.explorer.worker import live_workers, warm_up
@@ -54,7 +55,7 @@ def write(directory, d: PhaseDiagram) -> None:
 @pytest.fixture
 def static(tmp_path, monkeypatch):
     """An empty diagram directory the in-process loader reads (the variable unset)."""
-    monkeypatch.delenv(phase.STATIC_ENV, raising=False)
+    monkeypatch.delenv(diagrams.STATIC_ENV, raising=False)
     monkeypatch.setattr(diagrams, "STATIC_DIR", tmp_path)
     return tmp_path
 
@@ -121,8 +122,8 @@ def test_loader_reads_every_diagram_and_picks_the_nearest_ca_of_the_kind(static)
 
 def test_the_environment_variable_replaces_the_static_dir(tmp_path, monkeypatch):
     write(tmp_path, synthetic("drop", 0.3))
-    monkeypatch.setenv(phase.STATIC_ENV, str(tmp_path))
-    assert phase.static_dir() == tmp_path
+    monkeypatch.setenv(diagrams.STATIC_ENV, str(tmp_path))
+    assert diagrams.static_dir() == tmp_path
     assert [f.diagram.kind for f in available()[0]] == ["drop"]
 
 
@@ -391,7 +392,7 @@ def phase_url(tmp_path, monkeypatch, serve_app):
     connects later than that gets its session rebuilt from scratch outside the page render, with
     stylesheet links to the CDN (console errors offline), which is not what this test is about."""
     write(tmp_path, synthetic())
-    monkeypatch.setenv(phase.STATIC_ENV, str(tmp_path))
+    monkeypatch.setenv(diagrams.STATIC_ENV, str(tmp_path))
     warm_up()
     existing = set(live_workers())
     yield serve_app(create_app)

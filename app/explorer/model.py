@@ -1,6 +1,6 @@
 """The explorer's scene model: the parameters a user sets (they become widgets) and the accuracy
 presets. The scene fields' bounds, steps and labels are solver.fields'; the paper's scenes and
-its reported numbers (the reference lines of the ΔX(t) plot) are solver.paper's, re-exported.
+its reported numbers (the reference lines of the ΔX(t) plot) are solver.paper's.
 
 :meth:`ExplorerModel.scene` turns the parameters into a validated :class:`solver.scene.Scene`
 (or raises its :class:`~solver.scene.SceneError`, whose message names the value and the limit).
@@ -15,13 +15,12 @@ import param
 
 from pairflow.solver.fields import TABLE, param_for
 from pairflow.solver.greens import is_unbounded
-from pairflow.solver.paper import Reference, paper_reference
 from pairflow.solver.paper import presets as paper_presets
 from pairflow.solver.scene import Scene, SceneError
 from pairflow.solver.units import UNIT_SYSTEMS
 
 __all__ = ["ExplorerModel", "ACCURACY", "AS_LOADED", "CUSTOM", "DEFAULT_PRESET", "SPEEDS",
-           "FIELDS_SHOWN", "UNITS", "Reference", "paper_reference", "presets"]
+           "FIELDS_SHOWN", "presets"]
 
 ACCURACY = {
     # N = 64 with a loose tolerance: the default scene's 120 τc in 5.3 s on one core (22.6 τc
@@ -38,7 +37,6 @@ DEFAULT_PRESET = "W=15.25"
 SPEEDS = {"as fast as possible": math.inf, "10 τc/s": 10.0, "2 τc/s": 2.0, "0.5 τc/s": 0.5}
 FIELDS_SHOWN = {"induced (u − u∞)": "induced", "co-moving (u − U_pair)": "co-moving",
                 "total (u)": "total", "none": None}
-UNITS = UNIT_SYSTEMS
 _WIDGET_FIELDS = ("kind", "W", "Ca", "nu", "n_particles", "dx0", "shape", "t_end")
 """The scene fields that have a widget; their bounds, steps and labels are solver.fields'."""
 
@@ -87,7 +85,7 @@ class ExplorerModel(param.Parameterized):
     field = param.Selector(default="induced (u − u∞)", objects=list(FIELDS_SHOWN),
                            label="Streamlines")
     log_time = param.Boolean(default=False, label="Log time axis")
-    units = param.Selector(default=UNITS[0], objects=list(UNITS), label="Units")
+    units = param.Selector(default=UNIT_SYSTEMS[0], objects=list(UNIT_SYSTEMS), label="Units")
 
     def __init__(self, **params):
         super().__init__(**params)

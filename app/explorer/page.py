@@ -17,10 +17,11 @@ import numpy as np
 import panel as pn
 
 from pairflow.solver.greens import is_unbounded
+from pairflow.solver.paper import paper_reference
 from pairflow.solver.scene import Scene, SceneError
 
 from .frames import Frame
-from .model import ACCURACY, ExplorerModel, paper_reference
+from .model import ACCURACY, ExplorerModel
 from .phase import PhaseView
 from .plots import ExplorerPlots
 from .slots import SLOTS, RunSlots

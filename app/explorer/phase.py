@@ -31,7 +31,6 @@ from .diagrams import (
     PATTERN,
     SCAN_COLOUR,
     STABLE_COLOUR,
-    STATIC_ENV,
     UNSTABLE_COLOUR,
     DiagramFile,
     available,
@@ -47,9 +46,7 @@ from .scan import ScanJob, ScanUpdate
 from .slots import SLOTS, RunSlots
 from .status import ScanState
 
-# the names other modules and tests reach through this view's module
-__all__ = ["PhaseView", "ScanJob", "ScanUpdate", "available", "nearest", "static_dir",
-           "STATIC_ENV"]
+__all__ = ["PhaseView"]
 
 FOLD_COLOUR = "#f2b705"
 CURRENT_COLOUR = "#e7298a"

@@ -29,11 +29,11 @@ from pairflow.solver.simulation import Simulation
 from . import streamlines
 from .frames import Frame, build_frame
 from .mailbox import Mailbox
-from .run import SERIES, RunState
+from .run import RunState
 from .slots import SLOTS, RunSlots
 from .status import RunStatus
 
-__all__ = ["Worker", "Frame", "SERIES", "FRAME_INTERVAL", "live_workers", "warm_up"]
+__all__ = ["Worker", "FRAME_INTERVAL", "live_workers", "warm_up"]
 
 FRAME_INTERVAL = 0.05
 """Seconds between frames while running (≤ 20 frames/s: smooth, and cheap for the browser)."""
