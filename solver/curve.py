@@ -31,6 +31,7 @@ Conventions
 """
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from functools import cached_property
 
@@ -401,6 +402,37 @@ class Curve:
         nodes = fourier_eval(self.nodes, theta)
         nodes[0] = self.nodes[0]  # θ_0 = 0 exactly; avoid the interpolant's rounding there
         return Curve(nodes)
+
+    def redistribute_keeping_measures(self) -> Curve:
+        """:meth:`redistribute`, then the enclosed area and the reduced area restored exactly: an
+        area-preserving stretch ``(x1, x2) → (x1 (1+ε), x2 / (1+ε))`` about the area centroid (ε
+        found by the secant method; it keeps a mirror symmetry about a line x2 = const), then a
+        dilation.
+
+        Why: equal arclength at N nodes is not exactly representable (the N-node interpolant of
+        the redistributed nodes is not the input's), so a plain redistribution changes the
+        measures by aliasing: an ellipse of ν = 0.65 at N = 64 gains 2.4e-6 in reduced area and
+        1.6e-7 in area, and a vesicle, which conserves both, then relaxes to the shape of another
+        ν (its bending energy 1e-5 off). A near-circle (no stretch changes its ν to first
+        order) gets the dilation only.
+        """
+        out = self.redistribute()
+        nu, area = self.reduced_area, self.area
+        c = out.centroid
+
+        def stretched(eps: float) -> Curve:
+            return Curve(c + (out.nodes - c) * [1.0 + eps, 1.0 / (1.0 + eps)])
+
+        e0, e1 = 0.0, 1e-4
+        r0, r1 = out.reduced_area - nu, stretched(e1).reduced_area - nu
+        for _ in range(8):
+            if r1 == r0 or abs(r1) <= 1e-15:
+                break
+            e0, e1, r0 = e1, e1 - r1 * (e1 - e0) / (r1 - r0), r1
+            r1 = stretched(e1).reduced_area - nu
+        if abs(r1) < abs(out.reduced_area - nu):
+            out = stretched(e1)
+        return Curve(c + (out.nodes - c) * math.sqrt(area / out.area))
 
     def without_nyquist(self) -> Curve:
         """The curve with the Nyquist (node-to-node zigzag) mode of even N removed.

@@ -174,7 +174,11 @@ TABLE: dict[str, Field] = {f.name: f for f in (
           doc="Largest adaptive time step, >= dt_min."),
     Field("tol", "real", 1e-4, "dimensionless", low=0.0, high=1.0, low_open=True,
           high_open=True, what="local error tolerance of the adaptive step",
-          label="Error tolerance tol", doc="Local error tolerance of the adaptive step."),
+          label="Error tolerance tol",
+          doc="Local error tolerance of the adaptive step: the shape error per step relative to "
+              "how far the particle moves through its fluid (or changes shape) in 1 τc, in R for "
+              "particles faster than 1 R/τc (docs/stepper.md, Adaptivity). The steady velocity's "
+              "error is proportional to it."),
     Field("t_end", "real", 100.0, "τc", low=0.0, low_open=True, what="end time in τc",
           label="End time t_end (τc)", softbounds=(1.0, 25000.0),
           doc="End time (the paper's runs: 10⁶ steps of 1e-4 = 100 τc)."),

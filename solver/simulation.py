@@ -123,13 +123,14 @@ class Simulation:
         self.scene = scene
         self.kind = make_kind(scene.kind)
         self.greens = GreensFunction(scene.W, scene.kernel_tol)
-        # equal arclength: inextensibility then keeps the nodes equally spaced
-        curves = [c.redistribute() for c in scene.initial_curves()]
+        # equal arclength, with the scene's areas and reduced areas kept to rounding (a vesicle
+        # conserves both; Curve.redistribute_keeping_measures)
+        curves = [c.redistribute_keeping_measures() for c in scene.initial_curves()]
         x1 = float(np.mean([c.centroid[0] for c in curves]))
         curves = [c.translated((-x1, 0.0)) for c in curves]
         self.state = stepper.State(curves,
                                    [np.zeros(self.kind.multiplier_size(c.N)) for c in curves],
-                                   [c.speed.copy() for c in curves], 0.0, x1)
+                                   [stepper.uniform_reference(c) for c in curves], 0.0, x1)
         self.symmetric = scene.mirror_symmetric()
         if self.symmetric:
             # node k must mirror node N − k (solver.mirror): node 0 on the axis. 'auto' then

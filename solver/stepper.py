@@ -42,6 +42,19 @@ class State:
         return State(curves, multipliers, self.reference_speeds, t, self.offset)
 
 
+def uniform_reference(curve: Curve) -> np.ndarray:
+    """The reference stretch ``|X_θ|₀`` that local inextensibility conserves: uniform, the
+    perimeter over 2π at every node (the continuous membrane's arclength parametrisation).
+
+    Not the initial nodes' own stretch: redistributed to equal arclength, an ellipse's N-node
+    interpolant still has a stretch that varies from node to node by aliasing (1.3 % at N = 64,
+    ν = 0.65; 0.02 % at N = 128), and conserving that pattern pinned grid-scale wrinkles on the
+    membrane for ever (its relaxed bending energy was 3e-2 of the energy gap off at N = 64). With a
+    uniform reference the constraint's restoring term moves the nodes to equal arclength within
+    the first steps, a tangential motion that does not change the shape."""
+    return np.full(curve.N, curve.perimeter / (2.0 * np.pi))
+
+
 @dataclass
 class StepStats:
     """The step size tried and its error estimate (R)."""
@@ -134,6 +147,14 @@ def freeze(state: State, kind, greens: potentials.GreensFunction, Ca: float, W,
     return fz
 
 
+RESTORE_TIME = 0.05
+"""τc over which a constraint's departure from its reference is restored (``solve_step``): a step
+of Δt restores the fraction min(1, Δt/RESTORE_TIME) of it (Baumgarte-style). Restoring it fully in
+every step, however short, made the first steps from a coarse polygon jump: at N = 16 the
+ellipse's node-to-node stretch is far from the uniform reference, the jump did not shrink with
+Δt, and the step underflowed. Steps of ≥ 0.05 τc (every cruise step) restore fully, as before."""
+
+
 def _mirror_maps(c: Curve, m: int, mirror: bool):
     """Row selections and mirror maps (column folds) of one particle's block (identity without
     mirror)."""
@@ -157,7 +178,8 @@ def solve_step(state: State, fz: Frozen, dt: float) -> State:
     X_iⁿ + Δt u_i^explicit`` and ``D_i X_i = d_i``. Without coupling blocks it splits into one
     small system per particle. With ``fz.mirror`` each block is the reduced one of
     ``solver.mirror`` (rows of nodes 0 … N/2, mirrored columns folded), and the solution is
-    expanded back: exactly symmetric.
+    expanded back: exactly symmetric. The constraint rows aim at ``D_i X_iⁿ`` plus the fraction
+    ``min(1, Δt/RESTORE_TIME)`` of ``d_i − D_i X_iⁿ``.
 
     It solves paper Eq. (16) for the velocities, with the forces of Eq. (17) taken implicitly.
     """
@@ -180,7 +202,9 @@ def solve_step(state: State, fz: Frozen, dt: float) -> State:
             A[r0:r0 + nx, r0:r0 + nx] += np.eye(nx)  # the folded identity keeps its rows
             rhs[r0:r0 + nx] = (c.nodes.ravel() + dt * fz.u_explicit[i].ravel())[rx]
             A[r0 + nx:off[a + 1], r0:r0 + nx] = _fold(fz.D[i], folds[i][2])
-            rhs[r0 + nx:off[a + 1]] = fz.d[i]
+            if fz.d[i].shape[0]:
+                now = fz.D[i] @ c.nodes.ravel()
+                rhs[r0 + nx:off[a + 1]] = now + min(1.0, dt / RESTORE_TIME) * (fz.d[i] - now)
             for b, j in enumerate(group):
                 if (i, j) not in fz.SL:
                     continue
@@ -212,15 +236,45 @@ def euler_step(state: State, kind, greens: potentials.GreensFunction, Ca: float,
     return new
 
 
-def _shape_distance(a: State, b: State) -> float:
-    """Largest normal component of the node differences between two states: the error of the
-    shape. Tangential differences only move material points along the membrane (a tank-treading
-    vesicle at Ca = 10 moves them at ~10 R/τc even when its shape is steady) and would otherwise
-    hold Δt down to where the tangential error is small, which no measured quantity needs."""
+ERROR_SCALE_MAX = 1.0
+"""The largest velocity scale (R/τc) of :func:`step_error`: the error of a particle that moves at
+least this fast relative to its fluid, or changes its shape this fast, is measured in R."""
+ERROR_SCALE_MIN = 1e-4
+"""The smallest velocity scale (R/τc) of :func:`step_error`. A particle at rest (Ca → 0, a relaxed
+shape) moves at round-off speeds, and an error relative to them would be round-off over round-off:
+below this scale the error is absolute again, in units of 1e-4 R (far above the solve's round-off,
+~1e-11 R, and far below any shape change a plot or ΔX resolves)."""
+
+
+def step_error(start: State, full: State, half: State, W, Ca: float) -> float:
+    """The local error estimate of a step from ``start``: for each particle, the largest normal
+    component of the node differences between ``full`` and ``half`` (the shape's error; see below
+    for why not the tangential part), divided by the particle's velocity scale ``V`` times one τc,
+    with ``V`` kept within [``ERROR_SCALE_MIN``, ``ERROR_SCALE_MAX``]; the largest over the
+    particles.
+
+    ``V`` is the larger of the particle's slip (its centroid's velocity over the step minus the
+    imposed flow ``u∞`` at the centroid: how fast it moves through its fluid, what drives its
+    disturbance flow and its interactions) and the speed of its shape change (the largest normal
+    displacement of the nodes relative to the centroid's, over Δt). Relative, so that ``tol``
+    means the same at Ca = 1e-3 as at Ca = 100: at small Ca every velocity, deformation and error
+    scales with Ca, and an absolute error of order Ca·Δt² never limited the step (a drop at
+    Ca = 1e-3 moved at 1.3e-3 relative error at W = 3 with tol = 1e-4). The cap keeps fast
+    particles (vesicles at Ca ≳ 3, transients) on the absolute error in R, as before.
+
+    Normal components only: tangential differences move material points along the membrane (a
+    tank-treading vesicle at Ca = 10 moves them at ~10 R/τc even when its shape is steady) and
+    would hold Δt down to where the tangential error is small, which no measured quantity needs.
+    """
     worst = 0.0
-    for ca, cb in zip(a.curves, b.curves, strict=True):
-        d = ca.nodes - cb.nodes
-        worst = max(worst, float(np.abs((d * cb.normal).sum(axis=1)).max()))
+    for c0, cf, ch in zip(start.curves, full.curves, half.curves, strict=True):
+        n = ch.normal
+        err = float(np.abs(((cf.nodes - ch.nodes) * n).sum(axis=1)).max())
+        dt = half.t - start.t
+        moved = ch.centroid - c0.centroid
+        slip = float(np.hypot(*(moved / dt - poiseuille(c0.centroid, W, Ca))))
+        reshaped = float(np.abs(((ch.nodes - c0.nodes - moved) * n).sum(axis=1)).max()) / dt
+        worst = max(worst, err / min(ERROR_SCALE_MAX, max(slip, reshaped, ERROR_SCALE_MIN)))
     return worst
 
 
@@ -229,9 +283,10 @@ def adaptive_step(state: State, kind, greens, Ca, W, dt: float, tol: float,
     """One full and two half steps (docs/stepper.md, adaptivity by step doubling and Richardson
     extrapolation). Returns ``(new_state or None, StepStats, dt_next)``.
 
-    The error estimate is the largest normal component of the node differences between the two
-    results (≈ the local shape error of the full Euler step, in units of R; the nodes are
-    material within the step, see ``_shape_distance``); the step is
+    The error estimate (:func:`step_error`) is the largest normal component of the node
+    differences between the two results (≈ the local shape error of the full Euler step),
+    relative to how fast the particle moves through its fluid or changes shape (per τc, in R for
+    fast particles); the step is
     accepted if it is ≤ ``tol`` and the returned state is the Richardson combination
     ``2·half − full`` (second order), then ``kind.after_step`` (drops: equal arclength).
 
@@ -241,7 +296,7 @@ def adaptive_step(state: State, kind, greens, Ca, W, dt: float, tol: float,
     full = solve_step(state, fz, dt)
     half = solve_step(state, fz, 0.5 * dt)
     half = solve_step(half, freeze(half, kind, greens, Ca, W, mirror), 0.5 * dt)
-    err = _shape_distance(full, half)
+    err = step_error(state, full, half, W, Ca)
     factor = 0.9 * math.sqrt(tol / err) if err > 0 else 2.0
     dt_next = dt * min(2.0, max(0.2, factor))
     if not math.isfinite(err) or err > tol:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pairflow.solver.curve import Curve
+from pairflow.solver.curve import Curve, fourier_eval
 from pairflow.solver.particles import make_kind
 from pairflow.solver.potentials import GreensFunction
 from pairflow.solver.stepper import State, adaptive_step, euler_step
@@ -92,10 +92,19 @@ def test_translation_invariance_along_the_channel():
 
 
 def _shape_distance(c: Curve, ref: Curve) -> float:
-    """Largest distance from c's nodes to the curve ref (its 64× upsampled polygon): a measure of
-    shape that ignores where along the contour the nodes sit (drops redistribute them)."""
-    fine = ref.resample(64 * ref.N).nodes
-    return float(np.sqrt(((c.nodes[:, None] - fine[None]) ** 2).sum(-1).min(1)).max())
+    """Largest distance from c's nodes to the curve ref (its trigonometric interpolant): a measure
+    of shape that ignores where along the contour the nodes sit (drops redistribute them).
+
+    The nearest vertex of ref's 64× upsampled polygon, then the nearest of 64 interpolant points
+    on either side of it: the distance to a polygon's vertices alone has a floor of ~ half its
+    spacing (3e-4 R for nodes that fall between them, as at N = 96 against N = 128)."""
+    M = 64 * ref.N
+    fine = ref.resample(M).nodes
+    k = np.sqrt(((c.nodes[:, None] - fine[None]) ** 2).sum(-1)).argmin(1)
+    h = 2.0 * np.pi / M
+    theta = h * (k[:, None] + np.linspace(-1.0, 1.0, 129)[None, :])
+    local = fourier_eval(ref.nodes, theta)
+    return float(np.sqrt(((local - c.nodes[:, None]) ** 2).sum(-1)).min(1).max())
 
 
 def test_first_order_step_and_its_richardson_combination_converge_in_dt():
@@ -154,8 +163,8 @@ def test_implicit_and_explicit_coupling_agree_as_dt_shrinks(monkeypatch):
 def test_a_short_run_converges_spectrally_in_N():
     """One vesicle in W = 3 Poiseuille flow for 0.3 τc at a fixed dt: the contour's distance to
     the N = 128 run falls geometrically in N (spectral): every 16 more nodes divide it by more than
-    3 (measured 4.8, 4.5), so its apparent algebraic order grows with N (measured 3.9 → 5.2),
-    which no fixed-order discretisation does."""
+    3 (measured 14, 14: 1.3e-4, 9.5e-6, 6.9e-7 at N = 32, 48, 64), so its apparent algebraic
+    order grows with N (measured 6.5 → 9.1), which no fixed-order discretisation does."""
     from pairflow.solver.scene import Scene
     from pairflow.solver.simulation import Simulation
 
@@ -239,3 +248,32 @@ def test_tension_coupling_makes_large_steps_stable(monkeypatch):
     monkeypatch.setattr(particles, "TENSION_COUPLING", False)
     first, last = _fixed_steps(sim, 0.25, 40)
     assert last > 100 * first  # growing without bound
+
+
+def test_tol_controls_a_slow_drops_velocity_error():
+    """At Ca = 1e-3 the step's error estimate is relative (stepper.step_error): the steady
+    velocity's error is ≤ 1e-5 at the default tol and falls in proportion to tol (Δt ∝ √tol, the
+    Richardson step's error ∝ Δt²). Measured at W = 3: −4.0e-6, −2.0e-6, −9.8e-7 for tol = 1e-4,
+    5e-5, 2.5e-5; with the absolute estimate every step was dt_max and the error 1.3e-3."""
+    import copy
+
+    from pairflow.solver.scene import Scene
+    from pairflow.solver.simulation import Simulation
+
+    base = dict(kind="drop", shape="circle", n_particles=1, W=3.0, Ca=1e-3, N=32)
+    settle = Simulation(Scene(**base, dt=0.1))
+    assert settle.advance(20.0)
+
+    def velocity(**kw) -> float:
+        sim = Simulation(Scene(**base, **kw))
+        sim.state = copy.deepcopy(settle.state)
+        sim.state.t = 0.0
+        x0 = sim.state.offset + sim.state.curves[0].centroid[0]
+        assert sim.advance(5.0)
+        return (sim.state.offset + sim.state.curves[0].centroid[0] - x0) / 5.0
+
+    u02, u01 = velocity(dt=0.02), velocity(dt=0.01)
+    exact = (4.0 * u01 - u02) / 3.0  # fixed steps, second order: Richardson in Δt
+    err = {tol: abs(velocity(tol=tol) / exact - 1.0) for tol in (1e-4, 2.5e-5)}
+    assert err[1e-4] <= 1e-5
+    assert 2.5 < err[1e-4] / err[2.5e-5] < 6.0
