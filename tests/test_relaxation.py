@@ -43,7 +43,7 @@ def relaxed_by_N() -> dict[int, Curve]:
 
 def test_the_relaxed_vesicle_is_the_minimum_of_the_bending_energy(relaxed_by_N):
     # energy is quadratic in the shape's distance from the minimiser: a 1e-7 gap is a shape
-    # within ~3e-4 R of it (measured: 6.9e-9 at every N after 2 τc, 6e-13 after 3 τc); the pinned
+    # within ~3e-4 R of it (measured: 6.9e-9 at every N after 2 τc, 1e-13 after 4 τc); the pinned
     # grid-scale wrinkles of issue 12 left a gap of ~3e-2
     for N, c in relaxed_by_N.items():
         assert abs(energy_gap_to_minimum(c)) < 1e-7, N
