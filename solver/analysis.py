@@ -23,9 +23,10 @@ SETTLE_MIN_T = 10.0
 """Shortest relaxation (τc) before ΔU is read: a few shape relaxation times (a vesicle parachute
 forms in ~5 τc at W = 2, Ca = 10)."""
 SETTLE_TOL = 2e-6
-"""Absolute ΔU tolerance (R/τc): the relaxation stops when the drift averaged over the last
-quarter of the run and over the quarter before it differ by less than this, or by less than
-``SETTLE_RTOL`` times the drift."""
+"""Absolute ΔU tolerance (R/τc): the relaxation stops when its settling error (``_settling``: the
+drift still to come, bounded from the last three quarters of the run) is below this, or below
+``SETTLE_RTOL`` times the drift. Near a zero the scans pass a tolerance scaled by the local slope
+|dΔU/dΔX| (``solver.branches``: a quarter of what the zero's resolution moves ΔU by)."""
 SETTLE_RTOL = 1e-2
 """Relative ΔU tolerance: far from a zero only the sign and size of ΔU matter, not its last
 digits, and a drift of 1e-2 R/τc is read to 1e-4 R/τc."""
@@ -35,9 +36,10 @@ SETTLE_MAX_T = 200.0
 
 @dataclass
 class HeldPair:
-    """ΔU at a held ΔX: ``delta_u`` (R/τc), ``error`` (the difference of the last two quarters'
-    means: a lower bound of how far from settled — a relaxation ∝ e^{−t/τ} with τ ≳ t/3 still has
-    ~4τ/t times this left), ``t`` relaxed, ``settled``, and the simulation (final shapes)."""
+    """ΔU at a held ΔX: ``delta_u`` (R/τc, the settled drift: extrapolated from the last three
+    quarters of the run, ``_settling``), ``error`` (a bound of how far ``delta_u`` may be from the
+    drift of the fully relaxed pair), ``t`` relaxed, ``settled``, and the simulation (final
+    shapes)."""
 
     delta_x: float
     delta_u: float
@@ -56,16 +58,57 @@ def _windowed_mean(t: np.ndarray, drift: np.ndarray, lo: float, hi: float) -> fl
     return float((drift[sel] * dt).sum() / dt.sum())
 
 
+def _settling(t: np.ndarray, drift: np.ndarray, now: float) -> tuple[float, float]:
+    """``(ΔU, error)`` from the per-step drift up to ``now``: the means ``m1, m2, m3`` over the
+    quarters (¼, ½], (½, ¾], (¾, 1] of the run and their differences ``d1 = m2 − m1``,
+    ``d2 = m3 − m2``.
+
+    A relaxation ``ΔU∞ + A e^{−t/τ}`` makes the quarter means a geometric sequence of ratio
+    ``r = d2/d1``, and the drift still to come after the last quarter is ``d2·r/(1 − r)``. When the
+    differences decay so (same sign, ``|d2| < |d1|``), ΔU is ``m3`` plus that remainder and the
+    error is the remainder plus ``|d2|`` (a slower relaxation than the model still lies within
+    it). Otherwise (noise, an oscillation, no decay yet) ΔU is ``m3`` and the error is
+    ``|d1| + |d2|``. Both add twice the last quarter's standard error (the scatter of its block
+    means, ``_standard_error``). Until issue 12 the error was ``|d2|`` alone: a lower bound,
+    which let a pair relaxing on ~t/3 be read as settled with ~4τ/t times its error to come.
+    """
+    m1 = _windowed_mean(t, drift, 0.25 * now, 0.5 * now)
+    m2 = _windowed_mean(t, drift, 0.5 * now, 0.75 * now)
+    m3 = _windowed_mean(t, drift, 0.75 * now, now)
+    d1, d2 = m2 - m1, m3 - m2
+    if not (math.isfinite(d1) and math.isfinite(d2)):
+        return m3, math.inf
+    noise = 2.0 * _standard_error(t, drift, 0.75 * now, now)
+    if d1 * d2 > 0 and abs(d2) < abs(d1):
+        r = d2 / d1
+        rest = d2 * r / (1.0 - r)
+        return m3 + rest, abs(rest) + abs(d2) + noise
+    return m3, abs(d1) + abs(d2) + noise
+
+
+def _standard_error(t: np.ndarray, drift: np.ndarray, lo: float, hi: float,
+                    blocks: int = 4) -> float:
+    """Standard error of :func:`_windowed_mean` over (lo, hi] from the scatter of its ``blocks``
+    sub-window means (block averaging: the per-step drift's noise is correlated from step to step,
+    so the steps' own scatter would misjudge it). The per-step drift carries the step's error of
+    ΔX over Δt: at W = 2, N = 64, tol 1e-4 its 5 τc means scatter by ±4e-6 R/τc about a drift of
+    −1e-5, and two flat quarters alone said nothing."""
+    edges = np.linspace(lo, hi, blocks + 1)
+    means = [_windowed_mean(t, drift, a, b) for a, b in pairwise(edges)]
+    if not all(math.isfinite(m) for m in means):
+        return math.inf
+    return float(np.std(means, ddof=1)) / math.sqrt(blocks)
+
+
 def hold_pair(scene, delta_x: float | None = None, *, t_min: float = SETTLE_MIN_T,
               t_max: float = SETTLE_MAX_T, tol: float = SETTLE_TOL,
               rtol: float = SETTLE_RTOL, start: HeldPair | None = None) -> HeldPair:
     """Relax the pair of ``scene`` at fixed ΔX (``delta_x``, default the scene's ``dx0``) and
     return the drift that holding it removed.
 
-    The scene must have exactly two particles. The run stops once ``t ≥ t_min`` and the mean drift
-    over the last quarter of the run differs from the quarter before by less than ``tol`` or
-    ``rtol`` times itself, or at ``t_max``; a solver stop (``SimulationStopped``) propagates with
-    its reason.
+    The scene must have exactly two particles. The run stops once ``t ≥ t_min`` and the settling
+    error (``_settling``: a bound of the drift still to come) is below ``tol`` or ``rtol`` times
+    ΔU, or at ``t_max``; a solver stop (``SimulationStopped``) propagates with its reason.
 
     ``start``: a held pair of the same scene at another ΔX whose settled shapes (and step size)
     this run starts from, moved rigidly to ``delta_x``: along a scan in ΔX the shapes change
@@ -99,9 +142,7 @@ def hold_pair(scene, delta_x: float | None = None, *, t_min: float = SETTLE_MIN_
         drifts.append(delta / dt)
         t = sim.state.t
         if t >= t_min:
-            ta, da = np.asarray(ts), np.asarray(drifts)
-            mean = _windowed_mean(ta, da, 0.75 * t, t)
-            err = abs(mean - _windowed_mean(ta, da, 0.5 * t, 0.75 * t))
+            mean, err = _settling(np.asarray(ts), np.asarray(drifts), t)
             if err < max(tol, rtol * abs(mean)):
                 settled = True
                 break

@@ -79,3 +79,36 @@ def test_stationary_points_finds_every_bracketed_zero_alternately_stable():
 def test_stationary_points_misses_what_its_samples_do_not_bracket():
     points, _ = stationary_points(lambda x: (x - 5.0) * (x - 5.2), [4.0, 6.0])
     assert points == []
+
+
+def _relaxing_drift(seed: int, tau: float, amplitude: float, noise: float, T: float = 20.0):
+    """Per-step drifts of a held pair relaxing as ΔU∞ + A e^{−t/τ} (ΔU∞ = −1e-6), with step
+    noise."""
+    rng = np.random.default_rng(seed)
+    t = np.cumsum(rng.uniform(0.3, 0.45, size=int(T / 0.3)))
+    t = t[t <= T]
+    return t, -1e-6 + amplitude * np.exp(-t / tau) + noise * rng.standard_normal(t.size), t[-1]
+
+
+@pytest.mark.parametrize("tau, amplitude, noise",
+                         [(10.0, 2e-5, 0.0), (10.0, 2e-5, 5e-7), (2.0, 2e-5, 2e-6),
+                          (1.0, 0.0, 4e-6)],
+                         ids=["slow", "slow+noise", "fast+noise", "noise alone"])
+def test_settling_error_bounds_what_is_still_to_come(tau, amplitude, noise):
+    """The settling error brackets the fully relaxed drift for a relaxation on τ = t/2 and for
+    noisy ones (issue 12: |m3 − m2| alone was a lower bound: its twin below)."""
+    from pairflow.solver.analysis import _settling
+
+    for seed in range(20):
+        t, drift, now = _relaxing_drift(seed, tau, amplitude, noise)
+        value, error = _settling(t, drift, now)
+        assert abs(value - (-1e-6)) <= error, (seed, value, error)
+
+
+def test_must_fail_twin_the_last_two_quarters_alone_understate_a_slow_relaxation():
+    from pairflow.solver.analysis import _windowed_mean
+
+    t, drift, now = _relaxing_drift(0, 10.0, 2e-5, 0.0)
+    m3 = _windowed_mean(t, drift, 0.75 * now, now)
+    old_error = abs(m3 - _windowed_mean(t, drift, 0.5 * now, 0.75 * now))
+    assert abs(m3 - (-1e-6)) > 1.5 * old_error
