@@ -23,9 +23,10 @@ __all__ = ["ExplorerModel", "ACCURACY", "AS_LOADED", "CUSTOM", "DEFAULT_PRESET",
            "FIELDS_SHOWN", "presets"]
 
 ACCURACY = {
-    # N = 64 with a loose tolerance: the default scene's 120 τc in 5.3 s on one core (22.6 τc
-    # per second), area error 1.1e-4, ΔX(120) = 2.771 against the standard's 2.779. At N = 48 it
-    # is 35 τc/s but the area error, set by N and not by tol, is 5e-3
+    # N = 64 with a loose tolerance: the default scene's 120 τc in 392 steps, area error 2.2e-4,
+    # ΔX(120) = 2.770 against the standard's 2.778 (1015 steps; N = 96: 2.7775), measured with
+    # issue 12's solver. At N = 48 it was 35 τc/s but the area error, set by N and not by tol,
+    # was 5e-3
     "draft": dict(N=64, tol=1e-3),
     "standard": dict(N=64, tol=1e-4),
     "publication": dict(N=128, tol=1e-5),
