@@ -91,10 +91,10 @@ class Vesicle:
     ``f = −X_ssss + ∂s(σ X_s)`` (docs/stepper.md) with the tension σ the multiplier of local
     inextensibility ``X_s·∂s u = 0``. Discretely the constraint reads, on the frozen geometry,
     ``X_sⁿ·∂s X^{n+1} = |X_θ|₀ / |X_θ|ⁿ``: to first order that is ``|X_θ^{n+1}| = |X_θ|₀``, so the
-    local stretch relaxes back to the reference every step instead of drifting (the restoring
-    term of docs/stepper.md, with no extra parameter). The reference is uniform, the perimeter
-    over 2π (``solver.stepper.uniform_reference``): the continuous constraint, not the initial
-    polygon's stretch pattern.
+    local stretch relaxes back to the reference instead of drifting (the restoring term of
+    docs/stepper.md; ``solver.stepper.solve_step`` restores it over ``RESTORE_TIME``). The
+    reference is uniform, the perimeter over 2π (``solver.stepper.uniform_reference``): the
+    continuous constraint, not the initial polygon's stretch pattern.
     """
 
     name = "vesicle"

@@ -17,7 +17,7 @@ estimate, and their Richardson combination the accepted (second-order) state.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg
@@ -108,6 +108,8 @@ class Frozen:
     D: list[np.ndarray]
     d: list[np.ndarray]
     mirror: bool = False
+    D_now: list[np.ndarray] = field(default_factory=list)
+    """``D_i X_iⁿ``: where the constraint rows start from (``solve_step``, ``RESTORE_TIME``)."""
 
 
 def freeze(state: State, kind, greens: potentials.GreensFunction, Ca: float, W,
@@ -130,6 +132,7 @@ def freeze(state: State, kind, greens: potentials.GreensFunction, Ca: float, W,
         Cs.append(con.C)
         fz.D.append(con.D[:rows])
         fz.d.append(con.d[:rows])
+        fz.D_now.append(fz.D[-1] @ c.nodes.ravel())
     for i, ci in enumerate(state.curves):
         nt = n_rows(ci.N) if mirror else ci.N
         for j, cj in enumerate(state.curves):
@@ -202,9 +205,8 @@ def solve_step(state: State, fz: Frozen, dt: float) -> State:
             A[r0:r0 + nx, r0:r0 + nx] += np.eye(nx)  # the folded identity keeps its rows
             rhs[r0:r0 + nx] = (c.nodes.ravel() + dt * fz.u_explicit[i].ravel())[rx]
             A[r0 + nx:off[a + 1], r0:r0 + nx] = _fold(fz.D[i], folds[i][2])
-            if fz.d[i].shape[0]:
-                now = fz.D[i] @ c.nodes.ravel()
-                rhs[r0 + nx:off[a + 1]] = now + min(1.0, dt / RESTORE_TIME) * (fz.d[i] - now)
+            now = fz.D_now[i]
+            rhs[r0 + nx:off[a + 1]] = now + min(1.0, dt / RESTORE_TIME) * (fz.d[i] - now)
             for b, j in enumerate(group):
                 if (i, j) not in fz.SL:
                     continue
@@ -260,7 +262,8 @@ def step_error(start: State, full: State, half: State, W, Ca: float) -> float:
     means the same at Ca = 1e-3 as at Ca = 100: at small Ca every velocity, deformation and error
     scales with Ca, and an absolute error of order Ca·Δt² never limited the step (a drop at
     Ca = 1e-3 moved at 1.3e-3 relative error at W = 3 with tol = 1e-4). The cap keeps fast
-    particles (vesicles at Ca ≳ 3, transients) on the absolute error in R, as before.
+    particles on the absolute error in R, as before: vesicles at Ca = 10 (slip 6.8 R/τc at W = 6)
+    and every transient; at Ca = 3 (slip 0.7) the estimate is 1.4× stricter than before.
 
     Normal components only: tangential differences move material points along the membrane (a
     tank-treading vesicle at Ca = 10 moves them at ~10 R/τc even when its shape is steady) and
