@@ -11,14 +11,15 @@ from pairflow.solver.scene import Scene
 from pairflow.solver.simulation import Simulation
 
 
-@pytest.mark.parametrize("W, dx0, tol, rel", [(2.0, 4.6, 1e-5, 0.05), (13.0, 10.0, 1e-4, 0.01)],
+@pytest.mark.parametrize("W, dx0, tol, rel", [(2.0, 4.6, 3e-5, 0.05), (13.0, 10.0, 1e-4, 0.01)],
                          ids=["strong confinement W=2", "weak confinement W=13"])
 def test_held_pair_drift_matches_the_free_transient(W, dx0, tol, rel):
     """Ca = 10 vesicles (N = 48). W = 2: the free pair repels at ΔU ~ 5e-4 R/τc near ΔX = 4.7;
     W = 13: at ~5e-3 R/τc near ΔX = 10.2 (between the unstable zero at 8 and the long branch at
     23). Holding ΔX where the free run is at t = 14 gives the free run's ΔU there within 5 % and
     1 % (measured: 0.1 % at W = 13; the free ΔU is the slope of a quadratic fit over the last
-    4 τc; held and free differ only by the shapes' lag behind the drift)."""
+    4 τc; held and free differ only by the shapes' lag behind the drift). W = 2 at tol 3e-5:
+    −1.5 % (−0.8 % at tol 1e-5, at 1.5× the cost)."""
     scene = Scene(kind="vesicle", W=W, Ca=10.0, N=48, dx0=dx0, tol=tol)
     sim = Simulation(scene)
     ts, xs = [], []
@@ -31,7 +32,7 @@ def test_held_pair_drift_matches_the_free_transient(W, dx0, tol, rel):
     assert u_free > 1e-4  # a measurable drift, not noise
     held = hold_pair(scene, x_free, t_min=6.0, t_max=40.0)
     assert held.settled
-    assert held.delta_u == pytest.approx(u_free, rel=0.05)
+    assert held.delta_u == pytest.approx(u_free, rel=rel)
     assert abs(held.simulation.delta_x() - x_free) < 1e-12  # ΔX really held
 
 

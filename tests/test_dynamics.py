@@ -49,7 +49,9 @@ def test_drop_relaxes_to_a_circle_keeping_its_area():
 @pytest.mark.parametrize("W", [None, 3.0])
 def test_vesicle_relaxes_conserving_area_and_perimeter(W):
     kind = make_kind("vesicle")
-    c = Curve.ellipse_with_reduced_area(0.65, 64).redistribute()
+    # N = 48: the relaxation's area loss (1.9e-6) and energy drop (to 0.72 E0) are those of
+    # N = 64 at a third of the cost
+    c = Curve.ellipse_with_reduced_area(0.65, 48).redistribute()
     energies = []
     st = run(state_of([c], kind), kind, W, 0.0, 2.0, energies=energies)
     v = st.curves[0]
