@@ -434,6 +434,24 @@ class Curve:
             out = stretched(e1)
         return Curve(c + (out.nodes - c) * math.sqrt(area / out.area))
 
+    def with_area(self, area: float) -> Curve:
+        """The curve moved by one distance ``δ`` along its normal at every node so that it
+        encloses ``area``: the smallest displacement that does (the area's gradient is the
+        normal), and one that keeps any mirror symmetry. ``δ`` solves the parallel-curve law
+        ``A(δ) = A + P δ + π δ²`` and is then corrected by Newton steps on the discrete area.
+
+        For a target within ~1e-6 of the curve's own area (a step's drift) ``δ`` is ~1e-6 R, far
+        below any step's local error.
+        """
+        P, out = self.perimeter, self
+        for _ in range(3):
+            gap = area - out.area
+            if abs(gap) <= 1e-15 * abs(area):
+                break
+            delta = 2.0 * gap / (P + math.sqrt(max(P * P + 4.0 * math.pi * gap, 0.0)))
+            out = Curve(out.nodes + delta * out.normal)
+        return out
+
     def without_nyquist(self) -> Curve:
         """The curve with the Nyquist (node-to-node zigzag) mode of even N removed.
 

@@ -11,7 +11,8 @@ A kind supplies, for a curve with its geometry frozen at the start of a step,
   multiplier λ: for vesicles λ is the membrane tension σ), the constraint operator ``D`` and its
   right-hand side ``d`` with ``D X^{n+1} = d`` (empty for kinds without constraints);
 - ``force(curve, multiplier)``: the full force density at a state (for explicit evaluation);
-- ``after_step(curve)``: a correction that does not change the shape (drops: equal arclength;
+- ``after_step(curve, before)``: a correction after a step from ``before`` that does not change
+  the shape beyond the step's error (drops: equal arclength and the area the step started with;
   both: the unresolved zigzag mode removed);
 - ``energy(curve, multiplier)`` for diagnostics;
 
@@ -66,7 +67,7 @@ class ParticleKind(Protocol):
     def force(self, curve: Curve, multiplier: np.ndarray | None = None) -> np.ndarray:
         ...
 
-    def after_step(self, curve: Curve) -> Curve:
+    def after_step(self, curve: Curve, before: Curve) -> Curve:
         ...
 
     def energy(self, curve: Curve, multiplier: np.ndarray | None = None) -> float:
@@ -125,7 +126,7 @@ class Vesicle:
             raise ValueError("a vesicle's force needs its tension σ (the multiplier)")
         return membrane.vesicle_force(curve, multiplier)
 
-    def after_step(self, curve: Curve) -> Curve:
+    def after_step(self, curve: Curve, before: Curve) -> Curve:
         # the zigzag mode has no bending stiffness in the spectral operators (Curve.without_nyquist)
         return curve.without_nyquist()
 
@@ -137,6 +138,18 @@ class Vesicle:
         # under flow a vesicle relaxes on the shear time ∝ 1/Ca; in weaker flow bending, on ~τc,
         # takes over
         return min(1.0, 10.0 / Ca)
+
+
+DROP_AREA_PROJECTION = True
+"""After each step, move a drop's nodes uniformly along the normal back to the area it started the
+step with (``Curve.with_area``). Incompressibility conserves the area exactly; the discrete step
+does not. Measured at W = 6, Ca = 0.3 (the paper's drop pair) over 10 τc without it: an area
+drift of 1.8e-5 at N = 64, tol 1e-4, half of it the quadrature (9.8e-6 at N = 96) and half the
+step's O(Δt²) error (2.4e-6 at N = 96, tol 2.5e-5), the redistribution's share 3e-7; 5.8e-4
+over the paper's 400 τc. Each correction is ~2e-8 R, below the step's own local error
+(~1e-5 R); its effect on ΔX is measured in docs/physics.md ("Drops"). False keeps the drift (for
+that measurement). Vesicles keep their area through their dynamics alone (1.9e-5 over 20 τc at
+W = 6, Ca = 10)."""
 
 
 class Drop:
@@ -164,13 +177,15 @@ class Drop:
     def force(self, curve: Curve, multiplier: np.ndarray | None = None) -> np.ndarray:
         return membrane.drop_force(curve, self.gamma)
 
-    def after_step(self, curve: Curve) -> Curve:
-        """The paper's tangential redistribution (§II.C.2): equal arclength, same shape.
+    def after_step(self, curve: Curve, before: Curve) -> Curve:
+        """The paper's tangential redistribution (§II.C.2): equal arclength, same shape; then,
+        with ``DROP_AREA_PROJECTION``, the area of ``before`` (the state the step started from).
 
         The nodes stay material in the normal direction only (paper Eq. (21) up to a tangential
-        velocity).
+        velocity, and the projection's uniform normal shift of ~2e-8 R per step).
         """
-        return curve.redistribute().without_nyquist()
+        out = curve.redistribute().without_nyquist()
+        return out.with_area(before.area) if DROP_AREA_PROJECTION else out
 
     def energy(self, curve: Curve, multiplier: np.ndarray | None = None) -> float:
         """Paper Eq. (2): γ times the perimeter."""

@@ -234,7 +234,7 @@ def euler_step(state: State, kind, greens: potentials.GreensFunction, Ca: float,
                mirror: bool = False) -> State:
     """The first-order semi-implicit step from ``state`` over ``dt``, then ``kind.after_step``."""
     new = solve_step(state, freeze(state, kind, greens, Ca, W, mirror), dt)
-    new.curves = [kind.after_step(c) for c in new.curves]
+    new.curves = [kind.after_step(c, c0) for c, c0 in zip(new.curves, state.curves, strict=True)]
     return new
 
 
@@ -304,7 +304,7 @@ def adaptive_step(state: State, kind, greens, Ca, W, dt: float, tol: float,
     dt_next = dt * min(2.0, max(0.2, factor))
     if not math.isfinite(err) or err > tol:
         return None, StepStats(dt, err), dt_next
-    curves = [kind.after_step(Curve(2.0 * h.nodes - f.nodes))
-              for h, f in zip(half.curves, full.curves, strict=True)]
+    curves = [kind.after_step(Curve(2.0 * h.nodes - f.nodes), c0)
+              for h, f, c0 in zip(half.curves, full.curves, state.curves, strict=True)]
     mults = [2.0 * mh - mf for mh, mf in zip(half.multipliers, full.multipliers, strict=True)]
     return state.copy_with(curves, mults, state.t + dt), StepStats(dt, err), dt_next

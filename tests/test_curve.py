@@ -474,3 +474,22 @@ def test_without_nyquist_removes_only_the_zigzag_mode():
     assert np.abs(cleaned.nodes - c.nodes).max() < 1e-14  # the ellipse has no Nyquist content
     odd = Curve.ellipse(1.5, 0.7, 33)
     assert odd.without_nyquist() is odd
+
+
+@pytest.mark.parametrize("gap", [1e-7, -3e-5, 2e-2])
+def test_with_area_hits_the_area_by_one_normal_shift(gap):
+    c = Curve.ellipse(1.5, 0.7, 48, center=(0.3, 0.0))
+    out = c.with_area(c.area * (1.0 + gap))
+    assert abs(out.area / (c.area * (1.0 + gap)) - 1.0) < 1e-14
+    shift = ((out.nodes - c.nodes) * c.normal).sum(axis=1)
+    # one distance at every node (the smallest displacement that fixes the area), ≈ ΔA / P
+    assert np.ptp(shift) < 1e-3 * abs(shift).max()
+    assert shift.mean() == pytest.approx(gap * c.area / c.perimeter, rel=2e-2)
+    # the mirror symmetry about x2 = 0 of the ellipse is kept
+    mirrored = out.nodes[(-np.arange(48)) % 48] * [1.0, -1.0]
+    assert np.abs(mirrored - out.nodes).max() < 1e-13
+
+
+def test_with_area_of_the_own_area_is_the_curve():
+    c = Curve.ellipse(1.5, 0.7, 32)
+    assert np.array_equal(c.with_area(c.area).nodes, c.nodes)

@@ -279,3 +279,23 @@ def test_tol_controls_a_slow_drops_velocity_error():
     err = {tol: abs(velocity(tol=tol) / exact - 1.0) for tol in (1e-4, 2.5e-5)}
     assert err[1e-4] <= 1e-5
     assert 2.5 < err[1e-4] / err[2.5e-5] < 6.0
+
+
+@pytest.mark.parametrize("projection", [True, False], ids=["projected", "must-fail twin: off"])
+def test_a_drop_pair_keeps_its_area(monkeypatch, projection):
+    """particles.DROP_AREA_PROJECTION: the paper's drop pair (W = 6, Ca = 0.3) keeps each drop's
+    area to round-off; without the projection the step's drift (quadrature and O(Δt²)) shows:
+    6.5e-5 over the first 0.5 τc at N = 48, while the initial ellipses relax (measured)."""
+    from pairflow.solver import particles
+    from pairflow.solver.scene import Scene
+    from pairflow.solver.simulation import Simulation
+
+    monkeypatch.setattr(particles, "DROP_AREA_PROJECTION", projection)
+    sim = Simulation(Scene(kind="drop", W=6.0, Ca=0.3, dx0=4.0, N=48))
+    a0 = [c.area for c in sim.state.curves]
+    assert sim.advance(0.5)
+    drift = max(abs(c.area / a - 1.0) for c, a in zip(sim.state.curves, a0, strict=True))
+    if projection:
+        assert drift < 1e-13
+    else:
+        assert drift > 1e-6
