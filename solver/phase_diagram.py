@@ -7,7 +7,7 @@ import json
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
-from .branches import Branch, WidthScan, _w_out, link_branches, width_order
+from .branches import Branch, WidthScan, _num, _w_out, link_branches, width_order
 from .folds import Fold
 
 
@@ -33,9 +33,10 @@ class PhaseDiagram:
                    link_branches(scans), list(folds), wall_time_s, scene or s0.scene)
 
     def points(self) -> list[dict]:
-        """Every stationary point as ``{kind, Ca, W, delta_x, stable, error, branch}``."""
+        """Every stationary point as ``{kind, Ca, W, delta_x, stable, error, branch}`` (an error
+        never estimated as None, as in the JSON)."""
         return [{"kind": self.kind, "Ca": self.Ca, "W": w, "delta_x": x, "stable": b.stable,
-                 "error": e, "branch": b.id} for b in self.branches for w, x, e in b.points]
+                 "error": _num(e), "branch": b.id} for b in self.branches for w, x, e in b.points]
 
     def to_dict(self) -> dict:
         return {"kind": self.kind, "Ca": self.Ca, "scene": self.scene,

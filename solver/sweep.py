@@ -302,7 +302,8 @@ def sweep(specs: list[dict], out: str | os.PathLike, client=None,
     for s, d in results:
         if s["task"] == "scan":
             groups.setdefault(_group(s), []).append((s, d))
-    fold_done = []
+    fold_done: list = []
+    fspecs: list = []
     if folds and groups:
         fspecs = [f for g in groups.values() for f in fold_specs(g, scan_kw or {})]
         fold_done = [(s, d) for s, d in zip(fspecs, runner.run(fspecs), strict=True)
@@ -322,7 +323,7 @@ def sweep(specs: list[dict], out: str | os.PathLike, client=None,
     write_table(out / "sweep.csv", rows)
     return {"out": str(out), "table": str(out / "sweep.csv"),
             "diagrams": [str(out / diagram_name(d.kind, d.Ca)) for d in diagrams],
-            "tasks": len(specs) + len(fold_done), "computed": runner.computed,
+            "tasks": len(specs) + len(fspecs), "computed": runner.computed,
             "failures": runner.failures, "wall_time_s": wall, "rows": len(rows),
             "diagram_objects": diagrams}
 

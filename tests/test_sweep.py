@@ -131,6 +131,27 @@ def test_held_sweep_continues_branches_and_locates_the_fold(tmp_path, monkeypatc
     assert len(calls) == n  # resumed: nothing evaluated again
 
 
+def test_a_failing_fold_task_is_counted_once(tmp_path, monkeypatch):
+    """tasks = computed + reused + failed also when a fold task fails (it was left out of
+    ``tasks``, and the summary printed "-1 reused")."""
+    from test_branches import synthetic
+
+    from pairflow.solver import branches, folds
+
+    curve, _ = synthetic()
+    monkeypatch.setattr(branches, "HeldCurve", curve)
+
+    def no_fold(*args, **kwargs):
+        raise ValueError("no fold here")
+
+    monkeypatch.setattr(folds, "locate_fold", no_fold)
+    specs = sweep.scan_specs(BASE, ["vesicle"], [10.0], [11.0, 12.0, 13.0, 14.0], {})
+    out = sweep.sweep(specs, tmp_path)
+    assert out["tasks"] == 5 and out["computed"] == 4 and len(out["failures"]) == 1
+    again = sweep.sweep(specs, tmp_path)
+    assert again["tasks"] == 5 and again["computed"] == 0 and len(again["failures"]) == 1
+
+
 def test_command_line_errors(capsys, tmp_path):
     from pairflow.app.cli import main
 
