@@ -144,12 +144,12 @@ DROP_AREA_PROJECTION = True
 """After each step, move a drop's nodes uniformly along the normal back to the area it started the
 step with (``Curve.with_area``). Incompressibility conserves the area exactly; the discrete step
 does not. Measured at W = 6, Ca = 0.3 (the paper's drop pair) over 10 τc without it: an area
-drift of 1.8e-5 at N = 64, tol 1e-4, half of it the quadrature (9.8e-6 at N = 96) and half the
-step's O(Δt²) error (2.4e-6 at N = 96, tol 2.5e-5), the redistribution's share 3e-7; 5.8e-4
-over the paper's 400 τc. Each correction is ~2e-8 R, below the step's own local error
-(~1e-5 R); its effect on ΔX is measured in docs/physics.md ("Drops"). False keeps the drift (for
-that measurement). Vesicles keep their area through their dynamics alone (1.9e-5 over 20 τc at
-W = 6, Ca = 10)."""
+drift of 1.8e-5 at N = 64, tol 1e-4: ~8e-6 the N = 64 quadrature (9.8e-6 in all at N = 96) and
+~1e-5 the step's O(Δt²) error (at N = 96 it falls to 2.4e-6 at tol 2.5e-5), the
+redistribution's share 3e-7; 5.8e-4 over the paper's 400 τc. Each correction is ~2e-8 R,
+below the step's own local error (~1e-5 R); its effect on ΔX is measured in docs/physics.md
+("Drops"). False keeps the drift (for that measurement). Vesicles keep their area through their
+dynamics alone (1.9e-5 over 20 τc at W = 6, Ca = 10)."""
 
 
 class Drop:
