@@ -2,6 +2,7 @@
 and fold are known in closed form, and once on the real solver (the W = 13 bistable pair)."""
 from __future__ import annotations
 
+import json
 import math
 from types import SimpleNamespace
 
@@ -134,6 +135,16 @@ def test_phase_diagram_round_trips_through_json():
     assert len(pts) == sum(len(s.zeros) for s in scans)
     assert {p["kind"] for p in pts} == {"vesicle"} and all(p["Ca"] == 10.0 for p in pts)
     assert WidthScan.from_dict(scans[0].to_dict()).zeros == scans[0].zeros
+
+
+def test_points_write_an_unestimated_error_as_none():
+    """A zero whose error could not be bounded (inf) is None in ``points()``, as in the JSON file:
+    the phase-diagram benchmark's ``json.dumps(..., allow_nan=False)`` failed on it (Ca = 100)."""
+    scans = [scan(W) for W in (12.0, 13.0, 14.0)]
+    scans[1].zeros[0].error = math.inf
+    pts = PhaseDiagram.from_scans(scans).points()
+    assert sum(p["error"] is None for p in pts) == 1
+    json.dumps(pts, allow_nan=False)
 
 
 def test_scan_grid_spacing():
