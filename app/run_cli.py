@@ -5,7 +5,8 @@ A run builds a :class:`~pairflow.solver.scene.Scene` (defaults, ``--preset NAME`
 :mod:`pairflow.solver.headless`, which steps it to ``t_end`` and writes into ``--out DIR``:
 ``scene.json``, ``history.csv``, ``shapes.npz`` and, every ``--checkpoint-every`` wall seconds and
 at the end, ``checkpoint.npz``. ``--resume`` continues from DIR's checkpoint; a run split in two,
-``--t-end t1`` then ``--resume --t-end t2``, gives bit-for-bit the run to ``t2``.
+``--t-end t1`` then ``--resume --t-end t2``, gives bit-for-bit the run to ``t2`` (with
+``--scheme bdf2``: up to the error of the restarted memory, :mod:`pairflow.solver.headless`).
 
 Exit statuses: 0 done; 2 invalid input (the message names the value and its limit); 3 the
 simulation stopped (reason, time and hint on stderr; every file written); 130 interrupted (Ctrl-C:
@@ -82,6 +83,11 @@ def _seconds(text: str) -> float:
     return v
 
 
+SCHEMES = ("implicit", "bdf2", "paper")
+"""``solver.fields.SCHEMES``, spelled out: importing the solver here would cost every command's
+``--help`` its start-up (tests/test_run_cli.py checks that the two agree)."""
+
+
 def add_run_arguments(p: argparse.ArgumentParser, kinds: tuple[str, ...]) -> None:
     """Add the ``run`` options to ``p`` (``kinds``: the particle kinds ``--kind`` accepts)."""
     src = p.add_argument_group("where the scene comes from (default: the Scene's defaults; "
@@ -105,8 +111,9 @@ def add_run_arguments(p: argparse.ArgumentParser, kinds: tuple[str, ...]) -> Non
                    help="initial x2 of each particle's centre, in R (one per particle)")
     g.add_argument("--shape", metavar="{ellipse,circle}", help="initial shape")
     g.add_argument("--N", type=_number, help="nodes per particle (even, >= 16)")
-    g.add_argument("--scheme", metavar="{implicit,paper}",
-                   help="time scheme: ours (semi-implicit, adaptive, second order) or the paper's")
+    g.add_argument("--scheme", metavar="{" + ",".join(SCHEMES) + "}",
+                   help="time scheme: ours (semi-implicit, adaptive, second order: step doubling, "
+                        "or BDF2 with one operator build per step) or the paper's")
     g.add_argument("--dt", type=_step, metavar="DT|none",
                    help="fixed time step in τc; none = adaptive")
     g.add_argument("--dt-min", dest="dt_min", type=_number, help="smallest adaptive step, τc")

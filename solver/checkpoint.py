@@ -1,9 +1,10 @@
 """Checkpoints of a :class:`~solver.simulation.Simulation` and the run directory's files.
 
-A checkpoint holds everything a run needs to continue bit-for-bit: the scene (JSON), every
-particle's nodes, multipliers and reference speeds, ``t``, the frame ``offset``, the next step
-``dt``, the rejected-step count, the initial area / perimeter / reduced area the errors are
-measured against, the whole history and the run driver's position on the output grid
+A checkpoint holds everything a run needs to continue bit-for-bit (with step doubling; the BDF2
+scheme's memory of past states is not in it and restarts, :mod:`solver.headless`): the scene
+(JSON), every particle's nodes, multipliers and reference speeds, ``t``, the frame ``offset``,
+the next step ``dt``, the rejected-step count, the initial area / perimeter / reduced area the
+errors are measured against, the whole history and the run driver's position on the output grid
 (``next_output``, see :mod:`solver.headless`). :func:`restore` puts a checkpoint back into a freshly
 built ``Simulation`` of the same scene.
 

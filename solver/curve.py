@@ -193,6 +193,15 @@ def ellipse_axes_for_reduced_area(nu: float, area: float = np.pi) -> tuple[float
     return float(a), float(q * a)
 
 
+def nodes_resampled_at(nodes: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """The trigonometric interpolant of ``nodes`` (N, 2) at the parameters ``theta``; θ_0 = 0
+    keeps node 0 exactly, without the interpolant's rounding."""
+    out = fourier_eval(nodes, theta)
+    if theta[0] == 0.0:
+        out[0] = nodes[0]
+    return out
+
+
 def _frozen(a: np.ndarray) -> np.ndarray:
     # cached geometry must not be edited in place, or it would silently disagree with the nodes
     a.flags.writeable = False
@@ -363,14 +372,18 @@ class Curve:
         return Curve(fourier_resample(self.nodes, M, axis=0))
 
     def redistribute(self, tol: float = 1e-12, max_iter: int = 50) -> Curve:
-        """The same shape with its ``N`` nodes moved along it to equal arclength spacing.
+        """The same shape with its ``N`` nodes moved along it to equal arclength spacing: the
+        trigonometric interpolant of the nodes at :meth:`redistribution_parameters`.
 
-        Node 0 stays fixed.  The parameters θ_j with ``s(θ_j) = j·L/N`` are found by Newton's
-        method on the spectral arclength function (stopping when every residual is below
-        ``tol·L``), and the new nodes are the trigonometric interpolant of the old ones there.
-        The result is therefore exact only to the resolution of the input's Fourier
+        Node 0 stays fixed. The result is exact only to the resolution of the input's Fourier
         interpolant: an under-resolved input gives nodes on its interpolant, not on the
         underlying smooth curve, and spacing that is equal only to that accuracy.
+        """
+        return self.resampled_at(self.redistribution_parameters(tol, max_iter))
+
+    def redistribution_parameters(self, tol: float = 1e-12, max_iter: int = 50) -> np.ndarray:
+        """The parameters θ_j (θ_0 = 0) with ``s(θ_j) = j·L/N``, found by Newton's method on the
+        spectral arclength function (stopping when every residual is below ``tol·L``).
 
         Raises RuntimeError if Newton does not converge in ``max_iter`` iterations, or if the
         interpolated speed is not positive (the input is too poorly resolved to redistribute).
@@ -399,9 +412,12 @@ class Curve:
                 f"redistribute: Newton did not reach tol={tol} in max_iter={max_iter} "
                 f"iterations (max residual {np.max(np.abs(resid)) / L:.3g}·L)"
             )
-        nodes = fourier_eval(self.nodes, theta)
-        nodes[0] = self.nodes[0]  # θ_0 = 0 exactly; avoid the interpolant's rounding there
-        return Curve(nodes)
+        return theta
+
+    def resampled_at(self, theta: np.ndarray) -> Curve:
+        """The curve's trigonometric interpolant at the parameters ``theta``
+        (:func:`nodes_resampled_at`)."""
+        return Curve(nodes_resampled_at(self.nodes, theta))
 
     def redistribute_keeping_measures(self) -> Curve:
         """:meth:`redistribute`, then the enclosed area and the reduced area restored exactly: an
@@ -467,7 +483,10 @@ class Curve:
         return Curve(self.nodes - alt[:, None] * amp[None, :])
 
     def translated(self, shift) -> Curve:
-        """The curve moved by ``shift`` (2,)."""
+        """The curve moved by ``shift`` (2,). Its geometry is computed again from the moved nodes,
+        not carried over: a run restored from a checkpoint (nodes only) then repeats an
+        uninterrupted one bit for bit (carrying it over differed by round-off, 2e-12 after a few
+        steps, in ``tests/test_run_cli.py``'s resume tests)."""
         return Curve(self.nodes + np.asarray(shift, dtype=float).reshape(1, 2))
 
     # --- constructors -------------------------------------------------------------------------

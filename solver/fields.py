@@ -33,7 +33,7 @@ SCENE_VERSION = 1
 """The ``"version"`` a scene's JSON carries; raise it when a field changes meaning."""
 KINDS = tuple(particles.KINDS)
 SHAPES = ("ellipse", "circle", "contour")
-SCHEMES = ("implicit", "paper")
+SCHEMES = ("implicit", "bdf2", "paper")
 MIN_NODES = 16
 """Smallest ``N`` (nodes per particle); ``N`` must also be even (the spectral quadratures)."""
 MAX_NODES = 4096
@@ -162,7 +162,10 @@ TABLE: dict[str, Field] = {f.name: f for f in (
     Field("scheme", "choice", "implicit", "", choices=SCHEMES, label="Time scheme",
           doc="Time scheme: 'implicit' (semi-implicit spectral; adaptive step doubling with "
               "Richardson extrapolation, second order; a fixed dt gives the same second-order "
-              "step) or 'paper' (the paper's explicit baseline, docs/physics.md)."),
+              "step), 'bdf2' (the same semi-implicit spectral step as a variable-step BDF2: one "
+              "operator build and one solve per step instead of two and three, error by Milne's "
+              "device; docs/stepper.md) or 'paper' (the paper's explicit baseline, "
+              "docs/physics.md)."),
     Field("dt", "real", None, "τc", low=0.0, low_open=True, allow_none=True,
           what="fixed time step in τc; None = adaptive", label="Fixed time step dt (τc)",
           doc="Fixed time step; None = adaptive (dt_min, dt_max, tol)."),

@@ -13,7 +13,10 @@ shortening the step that would pass one so as to land on it, as ``Simulation.sna
 run that ends at a ``t_end`` off this grid shortens its last step to land there, which a longer run
 would not do; its checkpoint is therefore the state *before* that step, so a resumed run repeats
 the longer run's steps exactly (the files written hold the final state all the same). A run split
-in two, to ``t1`` then resumed to ``t2``, gives bit-for-bit the run to ``t2``.
+in two, to ``t1`` then resumed to ``t2``, gives bit-for-bit the run to ``t2`` with the
+step-doubling scheme (the default). With ``scheme="bdf2"`` the resumed run restarts its memory of
+past states (two step-doubling steps, docs/stepper.md), which the checkpoint does not hold: it
+differs from the uninterrupted run by the start-up's error.
 """
 from __future__ import annotations
 

@@ -70,6 +70,11 @@ class ParticleKind(Protocol):
     def after_step(self, curve: Curve, before: Curve) -> Curve:
         ...
 
+    def relabelling(self, curve: Curve) -> np.ndarray | None:
+        """The parameters θ_k at which ``after_step`` resamples ``curve``'s own interpolant, or
+        None if it keeps the material nodes (a multistep history must be resampled alike)."""
+        ...
+
     def energy(self, curve: Curve, multiplier: np.ndarray | None = None) -> float:
         ...
 
@@ -130,6 +135,10 @@ class Vesicle:
         # the zigzag mode has no bending stiffness in the spectral operators (Curve.without_nyquist)
         return curve.without_nyquist()
 
+    def relabelling(self, curve: Curve) -> None:
+        """None: a vesicle's nodes stay material (its inextensibility is a law of them)."""
+        return None
+
     def energy(self, curve: Curve, multiplier: np.ndarray | None = None) -> float:
         """The bending term of paper Eq. (1)."""
         return membrane.bending_energy(curve)
@@ -184,8 +193,12 @@ class Drop:
         The nodes stay material in the normal direction only (paper Eq. (21) up to a tangential
         velocity, and the projection's uniform normal shift of ~2e-8 R per step).
         """
-        out = curve.redistribute().without_nyquist()
+        out = curve.resampled_at(self.relabelling(curve)).without_nyquist()
         return out.with_area(before.area) if DROP_AREA_PROJECTION else out
+
+    def relabelling(self, curve: Curve) -> np.ndarray:
+        """The equal-arclength parameters of ``after_step``'s redistribution."""
+        return curve.redistribution_parameters()
 
     def energy(self, curve: Curve, multiplier: np.ndarray | None = None) -> float:
         """Paper Eq. (2): γ times the perimeter."""

@@ -153,6 +153,7 @@ class Simulation:
             self.dt = scene.dt if scene.dt is not None else min(paper_scheme.PAPER_DT, bound)
         else:
             self.dt = scene.dt if scene.dt is not None else min(1e-3, scene.dt_max)
+        self.multistep = stepper.Multistep() if scene.scheme == "bdf2" else None
         self.history = History()
         self.stopped: SimulationStopped | None = None
         self.rejected = 0
@@ -242,7 +243,9 @@ class Simulation:
         for _ in range(50):
             dt = self.dt
             try:
-                new, stats, dt_next = stepper.adaptive_step(
+                scheme = (stepper.adaptive_step if self.multistep is None
+                          else self.multistep.step)
+                new, stats, dt_next = scheme(
                     self.state, self.kind, self.greens, sc.Ca, sc.W, dt,
                     math.inf if fixed else sc.tol, mirror=self.symmetric)
                 if new is not None:

@@ -12,7 +12,9 @@ tension is implicit and Δt is set by accuracy. Up to ``IMPLICIT_COUPLING_MAX`` 
 interactions between them are implicit as well (one system); larger trains take the other
 particles' velocity explicitly, from their forces at tⁿ. ``adaptive_step`` makes it second order
 and adaptive by step doubling: two half steps against one full step give the local error
-estimate, and their Richardson combination the accepted (second-order) state.
+estimate, and their Richardson combination the accepted (second-order) state. ``Multistep`` takes
+the same step as a variable-step BDF2 instead: one operator build and one solve per step, its
+error by Milne's device (``Scene(scheme="bdf2")``).
 """
 from __future__ import annotations
 
@@ -23,7 +25,7 @@ import numpy as np
 import scipy.linalg
 
 from . import potentials
-from .curve import Curve
+from .curve import Curve, nodes_resampled_at
 from .flow import poiseuille
 from .mirror import n_rows, position_map, scalar_map
 
@@ -155,7 +157,9 @@ RESTORE_TIME = 0.05
 of Δt restores the fraction min(1, Δt/RESTORE_TIME) of it (Baumgarte-style). Restoring it fully in
 every step, however short, made the first steps from a coarse polygon jump: at N = 16 the
 ellipse's node-to-node stretch is far from the uniform reference, the jump did not shrink with
-Δt, and the step underflowed. Steps of ≥ 0.05 τc (every cruise step) restore fully, as before."""
+Δt, and the step underflowed. With step doubling, steps of ≥ 0.05 τc (every cruise step) restore
+fully, as before; the BDF2 scheme (``Multistep``) integrates the same relaxation at second order
+and keeps the fraction 1/(1 + r), r = Δt/(a·RESTORE_TIME), of it (13 % at Δt = 0.5)."""
 
 
 def _mirror_maps(c: Curve, m: int, mirror: bool):
@@ -172,7 +176,8 @@ def _fold(M: np.ndarray, fold) -> np.ndarray:
     return M if fold is None else fold.fold_columns(M)
 
 
-def solve_step(state: State, fz: Frozen, dt: float) -> State:
+def solve_step(state: State, fz: Frozen, dt: float, base: list | None = None,
+               restore: float | None = None) -> State:
     """The first-order semi-implicit step of paper Eq. (21) (docs/stepper.md, "A first-order
     semi-implicit step") over ``dt`` with the operators ``fz`` of ``state``
     (material nodes: no ``after_step`` correction, so that steps can be compared node by node).
@@ -182,7 +187,9 @@ def solve_step(state: State, fz: Frozen, dt: float) -> State:
     small system per particle. With ``fz.mirror`` each block is the reduced one of
     ``solver.mirror`` (rows of nodes 0 … N/2, mirrored columns folded), and the solution is
     expanded back: exactly symmetric. The constraint rows aim at ``D_i X_iⁿ`` plus the fraction
-    ``min(1, Δt/RESTORE_TIME)`` of ``d_i − D_i X_iⁿ``.
+    ``min(1, Δt/RESTORE_TIME)`` of ``d_i − D_i X_iⁿ``. ``base`` (one (N, 2) array per particle)
+    replaces ``X_iⁿ`` on the right-hand side, and ``restore`` that fraction: the multistep
+    scheme's combination of past states and its own discretisation of the restoring.
 
     It solves paper Eq. (16) for the velocities, with the forces of Eq. (17) taken implicitly.
     """
@@ -203,10 +210,12 @@ def solve_step(state: State, fz: Frozen, dt: float) -> State:
             nx = len(rx)
             r0 = off[a]
             A[r0:r0 + nx, r0:r0 + nx] += np.eye(nx)  # the folded identity keeps its rows
-            rhs[r0:r0 + nx] = (c.nodes.ravel() + dt * fz.u_explicit[i].ravel())[rx]
+            start = c.nodes if base is None else base[i]
+            rhs[r0:r0 + nx] = (start.ravel() + dt * fz.u_explicit[i].ravel())[rx]
             A[r0 + nx:off[a + 1], r0:r0 + nx] = _fold(fz.D[i], folds[i][2])
             now = fz.D_now[i]
-            rhs[r0 + nx:off[a + 1]] = now + min(1.0, dt / RESTORE_TIME) * (fz.d[i] - now)
+            frac = min(1.0, dt / RESTORE_TIME) if restore is None else restore
+            rhs[r0 + nx:off[a + 1]] = now + frac * (fz.d[i] - now)
             for b, j in enumerate(group):
                 if (i, j) not in fz.SL:
                     continue
@@ -269,14 +278,23 @@ def step_error(start: State, full: State, half: State, W, Ca: float) -> float:
     tank-treading vesicle at Ca = 10 moves them at ~10 R/τc even when its shape is steady) and
     would hold Δt down to where the tangential error is small, which no measured quantity needs.
     """
+    return relative_error(start, half, [f.nodes - h.nodes for f, h in
+                                        zip(full.curves, half.curves, strict=True)], W, Ca)
+
+
+def relative_error(start: State, new: State, differences, W, Ca: float) -> float:
+    """The largest over the particles of the normal component of ``differences`` (one (N, 2)
+    array of node differences per particle, an error estimate in R) at ``new``'s nodes, divided by
+    the particle's velocity scale over the step from ``start`` to ``new``, as :func:`step_error`
+    explains."""
     worst = 0.0
-    for c0, cf, ch in zip(start.curves, full.curves, half.curves, strict=True):
-        n = ch.normal
-        err = float(np.abs(((cf.nodes - ch.nodes) * n).sum(axis=1)).max())
-        dt = half.t - start.t
-        moved = ch.centroid - c0.centroid
+    dt = new.t - start.t
+    for c0, cn, diff in zip(start.curves, new.curves, differences, strict=True):
+        n = cn.normal
+        err = float(np.abs((diff * n).sum(axis=1)).max())
+        moved = cn.centroid - c0.centroid
         slip = float(np.hypot(*(moved / dt - poiseuille(c0.centroid, W, Ca))))
-        reshaped = float(np.abs(((ch.nodes - c0.nodes - moved) * n).sum(axis=1)).max()) / dt
+        reshaped = float(np.abs(((cn.nodes - c0.nodes - moved) * n).sum(axis=1)).max()) / dt
         worst = max(worst, err / min(ERROR_SCALE_MAX, max(slip, reshaped, ERROR_SCALE_MIN)))
     return worst
 
@@ -295,6 +313,17 @@ def adaptive_step(state: State, kind, greens, Ca, W, dt: float, tol: float,
 
     Advances the material nodes of paper Eq. (21).
     """
+    new, stats, dt_next = doubled_step(state, kind, greens, Ca, W, dt, tol, mirror)
+    if new is not None:
+        new.curves = [kind.after_step(c, c0)
+                      for c, c0 in zip(new.curves, state.curves, strict=True)]
+    return new, stats, dt_next
+
+
+def doubled_step(state: State, kind, greens, Ca, W, dt: float, tol: float,
+                 mirror: bool = False):
+    """``adaptive_step`` without its final ``kind.after_step``: the material nodes of the
+    Richardson combination (the BDF2 memory relabels itself by what ``after_step`` does next)."""
     fz = freeze(state, kind, greens, Ca, W, mirror)
     full = solve_step(state, fz, dt)
     half = solve_step(state, fz, 0.5 * dt)
@@ -304,7 +333,185 @@ def adaptive_step(state: State, kind, greens, Ca, W, dt: float, tol: float,
     dt_next = dt * min(2.0, max(0.2, factor))
     if not math.isfinite(err) or err > tol:
         return None, StepStats(dt, err), dt_next
-    curves = [kind.after_step(Curve(2.0 * h.nodes - f.nodes), c0)
-              for h, f, c0 in zip(half.curves, full.curves, state.curves, strict=True)]
+    curves = [Curve(2.0 * h.nodes - f.nodes)
+              for h, f in zip(half.curves, full.curves, strict=True)]
     mults = [2.0 * mh - mf for mh, mf in zip(half.multipliers, full.multipliers, strict=True)]
     return state.copy_with(curves, mults, state.t + dt), StepStats(dt, err), dt_next
+
+
+# ---- one operator build per step: the semi-implicit BDF2 (SBDF2) -----------------------------
+
+OMEGA_MAX = 2.0
+"""Largest ratio Δtₙ/Δtₙ₋₁ a BDF2 step takes (variable-step BDF2 is zero-stable below 1 + √2);
+after a shorter step (one shortened to land on an output time) the next step is a step-doubling
+one instead, which needs no history."""
+
+
+BDF2_GROWTH = 1.25
+"""Largest factor by which an accepted BDF2 step lets the next one grow: ω stays far from the
+zero-stability limit 1 + √2, where past errors are least amplified. Measured on the W = 6 pair
+from t = 0 to 25 τc: 1.25 and 2 take the same steps (395 and 393 at tol 1e-5, 836 and 837 at
+1e-6), and 2 rejects twice as many attempts at 1e-6 (21 against 10)."""
+
+
+def bdf2_coefficients(dt: float, dt_prev: float) -> tuple[float, float, float]:
+    """``(a, b1, b2)`` of the variable-step BDF2 step written as
+    ``X^{n+1} − (Δt/a)·f(X^{n+1}) = b1·Xⁿ + b2·X^{n−1}``, exact for quadratics in t (ω = Δt/Δtₙ₋₁;
+    ω = 1: a = 3/2, b1 = 4/3, b2 = −1/3)."""
+    w = dt / dt_prev
+    a = (1.0 + 2.0 * w) / (1.0 + w)
+    return a, (1.0 + w) / a, -(w * w / (1.0 + w)) / a
+
+
+def _extrapolation_weights(times: np.ndarray, t: float) -> np.ndarray:
+    """Lagrange weights of the polynomial through ``times`` evaluated at ``t``."""
+    w = np.ones(len(times))
+    for k in range(len(times)):
+        for m in range(len(times)):
+            if m != k:
+                w[k] *= (t - times[m]) / (times[k] - times[m])
+    return w
+
+
+def milne_factor(dt: float, h1: float, h2: float) -> float:
+    """``C`` in ``error(BDF2) ≈ C·(X_BDF2 − X_pred)``, ``X_pred`` the quadratic extrapolation of
+    the last three states (steps ``h2``, ``h1``, then ``dt``): the ratio of the two formulas'
+    leading errors, both ∝ X‴, evaluated on X = t³/6 (2/11 for equal steps; Milne's device)."""
+    t = np.array([-dt, -dt - h1, -dt - h1 - h2])
+    x = t**3 / 6.0
+    a, b1, b2 = bdf2_coefficients(dt, h1)
+    e_bdf = b1 * x[0] + b2 * x[1]  # X'(0) = 0 and X(0) = 0: the step's whole result is its error
+    e_pred = float(_extrapolation_weights(t, 0.0) @ x)
+    return e_bdf / (e_bdf - e_pred)
+
+
+@dataclass(frozen=True)
+class Remembered:
+    """One past state of the BDF2 memory: its time, node arrays and multipliers."""
+
+    t: float
+    nodes: list
+    multipliers: list
+
+
+@dataclass
+class Multistep:
+    """The semi-implicit BDF2 scheme (``Scene(scheme="bdf2")``; docs/stepper.md, "One operator
+    build per step"): one frozen operator set and one solve per step, against step doubling's
+    two and three.
+
+    With ``ω = Δt/Δtₙ₋₁`` and the geometry frozen at the extrapolation
+    ``X* = (1 + ω)Xⁿ − ωX^{n−1}`` (second order, like the state it stands for), the step solves
+    the same linear system as ``solve_step`` with Δt/a for Δt and ``b1·Xⁿ + b2·X^{n−1}`` for
+    ``Xⁿ`` (``bdf2_coefficients``). Its error estimate is Milne's device against the quadratic
+    extrapolation of the last three states (``milne_factor``), relative as in ``step_error``;
+    Δt follows ``tol`` as ``(tol/err)^{1/3}``: a second-order estimate of the accepted state,
+    where step doubling's is the first-order step's.
+
+    It remembers the two accepted states before the current one. When the current state is not
+    the one it produced last (a held pair's translation, a re-centred frame: rigid shifts of a
+    particle are followed; anything else, such as a restored checkpoint, is not), or after a
+    much shorter step (``OMEGA_MAX``), it takes a step-doubling step (``doubled_step``): two such
+    steps start every run and rebuild a forgotten memory, one follows a much shorter step.
+    """
+
+    past: list = field(default_factory=list)
+    """``[X^{n−1}, X^{n−2}]`` as ``Remembered`` (node arrays, not Curves: the memory is shifted
+    and relabelled every step, and needs no geometry), newest first."""
+    last: State | None = None
+    """The state this scheme returned last, to recognise what was done to it since."""
+
+    def _follow(self, state: State) -> bool:
+        """Carry the memory over rigid shifts of each particle since ``last``; False (and the
+        memory forgotten) if ``state`` is not such a shift of it."""
+        last = self.last
+        ok = (last is not None and abs(last.t - state.t) <= 1e-12 * max(1.0, abs(state.t))
+              and len(last.curves) == len(state.curves)
+              and all(a.N == b.N for a, b in zip(last.curves, state.curves, strict=True)))
+        shifts = []
+        if ok:
+            assert last is not None
+            for a, b in zip(last.curves, state.curves, strict=True):
+                d = b.nodes - a.nodes
+                s = d.mean(axis=0)
+                scale = 1.0 + float(np.abs(a.nodes).max())
+                if float(np.abs(d - s).max()) > 1e-12 * scale:
+                    ok = False
+                    break
+                shifts.append(s)
+        if not ok:
+            self.past = []
+            self.last = None
+            return False
+        if any(np.any(s != 0.0) for s in shifts):
+            self.past = [Remembered(p.t, [x + s for x, s in zip(p.nodes, shifts, strict=True)],
+                                    p.multipliers) for p in self.past]
+            self.last = State(list(state.curves), list(state.multipliers),
+                              state.reference_speeds, state.t, state.offset)
+        return True
+
+    def _remember(self, state: State, new: State, thetas=None) -> None:
+        """Shift the memory by one step; ``thetas`` (per particle, None for none) relabel it as
+        ``kind.after_step`` relabelled ``new``'s nodes, so that node k stays one material point
+        of every remembered state."""
+        past = [Remembered(state.t, [c.nodes for c in state.curves], list(state.multipliers))]
+        past += self.past[:1]
+        if thetas is not None and any(th is not None for th in thetas):
+            past = [Remembered(p.t, [x if th is None else nodes_resampled_at(x, th)
+                                     for x, th in zip(p.nodes, thetas, strict=True)],
+                               p.multipliers) for p in past]
+        self.past = past
+        # a copy of the lists: the caller re-centres and symmetrises ``new`` in place
+        self.last = State(list(new.curves), list(new.multipliers), new.reference_speeds, new.t,
+                          new.offset)
+
+    def step(self, state: State, kind, greens, Ca, W, dt: float, tol: float,
+             mirror: bool = False):
+        """One step from ``state``: ``(new_state or None, StepStats, dt_next)`` as
+        ``adaptive_step`` returns them."""
+        follows = self._follow(state)
+        if not follows or len(self.past) < 2 or dt > OMEGA_MAX * (state.t - self.past[0].t):
+            new, stats, dt_next = doubled_step(state, kind, greens, Ca, W, dt, tol, mirror)
+            if new is not None:
+                self._finish(state, new, kind)
+            return new, stats, dt_next
+        p1, p2 = self.past
+        h1, h2 = state.t - p1.t, p1.t - p2.t
+        w = dt / h1
+        star = State([Curve((1.0 + w) * c.nodes - w * x1)
+                      for c, x1 in zip(state.curves, p1.nodes, strict=True)],
+                     [(1.0 + w) * m - w * m1
+                      for m, m1 in zip(state.multipliers, p1.multipliers, strict=True)],
+                     state.reference_speeds, state.t + dt, state.offset)
+        a, b1, b2 = bdf2_coefficients(dt, h1)
+        base = [b1 * c.nodes + b2 * x1 for c, x1 in zip(state.curves, p1.nodes, strict=True)]
+        fz = freeze(star, kind, greens, Ca, W, mirror)
+        # the constraint's departure decays as dS/dt = −(S − S_ref)/RESTORE_TIME, discretised by
+        # the same BDF2: S^{n+1} = (b1·Sⁿ + b2·S^{n−1} + r·S_ref)/(1 + r), r = Δt/(a·RESTORE_TIME),
+        # with S of the past states through the frozen D (from X*'s own stretch instead, the
+        # drift would be extrapolated along with it, step after step; with solve_step's
+        # min(1, Δt/RESTORE_TIME) the scheme was first order while the restoring acts)
+        fz.D_now = [D @ b.ravel() for D, b in zip(fz.D, base, strict=True)]
+        r = dt / (a * RESTORE_TIME)
+        new = solve_step(state, fz, dt / a, base, restore=r / (1.0 + r))
+        new.t = state.t + dt
+        weights = _extrapolation_weights(np.array([state.t, p1.t, p2.t]), new.t)
+        C = milne_factor(dt, h1, h2)
+        diffs = [C * (cn.nodes - (weights[0] * c.nodes + weights[1] * x1 + weights[2] * x2))
+                 for cn, c, x1, x2 in zip(new.curves, state.curves, p1.nodes, p2.nodes,
+                                          strict=True)]
+        err = relative_error(state, new, diffs, W, Ca)
+        factor = 0.9 * (tol / err) ** (1.0 / 3.0) if err > 0 else BDF2_GROWTH
+        dt_next = dt * min(BDF2_GROWTH, max(0.2, factor))
+        if not math.isfinite(err) or err > tol:
+            return None, StepStats(dt, err), dt_next
+        self._finish(state, new, kind)
+        return new, StepStats(dt, err), dt_next
+
+    def _finish(self, state: State, new: State, kind) -> None:
+        """``kind.after_step`` on the material nodes of ``new``, and the memory shifted by one
+        step and relabelled as the nodes were."""
+        thetas = [kind.relabelling(c) for c in new.curves]
+        new.curves = [kind.after_step(c, c0)
+                      for c, c0 in zip(new.curves, state.curves, strict=True)]
+        self._remember(state, new, thetas)

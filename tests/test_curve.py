@@ -493,3 +493,4 @@ def test_with_area_hits_the_area_by_one_normal_shift(gap):
 def test_with_area_of_the_own_area_is_the_curve():
     c = Curve.ellipse(1.5, 0.7, 32)
     assert np.array_equal(c.with_area(c.area).nodes, c.nodes)
+

@@ -282,3 +282,10 @@ def test_progress_line():
     p.update(5.0, force=True)
     p.close()
     assert quiet.getvalue() == ""
+
+
+def test_the_command_line_offers_the_scenes_schemes():
+    from pairflow.app import run_cli
+    from pairflow.solver.fields import SCHEMES
+
+    assert run_cli.SCHEMES == SCHEMES
