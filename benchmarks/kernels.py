@@ -297,6 +297,8 @@ def main(argv=None):
         "throughput": tp,
         "sum_throughput": ss,
         "block_throughput": bt,
+        # issue 13's measure: channel dense block (the fast path) over free space, per pair
+        "dense_block_ratio_vs_free": {f"{r['W']:g}": r["ratio_fast_over_free"] for r in bt},
         "train_scaling": tr,
         "table_tradeoff": tt,
         "self_quadrature": sq,

@@ -66,32 +66,35 @@ def blend(aX, xa, xb):
     return 0.5 * math.erfc(10.0 * (aX - 0.5 * (xa + xb)) / (xb - xa))
 
 
-@njit(inline="always", **_JIT)
-def _lagrange(t, p, w):
-    """Weights of the degree p−1 Lagrange interpolant on nodes 0..p−1 at local coordinate t
-    (barycentric form: one division per node instead of p)."""
-    prod = 1.0
-    hit = -1
-    for node in range(p):
-        d = t - node
-        if d == 0.0:
-            hit = node
-        else:
-            prod *= d
-    if hit >= 0:
-        for m in range(p):
-            w[m] = 0.0
-        w[hit] = 1.0
-        return
-    # c_m = 1/Π_{l≠m}(m − l) = (−1)^{p−1−m} / (m! (p−1−m)!)
+@njit(**_JIT)
+def lagrange_coefficients(p):
+    """``c_m = 1/Π_{l≠m}(m − l) = (−1)^{p−1−m} / (m! (p−1−m)!)``, m = 0..p−1: the constants of
+    ``_lagrange``, computed once per kernel call."""
+    c = np.empty(p)
     fact = 1.0
     for node in range(1, p):
         fact *= node
-    c = ((-1.0) ** (p - 1)) / fact  # m = 0
+    cm = (1.0 if (p - 1) % 2 == 0 else -1.0) / fact  # m = 0
     for m in range(p):
-        w[m] = prod * c / (t - m)
-        # c_{m+1} / c_m = −(p−1−m)/(m+1)
-        c *= -(p - 1 - m) / (m + 1.0)
+        c[m] = cm
+        cm *= -(p - 1 - m) / (m + 1.0)  # c_{m+1} / c_m
+    return c
+
+
+@njit(inline="always", **_JIT)
+def _lagrange(t, p, c, w):
+    """Weights ``w_m = c_m Π_{l≠m}(t − l)`` of the degree p−1 Lagrange interpolant on nodes
+    0..p−1 at local coordinate t, by prefix and suffix products (``c`` from
+    ``lagrange_coefficients``): no division, and no special case at the nodes, where the weights
+    are exactly 0 and 1 (the barycentric form it replaces divided once per node and branched)."""
+    left = 1.0
+    for m in range(p):
+        w[m] = left * c[m]
+        left *= t - m
+    right = 1.0
+    for m in range(p - 1, -1, -1):
+        w[m] *= right
+        right *= t - m
 
 
 @njit(inline="always", **_JIT)
@@ -107,9 +110,10 @@ def _stencil(u, h, n, p):
 
 
 @njit(**_JIT)
-def smooth_part(X, x2, s, values, x0, y0, hx, hy, p, wbuf):
+def smooth_part(X, x2, s, values, x0, y0, hx, hy, p, c, wbuf):
     """The tabulated smooth part ``F`` in the unit channel, by p-point Lagrange interpolation in
-    each variable. ``wbuf`` is scratch of length ≥ 3p (the caller's, so loops allocate nothing).
+    each variable (``c``: ``lagrange_coefficients(p)``). ``wbuf`` is scratch of length ≥ 3p (the
+    caller's, so loops allocate nothing).
     """
     nx, ny = values.shape[0], values.shape[1]
     # the table holds X ≥ 0 (plus a few ghost columns): R11, R22 are even in X, R12, R21 odd
@@ -122,9 +126,9 @@ def smooth_part(X, x2, s, values, x0, y0, hx, hy, p, wbuf):
     wx = wbuf[0:p]
     wa = wbuf[p:2 * p]
     wb = wbuf[2 * p:3 * p]
-    _lagrange(tx, p, wx)
-    _lagrange(ta, p, wa)
-    _lagrange(tb, p, wb)
+    _lagrange(tx, p, c, wx)
+    _lagrange(ta, p, c, wa)
+    _lagrange(tb, p, c, wb)
     r0 = 0.0
     r1 = 0.0
     r2 = 0.0
@@ -182,10 +186,10 @@ def _closed_unit(X, x2, s, lnW, regular_only, xa, xb):
 
 
 @njit(inline="always", **_JIT)
-def _green_unit(X, x2, s, lnW, regular_only, xa, xb, values, x0, y0, hx, hy, p, wbuf):
+def _green_unit(X, x2, s, lnW, regular_only, xa, xb, values, x0, y0, hx, hy, p, c, wbuf):
     """G (or R if ``regular_only``) of the channel of width W at unit coordinates |X| < xb."""
     r11, r12, r21, r22 = _closed_unit(X, x2, s, lnW, regular_only, xa, xb)
-    f11, f12, f21, f22 = smooth_part(X, x2, s, values, x0, y0, hx, hy, p, wbuf)
+    f11, f12, f21, f22 = smooth_part(X, x2, s, values, x0, y0, hx, hy, p, c, wbuf)
     return r11 + f11, r12 + f12, r21 + f21, r22 + f22
 
 
@@ -205,6 +209,7 @@ def channel_pairs(x, y, W, xa, xb, values, x0, y0, hx, hy, p, regular_only, out)
     """``out[m] = G(x[m], y[m])`` in the channel of width W (``R = G − G0`` if ``regular_only``);
     pairs with |X|/W ≥ xb give 0."""
     wbuf = np.empty(3 * p)
+    c = lagrange_coefficients(p)
     inv = 1.0 / W
     lnW = math.log(W)
     for m in range(x.shape[0]):
@@ -216,7 +221,7 @@ def channel_pairs(x, y, W, xa, xb, values, x0, y0, hx, hy, p, regular_only, out)
             out[m, 1, 1] = 0.0
             continue
         r11, r12, r21, r22 = _green_unit(X, x[m, 1] * inv, y[m, 1] * inv, lnW, regular_only,
-                                         xa, xb, values, x0, y0, hx, hy, p, wbuf)
+                                         xa, xb, values, x0, y0, hx, hy, p, c, wbuf)
         if not regular_only and X == 0.0 and x[m, 1] == y[m, 1]:
             r11 = r12 = r21 = r22 = np.nan  # G is singular at x = y, as free_pairs says too
         out[m, 0, 0] = r11
@@ -260,6 +265,7 @@ def channel_sum(tx, sx, w, W, xa, xb, values, x0, y0, hx, hy, p, regular_only, o
     long train costs time linear in its length.
     """
     wbuf = np.empty(3 * p)
+    c = lagrange_coefficients(p)
     inv = 1.0 / W
     lnW = math.log(W)
     reach = xb * W
@@ -275,7 +281,7 @@ def channel_sum(tx, sx, w, W, xa, xb, values, x0, y0, hx, hy, p, regular_only, o
                 continue
             if with_table:
                 r11, r12, r21, r22 = _green_unit(X, x2, sx[j, 1] * inv, lnW, regular_only, xa,
-                                                 xb, values, x0, y0, hx, hy, p, wbuf)
+                                                 xb, values, x0, y0, hx, hy, p, c, wbuf)
             else:
                 r11, r12, r21, r22 = _closed_unit(X, x2, sx[j, 1] * inv, lnW, regular_only, xa,
                                                   xb)
@@ -306,6 +312,7 @@ def free_matrix(tx, sx, out):
 def channel_matrix(tx, sx, W, xa, xb, values, x0, y0, hx, hy, p, regular_only, out):
     """``out[2i+a, 2j+b] = G_ab(tx_i, sx_j)`` (or ``R_ab`` if ``regular_only``)."""
     wbuf = np.empty(3 * p)
+    c = lagrange_coefficients(p)
     inv = 1.0 / W
     lnW = math.log(W)
     for i in range(tx.shape[0]):
@@ -315,7 +322,7 @@ def channel_matrix(tx, sx, W, xa, xb, values, x0, y0, hx, hy, p, regular_only, o
             r11 = r12 = r21 = r22 = 0.0
             if abs(X) < xb:
                 r11, r12, r21, r22 = _green_unit(X, x2, sx[j, 1] * inv, lnW, regular_only, xa,
-                                                 xb, values, x0, y0, hx, hy, p, wbuf)
+                                                 xb, values, x0, y0, hx, hy, p, c, wbuf)
             out[2 * i, 2 * j] = r11
             out[2 * i, 2 * j + 1] = r12
             out[2 * i + 1, 2 * j] = r21
@@ -355,13 +362,14 @@ def _x1_stencil(u, h, p):
 @njit(**_JIT)
 def _grid_weights(pts_x1, pts_x2, hx, y0, hy, ny, p, k0, a0, wk, wa):
     """Stencil starts (x1 index on the global grid, x2 index in the table) and weights."""
+    c = lagrange_coefficients(p)
     for i in range(pts_x1.shape[0]):
         k, t = _x1_stencil(pts_x1[i], hx, p)
         k0[i] = k
-        _lagrange(t, p, wk[i])
+        _lagrange(t, p, c, wk[i])
         a, ta = _stencil(pts_x2[i] - y0, hy, ny, p)
         a0[i] = a
-        _lagrange(ta, p, wa[i])
+        _lagrange(ta, p, c, wa[i])
 
 
 @njit(**_JIT)
@@ -443,13 +451,14 @@ def channel_matrix_fast(tx, sx, W, xa, xb, values, x0, y0, hx, hy, p, regular_on
     lnW = math.log(W)
     M, N = tx.shape[0], sx.shape[0]
     nx, ny = values.shape[0], values.shape[1]
+    c = lagrange_coefficients(p)
     # sources: s stencils, shared by every target
     bs = np.empty(N, np.int64)
     wbs = np.empty((N, p))
     for j in range(N):
         b, tb = _stencil(sx[j, 1] * inv - y0, hy, ny, p)
         bs[j] = b
-        _lagrange(tb, p, wbs[j])
+        _lagrange(tb, p, c, wbs[j])
     b_lo = bs.min()
     nb = bs.max() + p - b_lo
     T = np.empty((nx, nb, 4))
@@ -458,7 +467,7 @@ def channel_matrix_fast(tx, sx, W, xa, xb, values, x0, y0, hx, hy, p, regular_on
     for i in range(M):
         x2 = tx[i, 1] * inv
         a0, ta = _stencil(x2 - y0, hy, ny, p)
-        _lagrange(ta, p, wa)
+        _lagrange(ta, p, c, wa)
         # rows this target needs
         amin = np.inf
         amax = 0.0
@@ -504,7 +513,7 @@ def channel_matrix_fast(tx, sx, W, xa, xb, values, x0, y0, hx, hy, p, regular_on
                 if X < 0.0:
                     sg = -1.0
                 k0, tk = _stencil(sg * X - x0, hx, nx, p)
-                _lagrange(tk, p, wx)
+                _lagrange(tk, p, c, wx)
                 f0 = 0.0
                 f1 = 0.0
                 f2 = 0.0
