@@ -12,6 +12,9 @@ the error of the pair's motion (issue 13, item 2).
   error at T. Each run also gives its τc per wall second from t = 0 and over its cruise
   (t = 5 … T for vesicles: the pair at the Scene's dt_max after its shapes have relaxed).
 - Also (vesicles): both schemes at a larger ``dt_max`` (the Scene's 0.5 caps the cruise's steps).
+- Held pair (``held``): the W = 6, Ca = 10 pair held at ΔX = 4.5 (N = 48) by ``hold_pair``; the
+  error of its settled ΔU against a tol 1e-6 run of step doubling.
+- ``--parts`` runs some of the cases and keeps the others from ``--out``.
 - Headline (``speedup_at_error``, at the Scene's ``dt_max``): for each target displacement error
   (``targets``, per case: the drops move 20× less), the wall time each scheme needs,
   interpolated log-log between the runs that bracket the target, and their ratio (implicit over
@@ -46,6 +49,12 @@ CASES = {
                         ("bdf2", 1e-4), ("bdf2", 1e-5), ("bdf2", 1e-6)],
                   reference=("implicit", 1e-6), targets=(3e-5, 1e-5, 3e-6)),
 }
+HELD = dict(scene=dict(kind="vesicle", W=6.0, Ca=10.0, dx0=4.5, N=48),
+            runs=[("implicit", 1e-4), ("implicit", 1e-5),
+                  ("bdf2", 1e-4), ("bdf2", 1e-5), ("bdf2", 1e-6)],
+            reference=("implicit", 1e-6), targets=(3e-3, 1e-3, 3e-4))
+"""The held pair (``analysis.hold_pair``, its default settling): the error of its settled ΔU, the
+other quantity the diagrams are made of. N = 48 keeps the tol 1e-6 reference affordable."""
 QUICK = {
     "vesicles": dict(T=6.0, runs=[("implicit", 1e-4), ("bdf2", 1e-4), ("bdf2", 1e-5)],
                      reference=("bdf2", 1e-6)),
@@ -74,10 +83,18 @@ def run(scene: dict, scheme: str, tol: float, T: float, cruise_from: float,
             "perimeter_err": float(h.column("perimeter_err")[-1])}
 
 
-def cost_at(runs: list[dict], target: float) -> float | None:
-    """Wall time at displacement error ``target``, log-log between the bracketing runs."""
-    pts = sorted((r["displacement_error"], r["wall_s"]) for r in runs
-                 if r["displacement_error"] > 0)
+def held(scene: dict, scheme: str, tol: float) -> dict:
+    from pairflow.solver.analysis import hold_pair
+    w0 = time.perf_counter()
+    h = hold_pair(Scene(**scene, scheme=scheme, tol=tol))
+    return {"scheme": scheme, "tol": tol, "delta_u": h.delta_u, "settling_error": h.error,
+            "t_relaxed": h.t, "settled": h.settled, "steps": len(h.simulation.history) - 1,
+            "wall_s": time.perf_counter() - w0}
+
+
+def cost_at(runs: list[dict], target: float, key: str = "displacement_error") -> float | None:
+    """Wall time at error ``target`` (``key``), log-log between the bracketing runs."""
+    pts = sorted((r[key], r["wall_s"]) for r in runs if r[key] > 0)
     for (e0, w0), (e1, w1) in zip(pts, pts[1:], strict=False):
         if e0 <= target <= e1:
             if e1 == e0:
@@ -91,10 +108,17 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "schemes.json"))
+    ap.add_argument("--parts", nargs="+", choices=[*CASES, "held"], default=[*CASES, "held"],
+                    help="cases to run; the others are kept from --out")
     args = ap.parse_args(argv)
     t_start = time.perf_counter()
+    out = Path(args.out)
     result: dict = {"error_metric": "displacement", "cases": {}}
+    if set(args.parts) != {*CASES, "held"} and out.exists():
+        result = json.loads(out.read_text())
     for name, case in CASES.items():
+        if name not in args.parts:
+            continue
         case = {**case, **(QUICK[name] if args.quick else {})}
         T, c0 = case["T"], min(case["cruise_from"], 0.5 * case["T"])
         ref = run(case["scene"], *case["reference"], T, c0)
@@ -128,15 +152,46 @@ def main(argv=None):
         result["cases"][name] = {"scene": case["scene"], "T": T, "cruise_from": c0,
                                  "targets": list(case["targets"]),
                                  "reference": ref, "runs": rows, "speedup_at_error": speedup}
+    if "held" in args.parts:
+        result["held"] = held_case(args.quick)
     result["peak_rss_MB"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     result["wall_time_s"] = time.perf_counter() - t_start
+    result["parts_run"] = list(args.parts)
     result["quick"] = args.quick
     result["machine_note"] = ("one process on a 2-core machine; runs one after the other, BLAS "
                               "on one thread; absolute rates differ between machines by x3-4")
-    out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(result, indent=1))
     print(f"wrote {out}")
+
+
+def held_case(quick: bool) -> dict:
+    """``HELD``: each scheme's settled ΔU against the reference's, and the cost at equal error."""
+    runs = HELD["runs"][:3] if quick else HELD["runs"]
+    ref = held(HELD["scene"], *(("bdf2", 1e-5) if quick else HELD["reference"]))
+    print(f"held pair: reference {ref['scheme']} tol {ref['tol']:g}: ΔU = {ref['delta_u']:.7f} "
+          f"± {ref['settling_error']:.1e} ({ref['steps']} steps, {ref['wall_s']:.1f} s)",
+          flush=True)
+    rows = []
+    for scheme, tol in runs:
+        r = held(HELD["scene"], scheme, tol)
+        r["delta_u_error"] = abs(r["delta_u"] - ref["delta_u"])
+        rows.append(r)
+        print(f"  {scheme:8s} tol {tol:7.1e}: ΔU = {r['delta_u']:.7f} ± {r['settling_error']:.1e}"
+              f" (settling), off by {r['delta_u_error']:.2e}; {r['steps']} steps, "
+              f"{r['wall_s']:.1f} s", flush=True)
+    speedup = {}
+    for target in HELD["targets"]:
+        a = cost_at([r for r in rows if r["scheme"] == "implicit"], target, "delta_u_error")
+        b = cost_at([r for r in rows if r["scheme"] == "bdf2"], target, "delta_u_error")
+        speedup[f"{target:g}"] = None if a is None or b is None else a / b
+        print(f"  at ΔU error {target:g}: implicit {'—' if a is None else f'{a:.2f} s'}, bdf2 "
+              f"{'—' if b is None else f'{b:.2f} s'}"
+              f"{'' if a is None or b is None else f', ratio {a / b:.1f}'}", flush=True)
+    return {"scene": HELD["scene"], "targets": list(HELD["targets"]), "reference": ref,
+            "runs": rows, "speedup_at_error": speedup,
+            "note": "the settling error bounds only the drift still to come; the ΔU error "
+                    "against the reference is the time discretisation's"}
 
 
 if __name__ == "__main__":
