@@ -116,9 +116,12 @@ def main(argv=None):
     result: dict = {"error_metric": "displacement", "cases": {}}
     if set(args.parts) != {*CASES, "held"} and out.exists():
         result = json.loads(out.read_text())
+        for key in ("wall_time_s", "peak_rss_MB", "parts_run"):  # of an older invocation
+            result.pop(key, None)
     for name, case in CASES.items():
         if name not in args.parts:
             continue
+        t_case = time.perf_counter()
         case = {**case, **(QUICK[name] if args.quick else {})}
         T, c0 = case["T"], min(case["cruise_from"], 0.5 * case["T"])
         ref = run(case["scene"], *case["reference"], T, c0)
@@ -151,12 +154,16 @@ def main(argv=None):
                   f"{'' if a is None or b is None else f', ratio {a / b:.1f}'}", flush=True)
         result["cases"][name] = {"scene": case["scene"], "T": T, "cruise_from": c0,
                                  "targets": list(case["targets"]),
-                                 "reference": ref, "runs": rows, "speedup_at_error": speedup}
+                                 "reference": ref, "runs": rows, "speedup_at_error": speedup,
+                                 "wall_time_s": time.perf_counter() - t_case}
     if "held" in args.parts:
+        t_case = time.perf_counter()
         result["held"] = held_case(args.quick)
-    result["peak_rss_MB"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    result["wall_time_s"] = time.perf_counter() - t_start
-    result["parts_run"] = list(args.parts)
+        result["held"]["wall_time_s"] = time.perf_counter() - t_case
+    # of this invocation only: with --parts, the other cases come from an earlier one
+    result["last_invocation"] = {
+        "parts": list(args.parts), "wall_time_s": time.perf_counter() - t_start,
+        "peak_rss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
     result["quick"] = args.quick
     result["machine_note"] = ("one process on a 2-core machine; runs one after the other, BLAS "
                               "on one thread; absolute rates differ between machines by x3-4")

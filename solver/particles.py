@@ -67,7 +67,9 @@ class ParticleKind(Protocol):
     def force(self, curve: Curve, multiplier: np.ndarray | None = None) -> np.ndarray:
         ...
 
-    def after_step(self, curve: Curve, before: Curve) -> Curve:
+    def after_step(self, curve: Curve, before: Curve, theta: np.ndarray | None = None) -> Curve:
+        """The correction after a step from ``before``; ``theta``: ``relabelling(curve)`` if the
+        caller has it already."""
         ...
 
     def relabelling(self, curve: Curve) -> np.ndarray | None:
@@ -131,7 +133,7 @@ class Vesicle:
             raise ValueError("a vesicle's force needs its tension σ (the multiplier)")
         return membrane.vesicle_force(curve, multiplier)
 
-    def after_step(self, curve: Curve, before: Curve) -> Curve:
+    def after_step(self, curve: Curve, before: Curve, theta: np.ndarray | None = None) -> Curve:
         # the zigzag mode has no bending stiffness in the spectral operators (Curve.without_nyquist)
         return curve.without_nyquist()
 
@@ -186,14 +188,16 @@ class Drop:
     def force(self, curve: Curve, multiplier: np.ndarray | None = None) -> np.ndarray:
         return membrane.drop_force(curve, self.gamma)
 
-    def after_step(self, curve: Curve, before: Curve) -> Curve:
+    def after_step(self, curve: Curve, before: Curve, theta: np.ndarray | None = None) -> Curve:
         """The paper's tangential redistribution (§II.C.2): equal arclength, same shape; then,
         with ``DROP_AREA_PROJECTION``, the area of ``before`` (the state the step started from).
 
         The nodes stay material in the normal direction only (paper Eq. (21) up to a tangential
         velocity, and the projection's uniform normal shift of ~2e-8 R per step).
         """
-        out = curve.resampled_at(self.relabelling(curve)).without_nyquist()
+        if theta is None:
+            theta = self.relabelling(curve)
+        out = curve.resampled_at(theta).without_nyquist()
         return out.with_area(before.area) if DROP_AREA_PROJECTION else out
 
     def relabelling(self, curve: Curve) -> np.ndarray:

@@ -240,11 +240,10 @@ class Simulation:
         if sc.scheme == "paper":
             return self._paper_step()
         fixed = sc.dt is not None
+        scheme = stepper.adaptive_step if self.multistep is None else self.multistep.step
         for _ in range(50):
             dt = self.dt
             try:
-                scheme = (stepper.adaptive_step if self.multistep is None
-                          else self.multistep.step)
                 new, stats, dt_next = scheme(
                     self.state, self.kind, self.greens, sc.Ca, sc.W, dt,
                     math.inf if fixed else sc.tol, mirror=self.symmetric)

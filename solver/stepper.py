@@ -512,6 +512,6 @@ class Multistep:
         """``kind.after_step`` on the material nodes of ``new``, and the memory shifted by one
         step and relabelled as the nodes were."""
         thetas = [kind.relabelling(c) for c in new.curves]
-        new.curves = [kind.after_step(c, c0)
-                      for c, c0 in zip(new.curves, state.curves, strict=True)]
+        new.curves = [kind.after_step(c, c0, th)
+                      for c, c0, th in zip(new.curves, state.curves, thetas, strict=True)]
         self._remember(state, new, thetas)
