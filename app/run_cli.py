@@ -32,8 +32,8 @@ EXIT_INTERRUPTED = 130
 
 # option dest -> Scene field (the order of the help)
 _SCENE_OPTIONS = ("kind", "W", "Ca", "nu", "n_particles", "dx0", "x2_offset", "shape", "N",
-                  "scheme", "dt", "dt_min", "dt_max", "tol", "t_end", "output_dt", "kernel_tol",
-                  "symmetric")
+                  "scheme", "dt", "dt_min", "dt_max", "tol", "t_end", "output_dt", "tau_tens",
+                  "kernel_tol", "symmetric")
 
 
 class _UsageError(Exception):
@@ -122,6 +122,8 @@ def add_run_arguments(p: argparse.ArgumentParser, kinds: tuple[str, ...]) -> Non
     g.add_argument("--t-end", dest="t_end", type=_number, help="end time in τc")
     g.add_argument("--output-dt", dest="output_dt", type=_number,
                    help="time between output times in τc (steps land on them)")
+    g.add_argument("--tau-tens", dest="tau_tens", type=_number,
+                   help="the paper scheme's spring time τ_tens in τc (1e-4 to 1e-3 in the paper)")
     g.add_argument("--kernel-tol", dest="kernel_tol", type=_number,
                    help="channel kernel cut-off tolerance")
     g.add_argument("--symmetric", type=_symmetry, metavar="{auto,on,off}",

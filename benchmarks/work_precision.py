@@ -1,36 +1,35 @@
-"""Work against precision: our semi-implicit scheme against the paper's explicit one (issue 5).
+"""Work against precision on the error of the pair's motion: our schemes against the paper's
+explicit one (issue 13, item 1).
 
-    python benchmarks/work_precision.py [--quick] [--no-relaxed | --relaxed-only]
+    python benchmarks/work_precision.py [--quick] [--parts vesicles drops held]
                                         [--out benchmarks/results/work_precision.json]
+    python benchmarks/work_precision.py --merge A.json B.json [--out ...]
 
-Two scenes: the paper's accuracy scene (two vesicles, ν = 0.65, W = 2, Ca = 10, ΔX_init = 4) and
-a drop pair (Ca = 0.3, W = 6, ΔX_init = 4). Each run goes from the initial ellipses to ``T`` τc;
-measured are ΔX(T) and the relative area and perimeter errors at T. ``T`` is 0.25 τc, during the
-shapes' relaxation, not after it: the paper's scheme is limited by its penalty spring to
-Δt = 0.7 × 2.9e-5 at N = 120 (5e4 explicit steps, ~25–50 wall minutes, per τc here), so a
-horizon past the relaxation is out of reach for its full sweep. A second horizon, ``RELAXED_T``
-= 2 τc, is run for the W = 2 vesicles only (entry ``"vesicles W=2 Ca=10 T=2"``, speed-ups under
-``speedup_vs_paper_relaxed``): by then the fast relaxation is over (a particle's bending energy
-falls from 7.9 to 6.3 by t = 0.5 and rises to 8.2 by t = 1.5; from t = 2 to 8 it changes by
-2 % and its height by 0.4 %), though ΔX itself keeps drifting for hundreds of τc. There the
-paper's scheme runs at its cheapest N = 48 only, at the same Δt as in the sweep (~4e4 explicit
-steps, ~10 wall minutes); ours over the same N and tol; the reference is built the same way at
-that T. ``--no-relaxed`` skips it; ``--relaxed-only`` runs it alone, keeping the
-primary horizon from the existing ``--out`` file. The reference is our scheme at the finest N
-and tolerance; its uncertainty is the largest change of ΔX(T) when either is coarsened one
-notch, and errors below it are not claimed. Our scheme is swept over N and the adaptive
-tolerance, the paper's over N and Δt (its explicit stability bound excludes larger steps: such
-runs stop, and are listed).
+Cases (each one process's runs, one after the other, BLAS on one thread):
 
-Every point goes into ``benchmarks/results/work_precision.json`` with the speed-ups of ours over
-the paper's at matched relative ΔX error (``speedup_vs_paper``: for each target error, the paper's
-cheapest run that reaches it against ours; where the paper's scheme never reaches a target, the
-target is replaced by the best error the paper's scheme reached, and the key says so). The plot,
-error against wall time (log–log), is written as HTML and, through Debian's chromium, as PNG.
-Wall times are measured here, one run at a time, BLAS on one thread. Both schemes run the scene
-as the Scene defines it (``symmetric='auto'``: the mirror symmetry is enforced); ours exploits it
-by solving the half-size folded system, which is part of its speed-up, while the paper's explicit
-step has no system to halve and is only symmetrised after each step.
+- ``vesicles``: two ν = 0.65 vesicles at W = 6, Ca = 10 from ΔX = 4 (ellipses) to T = 5 τc; the
+  pair moves by 2.46 R (its approach while the shapes relax, then the start of its cruise). The
+  error is that of the displacement ΔX(T) − ΔX(0), in R.
+- ``drops``: two drops at W = 10, Ca = 0.3 from ΔX = 4 to T = 5 τc; they move by 0.34 R.
+- ``held``: the W = 6, Ca = 10 vesicle pair held at ΔX = 4.5 (``analysis.hold_pair``, its default
+  settling): the error of its settled ΔU relative to ΔU.
+
+Ours: step doubling (``implicit``) and BDF2 (``bdf2``), lines of constant N over the adaptive
+``tol``. The paper's scheme (``solver.paper_scheme``) with the same fast paths ours has (the
+dense kernel matrix, the mirror half's rows, bookkeeping every ``PAPER_SUBSTEPS`` steps): for
+vesicles at both ends of the paper's range τ_tens = 1e-4 and 1e-3 τc, each N at its largest
+stable Δt (``PAPER_MARGINS`` × ``paper_scheme.stable_dt``: the largest fraction that runs to T
+without blowing up; runs that blew up are listed), stopped only past a 10 % perimeter error
+(``PAPER_PERIMETER_TOL``); for drops, which have no springs and whose
+explicit bound (4.53 ds) is far above any accurate step, over Δt down to the paper's 1e-4. Its
+area and perimeter errors are listed beside the displacement error.
+
+The reference is our scheme at the finest N and tol; its uncertainty is the largest change of
+the measured quantity when either is coarsened a notch or the other scheme is used, and errors
+below it are not claimed. Headline (``speedup_vs_paper``, per case): for each target error, the
+paper's cheapest run that reaches it (over both τ_tens settings: the faster one) against our
+cheapest (over both schemes); ``null`` where the paper's scheme never reaches the target, with its
+best error in ``speedup_detail``. ``PAPER_PRECISION`` marks the accuracy the paper states.
 """
 from __future__ import annotations
 
@@ -41,129 +40,245 @@ import resource
 import time
 from pathlib import Path
 
-from pairflow.solver.scene import Scene  # noqa: E402
-from pairflow.solver.simulation import T_EPS, Simulation  # noqa: E402
+from pairflow.solver import paper_scheme, simulation
+from pairflow.solver.analysis import hold_pair
+from pairflow.solver.scene import Scene
+from pairflow.solver.simulation import Simulation
 
 ROOT = Path(__file__).resolve().parents[1]
+PERIMETER_TOL = simulation.PERIMETER_TOL
 
-SCENES = {
-    "vesicles W=2 Ca=10": dict(kind="vesicle", W=2.0, Ca=10.0, dx0=4.0),
-    "drops W=6 Ca=0.3": dict(kind="drop", W=6.0, Ca=0.3, dx0=4.0),
+PAPER_PRECISION = 5e-3
+"""The paper's accuracy on ΔX, in R: its Table I gives ΔX_f = 5.83 at N_mem = 120, 180 and 240,
+i.e. the same value to ±0.005 at three resolutions."""
+PAPER_PERIMETER_TOL = 0.1
+"""The perimeter error at which a paper-scheme run stops, instead of the Simulation's 1 %: its
+springs let a vesicle stretch by ζ·τ_tens, over 1 % in the held W = 6 pair at τ_tens = 1e-3, and
+the comparison runs the scheme as the paper did, listing the perimeter error it makes."""
+PAPER_MARGINS = (0.95, 0.8, 0.7)
+"""Fractions of the paper scheme's linear stability bound tried in turn, largest first."""
+TAU_TENS = (1e-4, 1e-3)
+"""The paper's range of spring times, τc: "τ_tens = 10⁻⁴–10⁻³ τc has proven to be largely
+sufficient"."""
+
+CASES = {
+    "vesicles": dict(
+        scene=dict(kind="vesicle", W=6.0, Ca=10.0, dx0=4.0), T=5.0,
+        ours=dict(N=(40, 48, 64), tol=(1e-3, 1e-4, 1e-5, 1e-6)),
+        paper={1e-4: (40, 48, 64, 96), 1e-3: (40, 48, 64, 96, 120)},
+        reference=dict(N=96, tol=1e-7, scheme="bdf2"),
+        checks=(dict(N=64, tol=1e-7, scheme="bdf2"), dict(N=96, tol=1e-6, scheme="bdf2"),
+                dict(N=96, tol=1e-6, scheme="implicit")),
+        targets=(1e-2, 5e-3, 1e-3, 3e-4)),
+    "drops": dict(
+        scene=dict(kind="drop", W=10.0, Ca=0.3, dx0=4.0), T=5.0,
+        ours=dict(N=(40, 48, 64), tol=(1e-3, 1e-4, 1e-5, 1e-6)),
+        paper_dt={40: (1e-2, 3e-3, 1e-3, 3e-4), 48: (1e-2, 3e-3, 1e-3, 3e-4, 1e-4),
+                  64: (1e-2, 3e-3, 1e-3, 3e-4)},
+        reference=dict(N=96, tol=1e-7, scheme="bdf2"),
+        checks=(dict(N=64, tol=1e-7, scheme="bdf2"), dict(N=96, tol=1e-6, scheme="bdf2"),
+                dict(N=96, tol=1e-6, scheme="implicit")),
+        targets=(1e-2, 5e-3, 1e-3, 3e-4, 1e-4)),
+    "held": dict(
+        scene=dict(kind="vesicle", W=6.0, Ca=10.0, dx0=4.5),
+        ours=dict(N=(40, 48, 64), tol=(1e-3, 1e-4, 1e-5)),
+        paper={1e-4: (40, 48), 1e-3: (40, 48, 64)},
+        reference=dict(N=96, tol=1e-6, scheme="bdf2"),
+        checks=(dict(N=64, tol=1e-6, scheme="bdf2"), dict(N=96, tol=1e-5, scheme="bdf2")),
+        targets=(3e-2, 1e-2, 3e-3, 1e-3)),
 }
-TARGETS = (1e-3, 1e-5)
-RELAXED_T = 2.0
-"""The W = 2 vesicle scene's second horizon, past the fast initial relaxation."""
+QUICK = {
+    "vesicles": dict(T=0.5, ours=dict(N=(40,), tol=(1e-3, 1e-4)), paper={1e-3: (40,)},
+                     reference=dict(N=48, tol=1e-6, scheme="bdf2"),
+                     checks=(dict(N=48, tol=1e-5, scheme="bdf2"),)),
+    "drops": dict(T=0.5, ours=dict(N=(40,), tol=(1e-3, 1e-4)), paper_dt={40: (1e-2, 3e-3)},
+                  reference=dict(N=48, tol=1e-6, scheme="bdf2"),
+                  checks=(dict(N=48, tol=1e-5, scheme="bdf2"),)),
+    "held": dict(ours=dict(N=(40,), tol=(1e-3,)), paper={1e-3: (40,)},
+                 reference=dict(N=40, tol=1e-5, scheme="bdf2"),
+                 checks=(dict(N=40, tol=1e-4, scheme="bdf2"),)),
+}
 
 
-def advance_counting(sim: Simulation, t_end: float) -> tuple[bool, int]:
-    """``sim.advance(t_end)`` counting the accepted steps (the History is thinned past
-    ``HISTORY_CAP`` rows, so its length undercounts a long explicit run)."""
-    steps = 0
-    while sim.state.t < t_end - T_EPS:
-        if not sim.step(max_dt=t_end - sim.state.t):
-            return False, steps
-        steps += 1
-    return True, steps
-
-
-def run(opts: dict, T: float, **numerics) -> dict:
-    """One run to ``T``; its ΔX, errors, wall time, steps (or why it stopped)."""
-    sim = Simulation(Scene(**opts, **numerics, t_end=T))
-    t0 = time.perf_counter()
-    ok, steps = advance_counting(sim, T)
-    wall = time.perf_counter() - t0
+def measure(case: str, scene: dict, T: float | None) -> dict:
+    """One run of ``scene`` (a full Scene's keywords): the displacement to ``T`` with the area
+    and perimeter errors at ``T``, or (``T`` None) the held pair's settled ΔU. Wall time, explicit
+    or accepted steps, and why it stopped, if it did."""
+    w0 = time.perf_counter()
+    out = {k: scene[k] for k in ("scheme", "N", "tol", "dt", "tau_tens") if k in scene}
+    simulation.PERIMETER_TOL = (PAPER_PERIMETER_TOL if scene["scheme"] == "paper"
+                                else PERIMETER_TOL)
+    try:
+        if T is None:
+            h = hold_pair(Scene(**scene))
+            sim = h.simulation
+            out.update(value=h.delta_u, settling_error=h.error, settled=h.settled, t=h.t)
+        else:
+            sim = Simulation(Scene(**scene, t_end=T))
+            dx0 = sim.delta_x()
+            if not sim.advance(T):
+                raise sim.stopped  # type: ignore[misc]
+            out.update(value=sim.delta_x() - dx0, t=sim.state.t)
+        out["ok"] = True
+    except Exception as exc:  # a blown-up explicit run, a stopped one: listed, not fatal
+        out.update(ok=False, stopped=f"{type(exc).__name__}: {exc}")
+        return {**out, "wall_s": time.perf_counter() - w0}
     h = sim.history
-    return {**numerics, "dt_used": sim.dt, "ok": ok,
-            "stopped": None if ok else str(sim.stopped),
-            "delta_x": sim.delta_x(), "t": sim.state.t, "wall_s": wall, "steps": steps,
-            "area_err": float(h.column("area_err")[-1]),
-            "perimeter_err": float(h.column("perimeter_err")[-1])}
+    out.update(wall_s=time.perf_counter() - w0,
+               area_err=float(h.column("area_err")[-1]),
+               perimeter_err=float(h.column("perimeter_err")[-1]),
+               steps=(round(sim.state.t / sim.dt) if scene["scheme"] == "paper"
+                      else len(h) - 1))
+    return out
 
 
-def sweep(opts, T, plan):
-    rows = []
-    for numerics in plan:
-        r = run(opts, T, **numerics)
-        rows.append(r)
-        print(f"  {numerics}: ΔX = {r['delta_x']:.9f}, {r['wall_s']:.2f} s, {r['steps']} steps"
-              + ("" if r["ok"] else f"  [stopped: {r['stopped']}]"), flush=True)
-    return rows
+def paper_dt(scene: dict, N: int, tau_tens: float) -> float:
+    """The paper scheme's linear stability bound for this scene's initial shapes."""
+    sim = Simulation(Scene(**scene, N=N, scheme="paper", tau_tens=tau_tens))
+    return paper_scheme.stable_dt(sim.state.curves, sim.kind, 1.0 / tau_tens)
 
 
-def speedups(ours, paper, floor):
-    """For each target: the paper's cheapest run at or below it against ours at or below it."""
+def log(r: dict, err_key: str) -> None:
+    label = " ".join(f"{k}={r[k]:g}" if isinstance(r[k], float) else f"{k}={r[k]}"
+                     for k in ("scheme", "N", "tol", "tau_tens", "dt") if k in r)
+    if not r["ok"]:
+        print(f"  {label}: stopped ({r['stopped'][:120]}), {r['wall_s']:.1f} s", flush=True)
+        return
+    print(f"  {label}: value {r['value']:.9f}, error {r[err_key]:.2e}, area "
+          f"{r['area_err']:.1e}, perimeter {r['perimeter_err']:.1e}, {r['steps']} steps, "
+          f"{r['wall_s']:.1f} s", flush=True)
+
+
+def run_case(name: str, case: dict) -> dict:
+    T = case.get("T")
+    relative = T is None  # the held pair: ΔU's error relative to ΔU
+    base = case["scene"]
+    print(f"{name}: {base}" + ("" if T is None else f", T = {T:g} τc"), flush=True)
+    ref = measure(name, {**base, **case["reference"]}, T)
+    if not ref["ok"]:
+        raise RuntimeError(f"{name}: the reference stopped: {ref['stopped']}")
+    checks = [measure(name, {**base, **c}, T) for c in case["checks"]]
+    unc = max((abs(c["value"] - ref["value"]) for c in checks if c["ok"]), default=math.nan)
+    scale = abs(ref["value"]) if relative else 1.0
+    ref.update(uncertainty=unc / scale, checks=checks)
+    print(f"  reference {case['reference']}: {ref['value']:.10f}, uncertainty "
+          f"{ref['uncertainty']:.1e} ({ref['wall_s']:.1f} s)", flush=True)
+
+    def error(r):
+        if r["ok"]:
+            r["error"] = abs(r["value"] - ref["value"]) / scale
+
+    ours = []
+    for scheme in ("implicit", "bdf2"):
+        for N in case["ours"]["N"]:
+            for tol in case["ours"]["tol"]:
+                r = measure(name, {**base, "scheme": scheme, "N": N, "tol": tol}, T)
+                error(r)
+                log(r, "error")
+                ours.append(r)
+    paper = []
+    if "paper" in case:
+        for tau, Ns in case["paper"].items():
+            for N in Ns:
+                bound = paper_dt(base, N, tau)
+                for m in PAPER_MARGINS:
+                    r = measure(name, {**base, "scheme": "paper", "N": N, "tau_tens": tau,
+                                       "dt": m * bound}, T)
+                    r.update(margin=m, stable_dt=bound)
+                    error(r)
+                    log(r, "error")
+                    paper.append(r)
+                    if r["ok"]:
+                        break
+    for N, dts in case.get("paper_dt", {}).items():
+        for dt in dts:
+            r = measure(name, {**base, "scheme": "paper", "N": N, "dt": dt}, T)
+            error(r)
+            log(r, "error")
+            paper.append(r)
+    speedup, detail = speedups(ours, paper, case["targets"], ref["uncertainty"])
+    for k, v in speedup.items():
+        print(f"  at error {k}: {'—' if v is None else f'{v:.1f}×'}  {detail[k]}", flush=True)
+    return {"scene": base, "T": T, "error": ("relative ΔU" if relative else
+                                             "displacement ΔX(T) − ΔX(0), R"),
+            "targets": list(case["targets"]), "reference": ref, "ours": ours, "paper": paper,
+            "speedup_vs_paper": speedup, "speedup_detail": detail}
+
+
+def _cheapest(runs, goal):
+    ok = [r for r in runs if r["ok"] and r["error"] <= goal]
+    return min(ok, key=lambda r: r["wall_s"]) if ok else None
+
+
+def speedups(ours, paper, targets, floor):
+    """Per target: the paper's cheapest run reaching it (the faster τ_tens setting) over ours."""
     out, detail = {}, {}
-    good_paper = [p for p in paper if p["ok"]]
-    good_ours = [p for p in ours if p["ok"]]
-    if not good_paper or not good_ours:
-        return out, detail
-    best_paper = min(p["rel_err"] for p in good_paper)
-    for target in TARGETS:
-        key = f"{target:.0e}".replace("e-0", "e-")
-        goal = target
-        if best_paper > target:
-            if any(k.endswith("(paper's best)") for k in out):
-                continue  # a looser target already compared at the paper's best error
-            goal = best_paper
-            key = f"{key} (paper's best)"
-        if goal < floor:
-            detail[key] = f"below the reference's uncertainty {floor:.1e}"
+    keys = ("scheme", "N", "tol", "tau_tens", "dt", "wall_s", "error")
+    for target in targets:
+        key = f"{target:g}"
+        if target < floor:
+            out[key], detail[key] = None, f"below the reference's uncertainty {floor:.1e}"
             continue
-        p = min((r for r in good_paper if r["rel_err"] <= goal), key=lambda r: r["wall_s"])
-        cands = [r for r in good_ours if r["rel_err"] <= goal]
-        if not cands:
-            detail[key] = "our sweep does not reach it"
+        o = _cheapest(ours, target)
+        taus = sorted({r.get("tau_tens") for r in paper}, key=lambda v: (v is None, v))
+        per_tau = {("none" if t is None else f"{t:g}"): _cheapest(
+            [r for r in paper if r.get("tau_tens") == t], target) for t in taus}
+        reached = [p for p in per_tau.values() if p is not None]
+        if o is None or not reached:
+            best = min((r["error"] for r in paper if r["ok"]), default=math.nan)
+            out[key] = None
+            detail[key] = ("our runs do not reach it" if o is None else
+                           f"the paper's scheme does not reach it (its best error {best:.2e})")
             continue
-        o = min(cands, key=lambda r: r["wall_s"])
+        p = min(reached, key=lambda r: r["wall_s"])
         out[key] = p["wall_s"] / o["wall_s"]
-        detail[key] = {"paper": {k: p[k] for k in ("N", "dt", "dt_used", "wall_s", "rel_err")},
-                       "ours": {k: o[k] for k in ("N", "tol", "wall_s", "rel_err")}}
+        detail[key] = {"ours": {k: o[k] for k in keys if k in o},
+                       "paper": {k: p[k] for k in keys if k in p},
+                       "paper_per_tau_tens": {t: None if r is None else r["wall_s"]
+                                              for t, r in per_tau.items()}}
     return out, detail
 
 
-def compare(opts: dict, title: str, T: float, ref_N: int, ref_tol: float, ours_plan,
-            paper_plan) -> dict:
-    """One scene to ``T``: the reference and its uncertainty, our sweep, the paper's, the
-    speed-ups at matched ΔX error."""
-    print(title, flush=True)
-    ref = run(opts, T, N=ref_N, tol=ref_tol)
-    coarser = [run(opts, T, N=ref_N * 3 // 4, tol=ref_tol), run(opts, T, N=ref_N,
-                                                                tol=ref_tol * 10)]
-    unc = max(abs(c["delta_x"] - ref["delta_x"]) for c in coarser)
-    ref["uncertainty"] = unc
-    ref["uncertainty_rel"] = unc / abs(ref["delta_x"])
-    ref["coarser"] = coarser
-    print(f"  reference N={ref_N} tol={ref_tol:g}: ΔX = {ref['delta_x']:.10f} ± {unc:.1e}"
-          f" ({ref['wall_s']:.1f} s)", flush=True)
-    ours = sweep(opts, T, [dict(p, scheme="implicit") for p in ours_plan])
-    paper = sweep(opts, T, [dict(p, scheme="paper") for p in paper_plan])
-    for r in ours + paper:
-        r["rel_err"] = abs(r["delta_x"] - ref["delta_x"]) / abs(ref["delta_x"])
-    s, detail = speedups(ours, paper, ref["uncertainty_rel"])
-    for k, v in s.items():
-        print(f"  speed-up at relative ΔX error {k}: {v:.0f}×", flush=True)
-    return {"T": T, "options": opts, "reference": ref, "ours": ours, "paper": paper,
-            "speedup_vs_paper": s, "speedup_detail": detail}
-
-
-def plot(results, html: Path, png: Path) -> None:
+def plot(results: dict, html: Path, png: Path) -> None:
     from bokeh.io import output_file, save
     from bokeh.layouts import row
+    from bokeh.palettes import Category10
     from bokeh.plotting import figure
 
     figs = []
     for name, res in results.items():
-        p = figure(title=name, x_axis_type="log", y_axis_type="log", width=520, height=420,
-                   x_axis_label="wall time (s)", y_axis_label="relative ΔX(T) error")
-        for key, colour, label in (("ours", "#1f77b4", "ours (N, tol)"),
-                                   ("paper", "#d62728", "paper's scheme (N, Δt)")):
-            pts = [r for r in res[key] if r["ok"] and r["rel_err"] > 0]
-            if pts:
-                p.scatter([r["wall_s"] for r in pts], [r["rel_err"] for r in pts], size=8,
-                          color=colour, legend_label=label)
-        p.line([1e-2, 1e4], [res["reference"]["uncertainty_rel"]] * 2, color="grey",
-               line_dash="dashed", legend_label="reference uncertainty")
+        p = figure(title=f"{name}: {res['error']}", x_axis_type="log", y_axis_type="log",
+                   width=560, height=460, x_axis_label="wall time (s)",
+                   y_axis_label="error")
+        colours = iter(Category10[10] * 3)
+        lines = []
+        for scheme in ("implicit", "bdf2"):
+            for N in sorted({r["N"] for r in res["ours"]}):
+                pts = [r for r in res["ours"] if r["ok"] and r["scheme"] == scheme
+                       and r["N"] == N and r["error"] > 0]
+                lines.append((f"{scheme}, N = {N} (over tol)", pts, "solid", "circle"))
+        taus = sorted({r["tau_tens"] for r in res["paper"] if "tau_tens" in r})
+        for tau in taus:  # vesicles: a line of constant τ_tens over N
+            pts = [r for r in res["paper"] if r["ok"] and r.get("tau_tens") == tau]
+            lines.append((f"paper, τ_tens = {tau:g} (over N)", pts, "dashed", "square"))
+        for N in sorted({r["N"] for r in res["paper"] if "tau_tens" not in r}):  # drops
+            pts = [r for r in res["paper"] if r["ok"] and "tau_tens" not in r and r["N"] == N]
+            lines.append((f"paper, N = {N} (over Δt)", pts, "dashed", "square"))
+        for label, pts, dash, marker in lines:
+            pts = sorted((r for r in pts if r["error"] > 0), key=lambda r: r["wall_s"])
+            if not pts:
+                continue
+            c = next(colours)
+            xs, ys = [r["wall_s"] for r in pts], [r["error"] for r in pts]
+            p.line(xs, ys, color=c, line_dash=dash, legend_label=label)
+            p.scatter(xs, ys, color=c, marker=marker, size=7, legend_label=label)
+        if res["T"] is not None:
+            p.line([1e-1, 1e4], [PAPER_PRECISION] * 2, color="black", line_width=2,
+                   legend_label="paper's stated precision (5e-3 R)")
+        p.line([1e-1, 1e4], [res["reference"]["uncertainty"]] * 2, color="grey",
+               line_dash="dotted", legend_label="reference uncertainty")
         p.legend.location = "bottom_left"
+        p.legend.label_text_font_size = "8pt"
         figs.append(p)
     output_file(html, title="pairflow work-precision")
     save(row(*figs), filename=html, resources="inline")
@@ -173,7 +288,7 @@ def plot(results, html: Path, png: Path) -> None:
         with sync_playwright() as pw:
             b = pw.chromium.launch(executable_path="/usr/bin/chromium",
                                    args=["--headless", "--no-sandbox", "--disable-gpu"])
-            page = b.new_page(viewport={"width": 540 * len(figs) + 40, "height": 480})
+            page = b.new_page(viewport={"width": 580 * len(figs) + 40, "height": 500})
             page.goto(html.resolve().as_uri())
             page.wait_for_timeout(1500)
             page.screenshot(path=str(png))
@@ -182,63 +297,48 @@ def plot(results, html: Path, png: Path) -> None:
         print(f"PNG not written ({type(e).__name__}: {e})")
 
 
+def write(out: Path, cases: dict, invocation: dict) -> None:
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps({
+        "error_metric": "displacement",
+        "paper_tau_tens": list(TAU_TENS),
+        "paper_precision": PAPER_PRECISION,
+        "speedup_vs_paper": {k: c["speedup_vs_paper"] for k, c in cases.items()},
+        "cases": cases,
+        "invocations": invocation,
+        "machine_note": "one process per invocation on a 2-core machine, runs one after the "
+                        "other, BLAS on one thread; ratios are within one case (one process); "
+                        "absolute rates differ between machines by x3-4",
+    }, indent=1, default=lambda v: None if isinstance(v, float) and math.isnan(v) else v))
+    plot(cases, out.with_suffix(".html"), out.with_suffix(".png"))
+    print(f"wrote {out}")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true",
-                    help="T = 0.05 τc and fewer points (about a minute)")
-    ap.add_argument("--no-relaxed", action="store_true",
-                    help=f"skip the W = 2 scene's second horizon T = {RELAXED_T:g} τc (~15 min)")
-    ap.add_argument("--relaxed-only", action="store_true",
-                    help="run only the second horizon; keep the primary one's results from the "
-                         "existing --out file")
+    ap.add_argument("--quick", action="store_true", help="a minute: tiny horizons, few runs")
+    ap.add_argument("--parts", nargs="+", choices=list(CASES), default=list(CASES))
+    ap.add_argument("--merge", nargs="+", type=Path, metavar="JSON",
+                    help="write --out from the cases of these files (runs nothing)")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "work_precision.json"))
     args = ap.parse_args(argv)
-    T = 0.05 if args.quick else 0.25
-    ref_N, ref_tol = (64, 1e-6) if args.quick else (96, 1e-7)
-    ours_Ns = (48, 64) if args.quick else (48, 64, 96)
-    ours_tols = (1e-3, 1e-5) if args.quick else (1e-3, 1e-4, 1e-5, 1e-6)
-    ours_plan = [dict(N=N, tol=tol) for N in ours_Ns for tol in ours_tols]
-    # the vesicles' explicit Δt is the scheme's own (0.7 × its spring's stability bound); the
-    # drops' bound is far above the paper's 1e-4, so Δt is swept
-    paper_plans = {
-        "vesicles W=2 Ca=10": [dict(N=N, dt=None) for N in ((48,) if args.quick else (48, 60, 90))],
-        "drops W=6 Ca=0.3": [dict(N=N, dt=dt) for N, dt in
-                             (((48, 1e-3),) if args.quick else
-                              ((48, 1e-3), (64, 1e-3), (64, 1e-4), (96, 1e-4), (120, 1e-4)))],
-    }
     out = Path(args.out)
-    results = {}
-    if args.relaxed_only:
-        old = json.loads(out.read_text())["scenes"]
-        results = {name: old[name] for name in SCENES}
-    else:
-        for name, opts in SCENES.items():
-            results[name] = compare(opts, f"{name}, T = {T} τc", T, ref_N, ref_tol, ours_plan,
-                                    paper_plans[name])
-    main_scene = next(iter(SCENES))
-    relaxed = None
-    if not args.quick and not args.no_relaxed:
-        # past the relaxation: the paper's scheme at its cheapest N only (8× the primary
-        # horizon's explicit steps), ours over the same N and tol, the same reference at T
-        relaxed = f"{main_scene} T={RELAXED_T:g}"
-        results[relaxed] = compare(SCENES[main_scene], f"{relaxed}, T = {RELAXED_T} τc",
-                                   RELAXED_T, ref_N, ref_tol, ours_plan,
-                                   paper_plans[main_scene][:1])
-    out.parent.mkdir(parents=True, exist_ok=True)
-    extra = {} if relaxed is None else {
-        "speedup_vs_paper_relaxed": results[relaxed]["speedup_vs_paper"],
-        "speedup_scene_relaxed": relaxed}
-    out.write_text(json.dumps({
-        "scenes": results,
-        "speedup_vs_paper": results[main_scene]["speedup_vs_paper"],
-        "speedup_scene": main_scene, **extra,
-        "machine_note": "2 cores, shared with other computations during the run: wall times are "
-                        "upper bounds; each scene's runs are measured one after another in one "
-                        "run",
-        "peak_rss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
-    }, indent=1, default=lambda v: None if isinstance(v, float) and math.isnan(v) else v))
-    plot(results, out.with_suffix(".html"), out.with_suffix(".png"))
-    print(f"wrote {out}")
+    if args.merge:
+        cases, inv = {}, {}
+        for f in args.merge:
+            d = json.loads(f.read_text())
+            cases.update(d["cases"])
+            inv.update(d["invocations"])
+        write(out, {k: cases[k] for k in CASES if k in cases}, inv)
+        return
+    t0 = time.perf_counter()
+    cases = {}
+    for name in args.parts:
+        cases[name] = run_case(name, {**CASES[name], **(QUICK[name] if args.quick else {})})
+    inv = {"+".join(args.parts): {
+        "quick": args.quick, "wall_time_s": time.perf_counter() - t0,
+        "peak_rss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}}
+    write(out, cases, inv)
 
 
 if __name__ == "__main__":

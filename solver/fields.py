@@ -188,6 +188,13 @@ TABLE: dict[str, Field] = {f.name: f for f in (
     Field("output_dt", "real", 0.5, "τc", low=0.0, low_open=True,
           what="time between saved frames in τc", label="Frame interval (τc)",
           doc="Time between saved frames."),
+    Field("tau_tens", "real", 1e-4, "τc", low=0.0, low_open=True, high=1.0,
+          what="penalty time of the paper scheme's springs in τc",
+          label="Spring time τ_tens (τc, paper scheme)",
+          doc="scheme='paper' only: the time scale τ_tens = μ/(T_tens R) of the springs that "
+              "stand in for inextensibility (the paper: 1e-4–1e-3 τc 'largely sufficient'); "
+              "1e-4 is the stiff end. Its explicit step is bounded by 4.53 ds·τ_tens "
+              "(solver.paper_scheme.stable_dt)."),
     Field("kernel_tol", "real", 1e-12, "dimensionless", low=MIN_KERNEL_TOL, high=1.0,
           high_open=True, what="channel kernel decay cut-off tolerance",
           label="Kernel cut-off tolerance",

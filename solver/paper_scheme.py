@@ -51,8 +51,9 @@ With the paper's T_tens = 1e4 the SPRINGS bind for every N below ~400, not bendi
 T_tens = 1e4 blows up within ~10 steps; Δt = 1e-4 is stable for T_tens ≲ 3e3 (τ_tens ≳ 3e-4 τc,
 inside the paper's 1e-4–1e-3 range) where the bending bound 3.1e-4 is next.
 
-Plain NumPy (``np.roll``) plus the Numba kernel sums of ``GreensFunction.sum``; no dense linear
-algebra.
+Plain NumPy (``np.roll``) plus the Numba kernels of ``GreensFunction``: the dense kernel matrix
+times the weights by default (on the mirror half's rows when the scene is symmetric), or the
+pair-by-pair sum as the reference path; no linear solve.
 """
 from __future__ import annotations
 
@@ -67,9 +68,9 @@ from .particles import ParticleKind, make_kind
 from .potentials import GreensFunction
 from .stepper import State
 
-__all__ = ["PAPER_N", "PAPER_DT", "PAPER_T_TENS", "SELF_TERMS", "fd_geometry", "fd_curvature",
-           "fd_tension", "fd_force", "paper_velocities", "paper_step", "initial_ds0",
-           "stable_dt"]
+__all__ = ["PAPER_N", "PAPER_DT", "PAPER_T_TENS", "SELF_TERMS", "METHODS", "fd_geometry",
+           "fd_curvature", "fd_tension", "fd_force", "paper_velocities", "paper_step",
+           "initial_ds0", "stable_dt"]
 
 PAPER_N = 120
 """Nodes per membrane. The paper: "Each membrane is described by N_mem = 120 nodes" (Table I also
@@ -230,31 +231,78 @@ def stable_dt(curves, kind: str | ParticleKind, T_tens: float = PAPER_T_TENS) ->
 
 # ---- velocity --------------------------------------------------------------------------------
 
+METHODS = ("matrix", "sum")
+"""How :func:`paper_velocities` evaluates the kernel sum: ``"matrix"`` (the fast path: the dense
+kernel matrix of ``GreensFunction.matrix``, the one the implicit schemes build, times the weights;
+only the mirror half's rows when ``mirror``) or ``"sum"`` (the reference path: the pair-by-pair
+``GreensFunction.sum`` over every node). They agree to rounding (tests/test_paper_scheme.py)."""
+
+
+def _mirror_rows(sizes) -> np.ndarray:
+    """Indices, in the stacked node list, of nodes ``0 … N/2`` of each particle (solver.mirror)."""
+    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    return np.concatenate([s + np.arange(n // 2 + 1) for s, n in zip(starts, sizes, strict=True)])
+
+
+def _mirror_expand(u_half: np.ndarray, sizes) -> list[np.ndarray]:
+    """Each particle's (N, 2) velocities from those at its nodes ``0 … N/2``: node ``N − k`` moves
+    as node ``k`` mirrored, ``(u1, −u2)``."""
+    out, at = [], 0
+    for n in sizes:
+        h = n // 2
+        half = u_half[at:at + h + 1]
+        at += h + 1
+        full = np.empty((n, 2))
+        full[:h + 1] = half
+        full[h + 1:] = half[1:h][::-1] * [1.0, -1.0]
+        out.append(full)
+    return out
+
+
 def paper_velocities(node_sets, forces, geometries, greens: GreensFunction, Ca: float, W,
-                     self_term: str = "local") -> list[np.ndarray]:
+                     self_term: str = "local", mirror: bool = False,
+                     method: str = "matrix") -> list[np.ndarray]:
     """Paper Eq. (16) by the trapezoid rule:
     ``u∞ + (1/4π) Σ_particles Σ_j G(X_i, Y_j)·f_j ds_j`` at every node: the trapezoid rule over
-    all particles' nodes at once (one ``GreensFunction.sum``), with the singular node handled as
-    ``self_term`` says (module docstring)."""
+    all particles' nodes at once, with the singular node handled as ``self_term`` says (module
+    docstring).
+
+    ``mirror``: the particles are centred on ``x2 = 0`` and mirror-symmetric, node ``k`` mirroring
+    node ``N − k`` (``solver.mirror``); the velocity is then evaluated at nodes ``0 … N/2`` only
+    and mirrored, half the kernel work, as the implicit schemes' folded system does. ``method``:
+    :data:`METHODS`. The scheme is the paper's either way; these are the same engineering our
+    schemes get (issue 13)."""
     if self_term not in SELF_TERMS:
         raise ValueError(f"self_term={self_term!r}: expected one of {SELF_TERMS}")
+    if method not in METHODS:
+        raise ValueError(f"method={method!r}: expected one of {METHODS}")
+    sizes = [len(x) for x in node_sets]
+    if mirror and any(n % 2 for n in sizes):
+        raise ValueError(f"mirror=True needs an even number of nodes per particle, got {sizes}")
     X = np.ascontiguousarray(np.concatenate(node_sets))
     w = np.ascontiguousarray(np.concatenate([f * g["ds"][:, None]
                                              for f, g in zip(forces, geometries, strict=True)]))
     if not np.all(np.isfinite(w)):
         raise ValueError("paper_step: a force density is not finite (the explicit step is "
                          "unstable: dt above the bound of stable_dt?)")
-    u = np.zeros_like(X)
-    greens.sum(X, X, w, u)
+    rows = _mirror_rows(sizes) if mirror else np.arange(len(X))
+    T = np.ascontiguousarray(X[rows])
+    if method == "matrix":
+        u = (greens.matrix(T, X) @ w.ravel()).reshape(-1, 2)
+    else:
+        u = np.zeros_like(T)
+        greens.sum(T, X, w, u)
     if self_term == "local":
         lnW = 0.0 if greens.W is None else math.log(greens.W)
-        ds = np.concatenate([g["ds"] for g in geometries])
-        t = np.concatenate([g["t"] for g in geometries])
-        u += (np.log(2.0 * np.pi / ds) + lnW)[:, None] * w + t * (t * w).sum(axis=1)[:, None]
+        ds = np.concatenate([g["ds"] for g in geometries])[rows]
+        t = np.concatenate([g["t"] for g in geometries])[rows]
+        wr = w[rows]
+        u += (np.log(2.0 * np.pi / ds) + lnW)[:, None] * wr + t * (t * wr).sum(axis=1)[:, None]
     u /= 4.0 * np.pi
-    u += poiseuille(X, W, Ca)
-    sizes = np.cumsum([len(x) for x in node_sets])[:-1]
-    return np.split(u, sizes)
+    u += poiseuille(T, W, Ca)
+    if mirror:
+        return _mirror_expand(u, sizes)
+    return np.split(u, np.cumsum(sizes)[:-1])
 
 
 # ---- the step --------------------------------------------------------------------------------
@@ -272,9 +320,10 @@ def _default_ds0(state: State) -> list[float]:
 
 def paper_step(state: State, kind: str | ParticleKind, greens: GreensFunction, Ca: float, W,
                dt: float, T_tens: float = PAPER_T_TENS, ds0: list[float] | None = None,
-               self_term: str = "local") -> State:
-    """One explicit Euler step of the paper's scheme, paper Eq. (22): ``X ← X + dt u(X)`` for every
-    node.
+               self_term: str = "local", mirror: bool = False, method: str = "matrix",
+               n_steps: int = 1) -> State:
+    """``n_steps`` explicit Euler steps of the paper's scheme, paper Eq. (22): ``X ← X + dt u(X)``
+    for every node.
 
     ``kind`` (a kind of ``solver.particles`` or its name): an inextensible one (vesicles: bending +
     springs of stiffness ``T_tens`` and rest length ``ds0[k]`` for particle k, a scalar or an (N,)
@@ -283,13 +332,17 @@ def paper_step(state: State, kind: str | ParticleKind, greens: GreensFunction, C
     particle's initial perimeter / N from ``state.reference_speeds`` (``mean(ref)·2π/N``; see
     :func:`initial_ds0` for the chord alternative). ``greens`` must be ``GreensFunction(W)``.
 
-    Returns a new ``State`` (``t + dt``, same offset and reference speeds) whose multipliers are
-    the membrane tension ``σ = ζ − (3/2) c²`` at each node (ζ the mean of its two segments'
-    penalty tensions), the same quantity as the implicit scheme's multiplier, for vesicles; empty
-    arrays for drops. Raises ``ValueError`` when the step produces a non-finite or clockwise
-    contour (the explicit instability: see :func:`stable_dt`). ``self_term``: the singular node's
-    treatment, ``"local"`` (default) or ``"skip"`` (unstable; module docstring). The step depends
-    on the positions only: the incoming multipliers are not used.
+    Returns a new ``State`` (``t + n_steps·dt``, same offset and reference speeds) whose
+    multipliers are the membrane tension ``σ = ζ − (3/2) c²`` at each node (ζ the mean of its two
+    segments' penalty tensions; of the last step's start), the same quantity as the implicit
+    scheme's multiplier, for vesicles; empty arrays for drops. Raises ``ValueError`` when the step
+    produces a non-finite or clockwise contour (the explicit instability: see :func:`stable_dt`).
+    ``self_term``: the singular node's treatment, ``"local"`` (default) or ``"skip"`` (unstable;
+    module docstring). ``mirror`` and ``method``: as :func:`paper_velocities`. The step depends
+    on the positions only: the incoming multipliers are not used. ``n_steps`` > 1 runs the steps
+    on bare node arrays and builds the contours (and so checks them) after the last one only:
+    the same steps, without a ``Curve`` and a ``State`` per step (the drops' redistribution
+    needs its ``Curve`` every step).
 
     It advances the material nodes of paper Eq. (21).
     """
@@ -304,30 +357,44 @@ def paper_step(state: State, kind: str | ParticleKind, greens: GreensFunction, C
     if len(ds0) != len(state.curves):
         raise ValueError(f"ds0 has {len(ds0)} entries for {len(state.curves)} particles")
     nodes = [c.nodes for c in state.curves]
-    forces, zetas, geoms = [], [], []
-    for X, d0 in zip(nodes, ds0, strict=True):
-        f, zeta, g = _force(X, kind, T_tens, d0)
-        forces.append(f)
-        zetas.append(zeta)
-        geoms.append(g)
-    us = paper_velocities(nodes, forces, geoms, greens, Ca, W, self_term)
-    curves, mults = [], []
-    for k, (X, u, zeta, g) in enumerate(zip(nodes, us, zetas, geoms, strict=True)):
-        new = X + dt * u
-        try:
-            curve = Curve(new)
-        except ValueError as exc:
-            raise ValueError(f"paper_step: particle {k} at t = {state.t + dt:.6g}: {exc} (the "
-                             f"explicit step is unstable for dt = {dt:g}: see stable_dt, "
-                             "1.13 ds³ and 4.53 ds/T_tens for vesicles, 4.53 ds for drops)"
-                             ) from None
-        if zeta is None:  # a drop: no multiplier; equal arclength along the new shape
-            curve = curve.redistribute()
+    n_steps = int(n_steps)
+    if n_steps < 1:
+        raise ValueError(f"n_steps={n_steps!r} must be at least 1")
+    for step in range(n_steps):
+        t_new = state.t + (step + 1) * dt
+        forces, zetas, geoms = [], [], []
+        for X, d0 in zip(nodes, ds0, strict=True):
+            f, zeta, g = _force(X, kind, T_tens, d0)
+            forces.append(f)
+            zetas.append(zeta)
+            geoms.append(g)
+        us = paper_velocities(nodes, forces, geoms, greens, Ca, W, self_term, mirror, method)
+        new_nodes = [X + dt * u for X, u in zip(nodes, us, strict=True)]
+        if kind.inextensible and step < n_steps - 1:
+            # the contour is checked (Curve) once, at the end of the substeps: a blow-up is
+            # caught there, or earlier as a non-finite force
+            nodes = new_nodes
+            continue
+        curves = []
+        for k, new in enumerate(new_nodes):
+            try:
+                curve = Curve(new)
+            except ValueError as exc:
+                raise ValueError(f"paper_step: particle {k} at t = {t_new:.6g}: {exc} (the "
+                                 f"explicit step is unstable for dt = {dt:g}: see stable_dt, "
+                                 "1.13 ds³ and 4.53 ds/T_tens for vesicles, 4.53 ds for drops)"
+                                 ) from None
+            # a drop: equal arclength along the new shape after every step
+            curves.append(curve if kind.inextensible else curve.redistribute())
+        nodes = [c.nodes for c in curves]
+    mults = []
+    for zeta, g in zip(zetas, geoms, strict=True):
+        if zeta is None:  # a drop: no multiplier
             mults.append(np.zeros(0))
         else:
             # the state's multiplier is the tension σ under both schemes: the paper's force
             # (c_ss + c³/2) n − cζ n + ζ_s t is −X_ssss + ∂s(σ X_s) with σ = ζ − (3/2) c²
             zeta_node = 0.5 * (zeta + np.roll(zeta, 1))
             mults.append(zeta_node - 1.5 * g["c"] ** 2)
-        curves.append(curve)
-    return State(curves, mults, state.reference_speeds, state.t + dt, state.offset)
+    return State(curves, mults, state.reference_speeds, state.t + n_steps * dt,
+                 state.offset)

@@ -99,6 +99,7 @@ class Scene(param.Parameterized):
     tol: float = param_for("tol")
     t_end: float = param_for("t_end")
     output_dt: float = param_for("output_dt")
+    tau_tens: float = param_for("tau_tens")
     kernel_tol: float = param_for("kernel_tol")
     symmetric: bool | str = param_for("symmetric")
 

@@ -29,6 +29,16 @@ of a transient is thinned as much as the rest, so a log-time plot keeps its shap
 AREA_TOL = 1e-2
 PERIMETER_TOL = 1e-2
 """Relative area / perimeter errors beyond which a run stops (the scheme's accuracy is ~tol)."""
+PAPER_DT_MARGIN = 0.7
+"""The paper scheme's default step as a fraction of its linear stability bound
+(``paper_scheme.stable_dt``, measured on ellipses and circles): the relaxing shapes' stiffest
+modes sit near the bound, and at 1.0 it is marginal by construction. The paper's own 1e-4 is used
+when smaller. benchmarks/work_precision.py runs larger fractions too."""
+PAPER_SUBSTEPS = 50
+"""Explicit steps per recorded step of the paper scheme: its contours are built, checked
+(``_check``), symmetrised and recorded once per this many steps, which keeps that bookkeeping
+below a tenth of its cost (the kernel matrix is the rest); a blow-up loses at most these steps,
+and a stop keeps the last checked state."""
 T_EPS = 1e-12
 """A time within this of its target has reached it (no sliver steps from rounding)."""
 WALL_GAP = 0.25
@@ -149,7 +159,8 @@ class Simulation:
         if scene.scheme == "paper":
             # explicit: a fixed step, the paper's 1e-4 unless above the stability bound
             self.ds0 = paper_scheme.initial_ds0(curves)
-            bound = 0.7 * paper_scheme.stable_dt(curves, self.kind)
+            self.T_tens = 1.0 / scene.tau_tens  # κ/R², as the paper's T_tens
+            bound = PAPER_DT_MARGIN * paper_scheme.stable_dt(curves, self.kind, self.T_tens)
             self.dt = scene.dt if scene.dt is not None else min(paper_scheme.PAPER_DT, bound)
         else:
             self.dt = scene.dt if scene.dt is not None else min(1e-3, scene.dt_max)
@@ -220,6 +231,9 @@ class Simulation:
         for the next one as it was, unless that step had to be rejected and shrunk."""
         if self.stopped is not None:
             return False
+        if self.scene.scheme == "paper":
+            with one_blas_thread():
+                return self._paper_step(max_dt)
         if max_dt is None or self.dt <= max_dt:
             return self._step_blas1()
         saved, rejected = self.dt, self.rejected
@@ -237,8 +251,6 @@ class Simulation:
 
     def _step(self) -> bool:
         sc = self.scene
-        if sc.scheme == "paper":
-            return self._paper_step()
         fixed = sc.dt is not None
         scheme = stepper.adaptive_step if self.multistep is None else self.multistep.step
         for _ in range(50):
@@ -276,11 +288,20 @@ class Simulation:
         self._accept(new, stats.dt)
         return True
 
-    def _paper_step(self) -> bool:
-        """The paper's explicit Euler step (``solver.paper_scheme``) at the fixed ``self.dt``."""
+    def _paper_step(self, max_dt: float | None) -> bool:
+        """Up to :data:`PAPER_SUBSTEPS` of the paper's explicit Euler steps
+        (``solver.paper_scheme``) at the fixed ``self.dt``, as one step of the History: no more
+        than ``max_dt`` in all, the last one shortened to land on it."""
+        dt, n = self.dt, PAPER_SUBSTEPS
+        if max_dt is not None:
+            if max_dt < dt * (1.0 + 1e-9):
+                dt, n = max_dt, 1
+            else:
+                n = max(1, min(n, int(max_dt / dt * (1.0 + 1e-9))))
         try:
             new = paper_scheme.paper_step(self.state, self.kind, self.greens, self.scene.Ca,
-                                          self.scene.W, self.dt, ds0=self.ds0)
+                                          self.scene.W, dt, T_tens=self.T_tens,
+                                          ds0=self.ds0, mirror=self.symmetric, n_steps=n)
             self._check(new)
         except SimulationStopped as exc:
             self.stopped = exc
@@ -290,7 +311,7 @@ class Simulation:
                                              "Recover with a smaller dt (see "
                                              "paper_scheme.stable_dt).")
             return False
-        self._accept(new, self.dt)
+        self._accept(new, n * dt)
         return True
 
     def _accept(self, new, dt: float) -> None:

@@ -291,3 +291,53 @@ def test_bad_arguments():
         paper_step(st, "vesicle", GreensFunction(None), 0.0, None, 1e-4, self_term="kress")
     with pytest.raises(ValueError, match="dt"):
         paper_step(st, "vesicle", GreensFunction(None), 0.0, None, -1.0)
+    with pytest.raises(ValueError, match="method='direct'"):
+        paper_step(st, "vesicle", GreensFunction(None), 0.0, None, 1e-4, method="direct")
+    with pytest.raises(ValueError, match="n_steps=0"):
+        paper_step(st, "vesicle", GreensFunction(None), 0.0, None, 1e-4, n_steps=0)
+    odd = state_of([Curve.circle(1.0, 17)], "vesicle")
+    with pytest.raises(ValueError, match="even number of nodes"):
+        paper_step(odd, "vesicle", GreensFunction(None), 0.0, None, 1e-4, mirror=True)
+
+
+# ---- the fast paths the baseline gets (issue 13): same numbers as the reference path ---------
+
+def _centred_pair(N, W, kind_name="vesicle"):
+    """Two mirror-symmetric ν = 0.65 ellipses on the axis, node 0 on x2 = 0, 3.2 R apart."""
+    c = Curve.ellipse_with_reduced_area(0.65, N).redistribute()
+    return state_of([c.translated((1.6, 0.0)), c.translated((-1.6, 0.0))], kind_name)
+
+
+@pytest.mark.parametrize("W", [None, 3.0])
+def test_matrix_and_mirror_paths_give_the_reference_sums_velocities(W):
+    st = _centred_pair(32, W)
+    nodes = [c.nodes for c in st.curves]
+    geoms = [fd_geometry(X) for X in nodes]
+    forces = [fd_force(X, "vesicle", 1e3) for X in nodes]
+    ref = paper_velocities(nodes, forces, geoms, GreensFunction(W), 10.0, W, method="sum")
+    for mirror in (False, True):
+        u = paper_velocities(nodes, forces, geoms, GreensFunction(W), 10.0, W, mirror=mirror)
+        scale = max(np.abs(r).max() for r in ref)
+        assert max(np.abs(a - b).max() for a, b in zip(u, ref, strict=True)) < 1e-12 * scale
+    # must-fail twin: the mirror path on a pair that is not symmetric is wrong, not silently
+    # right (it assumes what the caller promised)
+    shifted = [X + [0.0, 0.05] for X in nodes]
+    geoms = [fd_geometry(X) for X in shifted]
+    ref = paper_velocities(shifted, forces, geoms, GreensFunction(W), 10.0, W, method="sum")
+    u = paper_velocities(shifted, forces, geoms, GreensFunction(W), 10.0, W, mirror=True)
+    assert max(np.abs(a - b).max() for a, b in zip(u, ref, strict=True)) > 1e-3
+
+
+@pytest.mark.parametrize("kind_name", ["vesicle", "drop"])
+def test_substeps_are_the_single_steps(kind_name):
+    W = 4.0
+    st = _centred_pair(32, W, kind_name)
+    kern = GreensFunction(W)
+    one = st
+    for _ in range(5):
+        one = paper_step(one, kind_name, kern, 10.0, W, 2e-5, T_tens=1e3, mirror=True)
+    five = paper_step(st, kind_name, kern, 10.0, W, 2e-5, T_tens=1e3, mirror=True, n_steps=5)
+    assert five.t == pytest.approx(one.t, abs=1e-15)
+    for a, b in zip(one.curves, five.curves, strict=True):
+        assert np.abs(a.nodes - b.nodes).max() < 1e-14
+    assert np.abs(one.curves[0].nodes - st.curves[0].nodes).max() > 1e-6  # it moved

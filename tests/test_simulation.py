@@ -154,7 +154,10 @@ def test_paper_scheme_runs_through_simulation_and_agrees_with_ours():
     assert paper.dt <= 1e-4
     assert ours.advance(0.05) and paper.advance(0.05)
     assert paper.state.t == pytest.approx(0.05)
-    assert len(paper.history) > 10 * len(ours.history)  # the explicit scheme's many small steps
+    explicit_steps = round(paper.state.t / paper.dt)
+    assert explicit_steps > 10 * len(ours.history)  # the explicit scheme's many small steps
+    # recorded PAPER_SUBSTEPS at a time (plus the initial row and the landing step)
+    assert len(paper.history) <= explicit_steps // S.PAPER_SUBSTEPS + 3
     assert abs(ours.delta_x() - paper.delta_x()) < 1e-3
     for a, b in zip(ours.state_lab(), paper.state_lab(), strict=True):
         ca, cb = Curve(a).centroid, Curve(b).centroid

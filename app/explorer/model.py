@@ -131,7 +131,7 @@ class ExplorerModel(param.Parameterized):
         values["preset"] = preset
         base = {k: getattr(scene, k) for k in ("x2_offset", "contours", "scheme", "dt", "dt_min",
                                                "dt_max", "tol", "output_dt", "kernel_tol",
-                                               "symmetric", "N")}
+                                               "tau_tens", "symmetric", "N")}
         self._loading = True
         try:
             self.base = base
