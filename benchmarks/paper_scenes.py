@@ -153,8 +153,10 @@ def paper_scheme_window(N: int, window: float) -> dict:
         t0 = time.perf_counter()
         ok = sim.advance(window)
         wall = time.perf_counter() - t0
+        # the paper scheme records a History row per PAPER_SUBSTEPS explicit steps
+        steps = round(sim.state.t / sim.dt) if scheme == "paper" else len(sim.history) - 1
         out[scheme] = {"ok": ok, "t": sim.state.t, "delta_x": sim.delta_x(),
-                       "steps": len(sim.history) - 1, "wall_s": wall,
+                       "steps": steps, "wall_s": wall,
                        "wall_s_per_tau": wall / max(sim.state.t, 1e-300),
                        "area_err": float(sim.history.column("area_err")[-1]),
                        "perimeter_err": float(sim.history.column("perimeter_err")[-1])}
