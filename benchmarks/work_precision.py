@@ -16,8 +16,8 @@ Cases (each one process's runs, one after the other, BLAS on one thread):
   settling): the error of its settled ΔU relative to ΔU.
 
 Ours: step doubling (``implicit``) and BDF2 (``bdf2``), lines of constant N over the adaptive
-``tol``. The paper's scheme (``solver.paper_scheme``) with the same fast paths ours has (the
-dense kernel matrix, the mirror half's rows, bookkeeping every ``PAPER_SUBSTEPS`` steps): for
+``tol``. The paper's scheme (``solver.paper_scheme``) with the same engineering ours has (the
+cheaper kernel path, the mirror half's rows, bookkeeping every ``PAPER_SUBSTEPS`` steps): for
 vesicles at both ends of the paper's range τ_tens = 1e-4 and 1e-3 τc, each N at its largest
 stable Δt (``PAPER_MARGINS`` × ``paper_scheme.stable_dt``: the largest fraction that runs to T
 without blowing up; runs that blew up are listed), stopped only past a 10 % area or perimeter
@@ -110,7 +110,7 @@ QUICK = {
 }
 
 
-def measure(case: str, scene: dict, T: float | None) -> dict:
+def measure(scene: dict, T: float | None) -> dict:
     """One run of ``scene`` (a full Scene's keywords): the displacement to ``T`` with the area
     and perimeter errors at ``T``, or (``T`` None) the held pair's settled ΔU. Wall time, explicit
     or accepted steps, and why it stopped, if it did."""
@@ -138,9 +138,18 @@ def measure(case: str, scene: dict, T: float | None) -> dict:
     out.update(wall_s=time.perf_counter() - w0,
                area_err=float(h.column("area_err")[-1]),
                perimeter_err=float(h.column("perimeter_err")[-1]),
-               steps=(round(sim.state.t / sim.dt) if scene["scheme"] == "paper"
-                      else len(h) - 1))
+               steps=round(sim.state.t / sim.dt) if paper else len(h) - 1)
     return out
+
+
+def compared(scene: dict, T: float | None, ref: dict) -> dict:
+    """``measure``, with the error against ``ref`` (relative for a held pair's ΔU), printed."""
+    r = measure(scene, T)
+    if r["ok"]:
+        scale = abs(ref["value"]) if T is None else 1.0
+        r["error"] = abs(r["value"] - ref["value"]) / scale
+    log(r)
+    return r
 
 
 def paper_dt(scene: dict, N: int, tau_tens: float) -> float:
@@ -149,28 +158,26 @@ def paper_dt(scene: dict, N: int, tau_tens: float) -> float:
     return paper_scheme.stable_dt(sim.state.curves, sim.kind, 1.0 / tau_tens)
 
 
-def log(r: dict, err_key: str) -> None:
+def log(r: dict) -> None:
     label = " ".join(f"{k}={r[k]:g}" if isinstance(r[k], float) else f"{k}={r[k]}"
                      for k in ("scheme", "N", "tol", "tau_tens", "dt") if k in r)
     if not r["ok"]:
         print(f"  {label}: stopped ({r['stopped'][:120]}), {r['wall_s']:.1f} s", flush=True)
         return
-    print(f"  {label}: value {r['value']:.9f}, error {r[err_key]:.2e}, area "
+    print(f"  {label}: value {r['value']:.9f}, error {r['error']:.2e}, area "
           f"{r['area_err']:.1e}, perimeter {r['perimeter_err']:.1e}, {r['steps']} steps, "
           f"{r['wall_s']:.1f} s", flush=True)
 
 
-def spring_runs(name: str, base: dict, T: float | None, tau: float, N: int, error) -> list:
+def spring_runs(base: dict, T: float | None, tau: float, N: int, ref: dict) -> list:
     """The paper's scheme on vesicles at spring time ``tau`` and ``N`` nodes, at the largest of
     ``PAPER_MARGINS`` × its stability bound that does not blow up (every try listed)."""
     bound = paper_dt(base, N, tau)
     runs = []
     for m in PAPER_MARGINS:
-        r = measure(name, {**base, "scheme": "paper", "N": N, "tau_tens": tau, "dt": m * bound},
-                    T)
+        r = compared({**base, "scheme": "paper", "N": N, "tau_tens": tau, "dt": m * bound}, T,
+                     ref)
         r.update(margin=m, stable_dt=bound)
-        error(r)
-        log(r, "error")
         runs.append(r)
         # a smaller step helps a blow-up, not the scheme's own area loss or stretch
         if r["ok"] or " error at t = " in r["stopped"]:
@@ -183,23 +190,15 @@ def add_paper_run(out: Path, name: str, tau: float, N: int) -> None:
     for drops the step), its headline recomputed."""
     d = json.loads(out.read_text())
     c = d["cases"][name]
-    ref, scale = c["reference"], (abs(c["reference"]["value"]) if c["T"] is None else 1.0)
-
-    def error(r):
-        if r["ok"]:
-            r["error"] = abs(r["value"] - ref["value"]) / scale
-
     # compile and load the kernels and the table outside the timed run, as the reference's run
     # does for a full invocation
     Simulation(Scene(**c["scene"], N=N, scheme="paper", dt=1e-6)).step()
     t0 = time.perf_counter()
     if c["scene"]["kind"] == "drop":  # no springs: the value is the step
-        r = measure(name, {**c["scene"], "scheme": "paper", "N": N, "dt": tau}, c["T"])
-        error(r)
-        log(r, "error")
-        c["paper"].append(r)
+        c["paper"].append(compared({**c["scene"], "scheme": "paper", "N": N, "dt": tau}, c["T"],
+                                   c["reference"]))
     else:
-        c["paper"] += spring_runs(name, c["scene"], c["T"], tau, N, error)
+        c["paper"] += spring_runs(c["scene"], c["T"], tau, N, c["reference"])
     c.update(headline(c))
     report(c)
     what = "dt" if c["scene"]["kind"] == "drop" else "tau_tens"
@@ -215,38 +214,24 @@ def run_case(name: str, case: dict) -> dict:
     relative = T is None  # the held pair: ΔU's error relative to ΔU
     base = case["scene"]
     print(f"{name}: {base}" + ("" if T is None else f", T = {T:g} τc"), flush=True)
-    ref = measure(name, {**base, **case["reference"]}, T)
+    ref = measure({**base, **case["reference"]}, T)
     if not ref["ok"]:
         raise RuntimeError(f"{name}: the reference stopped: {ref['stopped']}")
-    checks = [measure(name, {**base, **c}, T) for c in case["checks"]]
+    checks = [measure({**base, **c}, T) for c in case["checks"]]
     unc = max((abs(c["value"] - ref["value"]) for c in checks if c["ok"]), default=math.nan)
     scale = abs(ref["value"]) if relative else 1.0
     ref.update(uncertainty=unc / scale, checks=checks)
     print(f"  reference {case['reference']}: {ref['value']:.10f}, uncertainty "
           f"{ref['uncertainty']:.1e} ({ref['wall_s']:.1f} s)", flush=True)
-
-    def error(r):
-        if r["ok"]:
-            r["error"] = abs(r["value"] - ref["value"]) / scale
-
-    ours = []
-    for scheme in ("implicit", "bdf2"):
-        for N in case["ours"]["N"]:
-            for tol in case["ours"]["tol"]:
-                r = measure(name, {**base, "scheme": scheme, "N": N, "tol": tol}, T)
-                error(r)
-                log(r, "error")
-                ours.append(r)
+    ours = [compared({**base, "scheme": scheme, "N": N, "tol": tol}, T, ref)
+            for scheme in ("implicit", "bdf2") for N in case["ours"]["N"]
+            for tol in case["ours"]["tol"]]
     paper = []
     for tau, Ns in case.get("paper", {}).items():
         for N in Ns:
-            paper += spring_runs(name, base, T, tau, N, error)
+            paper += spring_runs(base, T, tau, N, ref)
     for N, dts in case.get("paper_dt", {}).items():
-        for dt in dts:
-            r = measure(name, {**base, "scheme": "paper", "N": N, "dt": dt}, T)
-            error(r)
-            log(r, "error")
-            paper.append(r)
+        paper += [compared({**base, "scheme": "paper", "N": N, "dt": dt}, T, ref) for dt in dts]
     out = {"scene": base, "T": T, "error": ("relative ΔU" if relative else
                                             "displacement ΔX(T) − ΔX(0), R"),
            "targets": list(case["targets"]), "reference": ref, "ours": ours, "paper": paper}

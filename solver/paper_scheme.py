@@ -51,9 +51,9 @@ With the paper's T_tens = 1e4 the SPRINGS bind for every N below ~400, not bendi
 T_tens = 1e4 blows up within ~10 steps; Δt = 1e-4 is stable for T_tens ≲ 3e3 (τ_tens ≳ 3e-4 τc,
 inside the paper's 1e-4–1e-3 range) where the bending bound 3.1e-4 is next.
 
-Plain NumPy (``np.roll``) plus the Numba kernels of ``GreensFunction``: the dense kernel matrix
-times the weights by default (on the mirror half's rows when the scene is symmetric), or the
-pair-by-pair sum as the reference path; no linear solve.
+Plain NumPy (``np.roll``) plus the Numba kernels of ``GreensFunction`` (its sum, or its dense
+matrix times the weights: :data:`METHODS`), on the mirror half's rows when the scene is
+symmetric; no linear solve.
 """
 from __future__ import annotations
 
@@ -64,6 +64,7 @@ import numpy as np
 from .curve import Curve
 from .flow import poiseuille
 from .greens import is_unbounded
+from .mirror import n_rows, position_map
 from .particles import ParticleKind, make_kind
 from .potentials import GreensFunction
 from .stepper import State
@@ -231,37 +232,41 @@ def stable_dt(curves, kind: str | ParticleKind, T_tens: float = PAPER_T_TENS) ->
 
 # ---- velocity --------------------------------------------------------------------------------
 
-METHODS = ("matrix", "sum")
-"""How :func:`paper_velocities` evaluates the kernel sum: ``"matrix"`` (the fast path: the dense
-kernel matrix of ``GreensFunction.matrix``, the one the implicit schemes build, times the weights;
-only the mirror half's rows when ``mirror``) or ``"sum"`` (the reference path: the pair-by-pair
-``GreensFunction.sum`` over every node). They agree to rounding (tests/test_paper_scheme.py)."""
+METHODS = ("sum", "matrix")
+"""How :func:`paper_velocities` evaluates the kernel sum: ``"sum"`` (the default,
+``GreensFunction.sum``: the closed-form images pair by pair and the tabulated smooth part through
+a grid when that is cheaper) or ``"matrix"`` (the dense kernel matrix of
+``GreensFunction.matrix``, the one the implicit schemes build, times the weights). Both give the
+same numbers to rounding (tests/test_paper_scheme.py). Measured side by side, with the mirror
+half, per explicit step of the W = 6 vesicle pair: 1.38 / 1.65 / 2.06 / 2.49 ms at
+N = 40 / 64 / 96 / 120 for ``"sum"`` against 1.38 / 2.38 / 4.25 / 6.12 for ``"matrix"``: an
+explicit step needs one product, and the grid makes its smooth part O(N)."""
 
 
 def _mirror_rows(sizes) -> np.ndarray:
-    """Indices, in the stacked node list, of nodes ``0 … N/2`` of each particle (solver.mirror)."""
+    """Indices, in the stacked node list, of nodes ``0 … N/2`` of each particle (the rows the
+    mirror reduction keeps, ``mirror.n_rows``)."""
     starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
-    return np.concatenate([s + np.arange(n // 2 + 1) for s, n in zip(starts, sizes, strict=True)])
+    return np.concatenate([s + np.arange(n_rows(n))
+                           for s, n in zip(starts, sizes, strict=True)])
 
 
 def _mirror_expand(u_half: np.ndarray, sizes) -> list[np.ndarray]:
-    """Each particle's (N, 2) velocities from those at its nodes ``0 … N/2``: node ``N − k`` moves
-    as node ``k`` mirrored, ``(u1, −u2)``."""
+    """Each particle's (N, 2) velocities from those at its nodes ``0 … N/2``, by the position
+    map of the mirror reduction (``mirror.position_map``): node ``N − k`` moves as node ``k``
+    mirrored, and the nodes on the axis have no x2 velocity."""
     out, at = [], 0
     for n in sizes:
-        h = n // 2
-        half = u_half[at:at + h + 1]
-        at += h + 1
-        full = np.empty((n, 2))
-        full[:h + 1] = half
-        full[h + 1:] = half[1:h][::-1] * [1.0, -1.0]
-        out.append(full)
+        h = n_rows(n)
+        pm = position_map(n)
+        out.append(pm.expand(u_half[at:at + h].ravel()[pm.keep]).reshape(n, 2))
+        at += h
     return out
 
 
 def paper_velocities(node_sets, forces, geometries, greens: GreensFunction, Ca: float, W,
                      self_term: str = "local", mirror: bool = False,
-                     method: str = "matrix") -> list[np.ndarray]:
+                     method: str = "sum") -> list[np.ndarray]:
     """Paper Eq. (16) by the trapezoid rule:
     ``u∞ + (1/4π) Σ_particles Σ_j G(X_i, Y_j)·f_j ds_j`` at every node: the trapezoid rule over
     all particles' nodes at once, with the singular node handled as ``self_term`` says (module
@@ -285,7 +290,7 @@ def paper_velocities(node_sets, forces, geometries, greens: GreensFunction, Ca: 
     if not np.all(np.isfinite(w)):
         raise ValueError("paper_step: a force density is not finite (the explicit step is "
                          "unstable: dt above the bound of stable_dt?)")
-    rows = _mirror_rows(sizes) if mirror else np.arange(len(X))
+    rows = _mirror_rows(sizes) if mirror else slice(None)
     T = np.ascontiguousarray(X[rows])
     if method == "matrix":
         u = (greens.matrix(T, X) @ w.ravel()).reshape(-1, 2)
@@ -320,7 +325,7 @@ def _default_ds0(state: State) -> list[float]:
 
 def paper_step(state: State, kind: str | ParticleKind, greens: GreensFunction, Ca: float, W,
                dt: float, T_tens: float = PAPER_T_TENS, ds0: list[float] | None = None,
-               self_term: str = "local", mirror: bool = False, method: str = "matrix",
+               self_term: str = "local", mirror: bool = False, method: str = "sum",
                n_steps: int = 1) -> State:
     """``n_steps`` explicit Euler steps of the paper's scheme, paper Eq. (22): ``X ← X + dt u(X)``
     for every node.
