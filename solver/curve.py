@@ -33,13 +33,16 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import numpy as np
 from scipy.special import ellipe
 
 __all__ = [
     "spectral_derivative",
+    "spectral_derivative_fft",
+    "differentiation_matrix",
+    "derivative_matrix",
     "fourier_resample",
     "fourier_eval",
     "ellipse_axes_for_reduced_area",
@@ -61,13 +64,34 @@ def _along(v: np.ndarray, axis: int, ndim: int) -> np.ndarray:
     return v.reshape(shape)
 
 
+DENSE_DERIVATIVE_MAX = 192
+"""Largest N at which ``spectral_derivative`` multiplies by the cached (N, N) matrix instead of
+an FFT pair: measured for (N, 2) samples, 11 against 44 µs at N = 64, 36 against 51 at 192, 61
+against 54 at 256 (NumPy's per-call overhead dominates the FFT at these sizes)."""
+
+
 def spectral_derivative(f: np.ndarray, order: int = 1, axis: int = 0) -> np.ndarray:
     """``order``-th derivative in θ of real periodic samples ``f`` taken at ``θ_k = 2πk/N``.
 
     Exact (to rounding) for trigonometric polynomials of degree < N/2.  For even ``N`` the Nyquist
     mode is zeroed for odd orders, since the derivative of ``cos(Nθ/2)`` vanishes at every node
     and its ``sin`` partner cannot be represented; even orders keep it, which is exact.
+
+    Orders 1 and 2 along the first axis of N ≤ ``DENSE_DERIVATIVE_MAX`` samples go through the
+    cached matrix (:func:`derivative_matrix`); everything else, and the reference the tests
+    compare it with, through the FFT (:func:`spectral_derivative_fft`).
     """
+    f = np.asarray(f, dtype=float)
+    N = f.shape[axis % f.ndim] if f.ndim else 0
+    if order in (1, 2) and f.ndim <= 2 and axis % max(f.ndim, 1) == 0 and \
+            2 <= N <= DENSE_DERIVATIVE_MAX:
+        # the mean does not affect any derivative, but its rounding would (spectral_derivative_fft)
+        return derivative_matrix(N, int(order)) @ (f - f.sum(axis=0) / N)
+    return spectral_derivative_fft(f, order, axis)
+
+
+def spectral_derivative_fft(f: np.ndarray, order: int = 1, axis: int = 0) -> np.ndarray:
+    """``spectral_derivative`` by an FFT pair, for any order, axis and N."""
     f = np.asarray(f, dtype=float)
     if int(order) != order or order < 0:
         raise ValueError(f"order must be a non-negative integer, got order={order!r}")
@@ -84,6 +108,49 @@ def spectral_derivative(f: np.ndarray, order: int = 1, axis: int = 0) -> np.ndar
     # have derivatives less accurate than the same curve at the origin)
     F = np.fft.rfft(f - f.mean(axis=axis, keepdims=True), axis=axis)
     return np.fft.irfft(F * _along(mult, axis, f.ndim), n=N, axis=axis)
+
+
+@lru_cache(maxsize=32)
+def differentiation_matrix(N: int) -> np.ndarray:
+    """Spectral ``d/dθ`` on ``θ_k = 2πk/N`` as an (N, N) matrix (Trefethen, *Spectral Methods in
+    MATLAB*, ch. 3), the matrix of :func:`spectral_derivative` with ``order=1``.
+
+    ``D[j, k] = ½ (−1)^{j−k} cot((j−k)π/N)`` for even N (the Nyquist mode's derivative is taken as
+    0, the convention of ``spectral_derivative``), ``½ (−1)^{j−k} csc((j−k)π/N)`` for odd N, zero
+    diagonal.  Exact for trigonometric polynomials of degree < N/2; exactly skew-symmetric
+    (``D.T == −D`` bit for bit).  Used by the ``∂sⁿ`` operators of docs/stepper.md.
+    """
+    if int(N) != N or N < 2:
+        raise ValueError(f"N must be an integer >= 2, got N={N!r}")
+    N = int(N)
+    m = np.arange(1, N // 2 + 1)  # half the circulant; the other half by skew symmetry
+    x = m * np.pi / N
+    sign = np.where(m % 2 == 0, 1.0, -1.0)
+    half = 0.5 * sign * (np.cos(x) / np.sin(x) if N % 2 == 0 else 1.0 / np.sin(x))
+    col = np.zeros(N)
+    col[m] = half
+    if N % 2 == 0:
+        col[N // 2] = 0.0  # cot(π/2) = 0 exactly, not 6e-17
+        col[N - m[:-1]] = -half[:-1]
+    else:
+        col[N - m] = -half
+    idx = (np.arange(N)[:, None] - np.arange(N)[None, :]) % N
+    D = col[idx]
+    D.flags.writeable = False  # cached: shared by every caller
+    return D
+
+
+@lru_cache(maxsize=32)
+def derivative_matrix(N: int, order: int) -> np.ndarray:
+    """The (N, N) matrix of ``spectral_derivative`` of ``order`` 1 (:func:`differentiation_matrix`)
+    or 2 (the FFT's columns: its Nyquist mode is kept, so it is not the square of the first)."""
+    if order == 1:
+        return differentiation_matrix(N)
+    if order != 2:
+        raise ValueError(f"derivative_matrix has orders 1 and 2, got order={order!r}")
+    D2 = spectral_derivative_fft(np.eye(N), 2, axis=0)
+    D2.flags.writeable = False
+    return D2
 
 
 def fourier_resample(f: np.ndarray, M: int, axis: int = 0) -> np.ndarray:

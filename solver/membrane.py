@@ -34,6 +34,10 @@ what a semi-implicit step needs:
 - ``surface_divergence_operator`` (N×2N) u ↦ X_s·∂s u;
 - ``drop_operator``           (2N×2N)  X ↦ γ ∂s² X.
 
+The per-component operators also come as (N×N) ``*_scalar_operator`` matrices, ``A`` with
+``per_component(A) = A ⊗ I₂`` the interleaved form; ``times_per_component(S, A)`` multiplies by
+it without forming it (what the semi-implicit step uses).
+
 ``surface_divergence_operator`` and ``−tension_operator`` are adjoint in the arclength inner
 product ``⟨a, b⟩ = Σ a·b ds`` exactly (to round-off), since ``diag(ds)·∂s = Δθ·D`` and the
 spectral ``D`` is skew-symmetric.
@@ -51,11 +55,9 @@ are limited to ``Δt ~ ds⁴``; treat ``bending_operator`` implicitly (cond(I �
 """
 from __future__ import annotations
 
-from functools import lru_cache
-
 import numpy as np
 
-from .curve import Curve
+from .curve import Curve, differentiation_matrix
 
 __all__ = [
     "differentiation_matrix",
@@ -69,6 +71,11 @@ __all__ = [
     "tension_operator",
     "surface_divergence_operator",
     "drop_operator",
+    "per_component",
+    "times_per_component",
+    "bending_scalar_operator",
+    "tension_stiffness_scalar_operator",
+    "drop_scalar_operator",
     "bending_energy",
     "tension_energy",
     "line_energy",
@@ -115,36 +122,6 @@ def _interleave_vector_cols(blocks: tuple[np.ndarray, np.ndarray]) -> np.ndarray
 
 
 # --- differentiation --------------------------------------------------------------------------
-
-@lru_cache(maxsize=32)
-def differentiation_matrix(N: int) -> np.ndarray:
-    """Spectral ``d/dθ`` on ``θ_k = 2πk/N`` as an (N, N) matrix (Trefethen, *Spectral Methods in
-    MATLAB*, ch. 3), the matrix of :func:`solver.curve.spectral_derivative` with ``order=1``.
-
-    ``D[j, k] = ½ (−1)^{j−k} cot((j−k)π/N)`` for even N (the Nyquist mode's derivative is taken as
-    0, the convention of ``spectral_derivative``), ``½ (−1)^{j−k} csc((j−k)π/N)`` for odd N, zero
-    diagonal.  Exact for trigonometric polynomials of degree < N/2; exactly skew-symmetric
-    (``D.T == −D`` bit for bit).  Used by the ``∂sⁿ`` operators of docs/stepper.md.
-    """
-    if int(N) != N or N < 2:
-        raise ValueError(f"N must be an integer >= 2, got N={N!r}")
-    N = int(N)
-    m = np.arange(1, N // 2 + 1)  # half the circulant; the other half by skew symmetry
-    x = m * np.pi / N
-    sign = np.where(m % 2 == 0, 1.0, -1.0)
-    half = 0.5 * sign * (np.cos(x) / np.sin(x) if N % 2 == 0 else 1.0 / np.sin(x))
-    col = np.zeros(N)
-    col[m] = half
-    if N % 2 == 0:
-        col[N // 2] = 0.0  # cot(π/2) = 0 exactly, not 6e-17
-        col[N - m[:-1]] = -half[:-1]
-    else:
-        col[N - m] = -half
-    idx = (np.arange(N)[:, None] - np.arange(N)[None, :]) % N
-    D = col[idx]
-    D.flags.writeable = False  # cached: shared by every caller
-    return D
-
 
 def arclength_derivative_matrix(curve: Curve) -> np.ndarray:
     """``∂s = diag(1/|X′|)·D_θ`` (N, N) on the frozen parametrisation of ``curve``."""
@@ -219,13 +196,33 @@ def drop_force(curve: Curve, gamma: float = 1.0) -> np.ndarray:
 
 # --- linear operators on the frozen geometry --------------------------------------------------
 
+def per_component(A: np.ndarray) -> np.ndarray:
+    """The interleaved (2N, 2N) form ``A ⊗ I₂`` of an (N, N) operator that acts on each
+    component of a position alike (the ``*_scalar_operator`` functions)."""
+    return np.kron(A, np.eye(2))
+
+
+def times_per_component(S: np.ndarray, A: np.ndarray) -> np.ndarray:
+    """``S @ per_component(A)`` for an (R, 2N) ``S``, without forming the (2N, 2N) matrix: half
+    the flops of the dense product, none of the Kronecker product's (the semi-implicit step's
+    ``S_ij L_j`` blocks, ``solver.stepper.freeze``)."""
+    R, N = S.shape[0], A.shape[0]
+    left = S.reshape(R, N, 2).transpose(0, 2, 1).reshape(2 * R, N)
+    return (left @ A).reshape(R, 2, N).transpose(0, 2, 1).reshape(R, 2 * N)
+
+
+def bending_scalar_operator(curve: Curve) -> np.ndarray:
+    """(N, N) matrix of ``x ↦ −∂s⁴ x`` for one component (``bending_operator`` per component)."""
+    Ds = arclength_derivative_matrix(curve)
+    Ds2 = Ds @ Ds
+    return -(Ds2 @ Ds2)
+
+
 def bending_operator(curve: Curve) -> np.ndarray:
     """(2N, 2N) matrix of ``X ↦ −∂s⁴ X`` per component, interleaved (docs/stepper.md, the
     ``−∂s⁴ Xⁿ⁺¹`` term of the semi-implicit step; the bending part of paper Eq. (3)), κ = 1.
     ``‖·‖ ≈ (N/2 / min|X′|)⁴``."""
-    Ds = arclength_derivative_matrix(curve)
-    Ds2 = Ds @ Ds
-    return -np.kron(Ds2 @ Ds2, np.eye(2))
+    return per_component(bending_scalar_operator(curve))
 
 
 def tension_operator(curve: Curve) -> np.ndarray:
@@ -237,14 +234,20 @@ def tension_operator(curve: Curve) -> np.ndarray:
     return _interleave_vector_rows((Ds * t[None, :, 0], Ds * t[None, :, 1]))
 
 
+def tension_stiffness_scalar_operator(curve: Curve, sigma) -> np.ndarray:
+    """(N, N) matrix of ``x ↦ ∂s(σ ∂s x)`` for one component (``tension_stiffness_operator``
+    per component)."""
+    Ds = arclength_derivative_matrix(curve)
+    sigma = _nodal(curve, sigma, "sigma")
+    return Ds @ (sigma[:, None] * Ds)
+
+
 def tension_stiffness_operator(curve: Curve, sigma) -> np.ndarray:
     """(2N, 2N) matrix of ``X ↦ ∂s(σ ∂s X)`` per component for a given tension ``σ``: the
     derivative of the tension force ``∂s(σ X_s)`` with respect to the positions, i.e. the
     implicit tension coupling ``∂s(σⁿ ∂s(X^{n+1} − Xⁿ))`` of docs/stepper.md, "A first-order
     semi-implicit step"."""
-    Ds = arclength_derivative_matrix(curve)
-    sigma = _nodal(curve, sigma, "sigma")
-    return np.kron(Ds @ (sigma[:, None] * Ds), np.eye(2))
+    return per_component(tension_stiffness_scalar_operator(curve, sigma))
 
 
 def surface_divergence_operator(curve: Curve) -> np.ndarray:
@@ -256,12 +259,17 @@ def surface_divergence_operator(curve: Curve) -> np.ndarray:
     return _interleave_vector_cols((t[:, 0, None] * Ds, t[:, 1, None] * Ds))
 
 
+def drop_scalar_operator(curve: Curve, gamma: float = 1.0) -> np.ndarray:
+    """(N, N) matrix of ``x ↦ γ ∂s² x`` for one component (``drop_operator`` per component)."""
+    gamma = _positive(gamma, "gamma")
+    Ds = arclength_derivative_matrix(curve)
+    return gamma * (Ds @ Ds)
+
+
 def drop_operator(curve: Curve, gamma: float = 1.0) -> np.ndarray:
     """(2N, 2N) matrix of ``X ↦ γ ∂s² X`` per component, interleaved: paper Eq. (3) for drops as
     a linear operator (docs/stepper.md, "The forces in the form an implicit scheme needs")."""
-    gamma = _positive(gamma, "gamma")
-    Ds = arclength_derivative_matrix(curve)
-    return gamma * np.kron(Ds @ Ds, np.eye(2))
+    return per_component(drop_scalar_operator(curve, gamma))
 
 
 # --- energies ---------------------------------------------------------------------------------

@@ -4,9 +4,10 @@ the kinds by name; everything else asks a kind object (``make_kind(name)``) for 
 
 A kind supplies, for a curve with its geometry frozen at the start of a step,
 
-- ``stiff_operator(curve, multiplier)``: the matrix ``L`` and vector ``f0`` of the force's
-  linearisation about the frozen state, ``f ≈ L X^{n+1} + C λ^{n+1} + f0`` (``multiplier``: the
-  state's λ, for the terms that couple it to the shape);
+- ``stiff_operator(curve, multiplier)``: the (N, N) matrix ``L`` and vector ``f0`` of the force's
+  linearisation about the frozen state, ``f ≈ (L ⊗ I₂) X^{n+1} + C λ^{n+1} + f0``: ``L`` acts on
+  each component alike (``membrane.per_component``) (``multiplier``: the state's λ, for the terms
+  that couple it to the shape);
 - ``constraint(curve, reference)``: the multiplier operator ``C`` (force from the Lagrange
   multiplier λ: for vesicles λ is the membrane tension σ), the constraint operator ``D`` and its
   right-hand side ``d`` with ``D X^{n+1} = d`` (empty for kinds without constraints);
@@ -117,11 +118,11 @@ class Vesicle:
         linearised as ``∂s(σ^{n+1} X_sⁿ) + ∂s(σⁿ ∂s(X^{n+1} − Xⁿ))``. Frozen (the first term
         alone, docs/stepper.md) the tension's pull on the curvature is explicit, and under a
         tension of ~40 κ/R² (W = 6, Ca = 10) that limited the step to Δt ≈ 0.06 τc."""
-        L = membrane.bending_operator(curve)
+        L = membrane.bending_scalar_operator(curve)
         if not TENSION_COUPLING or multiplier is None or not np.any(multiplier):
             return L, np.zeros(2 * curve.N)
-        T = membrane.tension_stiffness_operator(curve, multiplier)
-        return L + T, -(T @ curve.nodes.ravel())
+        T = membrane.tension_stiffness_scalar_operator(curve, multiplier)
+        return L + T, -(T @ curve.nodes).ravel()
 
     def constraint(self, curve: Curve, reference_speed: np.ndarray) -> Constraint:
         return Constraint(membrane.tension_operator(curve),
@@ -179,7 +180,7 @@ class Drop:
 
     def stiff_operator(self, curve: Curve,
                        multiplier: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-        return membrane.drop_operator(curve, self.gamma), np.zeros(2 * curve.N)
+        return membrane.drop_scalar_operator(curve, self.gamma), np.zeros(2 * curve.N)
 
     def constraint(self, curve: Curve, reference_speed: np.ndarray) -> Constraint:
         N = curve.N

@@ -157,13 +157,35 @@ def _circulant(c: np.ndarray) -> np.ndarray:
     return c[idx]
 
 
+@lru_cache(maxsize=64)
+def _four_sin2(N: int) -> np.ndarray:
+    """``4 sin²(π k/N)``, k = 0..N−1 (1 at k = 0, where the diagonal limit replaces it)."""
+    s = 4.0 * np.sin(np.pi * np.arange(N) / N) ** 2
+    s[0] = 1.0
+    return s
+
+
 def self_matrix(curve: Curve, W=None, n_targets: int | None = None) -> np.ndarray:
     """``(2N, 2N)`` matrix ``S`` with ``u = S f`` the curve's own velocity at its nodes (paper
     Eq. (12), a curve on itself; docs/quadrature.md, "Self").
 
     With ``n_targets`` only the rows of the first ``n_targets`` nodes (``(2 n_targets, 2N)``):
-    a mirror-symmetric step needs nothing else (``solver.mirror``)."""
+    a mirror-symmetric step needs nothing else (``solver.mirror``). The free-space part is
+    ``kernels.free_self_matrix`` (its NumPy twin: ``free_self_matrix_reference``)."""
     kern = _as_greens(W)
+    N = curve.N
+    M = N if n_targets is None else int(n_targets)
+    S = np.empty((2 * M, 2 * N))
+    kernels.free_self_matrix(curve.nodes, curve.speed, curve.tangent, kress_log_weights(N),
+                             _four_sin2(N), M, S)
+    if kern.W is not None:
+        Rm = kern.matrix(np.ascontiguousarray(curve.nodes[:M]), curve.nodes, regular_only=True)
+        S += Rm * np.repeat(curve.ds, 2)[None, :]
+    return S / (4.0 * np.pi)
+
+
+def free_self_matrix_reference(curve: Curve, n_targets: int | None = None) -> np.ndarray:
+    """NumPy twin of ``kernels.free_self_matrix`` (the same block, times 4π), for the tests."""
     N = curve.N
     M = N if n_targets is None else int(n_targets)
     x = curve.nodes
@@ -183,11 +205,7 @@ def self_matrix(curve: Curve, W=None, n_targets: int | None = None) -> np.ndarra
     scalar = -0.5 * _circulant(kress_log_weights(N))[:M] - 0.5 * h * L
     blocks = scalar[..., None, None] * np.eye(2) + h * rr          # (M, N, 2, 2)
     blocks *= curve.speed[None, :, None, None]
-    S = blocks.transpose(0, 2, 1, 3).reshape(2 * M, 2 * N)
-    if kern.W is not None:
-        Rm = kern.matrix(np.ascontiguousarray(x[:M]), x, regular_only=True)
-        S += Rm * np.repeat(curve.ds, 2)[None, :]
-    return S / (4.0 * np.pi)
+    return blocks.transpose(0, 2, 1, 3).reshape(2 * M, 2 * N)
 
 
 # ---- near-singular correction ----------------------------------------------------------------

@@ -19,6 +19,7 @@ from . import paper_scheme, stepper
 from .blas import one_blas_thread
 from .curve import Curve
 from .greens import is_unbounded
+from .intersections import curves_cross, self_intersects
 from .particles import make_kind
 from .potentials import GreensFunction
 from .scene import SceneError
@@ -208,7 +209,7 @@ class Simulation:
                 if per_err > PERIMETER_TOL:
                     raise SimulationStopped("perimeter error", st.t, f"particle {i}: "
                                             f"{per_err:.2e} > {PERIMETER_TOL:g}", hint_dt)
-            if _self_intersects(c):
+            if self_intersects(c):
                 raise SimulationStopped("self-intersecting contour", st.t, f"particle {i}",
                                         hint_dt)
             W = self.scene.W
@@ -220,7 +221,7 @@ class Simulation:
                                             "Recover with a wider channel or a larger N.")
         for i in range(len(st.curves) - 1):
             a, b = st.curves[i], st.curves[i + 1]
-            if _overlap(a, b):
+            if curves_cross(a, b):
                 raise SimulationStopped("particles overlapping", st.t, f"particles {i} and "
                                         f"{i + 1}", hint_dt)
 
@@ -367,37 +368,3 @@ def mirror_asymmetry(c: Curve) -> float:
     """Largest distance between a contour's node k and the mirror image of its node N − k."""
     x = c.nodes
     return float(np.abs(x - x[(-np.arange(c.N)) % c.N] * [1.0, -1.0]).max())
-
-
-def _segments_cross(p, q):
-    """Pairwise proper intersections between segment sets p (n,2,2) and q (m,2,2)."""
-    a, b = p[:, None, 0], p[:, None, 1]
-    c, d = q[None, :, 0], q[None, :, 1]
-
-    def orient(u, v, w):
-        return np.sign((v[..., 0] - u[..., 0]) * (w[..., 1] - u[..., 1])
-                       - (v[..., 1] - u[..., 1]) * (w[..., 0] - u[..., 0]))
-    return (orient(a, b, c) * orient(a, b, d) < 0) & (orient(c, d, a) * orient(c, d, b) < 0)
-
-
-def _polygon_segments(c: Curve):
-    x = c.nodes
-    return np.stack([x, np.roll(x, -1, axis=0)], axis=1)
-
-
-def _self_intersects(c: Curve) -> bool:
-    seg = _polygon_segments(c)
-    cross = _segments_cross(seg, seg)
-    N = c.N
-    idx = np.arange(N)
-    gap = np.abs(idx[:, None] - idx[None, :])
-    near = (gap <= 1) | (gap == N - 1)
-    return bool(np.any(cross & ~near))
-
-
-def _overlap(a: Curve, b: Curve) -> bool:
-    lo = np.maximum(a.nodes.min(0), b.nodes.min(0))
-    hi = np.minimum(a.nodes.max(0), b.nodes.max(0))
-    if np.any(lo > hi):
-        return False
-    return bool(np.any(_segments_cross(_polygon_segments(a), _polygon_segments(b))))

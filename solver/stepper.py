@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg
 
-from . import potentials
+from . import membrane, potentials
 from .curve import Curve, nodes_resampled_at
 from .flow import poiseuille
 from .mirror import n_rows, position_map, scalar_map
@@ -144,7 +144,7 @@ def freeze(state: State, kind, greens: potentials.GreensFunction, Ca: float, W,
                 S = potentials.interaction_matrix(ci.nodes[:nt], cj, greens)
             else:
                 continue
-            fz.SL[i, j] = S @ Ls[j]
+            fz.SL[i, j] = membrane.times_per_component(S, Ls[j])
             fz.SC[i, j] = S @ Cs[j]
             if np.any(f0s[j]):
                 u = fz.u_explicit[i]

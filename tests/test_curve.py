@@ -13,11 +13,14 @@ from scipy.signal import resample as scipy_resample
 from scipy.special import ellipe
 
 from pairflow.solver.curve import (
+    DENSE_DERIVATIVE_MAX,
     Curve,
+    derivative_matrix,
     ellipse_axes_for_reduced_area,
     fourier_eval,
     fourier_resample,
     spectral_derivative,
+    spectral_derivative_fft,
 )
 
 TWO_PI = 2.0 * np.pi
@@ -107,6 +110,23 @@ def test_spectral_derivative_exact_on_trig_polynomials(N, order):
     d = spectral_derivative(f(t), order=order)
     exact = f(t, order)
     assert np.abs(d - exact).max() < 1e-12 * max(1.0, np.abs(exact).max())
+
+
+@pytest.mark.parametrize("N", [16, 63, 64, 192])
+@pytest.mark.parametrize("order", [1, 2])
+def test_dense_derivative_path_equals_the_fft(N, order):
+    """The matrix path (N ≤ DENSE_DERIVATIVE_MAX) against the FFT, on samples with a large mean
+    (the offset's rounding) and a Nyquist mode; the twin that squares the first-derivative matrix
+    for order 2 must lose the Nyquist mode and differ."""
+    assert N <= DENSE_DERIVATIVE_MAX
+    rng = np.random.default_rng(N + order)
+    f = rng.standard_normal((N, 2)) + [50.0, -20.0]
+    ref = spectral_derivative_fft(f, order)
+    fast = spectral_derivative(f, order)
+    assert np.abs(fast - ref).max() < 1e-12 * np.abs(ref).max()
+    if order == 2 and N % 2 == 0:
+        D = derivative_matrix(N, 1)
+        assert np.abs(D @ (D @ f) - ref).max() > 1e-3 * np.abs(ref).max()
 
 
 def test_spectral_derivative_along_axis_and_columns():

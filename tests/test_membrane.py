@@ -14,14 +14,17 @@ from pairflow.solver.membrane import (
     arclength_derivative_matrix,
     bending_energy,
     bending_operator,
+    bending_scalar_operator,
     differentiation_matrix,
     drop_force,
     drop_operator,
     line_energy,
+    per_component,
     sigma_from_zeta,
     surface_divergence_operator,
     tension_energy,
     tension_operator,
+    times_per_component,
     vesicle_force,
     vesicle_force_from_zeta,
     zeta_from_sigma,
@@ -416,3 +419,18 @@ def test_input_validation():
             line_energy(curve, bad)
     with pytest.raises(TypeError):
         bending_operator(curve.nodes)
+
+
+def test_per_component_product_equals_the_dense_one():
+    """``times_per_component(S, A)`` is ``S @ per_component(A)`` (the step's ``S_ij L_j``) for a
+    non-square S; the twin with the components' order swapped must differ."""
+    rng = np.random.default_rng(4)
+    N, R = 12, 14
+    S, A = rng.normal(size=(R, 2 * N)), rng.normal(size=(N, N))
+    dense = S @ per_component(A)
+    assert np.abs(times_per_component(S, A) - dense).max() < 1e-13 * np.abs(dense).max()
+    swapped = S.reshape(R, N, 2)[:, :, ::-1].reshape(R, 2 * N)
+    assert np.abs(times_per_component(swapped, A) - dense).max() > 1e-2
+    curve = Curve.ellipse(1.2, 0.7, 16)
+    assert np.allclose(per_component(bending_scalar_operator(curve)), bending_operator(curve),
+                       rtol=0, atol=0)

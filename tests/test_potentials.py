@@ -96,6 +96,23 @@ def test_self_quadrature_beats_the_trapezoid_rule_without_the_singular_node():
     assert e_kress[2] < 1e-6 * e_trap[2]
 
 
+@pytest.mark.parametrize("N,M", [(48, None), (64, 33), (17, 9)])
+def test_numba_self_block_equals_its_numpy_twin(N, M):
+    """``kernels.free_self_matrix`` (the fast path of ``self_matrix``) against
+    ``free_self_matrix_reference``, whole and on the mirror half's rows; the twin of a wrong
+    kernel (the Kress weights shifted by one node) must differ."""
+    c = star(N, center=(0.2, -0.1))
+    ref = P.free_self_matrix_reference(c, M)
+    fast = P.self_matrix(c, None, M) * 4 * np.pi
+    assert fast.shape == ref.shape
+    assert np.abs(fast - ref).max() < 1e-13 * np.abs(ref).max()
+    wrong = np.empty_like(ref)
+    rows = ref.shape[0] // 2
+    kernels.free_self_matrix(c.nodes, c.speed, c.tangent, np.roll(P.kress_log_weights(N), 1),
+                             P._four_sin2(N), rows, wrong)
+    assert np.abs(wrong - ref).max() > 1e-3 * np.abs(ref).max()
+
+
 @pytest.mark.parametrize("W", [None, 4.0])
 def test_channel_part_of_the_self_operator_against_the_reference_kernel(W):
     """The tabulated wall correction on the curve's own nodes (net force ≠ 0) against the

@@ -39,6 +39,8 @@ def stokeslet(rx, ry):
 
 @njit(inline="always", **_JIT)
 def _top_image(X, x2, s):
+    """The top wall's image system at unit coordinates without its ``½ ln ρ²`` (on the 11 and 22
+    components), and ``ρ²``: the caller takes one log for both walls and the Stokeslet."""
     a = 0.5 - s
     D = 1.0 - s - x2
     ell = x2 - 0.5
@@ -49,10 +51,9 @@ def _top_image(X, x2, s):
     q2 = (D * D - X * X) * inv * inv
     p1 = X * inv
     p2 = 2.0 * D * X * inv * inv
-    lg = 0.5 * math.log(rho2)
     t = 2.0 * a * ell
-    return (-(d - 2.0 * a) * q1 + t * q2 + lg, -d * p1 - t * p2, -d * p1 + t * p2,
-            (ell - a) * q1 + t * q2 + lg)
+    return (-(d - 2.0 * a) * q1 + t * q2, -d * p1 - t * p2, -d * p1 + t * p2,
+            (ell - a) * q1 + t * q2, rho2)
 
 
 @njit(inline="always", **_JIT)
@@ -159,30 +160,38 @@ def _closed_unit(X, x2, s, lnW, regular_only, xa, xb):
     """``χ·(G0 + I)`` at unit coordinates, or for ``regular_only`` its share of ``R = G − G0``:
     ``χ·I − (1 − χ)·G0 + ln W·I`` (``R_W = R_1 + ln W·I``, docs/channel_green.md §6; G0 in unit
     coordinates already carries the ln W). Coincident points (χ = 1) give the images alone:
-    their G0 is the self-quadrature's."""
+    their G0 is the self-quadrature's. The logs of both images and of G0 are taken as one,
+    ``½ ln(ρ_top² ρ_bot² / r²)`` (a third of the closed form's cost went to three logs)."""
     c = blend(abs(X), xa, xb)
-    t11, t12, t21, t22 = _top_image(X, x2, s)
-    b11, b12, b21, b22 = _top_image(X, -x2, -s)
-    r11 = c * (t11 + b11)
-    r12 = c * (t12 - b12)
-    r21 = c * (t21 - b21)
-    r22 = c * (t22 + b22)
+    t11, t12, t21, t22, rt = _top_image(X, x2, s)
+    b11, b12, b21, b22, rb = _top_image(X, -x2, -s)
+    i11 = t11 + b11
+    i12 = t12 - b12
+    i21 = t21 - b21
+    i22 = t22 + b22
+    d = x2 - s
+    r2 = X * X + d * d
     if regular_only:
-        r11 += lnW
-        r22 += lnW
+        lg = 0.5 * math.log(rt * rb)
+        r11 = c * (i11 + lg) + lnW
+        r12 = c * i12
+        r21 = c * i21
+        r22 = c * (i22 + lg) + lnW
         if c < 1.0:
-            g11, g12, g22 = stokeslet(X, x2 - s)
+            g11, g12, g22 = stokeslet(X, d)
             r11 -= (1.0 - c) * g11
             r12 -= (1.0 - c) * g12
             r21 -= (1.0 - c) * g12
             r22 -= (1.0 - c) * g22
-    elif X != 0.0 or x2 != s:
-        g11, g12, g22 = stokeslet(X, x2 - s)
-        r11 += c * g11
-        r12 += c * g12
-        r21 += c * g12
-        r22 += c * g22
-    return r11, r12, r21, r22
+        return r11, r12, r21, r22
+    if X == 0.0 and d == 0.0:
+        lg = 0.5 * math.log(rt * rb)
+        return c * (i11 + lg), c * i12, c * i21, c * (i22 + lg)
+    inv = 1.0 / r2
+    lg = 0.5 * math.log(rt * rb / r2)
+    g12 = X * d * inv
+    return (c * (i11 + lg + X * X * inv), c * (i12 + g12), c * (i21 + g12),
+            c * (i22 + lg + d * d * inv))
 
 
 @njit(inline="always", **_JIT)
@@ -330,6 +339,43 @@ def channel_matrix(tx, sx, W, xa, xb, values, x0, y0, hx, hy, p, regular_only, o
 
 
 @njit(**_JIT)
+def free_self_matrix(x, speed, tangent, kress, four_sin2, M, out):
+    """The free-space self block of a closed curve's single layer, Kress-weighted, times 4π
+    (``potentials.self_matrix``; docs/quadrature.md, "Self"): for target rows ``i < M``,
+
+        out[2i+a, 2j+b] = |X′_j| [(−½ kress[(i−j) mod N] − ½ h ln(r²/4sin²)) δ_ab + h r_a r_b/r²],
+
+    ``h = 2π/N``, ``r = x_i − x_j``, ``4sin²`` of half the parameter gap (``four_sin2[(i−j) mod
+    N]``), with the diagonal limits ``ln(r²/4sin²) → 2 ln|X′_i|`` and ``r r/r² → t t``. NumPy twin:
+    ``potentials.free_self_matrix_reference``."""
+    N = x.shape[0]
+    h = 2.0 * math.pi / N
+    for i in range(M):
+        for j in range(N):
+            k = (i - j) % N
+            if k == 0:
+                lg = 2.0 * math.log(speed[i])
+                r11 = tangent[i, 0] * tangent[i, 0]
+                r12 = tangent[i, 0] * tangent[i, 1]
+                r22 = tangent[i, 1] * tangent[i, 1]
+            else:
+                rx = x[i, 0] - x[j, 0]
+                ry = x[i, 1] - x[j, 1]
+                r2 = rx * rx + ry * ry
+                lg = math.log(r2 / four_sin2[k])
+                inv = 1.0 / r2
+                r11 = rx * rx * inv
+                r12 = rx * ry * inv
+                r22 = ry * ry * inv
+            w = speed[j]
+            sc = -0.5 * kress[k] - 0.5 * h * lg
+            out[2 * i, 2 * j] = w * (sc + h * r11)
+            out[2 * i, 2 * j + 1] = w * h * r12
+            out[2 * i + 1, 2 * j] = w * h * r12
+            out[2 * i + 1, 2 * j + 1] = w * (sc + h * r22)
+
+
+@njit(**_JIT)
 def min_distance(tx, sx, out):
     """``out[i] = min_j |tx_i − sx_j|``."""
     for i in range(tx.shape[0]):
@@ -442,11 +488,9 @@ def smooth_sum_grid(tx, sx, w, W, xa, xb, values, x0, y0, hx, hy, p, out):
 
 
 
-@njit(**_JIT)
-def channel_matrix_fast(tx, sx, W, xa, xb, values, x0, y0, hx, hy, p, regular_only, out):
-    """The same matrix as ``channel_matrix``, with the table's x2 interpolation done once per
-    target (over the rows and s-columns its sources need) instead of once per pair: p² instead of
-    p³ table reads per pair, for coherent blocks (a particle's nodes against another's)."""
+@njit(inline="always", **_JIT)
+def _matrix_fast(tx, sx, W, xa, xb, values, x0, y0, hx, hy, p, regular_only, out):
+    """``channel_matrix_fast`` for a table order ``p`` that the caller passes as a constant."""
     inv = 1.0 / W
     lnW = math.log(W)
     M, N = tx.shape[0], sx.shape[0]
@@ -461,9 +505,13 @@ def channel_matrix_fast(tx, sx, W, xa, xb, values, x0, y0, hx, hy, p, regular_on
         _lagrange(tb, p, c, wbs[j])
     b_lo = bs.min()
     nb = bs.max() + p - b_lo
-    T = np.empty((nx, nb, 4))
+    ne = 4 * nb  # a row of T: (s, component) flattened
+    e0 = 4 * b_lo
+    T = np.empty((nx, ne))
+    flat = values.reshape(nx, ny, 4 * ny)
     wa = np.empty(p)
     wx = np.empty(p)
+    acc = np.empty(4 * p)
     for i in range(M):
         x2 = tx[i, 1] * inv
         a0, ta = _stencil(x2 - y0, hy, ny, p)
@@ -487,22 +535,12 @@ def channel_matrix_fast(tx, sx, W, xa, xb, values, x0, y0, hx, hy, p, regular_on
         k_hi, _ = _stencil(amax - x0, hx, nx, p)
         k_hi += p
         for k in range(k_lo, k_hi):
-            for bb in range(nb):
-                b = b_lo + bb
-                c0 = 0.0
-                c1 = 0.0
-                c2 = 0.0
-                c3 = 0.0
-                for a in range(p):
-                    w = wa[a]
-                    c0 += w * values[k, a0 + a, b, 0]
-                    c1 += w * values[k, a0 + a, b, 1]
-                    c2 += w * values[k, a0 + a, b, 2]
-                    c3 += w * values[k, a0 + a, b, 3]
-                T[k, bb, 0] = c0
-                T[k, bb, 1] = c1
-                T[k, bb, 2] = c2
-                T[k, bb, 3] = c3
+            for e in range(ne):
+                T[k, e] = 0.0
+            for a in range(p):
+                w = wa[a]
+                for e in range(ne):
+                    T[k, e] += w * flat[k, a0 + a, e0 + e]
         for j in range(N):
             X = (tx[i, 0] - sx[j, 0]) * inv
             r11 = r12 = r21 = r22 = 0.0
@@ -514,26 +552,23 @@ def channel_matrix_fast(tx, sx, W, xa, xb, values, x0, y0, hx, hy, p, regular_on
                     sg = -1.0
                 k0, tk = _stencil(sg * X - x0, hx, nx, p)
                 _lagrange(tk, p, c, wx)
+                base = 4 * (bs[j] - b_lo)
+                for e in range(4 * p):
+                    acc[e] = 0.0
+                for m in range(p):
+                    wm = wx[m]
+                    for e in range(4 * p):
+                        acc[e] += wm * T[k0 + m, base + e]
                 f0 = 0.0
                 f1 = 0.0
                 f2 = 0.0
                 f3 = 0.0
-                base = bs[j] - b_lo
-                for m in range(p):
-                    g0 = 0.0
-                    g1 = 0.0
-                    g2 = 0.0
-                    g3 = 0.0
-                    for n in range(p):
-                        w = wbs[j, n]
-                        g0 += w * T[k0 + m, base + n, 0]
-                        g1 += w * T[k0 + m, base + n, 1]
-                        g2 += w * T[k0 + m, base + n, 2]
-                        g3 += w * T[k0 + m, base + n, 3]
-                    f0 += wx[m] * g0
-                    f1 += wx[m] * g1
-                    f2 += wx[m] * g2
-                    f3 += wx[m] * g3
+                for n in range(p):
+                    w = wbs[j, n]
+                    f0 += w * acc[4 * n]
+                    f1 += w * acc[4 * n + 1]
+                    f2 += w * acc[4 * n + 2]
+                    f3 += w * acc[4 * n + 3]
                 r11 += f0
                 r12 += sg * f1
                 r21 += sg * f2
@@ -542,3 +577,19 @@ def channel_matrix_fast(tx, sx, W, xa, xb, values, x0, y0, hx, hy, p, regular_on
             out[2 * i, 2 * j + 1] = r12
             out[2 * i + 1, 2 * j] = r21
             out[2 * i + 1, 2 * j + 1] = r22
+
+
+@njit(**_JIT)
+def channel_matrix_fast(tx, sx, W, xa, xb, values, x0, y0, hx, hy, p, regular_only, out):
+    """The same matrix as ``channel_matrix``, with the table's x2 interpolation done once per
+    target (over the rows and s-columns its sources need) instead of once per pair: p² instead of
+    p³ table reads per pair, for coherent blocks (a particle's nodes against another's). The
+    per-pair sum runs over the contiguous (s, component) run of each X row, so that it vectorises
+    (measured: 162 → 127 ns per pair at W = 20). The default order 8 (and 6) is compiled with
+    it as a constant: with a run-time order the same loops took twice as long (256 ns)."""
+    if p == 8:
+        _matrix_fast(tx, sx, W, xa, xb, values, x0, y0, hx, hy, 8, regular_only, out)
+    elif p == 6:
+        _matrix_fast(tx, sx, W, xa, xb, values, x0, y0, hx, hy, 6, regular_only, out)
+    else:
+        _matrix_fast(tx, sx, W, xa, xb, values, x0, y0, hx, hy, p, regular_only, out)
