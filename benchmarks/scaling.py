@@ -9,6 +9,10 @@ one streamline field of the explorer (issue 5, "Scaling").
   warm-up; the exponent is fitted over N = 64 … 256.
 - τc per wall second: the same pair at the Scene defaults (N = 64, tol = 1e-4, adaptive), from
   t = 5 (after the initial relaxation) to t = 25 τc, with its area error at the end.
+- Rates (``rates``, issue 13's targets): τc per wall second in that cruise and from t = 0 to 25 τc
+  (start-up transient included), for the Scene defaults and for BDF2 at the tolerance that
+  matches their accuracy (``SETTINGS``), medians of 3 runs, with their displacement errors
+  against ``schemes.json``'s reference.
 - Before/after (``before_after``, issue 5's "show the before/after"): the same measurement, side
   by side in this run, with the step's two largest savings switched off one at a time: the
   tension's pull on the shape linearised implicitly (``solver.particles.TENSION_COUPLING`` True,
@@ -74,6 +78,53 @@ def tau_per_second(t0: float, t1: float, profile: bool = False, **options) -> di
     if prof:
         out["profiler"] = prof
     return out
+
+
+SETTINGS = {
+    "defaults": {},
+    "bdf2_at_default_accuracy": dict(scheme="bdf2", tol=1e-5, dt_max=1.0),
+}
+"""The settings whose rates ``rates`` measures: the Scene defaults (step doubling, tol 1e-4,
+dt_max 0.5) and BDF2 at the tolerance that matches their accuracy on this pair (its
+displacement and area errors over 0 … 25 τc no larger, ``schemes.json``), with its cruise steps
+set by tol instead of dt_max."""
+
+
+def rates(t_cruise: float, t_end: float, repeats: int) -> dict:
+    """For each of ``SETTINGS``: τc per wall second from t = 0 to ``t_end`` (start-up transient
+    included) and over the cruise from ``t_cruise``, medians of ``repeats`` runs; the steps, the
+    area error and the displacement error against ``schemes.json``'s reference."""
+    ref = json.loads((ROOT / "benchmarks" / "results" / "schemes.json").read_text())
+    ref_case = ref["cases"]["vesicles"]
+    out = {}
+    for name, options in SETTINGS.items():
+        runs = []
+        for _ in range(repeats):
+            sim = Simulation(Scene(**PAIR, **options))
+            dx0 = sim.delta_x()
+            w0 = time.perf_counter()
+            assert sim.advance(t_cruise), sim.stopped
+            w1 = time.perf_counter()
+            n1 = len(sim.history)
+            assert sim.advance(t_end), sim.stopped
+            w2 = time.perf_counter()
+            runs.append((w2 - w0, w2 - w1, sim, n1, dx0))
+        total = statistics.median(r[0] for r in runs)
+        cruise = statistics.median(r[1] for r in runs)
+        _, _, sim, n1, dx0 = runs[0]
+        row = {"options": options, "scheme": sim.scene.scheme, "tol": sim.scene.tol,
+               "dt_max": sim.scene.dt_max, "tau_per_second": (t_end - t_cruise) / cruise,
+               "tau_per_second_from_start": t_end / total, "wall_s": total,
+               "cruise_wall_s": cruise, "steps": len(sim.history) - 1,
+               "steps_before_cruise": n1 - 1, "rejected": sim.rejected,
+               "area_err": float(sim.history.column("area_err")[-1]),
+               "walls_s": [r[0] for r in runs]}
+        if t_end == ref_case["T"]:
+            row["displacement_error"] = abs(sim.delta_x() - dx0
+                                            - ref_case["reference"]["displacement"])
+        out[name] = row
+    return {"interval_tau": [0.0, t_cruise, t_end], "repeats": repeats, "settings": out,
+            "reference": "benchmarks/results/schemes.json (cases.vesicles.reference)"}
 
 
 def variant(t0: float, t1: float, repeats: int, coupling: bool = True, **options) -> dict:
@@ -179,6 +230,14 @@ def main(argv=None):
     print(f"W = 6 pair at the defaults: {tps['tau_per_second']:.2f} τc per wall second "
           f"({tps['steps']} steps, median Δt {tps['median_dt']:.3g}, area error "
           f"{tps['area_err']:.1e})", flush=True)
+    rt = rates(t0, t1, 1 if args.quick else 3)
+    for name, r in rt["settings"].items():
+        print(f"{name} ({r['scheme']}, tol {r['tol']:g}, dt_max {r['dt_max']:g}): "
+              f"{r['tau_per_second']:.1f} τc/s in the cruise (t = {t0:g} → {t1:g}), "
+              f"{r['tau_per_second_from_start']:.1f} from t = 0 ({r['steps']} steps, "
+              f"{r['steps_before_cruise']} before t = {t0:g}); displacement error "
+              f"{r.get('displacement_error', float('nan')):.1e}, area error "
+              f"{r['area_err']:.1e}", flush=True)
     ba = before_after(t0, t1, 1 if args.quick else REPEATS)
     print(f"before/after, t = {t0:g} → {t1:g} τc (median of {ba['repeats']} runs each):")
     for key, label in (("defaults", "defaults (implicit tension, mirror-reduced)"),
@@ -213,7 +272,9 @@ def main(argv=None):
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({
         "per_N": rows, "exponent_N": expo, "tau_per_second": tps["tau_per_second"],
-        "tau_per_second_detail": tps, "before_after": ba, "profile": prof,
+        "tau_per_second_detail": tps,
+        "tau_per_second_from_start": rt["settings"]["defaults"]["tau_per_second_from_start"],
+        "rates": rt, "before_after": ba, "profile": prof,
         "streamline_frame": frame,
         "particles": {"source": "benchmarks/results/trains.json (python benchmarks/trains.py)",
                       "exponent_with_cutoff": trains["exponent_with_cutoff"],
