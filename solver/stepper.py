@@ -112,6 +112,9 @@ class Frozen:
     mirror: bool = False
     D_now: list[np.ndarray] = field(default_factory=list)
     """``D_i X_iⁿ``: where the constraint rows start from (``solve_step``, ``RESTORE_TIME``)."""
+    systems: dict = field(default_factory=dict)
+    """``solve_step``'s Δt-independent matrices, built on first use: the full and the half step
+    of step doubling solve with the same ones (``_system``)."""
 
 
 def freeze(state: State, kind, greens: potentials.GreensFunction, Ca: float, W,
@@ -176,6 +179,38 @@ def _fold(M: np.ndarray, fold) -> np.ndarray:
     return M if fold is None else fold.fold_columns(M)
 
 
+def _system(state: State, fz: Frozen, group: tuple):
+    """The matrices ``A0``, ``B`` with ``A = A0 − Δt·B`` of one coupled group of particles (rows
+    and columns ``[X_i, λ_i]`` per particle, mirror-folded with ``fz.mirror``), its block offsets,
+    and each particle's row selections and mirror maps: everything of the solve that does not
+    depend on Δt, built once per ``fz``."""
+    cached = fz.systems.get(group)
+    if cached is not None:
+        return cached
+    folds = {i: _mirror_maps(state.curves[i], fz.d[i].shape[0], fz.mirror) for i in group}
+    sizes = [len(folds[i][0]) + len(folds[i][1]) for i in group]
+    off = np.concatenate([[0], np.cumsum(sizes)])
+    A0 = np.zeros((off[-1], off[-1]))
+    B = np.zeros((off[-1], off[-1]))
+    for a, i in enumerate(group):
+        rx = folds[i][0]
+        nx = len(rx)
+        r0 = off[a]
+        A0[r0:r0 + nx, r0:r0 + nx] = np.eye(nx)  # the folded identity keeps its rows
+        A0[r0 + nx:off[a + 1], r0:r0 + nx] = _fold(fz.D[i], folds[i][2])
+        for b, j in enumerate(group):
+            if (i, j) not in fz.SL:
+                continue
+            c0 = off[b]
+            mx = len(folds[j][0])
+            rows = rx if fz.mirror else slice(None)
+            B[r0:r0 + nx, c0:c0 + mx] = _fold(fz.SL[i, j][rows], folds[j][2])
+            if off[b + 1] > c0 + mx:
+                B[r0:r0 + nx, c0 + mx:off[b + 1]] = _fold(fz.SC[i, j][rows], folds[j][3])
+    fz.systems[group] = (A0, B, off, folds)
+    return fz.systems[group]
+
+
 def solve_step(state: State, fz: Frozen, dt: float, base: list | None = None,
                restore: float | None = None) -> State:
     """The first-order semi-implicit step of paper Eq. (21) (docs/stepper.md, "A first-order
@@ -194,39 +229,25 @@ def solve_step(state: State, fz: Frozen, dt: float, base: list | None = None,
     It solves paper Eq. (16) for the velocities, with the forces of Eq. (17) taken implicitly.
     """
     n = len(state.curves)
-    folds = [_mirror_maps(c, fz.d[i].shape[0], fz.mirror) for i, c in enumerate(state.curves)]
-    sizes = [len(rx) + len(rs) for rx, rs, _, _ in folds]
     coupled = any(i != j for i, j in fz.SL)
-    groups = [list(range(n))] if coupled else [[i] for i in range(n)]
+    groups = [tuple(range(n))] if coupled else [(i,) for i in range(n)]
     curves: list = [None] * n
     mults: list = [None] * n
+    frac = min(1.0, dt / RESTORE_TIME) if restore is None else restore
     for group in groups:
-        off = np.concatenate([[0], np.cumsum([sizes[i] for i in group])])
-        A = np.zeros((off[-1], off[-1]))
+        A0, B, off, folds = _system(state, fz, group)
+        A = A0 - dt * B
         rhs = np.empty(off[-1])
         for a, i in enumerate(group):
             c = state.curves[i]
-            rx, rs, _, _ = folds[i]
+            rx = folds[i][0]
             nx = len(rx)
             r0 = off[a]
-            A[r0:r0 + nx, r0:r0 + nx] += np.eye(nx)  # the folded identity keeps its rows
             start = c.nodes if base is None else base[i]
             rhs[r0:r0 + nx] = (start.ravel() + dt * fz.u_explicit[i].ravel())[rx]
-            A[r0 + nx:off[a + 1], r0:r0 + nx] = _fold(fz.D[i], folds[i][2])
             now = fz.D_now[i]
-            frac = min(1.0, dt / RESTORE_TIME) if restore is None else restore
             rhs[r0 + nx:off[a + 1]] = now + frac * (fz.d[i] - now)
-            for b, j in enumerate(group):
-                if (i, j) not in fz.SL:
-                    continue
-                c0 = off[b]
-                mx = len(folds[j][0])
-                rows = rx if fz.mirror else slice(None)
-                A[r0:r0 + nx, c0:c0 + mx] -= dt * _fold(fz.SL[i, j][rows], folds[j][2])
-                if off[b + 1] > c0 + mx:
-                    A[r0:r0 + nx, c0 + mx:off[b + 1]] -= dt * _fold(fz.SC[i, j][rows],
-                                                                   folds[j][3])
-        sol = scipy.linalg.solve(A, rhs, check_finite=False)
+        sol = scipy.linalg.solve(A, rhs, check_finite=False, overwrite_a=True)
         for a, i in enumerate(group):
             rx, _, px, ps = folds[i]
             nx = len(rx)

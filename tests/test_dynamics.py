@@ -299,3 +299,31 @@ def test_a_drop_pair_keeps_its_area(monkeypatch, projection):
         assert drift < 1e-13
     else:
         assert drift > 1e-6
+
+
+@pytest.mark.parametrize("mirror", [False, True])
+def test_solves_sharing_one_freeze_equal_fresh_ones(mirror):
+    """``solve_step`` keeps its Δt-independent matrices on the Frozen (``Frozen.systems``): a
+    second solve at another Δt from the cached system equals one from a fresh freeze, bit for
+    bit; a system cached from another state must not be taken for it (the twin differs)."""
+    from pairflow.solver.stepper import freeze, solve_step
+
+    kind = make_kind("vesicle")
+    greens = GreensFunction(6.0)
+    a = Curve.ellipse_with_reduced_area(0.65, 32).translated((-2.0, 0.0))
+    b = Curve.ellipse_with_reduced_area(0.65, 32).translated((2.0, 0.0))
+    st = state_of([a, b], kind)
+    fz = freeze(st, kind, greens, 10.0, 6.0, mirror)
+    solve_step(st, fz, 0.1)
+    assert fz.systems  # the first solve filled the cache
+    cached = solve_step(st, fz, 0.03)
+    fresh = solve_step(st, freeze(st, kind, greens, 10.0, 6.0, mirror), 0.03)
+    for c1, c2 in zip(cached.curves, fresh.curves, strict=True):
+        assert np.array_equal(c1.nodes, c2.nodes)
+    other = state_of([a.translated((-0.5, 0.0)), b], kind)
+    stale = freeze(other, kind, greens, 10.0, 6.0, mirror)
+    stale.systems = fz.systems  # the twin: another state's operators
+    wrong = solve_step(other, stale, 0.03)
+    right = solve_step(other, freeze(other, kind, greens, 10.0, 6.0, mirror), 0.03)
+    assert max(np.abs(w.nodes - r.nodes).max()
+               for w, r in zip(wrong.curves, right.curves, strict=True)) > 1e-6
