@@ -37,6 +37,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from schemes import timed_run  # noqa: E402
 from trains import median_step_time  # noqa: E402
 
 from pairflow.solver import particles  # noqa: E402
@@ -98,29 +99,17 @@ def rates(t_cruise: float, t_end: float, repeats: int) -> dict:
     ref_case = ref["cases"]["vesicles"]
     out = {}
     for name, options in SETTINGS.items():
-        runs = []
-        for _ in range(repeats):
-            sim = Simulation(Scene(**PAIR, **options))
-            dx0 = sim.delta_x()
-            w0 = time.perf_counter()
-            assert sim.advance(t_cruise), sim.stopped
-            w1 = time.perf_counter()
-            n1 = len(sim.history)
-            assert sim.advance(t_end), sim.stopped
-            w2 = time.perf_counter()
-            runs.append((w2 - w0, w2 - w1, sim, n1, dx0))
-        total = statistics.median(r[0] for r in runs)
-        cruise = statistics.median(r[1] for r in runs)
-        _, _, sim, n1, dx0 = runs[0]
-        row = {"options": options, "scheme": sim.scene.scheme, "tol": sim.scene.tol,
-               "dt_max": sim.scene.dt_max, "tau_per_second": (t_end - t_cruise) / cruise,
-               "tau_per_second_from_start": t_end / total, "wall_s": total,
-               "cruise_wall_s": cruise, "steps": len(sim.history) - 1,
-               "steps_before_cruise": n1 - 1, "rejected": sim.rejected,
-               "area_err": float(sim.history.column("area_err")[-1]),
-               "walls_s": [r[0] for r in runs]}
+        runs = [timed_run({**PAIR, **options}, t_end, t_cruise) for _ in range(repeats)]
+        row = dict(runs[0], options=options,
+                   tau_per_second=(t_end - t_cruise) / statistics.median(
+                       r["cruise_wall_s"] for r in runs),
+                   tau_per_second_from_start=t_end / statistics.median(
+                       r["wall_s"] for r in runs),
+                   wall_s=statistics.median(r["wall_s"] for r in runs),
+                   walls_s=[r["wall_s"] for r in runs])
+        del row["tau_per_second_cruise"], row["cruise_wall_s"]
         if t_end == ref_case["T"]:
-            row["displacement_error"] = abs(sim.delta_x() - dx0
+            row["displacement_error"] = abs(row["displacement"]
                                             - ref_case["reference"]["displacement"])
         out[name] = row
     return {"interval_tau": [0.0, t_cruise, t_end], "repeats": repeats, "settings": out,

@@ -62,10 +62,11 @@ QUICK = {
 }
 
 
-def run(scene: dict, scheme: str, tol: float, T: float, cruise_from: float,
-        dt_max: float | None = None) -> dict:
-    extra = {} if dt_max is None else {"dt_max": dt_max}
-    sim = Simulation(Scene(**scene, scheme=scheme, tol=tol, **extra))
+def timed_run(scene: dict, T: float, cruise_from: float) -> dict:
+    """A run of ``Scene(**scene)`` from t = 0 to ``T``: its wall time, τc per wall second from
+    t = 0 and over the cruise from ``cruise_from``, its steps and errors (also used by
+    ``scaling.py`` and ``versions.py``)."""
+    sim = Simulation(Scene(**scene))
     dx0 = sim.delta_x()
     w0 = time.perf_counter()
     assert sim.advance(cruise_from), sim.stopped
@@ -74,13 +75,20 @@ def run(scene: dict, scheme: str, tol: float, T: float, cruise_from: float,
     assert sim.advance(T), sim.stopped
     w2 = time.perf_counter()
     h = sim.history
-    return {"scheme": scheme, "tol": tol, "dt_max": sim.scene.dt_max, "delta_x_end": sim.delta_x(),
-            "displacement": sim.delta_x() - dx0, "steps": len(h) - 1,
-            "steps_before_cruise": n1 - 1, "rejected": sim.rejected, "wall_s": w2 - w0,
+    return {"scheme": sim.scene.scheme, "tol": sim.scene.tol, "dt_max": sim.scene.dt_max,
+            "delta_x_end": sim.delta_x(), "displacement": sim.delta_x() - dx0,
+            "steps": len(h) - 1, "steps_before_cruise": n1 - 1, "rejected": sim.rejected,
+            "wall_s": w2 - w0, "cruise_wall_s": w2 - w1,
             "tau_per_second_from_start": T / (w2 - w0),
             "tau_per_second_cruise": (T - cruise_from) / (w2 - w1),
             "area_err": float(h.column("area_err")[-1]),
             "perimeter_err": float(h.column("perimeter_err")[-1])}
+
+
+def run(scene: dict, scheme: str, tol: float, T: float, cruise_from: float,
+        dt_max: float | None = None) -> dict:
+    extra = {} if dt_max is None else {"dt_max": dt_max}
+    return timed_run({**scene, "scheme": scheme, "tol": tol, **extra}, T, cruise_from)
 
 
 def held(scene: dict, scheme: str, tol: float) -> dict:

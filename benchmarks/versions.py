@@ -27,8 +27,9 @@ import statistics
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
+
+from schemes import timed_run
 
 ROOT = Path(__file__).resolve().parents[1]
 PAIR = dict(kind="vesicle", W=6.0, Ca=10.0, dx0=4.0)
@@ -44,21 +45,9 @@ def measure(options: dict) -> dict:
     from pairflow.solver.simulation import Simulation
 
     Simulation(Scene(**PAIR, **options)).advance(0.05)  # compile, load the table
-    sim = Simulation(Scene(**PAIR, **options))
-    dx0 = sim.delta_x()
-    w0 = time.perf_counter()
-    assert sim.advance(T_CRUISE), sim.stopped
-    w1 = time.perf_counter()
-    n1 = len(sim.history)
-    assert sim.advance(T_END), sim.stopped
-    w2 = time.perf_counter()
-    h = sim.history
-    return {"module": simulation.__file__, "scheme": sim.scene.scheme, "tol": sim.scene.tol,
-            "dt_max": sim.scene.dt_max, "wall_s": w2 - w0, "cruise_wall_s": w2 - w1,
-            "tau_per_second_from_start": T_END / (w2 - w0),
-            "tau_per_second": (T_END - T_CRUISE) / (w2 - w1), "steps": len(h) - 1,
-            "steps_before_cruise": n1 - 1, "rejected": sim.rejected,
-            "displacement": sim.delta_x() - dx0, "area_err": float(h.column("area_err")[-1])}
+    r = timed_run({**PAIR, **options}, T_END, T_CRUISE)
+    r["tau_per_second"] = r.pop("tau_per_second_cruise")
+    return {"module": simulation.__file__, **r}
 
 
 def package_of(tree: Path, into: Path) -> Path:
