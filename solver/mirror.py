@@ -85,6 +85,34 @@ def scalar_map(N: int) -> MirrorMap:
     return MirrorMap(np.arange(N // 2 + 1), np.minimum(k, N - k), np.ones(N))
 
 
+def reciprocal_block(K: np.ndarray, N_target: int, N_source: int) -> np.ndarray:
+    """The kernel block of curve B's rows 0 … N_B/2 against all of curve A's nodes, from ``K``,
+    A's rows 0 … N_A/2 against all of B's (``(2 n_rows(N_A), 2 N_B)``, interleaved), for two
+    mirror-symmetric curves: ``G(b, a) = G(a, b)ᵀ`` (reciprocity of the Stokes Green's function
+    with no-slip walls) and ``G(Mx, y) = M G(x, My) M``, ``M = diag(1, −1)`` (the mirror), with
+    ``a_{N−k} = M a_k``. ``N_target`` = N_B, ``N_source`` = N_A: the result is
+    ``(2 n_rows(N_B), 2 N_A)``. The step's second coupling block costs no kernel evaluations.
+    """
+    _check_even(N_target)
+    _check_even(N_source)
+    na = n_rows(N_source)
+    if K.shape != (2 * na, 2 * N_target):
+        raise ValueError(f"K must be (2·{na}, 2·{N_target}) for curves of {N_source} and "
+                         f"{N_target} nodes, got {K.shape}")
+    nb = n_rows(N_target)
+    # T[i, a, j, b] = G(a_j, b_i)_{ba} = G(b_i, a_j)_{ab}, for j ≤ N_A/2
+    T = K.reshape(na, 2, N_target, 2).transpose(2, 3, 0, 1)
+    out = np.empty((nb, 2, N_source, 2))
+    out[:, :, :na, :] = T[:nb]
+    # j > N_A/2: a_j = M a_{N_A−j}, so G(b_i, a_j) = M G(M b_i, a_{N_A−j}) M
+    i_mirror = (N_target - np.arange(nb)) % N_target
+    j_mirror = N_source - np.arange(na, N_source)
+    sign = np.array([1.0, -1.0])
+    out[:, :, na:, :] = (T[i_mirror][:, :, j_mirror, :] * sign[None, :, None, None]
+                         * sign[None, None, None, :])
+    return out.reshape(2 * nb, 2 * N_source)
+
+
 def n_rows(N: int) -> int:
     """Nodes whose equations the reduced system keeps: ``0 … N/2``."""
     return N // 2 + 1

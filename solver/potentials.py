@@ -289,14 +289,18 @@ def _near_correction_matrix(targets, curve, tol, A):
 
 # ---- public operators ------------------------------------------------------------------------
 
-def interaction_matrix(targets: np.ndarray, curve: Curve, W=None, tol: float = NEAR_TOL):
+def interaction_matrix(targets: np.ndarray, curve: Curve, W=None, tol: float = NEAR_TOL,
+                       kernel: np.ndarray | None = None):
     """``(2M, 2N)`` matrix of the velocity at ``targets`` due to a density on ``curve`` (paper
     Eq. (12); docs/quadrature.md, "Near-singular").
 
-    Targets must not be the curve's own nodes (use ``self_matrix``)."""
+    Targets must not be the curve's own nodes (use ``self_matrix``). ``kernel``: the block
+    ``K(x_i, y_j)`` if the caller has it already (``mirror.reciprocal_block``); the trapezoid
+    weights and the near correction are added to it as to the computed one."""
     kern = _as_greens(W)
     targets = np.ascontiguousarray(targets, dtype=float)
-    A = kern.matrix(targets, curve.nodes) * np.repeat(curve.ds, 2)[None, :] / (4.0 * np.pi)
+    K = kern.matrix(targets, curve.nodes) if kernel is None else kernel
+    A = K * np.repeat(curve.ds, 2)[None, :] / (4.0 * np.pi)
     _near_correction_matrix(targets, curve, tol, A)
     return A
 

@@ -27,7 +27,7 @@ import scipy.linalg
 from . import membrane, potentials
 from .curve import Curve, nodes_resampled_at
 from .flow import poiseuille
-from .mirror import n_rows, position_map, scalar_map
+from .mirror import n_rows, position_map, reciprocal_block, scalar_map
 
 
 @dataclass
@@ -138,13 +138,21 @@ def freeze(state: State, kind, greens: potentials.GreensFunction, Ca: float, W,
         fz.D.append(con.D[:rows])
         fz.d.append(con.d[:rows])
         fz.D_now.append(fz.D[-1] @ c.nodes.ravel())
+    kernels: dict = {}
     for i, ci in enumerate(state.curves):
         nt = n_rows(ci.N) if mirror else ci.N
         for j, cj in enumerate(state.curves):
             if i == j:
                 S = potentials.self_matrix(ci, greens, nt)
             elif coupled and not greens.separated(ci, cj):
-                S = potentials.interaction_matrix(ci.nodes[:nt], cj, greens)
+                K = None
+                if mirror and (j, i) in kernels:
+                    # reciprocity and the mirror give this block from its partner's kernel
+                    K = reciprocal_block(kernels[j, i], ci.N, cj.N)
+                elif mirror:
+                    K = kernels[i, j] = greens.matrix(np.ascontiguousarray(ci.nodes[:nt]),
+                                                      cj.nodes)
+                S = potentials.interaction_matrix(ci.nodes[:nt], cj, greens, kernel=K)
             else:
                 continue
             fz.SL[i, j] = membrane.times_per_component(S, Ls[j])

@@ -1,0 +1,54 @@
+"""The mirror symmetry's maps: the reduced system's row and column maps, and the coupling block
+that reciprocity and the mirror give for free."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pairflow.solver.curve import Curve
+from pairflow.solver.mirror import n_rows, position_map, reciprocal_block
+from pairflow.solver.potentials import GreensFunction
+
+
+def pair(NA, NB):
+    a = Curve.ellipse_with_reduced_area(0.65, NA).translated((-2.1, 0.0))
+    b = Curve.ellipse(1.3, 0.7, NB).translated((2.0, 0.0))
+    return a, b
+
+
+@pytest.mark.parametrize("W", [None, 6.0, 3.0])
+@pytest.mark.parametrize("NA,NB", [(32, 32), (32, 48)])
+def test_reciprocal_block_equals_the_computed_one(W, NA, NB):
+    """B's rows against A from A's rows against B: equal to the directly evaluated block to the
+    kernel's accuracy (round-off in free space); the twin without the mirror's signs differs."""
+    greens = GreensFunction(W)
+    a, b = pair(NA, NB)
+    K_ab = greens.matrix(np.ascontiguousarray(a.nodes[:n_rows(NA)]), b.nodes)
+    direct = greens.matrix(np.ascontiguousarray(b.nodes[:n_rows(NB)]), a.nodes)
+    derived = reciprocal_block(K_ab, NB, NA)
+    assert derived.shape == direct.shape
+    scale = np.abs(direct).max()
+    assert np.abs(derived - direct).max() < (1e-13 if W is None else 1e-9) * max(1.0, scale)
+    # the twin: reciprocity alone, lower-half columns taken as if they were upper-half ones
+    T = K_ab.reshape(n_rows(NA), 2, NB, 2).transpose(2, 3, 0, 1)[:n_rows(NB)]
+    unsigned = np.concatenate([T, T[:, :, NA // 2 - 1:0:-1, :]], axis=2).reshape(direct.shape)
+    assert np.abs(unsigned - direct).max() > 1e-3 * scale
+
+
+def test_reciprocal_block_refuses_a_wrong_shape():
+    K = np.zeros((2 * n_rows(32), 2 * 40))
+    with pytest.raises(ValueError, match="must be"):
+        reciprocal_block(K, 48, 32)
+    with pytest.raises(ValueError, match="even"):
+        reciprocal_block(K, 33, 32)
+
+
+def test_position_map_folds_and_expands_a_symmetric_vector():
+    """A mirror-symmetric position vector survives reduce-then-expand (to the round-off of its
+    own symmetry); an off-centre one does not."""
+    c = Curve.ellipse(1.4, 0.6, 16)
+    pm = position_map(16)
+    x = c.nodes.ravel()
+    assert np.abs(pm.expand(x[pm.keep]) - x).max() < 1e-14
+    y = c.translated((0.0, 0.1)).nodes.ravel()
+    assert np.abs(pm.expand(y[pm.keep]) - y).max() > 0.1
