@@ -101,7 +101,7 @@ def reciprocal_block(K: np.ndarray, N_target: int, N_source: int) -> np.ndarray:
                          f"{N_target} nodes, got {K.shape}")
     nb = n_rows(N_target)
     # T[i, a, j, b] = G(a_j, b_i)_{ba} = G(b_i, a_j)_{ab}, for j ≤ N_A/2
-    T = K.reshape(na, 2, N_target, 2).transpose(2, 3, 0, 1)
+    T = K.reshape(na, 2, N_target, 2).transpose(2, 3, 0, 1)  # potentials.reciprocal_matrix
     out = np.empty((nb, 2, N_source, 2))
     out[:, :, :na, :] = T[:nb]
     # j > N_A/2: a_j = M a_{N_A−j}, so G(b_i, a_j) = M G(M b_i, a_{N_A−j}) M

@@ -34,6 +34,7 @@ from .curve import Curve, fourier_resample
 from .greens import DEFAULT_TOL, channel_kernel, is_unbounded, kernels
 
 __all__ = ["GreensFunction", "kress_log_weights", "self_matrix", "interaction_matrix",
+           "reciprocal_matrix",
            "single_layer_matrix", "single_layer_apply", "induced_velocity", "NEAR_TOL",
            "NEAR_SAFETY", "MAX_UPSAMPLE"]
 
@@ -289,13 +290,22 @@ def _near_correction_matrix(targets, curve, tol, A):
 
 # ---- public operators ------------------------------------------------------------------------
 
+def reciprocal_matrix(K: np.ndarray) -> np.ndarray:
+    """The kernel block with targets and sources exchanged, ``(2N, 2M)`` from ``(2M, 2N)``:
+    ``G(y, x) = G(x, y)ᵀ``, the reciprocity of the Stokes Green's function (free space and between
+    no-slip walls), so the second coupling block of a pair costs no kernel evaluations (for a
+    mirror-symmetric pair's reduced rows: ``mirror.reciprocal_block``)."""
+    M, N = K.shape[0] // 2, K.shape[1] // 2
+    return K.reshape(M, 2, N, 2).transpose(2, 3, 0, 1).reshape(2 * N, 2 * M)
+
+
 def interaction_matrix(targets: np.ndarray, curve: Curve, W=None, tol: float = NEAR_TOL,
                        kernel: np.ndarray | None = None):
     """``(2M, 2N)`` matrix of the velocity at ``targets`` due to a density on ``curve`` (paper
     Eq. (12); docs/quadrature.md, "Near-singular").
 
     Targets must not be the curve's own nodes (use ``self_matrix``). ``kernel``: the block
-    ``K(x_i, y_j)`` if the caller has it already (``mirror.reciprocal_block``); the trapezoid
+    ``K(x_i, y_j)`` if the caller has it already (``reciprocal_matrix``); the trapezoid
     weights and the near correction are added to it as to the computed one."""
     kern = _as_greens(W)
     targets = np.ascontiguousarray(targets, dtype=float)

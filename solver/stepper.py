@@ -145,11 +145,11 @@ def freeze(state: State, kind, greens: potentials.GreensFunction, Ca: float, W,
             if i == j:
                 S = potentials.self_matrix(ci, greens, nt)
             elif coupled and not greens.separated(ci, cj):
-                K = None
-                if mirror and (j, i) in kernels:
-                    # reciprocity and the mirror give this block from its partner's kernel
-                    K = reciprocal_block(kernels[j, i], ci.N, cj.N)
-                elif mirror:
+                if (j, i) in kernels:
+                    # reciprocity (and the mirror) give this block from its partner's kernel
+                    K = (reciprocal_block(kernels[j, i], ci.N, cj.N) if mirror
+                         else potentials.reciprocal_matrix(kernels[j, i]))
+                else:
                     K = kernels[i, j] = greens.matrix(np.ascontiguousarray(ci.nodes[:nt]),
                                                       cj.nodes)
                 S = potentials.interaction_matrix(ci.nodes[:nt], cj, greens, kernel=K)

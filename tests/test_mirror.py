@@ -52,3 +52,24 @@ def test_position_map_folds_and_expands_a_symmetric_vector():
     assert np.abs(pm.expand(x[pm.keep]) - x).max() < 1e-14
     y = c.translated((0.0, 0.1)).nodes.ravel()
     assert np.abs(pm.expand(y[pm.keep]) - y).max() > 0.1
+
+
+@pytest.mark.parametrize("W", [None, 6.0])
+def test_reciprocal_matrix_of_an_asymmetric_pair(W):
+    """Without the mirror: B's nodes against A's from A's against B's by reciprocity alone, for
+    an off-centre pair; in a channel the twin without the 2×2 transposes differs."""
+    from pairflow.solver.potentials import reciprocal_matrix
+
+    greens = GreensFunction(W)
+    a = Curve.ellipse(1.2, 0.6, 24, center=(-2.0, 0.4), angle=0.3)
+    b = Curve.ellipse(1.0, 0.8, 20, center=(1.8, -0.5))
+    K_ab = greens.matrix(a.nodes, b.nodes)
+    direct = greens.matrix(b.nodes, a.nodes)
+    derived = reciprocal_matrix(K_ab)
+    scale = np.abs(direct).max()
+    assert np.abs(derived - direct).max() < (1e-13 if W is None else 1e-9) * max(1.0, scale)
+    plain = K_ab.reshape(24, 2, 20, 2).transpose(2, 1, 0, 3).reshape(direct.shape)
+    if W is None:  # the Stokeslet's tensor is symmetric: the 2×2 transposes change nothing
+        assert np.abs(plain - direct).max() < 1e-13 * scale
+    else:  # between walls G12(x, y) ≠ G21(x, y): they matter
+        assert np.abs(plain - direct).max() > 1e-3 * scale
