@@ -124,7 +124,7 @@ def main(argv=None):
         r = run_part(name, table[name], args.work, args.workers)
         dgs = r["summary"]["diagram_objects"]
         part = {"spec": table[name], "wall_s": r["wall_s"], "computed": r["computed"],
-                "reused": r["reused"], "failures": r["failures"],
+                "reused": r["reused"], "failures": r["failures"], "workers": args.workers,
                 "diagrams": [{"kind": d.kind, "Ca": d.Ca, "points": d.points(),
                               "folds": [f.to_dict() for f in d.folds],
                               "stopped": {str(s.W): s.stopped for s in d.scans if s.stopped},
@@ -137,6 +137,8 @@ def main(argv=None):
             part["branches_in_Ca"] = [b.to_dict() for b in
                                       branches.link_branches(scans, along="Ca")]
         out["parts"][name] = part
+        if r["reused"] == 0 and not r["failures"]:  # measured again in full: no longer stale
+            out.get("stale_parts", {}).pop(name, None)
         if name in ("ca10", "ca100", "drops") and not args.no_static and not args.quick:
             for path in r["summary"]["diagrams"]:
                 shutil.copy(path, ROOT / "static" / Path(path).name)
@@ -153,7 +155,8 @@ def main(argv=None):
         out["wall_time_s"] = c["wall_s"]
         out["wall_time_note"] = (f"Ca = 10 vesicle diagram, {len(table['ca10']['W'].split(','))} "
                                  f"widths, {c['computed']} tasks computed / {c['reused']} reused "
-                                 f"in that run, {args.workers} Dask workers on this 2-core machine")
+                                 f"in that run, {c.get('workers', args.workers)} Dask workers on "
+                                 "this 2-core machine")
         pts = [p for d in c["diagrams"] for p in d["points"]]
         out["comparison"] = []
         for row in paper_rows():
