@@ -82,9 +82,9 @@ def spectral_derivative(f: np.ndarray, order: int = 1, axis: int = 0) -> np.ndar
     compare it with, through the FFT (:func:`spectral_derivative_fft`).
     """
     f = np.asarray(f, dtype=float)
-    N = f.shape[axis % f.ndim] if f.ndim else 0
-    if order in (1, 2) and f.ndim <= 2 and axis % max(f.ndim, 1) == 0 and \
-            2 <= N <= DENSE_DERIVATIVE_MAX:
+    if (order in (1, 2) and f.ndim in (1, 2) and axis in (0, -f.ndim)
+            and 2 <= f.shape[0] <= DENSE_DERIVATIVE_MAX):
+        N = f.shape[0]
         # the mean does not affect any derivative, but its rounding would (spectral_derivative_fft)
         return derivative_matrix(N, int(order)) @ (f - f.sum(axis=0) / N)
     return spectral_derivative_fft(f, order, axis)

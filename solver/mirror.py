@@ -17,6 +17,8 @@ from functools import lru_cache
 
 import numpy as np
 
+from .potentials import reciprocal_matrix
+
 
 @dataclass(frozen=True)
 class MirrorMap:
@@ -100,8 +102,8 @@ def reciprocal_block(K: np.ndarray, N_target: int, N_source: int) -> np.ndarray:
         raise ValueError(f"K must be (2·{na}, 2·{N_target}) for curves of {N_source} and "
                          f"{N_target} nodes, got {K.shape}")
     nb = n_rows(N_target)
-    # T[i, a, j, b] = G(a_j, b_i)_{ba} = G(b_i, a_j)_{ab}, for j ≤ N_A/2
-    T = K.reshape(na, 2, N_target, 2).transpose(2, 3, 0, 1)  # potentials.reciprocal_matrix
+    # T[i, a, j, b] = G(b_i, a_j)_{ab}, for j ≤ N_A/2: reciprocity alone
+    T = reciprocal_matrix(K).reshape(N_target, 2, na, 2)
     out = np.empty((nb, 2, N_source, 2))
     out[:, :, :na, :] = T[:nb]
     # j > N_A/2: a_j = M a_{N_A−j}, so G(b_i, a_j) = M G(M b_i, a_{N_A−j}) M

@@ -163,6 +163,7 @@ def _four_sin2(N: int) -> np.ndarray:
     """``4 sin²(π k/N)``, k = 0..N−1 (1 at k = 0, where the diagonal limit replaces it)."""
     s = 4.0 * np.sin(np.pi * np.arange(N) / N) ** 2
     s[0] = 1.0
+    s.flags.writeable = False  # cached: shared by every caller
     return s
 
 

@@ -20,7 +20,8 @@ def pair(NA, NB):
 @pytest.mark.parametrize("NA,NB", [(32, 32), (32, 48)])
 def test_reciprocal_block_equals_the_computed_one(W, NA, NB):
     """B's rows against A from A's rows against B: equal to the directly evaluated block to the
-    kernel's accuracy (round-off in free space); the twin without the mirror's signs differs."""
+    round-off (the table is reciprocal to ~1e-14, measured); the twin without the mirror's signs
+    differs."""
     greens = GreensFunction(W)
     a, b = pair(NA, NB)
     K_ab = greens.matrix(np.ascontiguousarray(a.nodes[:n_rows(NA)]), b.nodes)
@@ -28,7 +29,7 @@ def test_reciprocal_block_equals_the_computed_one(W, NA, NB):
     derived = reciprocal_block(K_ab, NB, NA)
     assert derived.shape == direct.shape
     scale = np.abs(direct).max()
-    assert np.abs(derived - direct).max() < (1e-13 if W is None else 1e-9) * max(1.0, scale)
+    assert np.abs(derived - direct).max() < 1e-12 * max(1.0, scale)
     # the twin: reciprocity alone, lower-half columns taken as if they were upper-half ones
     T = K_ab.reshape(n_rows(NA), 2, NB, 2).transpose(2, 3, 0, 1)[:n_rows(NB)]
     unsigned = np.concatenate([T, T[:, :, NA // 2 - 1:0:-1, :]], axis=2).reshape(direct.shape)
@@ -67,7 +68,7 @@ def test_reciprocal_matrix_of_an_asymmetric_pair(W):
     direct = greens.matrix(b.nodes, a.nodes)
     derived = reciprocal_matrix(K_ab)
     scale = np.abs(direct).max()
-    assert np.abs(derived - direct).max() < (1e-13 if W is None else 1e-9) * max(1.0, scale)
+    assert np.abs(derived - direct).max() < 1e-12 * max(1.0, scale)
     plain = K_ab.reshape(24, 2, 20, 2).transpose(2, 1, 0, 3).reshape(direct.shape)
     if W is None:  # the Stokeslet's tensor is symmetric: the 2×2 transposes change nothing
         assert np.abs(plain - direct).max() < 1e-13 * scale

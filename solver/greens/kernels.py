@@ -585,11 +585,9 @@ def channel_matrix_fast(tx, sx, W, xa, xb, values, x0, y0, hx, hy, p, regular_on
     target (over the rows and s-columns its sources need) instead of once per pair: p² instead of
     p³ table reads per pair, for coherent blocks (a particle's nodes against another's). The
     per-pair sum runs over the contiguous (s, component) run of each X row, so that it vectorises
-    (measured: 162 → 127 ns per pair at W = 20). The default order 8 (and 6) is compiled with
-    it as a constant: with a run-time order the same loops took twice as long (256 ns)."""
+    (measured: 162 → 127 ns per pair at W = 20). The default order 8 is compiled with it as a
+    constant: with a run-time order (any other table) the same loops took twice as long (256 ns)."""
     if p == 8:
         _matrix_fast(tx, sx, W, xa, xb, values, x0, y0, hx, hy, 8, regular_only, out)
-    elif p == 6:
-        _matrix_fast(tx, sx, W, xa, xb, values, x0, y0, hx, hy, 6, regular_only, out)
     else:
         _matrix_fast(tx, sx, W, xa, xb, values, x0, y0, hx, hy, p, regular_only, out)
