@@ -1,0 +1,160 @@
+"""Steady states by Newton (solver/steady.py; docs/steady.md)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.linalg
+
+from pairflow.solver import steady
+from pairflow.solver.curve import Curve
+from pairflow.solver.scene import Scene
+from pairflow.solver.simulation import Simulation
+from pairflow.solver.steady import SteadyProblem
+
+
+def _drop_problem(N=32, W=6.0, Ca=0.3, **kw):
+    return SteadyProblem("drop", [Curve.circle(1.0, N)], W, Ca, **kw)
+
+
+def _quadratic_ratios(history):
+    """r_{k+1}/r_k² over the steps that are still above round-off."""
+    h = [r for r in history if r > 1e-12]
+    return [b / a**2 for a, b in zip(h, h[1:], strict=False)]
+
+
+def test_newton_converges_quadratically_with_the_dense_jacobian():
+    st = _drop_problem().solve(jacobian="dense")
+    print("residual history (dense Newton):", [f"{r:.1e}" for r in st.history])
+    assert st.converged and st.residual <= steady.RESIDUAL_TOL
+    ratios = _quadratic_ratios(st.history)
+    assert len(ratios) >= 3
+    # quadratic: the error squares from step to step, r_{k+1} ≤ C r_k² with C = O(1)
+    assert max(ratios[1:]) < 10.0
+
+
+def test_picard_iteration_is_only_linear_must_fail_twin():
+    """The frozen preconditioner alone (the semi-implicit step at Δt → ∞) converges, but linearly:
+    the quadratic criterion above fails for it."""
+    pr = _drop_problem()
+    y = pr.initial_guess()
+    history = []
+    for _ in range(8):
+        F, parts = pr.residual(y, with_parts=True)
+        history.append(float(np.abs(F).max()))
+        y = y - scipy.linalg.solve(pr.preconditioner(y, parts), F)
+    print("residual history (Picard):", [f"{r:.1e}" for r in history])
+    assert history[-1] < history[0]  # it does converge
+    assert max(_quadratic_ratios(history)[1:]) > 10.0  # but not quadratically
+
+
+def test_krylov_and_dense_newton_agree():
+    a = _drop_problem().solve(jacobian="dense")
+    b = _drop_problem().solve(jacobian="krylov")
+    assert a.converged and b.converged
+    assert b.U[0] == pytest.approx(a.U[0], rel=1e-9)
+    assert np.abs(a.curves[0].nodes - b.curves[0].nodes).max() < 1e-8
+    # the multiplier of the area constraint is the quadrature's error, not a force
+    assert abs(b.pi[0]) < 1e-5
+
+
+def _shape_change(a: Curve, b: Curve) -> float:
+    """Largest distance from b's nodes to a's contour (a polygon through 4096 points of a's
+    interpolant: its chords are within ~1e-7 of the curve), both centred on their area
+    centroids."""
+    dense = a.resample(4096).nodes - a.centroid
+    seg = np.roll(dense, -1, axis=0) - dense
+    pts = b.nodes - b.centroid
+    rel = pts[:, None, :] - dense[None, :, :]
+    t = np.clip((rel * seg).sum(-1) / (seg * seg).sum(-1), 0.0, 1.0)
+    d = rel - t[..., None] * seg
+    return float(np.sqrt((d * d).sum(-1)).min(1).max())
+
+
+@pytest.mark.parametrize("start", ["steady", "circle"])
+def test_the_steady_drop_stays_put_under_the_time_stepper(start):
+    """A drop started from the Newton solution keeps its shape over 2 τc and moves at its U; the
+    twin started from the circle (the solve's initial guess) changes shape by far more. At N = 64
+    (at N = 32 the stepper's first redistribution to equal arclength alone moves the contour by
+    4e-4: aliasing of the 32-node interpolant, measured)."""
+    st = _drop_problem(N=64).solve()
+    curve = st.curves[0] if start == "steady" else Curve.circle(1.0, 64)
+    sim = Simulation(Scene(kind="drop", W=6.0, Ca=0.3, n_particles=1, N=64, tol=1e-6))
+    sim.state.curves = [curve.translated((-curve.centroid[0], 0.0))]
+    x0 = sim.state.curves[0].centroid[0]
+    assert sim.advance(2.0), sim.stopped
+    moved = _shape_change(curve, sim.state.curves[0])
+    if start == "steady":
+        assert moved < 1e-5
+        speed = (sim.state.curves[0].centroid[0] + sim.state.offset - x0) / 2.0
+        assert speed == pytest.approx(st.U[0], rel=1e-5)
+    else:
+        assert moved > 1e-2
+
+
+@pytest.mark.parametrize("start", ["newton", "scene"])
+def test_held_pair_newton_du_is_the_time_steppers_drift(start):
+    """At a held ΔX (drops at W = 6, Ca = 0.3, ΔX = 4.5) the pair started from the Newton shapes
+    drifts at the Newton ΔU from the first step on (over 0.5 τc: 0.0021189 against 0.0021217,
+    measured; the pair is not held here and N = 32 redistributes with aliasing); started from the
+    scene's ellipses (must-fail twin) its mean drift over the same time is far off, because the
+    shapes are still relaxing. (The Newton ΔU lies within the bar of a 15 τc held relaxation,
+    0.00212 against 0.0021 ± 0.0014, measured; that relaxation takes 50 s.)"""
+    scene = Scene(kind="drop", W=6.0, Ca=0.3, dx0=4.5, N=32, tol=1e-6)
+    sim = Simulation(scene)
+    # Newton's start, and the twin's: circles at ΔX = 4.5 (the steady drops differ from them by
+    # ~0.1 R; from the scene's elongated ellipses the damped iteration crawls)
+    circles = [Curve.circle(1.0, 32, center=(x, 0.0)) for x in (2.25, -2.25)]
+    sim.state.curves = circles
+    pr = SteadyProblem("drop", circles, 6.0, 0.3, held=True)
+    st = pr.solve()
+    assert st.converged
+    assert st.delta_x == pytest.approx(4.5, abs=1e-9)
+    if start == "newton":
+        x1 = 0.5 * (st.curves[0].centroid[0] + st.curves[1].centroid[0])
+        sim.state.curves = [c.translated((-x1, 0.0)) for c in st.curves]
+    dx0 = sim.delta_x()
+    assert sim.advance(0.5), sim.stopped
+    drift = (sim.delta_x() - dx0) / 0.5
+    if start == "newton":
+        assert drift == pytest.approx(st.delta_u, abs=1e-5)
+    else:
+        assert abs(drift - st.delta_u) > 1e-4
+
+
+def test_circular_drop_relaxation_rates_are_the_analytic_ones():
+    """A circular drop (equal viscosities, unbounded, Ca → 0): the shape mode cos nθ relaxes at
+    −n/4 γ/(μR) (Stokes flow inside and outside a circle, streamfunction solution: the normal
+    velocity of the normal force (n² − 1) cos nθ is n/(4(n² − 1)) of it; tests/data/README.md).
+    Each n ≥ 2 is a double eigenvalue (cos and sin)."""
+    pr = SteadyProblem("drop", [Curve.circle(1.0, 32)], None, 1e-8)
+    st = pr.solve()
+    assert st.converged
+    lam = steady.eigenvalues(pr, st, count=16).eigenvalues
+    for n in range(2, 6):
+        assert np.sum(np.abs(lam - (-n / 4.0)) < 1e-6) >= 2, (n, lam)
+    # nothing grows (the lateral translation of unbounded flow is neutral, ~0)
+    assert lam.real.max() < 1e-4
+
+
+def test_the_drop_rates_twin_a_wrong_rate_is_absent():
+    """Must-fail twin of the rates above: the −(n² − 1)/(4n) of a wrong derivation (which drops
+    the n/(n² − 1) single-layer factor's numerator) is not in the spectrum for n = 2."""
+    pr = SteadyProblem("drop", [Curve.circle(1.0, 32)], None, 1e-8)
+    lam = steady.eigenvalues(pr, pr.solve(), count=16).eigenvalues
+    assert not np.any(np.abs(lam - (-3.0 / 8.0)) < 1e-3)
+
+
+def test_bad_requests_say_what_is_wrong():
+    pr = _drop_problem()
+    with pytest.raises(ValueError, match="jacobian='exact'"):
+        pr.solve(jacobian="exact")
+    with pytest.raises(ValueError, match="two particles"):
+        steady.stationary_point(pr)
+    with pytest.raises(ValueError, match="free problem"):
+        steady.eigenvalues(_drop_problem(held=True), pr.solve())
+    ves = SteadyProblem("vesicle", [Curve.ellipse_with_reduced_area(0.8, 32)], 6.0, 1.0,
+                        sigmas=[np.zeros(32)])
+    with pytest.raises(ValueError, match="not validated"):
+        steady.eigenvalues(ves, ves._state(ves.initial_guess(), [0.0], False, []))
+    with pytest.raises(ValueError, match="at least one particle"):
+        SteadyProblem("drop", [], 6.0, 0.3)
