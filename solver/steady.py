@@ -24,8 +24,11 @@ and the frame velocities (one shared ``U``, or one ``U_p`` per particle when ΔX
   come out at the quadrature's error, ~1e-10, which ``SteadyState`` reports);
 - the frame: the area centroid of particle 0 (of every particle when ΔX is held) along x1 fixed.
 
-The Nyquist (node-to-node) modes of η and σ have no stiffness in the spectral operators
-(``Curve.without_nyquist``): they are pinned to zero by their own rows.
+The Nyquist (node-to-node) mode of η has no stiffness in the spectral operators (the stepper
+removes it after every step, ``Curve.without_nyquist``): it is pinned to zero by its own row, in
+place of the normal row's Nyquist part. The tension's Nyquist mode is not: it is what holds the
+divergence's Nyquist part at zero (pinning it instead left a Nyquist stretching rate of 0.33 in
+the W = 6 stationary pair and moved its linearised pair rate from −1.2e-4 to +0.014).
 
 The Jacobian is applied by finite differences of the residual; GMRES on it is preconditioned by
 the frozen linearisation that the semi-implicit step solves (``preconditioner``: the single-layer
@@ -43,7 +46,7 @@ import numpy as np
 import scipy.linalg
 
 from . import membrane, potentials
-from .curve import Curve
+from .curve import Curve, fourier_eval
 from .flow import poiseuille
 from .particles import make_kind
 
@@ -55,6 +58,18 @@ MAX_NEWTON = 30
 FD_STEP = 1e-7
 """Finite-difference step of the Jacobian–vector products, in the scaled unknowns (the error of a
 product is ~FD_STEP·|F''| + 1e-16/FD_STEP·|F|, both ~1e-8 of the residual's scale)."""
+FD_STEP_SHAPE = 1e-5
+"""Central-difference step of ``SteadyProblem.jacobian``'s Fourier columns (divided by 1 + k²)."""
+RESOLVED_MODES = 1.0 / 3.0
+"""``eigenvalues`` keeps the shape modes of wavenumber ≤ this fraction of N (the 2/3 rule): the
+modes near N/2 are not resolved, and the steady discretisation gives one of them a spurious
+growth (a k = 31 mode of the W = 6, Ca = 10 parachute at N = 64 grew at +0.68/τc in the
+linearisation, while the time stepper started along it kept the shape)."""
+REDISTRIBUTE_TOL = 1e-15
+"""Arclength tolerance (× the perimeter) of each iterate's redistribution: at round-off, so that
+the residual is a smooth function of η (at ``Curve.redistribute``'s default 1e-12 the Newton
+iterations it stops after change with η, the finite-difference products carry ~1e-12/FD_STEP
+of noise, and the held W = 6 solve stalled at a residual of 2e-5)."""
 GMRES_RESTART = 60
 """Krylov vectors kept per GMRES cycle (the preconditioned system needs ~5–30)."""
 
@@ -161,14 +176,18 @@ class SteadyProblem:
             raise ValueError("a steady problem needs at least one particle")
         self.greens = (potentials.GreensFunction(self.W) if kernel_tol is None
                        else potentials.GreensFunction(self.W, kernel_tol))
-        self.refs = list(references)
+        # equal arclength, node 0 kept: the parametrisation every iterate is put back to
+        # (``curves_of``), the tensions carried to the same material parameters
+        thetas = [c.redistribution_parameters() for c in references]
+        self.refs = [c.resampled_at(th) for c, th in zip(references, thetas, strict=True)]
         m = tuple(self.kind.multiplier_size(c.N) for c in self.refs)
         self.layout = Layout(tuple(c.N for c in self.refs), m, bool(held))
         self.area0 = np.array(area if area is not None else [c.area for c in self.refs])
         self.perimeter0 = np.array(perimeter if perimeter is not None
                                    else [c.perimeter for c in self.refs])
         self.x1_0 = np.array([c.centroid[0] for c in self.refs])
-        self.sigma0 = ([np.asarray(s, dtype=float) for s in sigmas] if sigmas is not None
+        self.sigma0 = ([fourier_eval(np.asarray(s, dtype=float), th) if len(s) else np.zeros(0)
+                        for s, th in zip(sigmas, thetas, strict=True)] if sigmas is not None
                        else [np.zeros(k) for k in m])
         # scales: the velocity rows by the imposed flow's variation over the particles (a
         # symmetric parachute does not tank-tread: its membrane is at rest in its frame, so the
@@ -208,13 +227,12 @@ class SteadyProblem:
         out = []
         for p, c in enumerate(self.refs):
             eta, _ = _without_nyquist(y[L.eta(p)])
-            out.append(Curve(c.nodes + eta[:, None] * c.normal))
+            out.append(Curve(c.nodes + eta[:, None] * c.normal).redistribute(tol=REDISTRIBUTE_TOL))
         return out
 
     def sigmas_of(self, y: np.ndarray) -> list[np.ndarray]:
         L = self.layout
-        return [_without_nyquist(y[L.sigma(p)])[0] if L.m[p] else np.zeros(0)
-                for p in range(L.n)]
+        return [y[L.sigma(p)].copy() for p in range(L.n)]
 
     # ---- the equations -----------------------------------------------------------------------
     def _velocities(self, curves: list[Curve], sigmas: list[np.ndarray]):
@@ -249,9 +267,7 @@ class SteadyProblem:
             F[L.eta(p)] = normal / self.V + _nyquist_part(y[L.eta(p)])
             if L.m[p]:
                 div = membrane.surface_divergence_operator(c) @ u[p].ravel()
-                div, _ = _without_nyquist(div)
-                F[L.sigma(p)] = div / self.V + _nyquist_part(y[L.sigma(p)]) / self.scale[
-                    L.sigma(p)][0]
+                F[L.sigma(p)] = div / self.V
                 F[L.mu(p)] = (c.perimeter - self.perimeter0[p]) / self.perimeter0[p]
             F[L.pi(p)] = (c.area - self.area0[p]) / self.area0[p]
         for p in range(L.n_frames):
@@ -314,29 +330,46 @@ class SteadyProblem:
             c = curves[p]
             row = L.start(L.n) + p
             P[row, L.eta(p)] = (c.nodes[:, 0] - c.centroid[0]) * c.ds / c.area
-        # the Nyquist parts of η and σ: the residual sees them only through their own rows
+        # the Nyquist part of η: the residual sees it only through its own rows
         for i, ci in enumerate(curves):
             q = _nyquist(ci.N)
             if q is None:
                 continue
             Q = np.outer(q, q)
-            blocks = [(L.eta(i), 1.0)] + ([(L.sigma(i), 1.0 / self.scale[L.sigma(i)][0])]
-                                          if L.m[i] else [])
-            for sl, pin in blocks:
-                P[sl] -= Q @ P[sl]
-                P[:, sl] -= P[:, sl] @ Q
-                P[sl, sl] += pin * Q
+            sl = L.eta(i)
+            P[sl] -= Q @ P[sl]
+            P[:, sl] -= P[:, sl] @ Q
+            P[sl, sl] += Q
         return P
 
-    def jacobian(self, y: np.ndarray, F: np.ndarray | None = None) -> np.ndarray:
-        """The full Jacobian by one-sided finite differences, column by column (in y)."""
-        F = self.residual(y) if F is None else F
-        J = np.empty((len(F), len(y)))
-        for k in range(len(y)):
-            h = FD_STEP * self.scale[k]
-            yk = y.copy()
-            yk[k] += h
-            J[:, k] = (self.residual(yk) - F) / h
+    def _shape_columns(self) -> np.ndarray:
+        """Indices of the η unknowns: the only ones the residual is nonlinear in (it is linear in
+        σ, π, μ and U, whose columns ``preconditioner`` holds exactly)."""
+        L = self.layout
+        return np.concatenate([np.arange(L.eta(p).start, L.eta(p).stop) for p in range(L.n)])
+
+    def jacobian(self, y: np.ndarray, F: np.ndarray | None = None, parts=None) -> np.ndarray:
+        """The full Jacobian. The η columns by central differences along each particle's Fourier
+        modes ``cos kθ``, ``sin kθ`` with steps ``FD_STEP_SHAPE/(1 + k²)`` (a mode's curvature
+        grows as k², so its quadratic term stays ~(FD_STEP_SHAPE)² of its linear one), then
+        mapped back to the nodes; the columns of the unknowns the residual is linear in (σ, π,
+        μ, U) from ``preconditioner``, which has them exactly. Node by node, one-sided, a kink's
+        curvature made the columns wrong by ~1e-4 of themselves, more than the pair mode's
+        whole rate (~1e-5 of the matrix scale)."""
+        if F is None or parts is None:
+            F, parts = self.residual(y, with_parts=True)
+        J = self.preconditioner(y, parts)
+        L = self.layout
+        for p in range(L.n):
+            cols = np.arange(L.eta(p).start, L.eta(p).stop)
+            T, k = _fourier_basis(L.N[p])
+            JT = np.empty((len(F), L.N[p]))
+            for m in range(L.N[p]):
+                h = FD_STEP_SHAPE / (1.0 + k[m] ** 2)
+                d = np.zeros_like(y)
+                d[cols] = h * T[:, m]
+                JT[:, m] = (self.residual(y + d) - self.residual(y - d)) / (2.0 * h)
+            J[:, cols] = JT @ T.T  # T is orthogonal
         return J
 
     def solve(self, y0: np.ndarray | None = None, *, tol: float = RESIDUAL_TOL,
@@ -358,12 +391,13 @@ class SteadyProblem:
             if converged:
                 break
             if jacobian == "dense":
-                dy = scipy.linalg.solve(self.jacobian(y, F), -F)
+                dy = scipy.linalg.solve(self.jacobian(y, F, parts), -F)
             else:
-                lu = scipy.linalg.lu_factor(self.preconditioner(y, parts))
+                P = self.preconditioner(y, parts)
+                lu = scipy.linalg.lu_factor(P)
                 forcing = min(1e-2, max(history[-1], 1e-12) ** 0.5)
-                dy, k = _gmres(partial(self._jv, y, F), -F, partial(scipy.linalg.lu_solve, lu),
-                               forcing)
+                dy, k = _gmres(partial(self._jv, y, F, P), -F,
+                               partial(scipy.linalg.lu_solve, lu), forcing)
                 its.append(k)
             step = 1.0
             for _ in range(12):
@@ -385,12 +419,18 @@ class SteadyProblem:
             converged = history[-1] <= tol
         return self._state(y, history, converged, its)
 
-    def _jv(self, y: np.ndarray, F: np.ndarray, v: np.ndarray) -> np.ndarray:
-        nv = float(np.abs(v / self.scale).max())
-        if nv == 0.0:
-            return np.zeros_like(F)
-        h = FD_STEP / nv
-        return (self.residual(y + h * v) - F) / h
+    def _jv(self, y: np.ndarray, F: np.ndarray, P: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """``J v``: finite differences along v's η part, ``P`` (``preconditioner``, exact there)
+        for the rest."""
+        e = self._shape_columns()
+        ve = np.zeros_like(v)
+        ve[e] = v[e]
+        out = P @ (v - ve)
+        ne = float(np.abs(ve).max())
+        if ne > 0.0:
+            h = FD_STEP / ne
+            out += (self.residual(y + h * ve) - F) / h
+        return out
 
     def _state(self, y, history, converged, its) -> SteadyState:
         L = self.layout
@@ -407,6 +447,20 @@ class SteadyProblem:
 def _nyquist_part(v: np.ndarray) -> np.ndarray:
     q = _nyquist(len(v))
     return np.zeros_like(v) if q is None else (q @ v) * q
+
+
+def _fourier_basis(N: int) -> tuple[np.ndarray, np.ndarray]:
+    """An orthonormal real Fourier basis of R^N (columns: 1, cos θ, sin θ, …, and the Nyquist
+    mode for even N) and the wavenumber of each column."""
+    th = 2.0 * np.pi * np.arange(N) / N
+    cols, ks = [np.full(N, 1.0 / math.sqrt(N))], [0]
+    for k in range(1, (N - 1) // 2 + 1):
+        cols += [np.cos(k * th) * math.sqrt(2.0 / N), np.sin(k * th) * math.sqrt(2.0 / N)]
+        ks += [k, k]
+    if N % 2 == 0:
+        cols.append((-1.0) ** np.arange(N) / math.sqrt(N))
+        ks.append(N // 2)
+    return np.column_stack(cols), np.array(ks, dtype=float)
 
 
 def _normal_rows(n: np.ndarray) -> np.ndarray:
@@ -544,78 +598,104 @@ def stationary_point(problem: SteadyProblem, *, tol: float = RESIDUAL_TOL,
 
 @dataclass
 class Spectrum:
-    """The leading eigenvalues (1/τc, largest real part first) of the dynamics linearised at a
-    stationary state, and the pair mode's: the one whose eigenvector moves the particles apart
-    along x1 most (its rate is dΔU/dΔX in the quasi-static limit, where the shapes follow)."""
+    """The stability of a stationary state (docs/steady.md, "Stability").
+
+    ``eigenvalues``: the leading resolved eigenvalues (1/τc, largest real part first) of the
+    shape dynamics at fixed ΔX; ``unresolved``: how many eigenvectors were left out as grid modes
+    (most of their weight above ``RESOLVED_MODES``·N, with the largest real part among them);
+    ``pair_rate``: the pair mode's rate dΔU/dΔX (1/τc) with the shapes slaved to ΔX (the held
+    solves' slope, central differences over ±``PAIR_DX``), which the coupled pair eigenvalue
+    tends to when the shape modes are much faster, as they are (−2.5/τc against ~1e-3 at W = 6,
+    Ca = 10)."""
 
     eigenvalues: np.ndarray
-    pair_rate: complex
-    pair_overlap: float
-    """|cosine| between the pair mode's eigenvector and a rigid relative translation."""
+    pair_rate: float
+    unresolved: int
+    unresolved_max_real: float
 
     @property
     def stable(self) -> bool:
-        return bool(self.eigenvalues.real.max() < 0.0)
+        shapes = self.eigenvalues.real.max() if len(self.eigenvalues) else -math.inf
+        return bool(self.pair_rate < 0.0 and shapes < 0.0)
 
 
-def eigenvalues(problem: SteadyProblem, state: SteadyState, count: int = 6) -> Spectrum:
-    """The spectrum of ``dη/dt = n·(u − U e1)`` linearised at the stationary ``state``
-    (docs/steady.md, "Stability"): the finite-difference Jacobian of the normal and
-    inextensibility rows in (η, σ) about ``state``'s own contours, with U, π, μ at their
-    stationary values; σ eliminated (Schur complement of the inextensibility block); then
-    restricted to the shapes of unchanged areas and perimeters (the dynamics conserves them, so
-    their gradients are left null vectors and the complement is invariant), without the rigid
-    translation of the pair (a zero mode) and the pinned Nyquist modes."""
-    if problem.layout.held:
-        raise ValueError("eigenvalues need the free problem (held=False): holding ΔX removes the "
-                         "pair mode")
-    if problem.kind.inextensible:
-        raise ValueError(f"eigenvalues of {problem.kind.name}s are not validated yet (the W = 6, "
-                         "Ca = 10 pair keeps spurious near-zero modes: docs/steady.md, "
-                         "'Stability'); drops are checked against the circle's analytic rates")
-    about = _rebased(problem, state, False)
+PAIR_DX = 0.02
+"""Half-width (R) of the central difference of ΔU(ΔX) that gives ``Spectrum.pair_rate``."""
+
+
+def _grid_weight(v: np.ndarray, sizes) -> float:
+    """Fraction of ``v``'s weight (per particle's Fourier modes) above ``RESOLVED_MODES``·N."""
+    hi, k = 0.0, 0
+    for n in sizes:
+        T, ks = _fourier_basis(n)
+        c = T.T @ v[k:k + n]
+        hi += float(np.sum(np.abs(c[ks > RESOLVED_MODES * n]) ** 2))
+        k += n
+    return hi / max(float(np.sum(np.abs(v) ** 2)), 1e-300)
+
+
+def shape_spectrum(problem: SteadyProblem, state: SteadyState) -> tuple[np.ndarray, np.ndarray]:
+    """Eigenvalues (largest real part first) and the grid weight (``_grid_weight``) of each
+    eigenvector of ``dη/dt = n·(u − U_p e1)`` linearised at ``state`` with every particle's
+    centroid x1 held (for a pair: ΔX held): the Jacobian of the normal and inextensibility rows
+    in (η, σ) about ``state``'s own contours, U, π, μ at their values, σ eliminated (Schur
+    complement), restricted to the shapes of unchanged areas and perimeters (the dynamics
+    conserves them: their gradients are left null vectors and the complement is invariant),
+    without each particle's x1 translation (held) and the pinned Nyquist modes."""
+    about = _rebased(problem, state, True)
     L = about.layout
     y = about.initial_guess()
-    y[L.frame(0)] = state.U[0]
     mus = iter(state.mu)
     for p in range(L.n):
+        y[L.frame(p)] = state.U[p]
         y[L.sigma(p)] = state.sigmas[p]
         y[L.pi(p)] = state.pi[p]
         if L.mu(p) is not None:
             y[L.mu(p)] = next(mus)
     J = about.jacobian(y)
-    e = np.concatenate([np.arange(L.eta(p).start, L.eta(p).stop) for p in range(L.n)])
+    e = about._shape_columns()
     s = np.concatenate([np.arange(L.sigma(p).start, L.sigma(p).stop) for p in range(L.n)])
     A = J[np.ix_(e, e)]
     if s.size:
         A = A - J[np.ix_(e, s)] @ np.linalg.solve(J[np.ix_(s, s)], J[np.ix_(s, e)])
     A *= about.V  # rows were scaled by 1/V: back to dη/dt
-    # the directions left out: gradients of the conserved measures, the pair's translation,
-    # the Nyquist modes
     out: list[np.ndarray] = []
-    trans, rel = np.zeros(len(e)), np.zeros(len(e))
     k = 0
     for p, c in enumerate(about.refs):
         n = c.N
-        g = np.zeros((2 if L.m[p] else 1, len(e)))
-        g[0, k:k + n] = c.ds
-        if L.m[p]:
-            g[1, k:k + n] = c.curvature * c.ds
-        out.extend(g)
+        rows = [c.ds] + ([c.curvature * c.ds] if L.m[p] else []) + [c.normal[:, 0]]
         q = _nyquist(n)
         if q is not None:
+            rows.append(q)
+        for r in rows:
             v = np.zeros(len(e))
-            v[k:k + n] = q
+            v[k:k + n] = r
             out.append(v)
-        trans[k:k + n] = c.normal[:, 0]
-        rel[k:k + n] = c.normal[:, 0] * (1.0 if p == 0 else -1.0)
         k += n
-    out.append(trans)
     basis = scipy.linalg.null_space(np.array(out))
     lam, vec = np.linalg.eig(basis.T @ A @ basis)
     order = np.argsort(-lam.real)
     lam, vec = lam[order], basis @ vec[:, order]
-    rel_b = basis @ (basis.T @ rel)
-    overlap = np.abs(rel_b @ vec) / (np.linalg.norm(rel_b) * np.linalg.norm(vec, axis=0))
-    i = int(np.argmax(overlap))
-    return Spectrum(lam[:count], complex(lam[i]), float(overlap[i]))
+    weight = np.array([_grid_weight(vec[:, i], L.N) for i in range(vec.shape[1])])
+    return lam, weight
+
+
+def eigenvalues(problem: SteadyProblem, state: SteadyState, count: int = 6) -> Spectrum:
+    """The stability of the stationary ``state`` (``Spectrum``): the resolved shape modes of
+    ``shape_spectrum`` and, for a pair, the pair mode's rate from two held solves at
+    ΔX ± ``PAIR_DX``."""
+    lam, weight = shape_spectrum(problem, state)
+    grid = weight > 0.5
+    rate = math.nan
+    if problem.layout.n == 2:
+        du = []
+        for sgn in (1.0, -1.0):
+            held = _rebased(problem, state, True, shift=-sgn * PAIR_DX)
+            st = held.solve()
+            if not st.converged:
+                raise RuntimeError(f"held solve at ΔX = {st.delta_x:.4f} did not converge "
+                                   f"(residual {st.residual:.2e})")
+            du.append(st.delta_u)
+        rate = (du[0] - du[1]) / (2.0 * PAIR_DX)
+    return Spectrum(lam[~grid][:count], rate, int(grid.sum()),
+                    float(lam[grid].real.max()) if grid.any() else -math.inf)

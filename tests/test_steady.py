@@ -150,11 +150,25 @@ def test_bad_requests_say_what_is_wrong():
         pr.solve(jacobian="exact")
     with pytest.raises(ValueError, match="two particles"):
         steady.stationary_point(pr)
-    with pytest.raises(ValueError, match="free problem"):
-        steady.eigenvalues(_drop_problem(held=True), pr.solve())
-    ves = SteadyProblem("vesicle", [Curve.ellipse_with_reduced_area(0.8, 32)], 6.0, 1.0,
-                        sigmas=[np.zeros(32)])
-    with pytest.raises(ValueError, match="not validated"):
-        steady.eigenvalues(ves, ves._state(ves.initial_guess(), [0.0], False, []))
     with pytest.raises(ValueError, match="at least one particle"):
         SteadyProblem("drop", [], 6.0, 0.3)
+
+
+def test_a_vesicle_at_rest_relaxes_and_its_rates_converge_in_N():
+    """A vesicle of ν = 0.9 in quiescent unbounded fluid: Newton finds its equilibrium shape,
+    every resolved shape mode decays (the rotation and the lateral translation are neutral,
+    ~0), and the slowest rates agree at N = 32 and 48 to 1e-4 (measured: −2.9117 and −3.1589
+    at both)."""
+    rates = []
+    for N in (32, 48):
+        c = Curve.ellipse_with_reduced_area(0.9, N)
+        pr = SteadyProblem("vesicle", [c], None, 1e-8, sigmas=[np.zeros(N)])
+        st = pr.solve()
+        assert st.converged
+        assert st.curves[0].reduced_area == pytest.approx(0.9, abs=1e-6)
+        lam = steady.eigenvalues(pr, st, count=8).eigenvalues
+        assert lam.real.max() < 1e-4
+        decaying = np.sort(lam.real[lam.real < -1e-3])[::-1]
+        rates.append(decaying[:2])
+    assert np.allclose(rates[0], rates[1], atol=1e-4)
+    assert rates[0][0] < -1.0  # it does relax, on ~τc
