@@ -6,38 +6,45 @@ everywhere (material points tank-tread along a fixed contour). For a pair held a
 particle has its own frame velocity ``U_p`` and the pair's drift ``ΔU = U_0 − U_1`` (paper
 Eq. (20)) is the output; left free, one ``U`` is shared and ΔX is where ``ΔU = 0``.
 
-Unknowns, per particle p of N nodes (``Layout``):
+The discrete equations are the fixed point of the time stepper's own discretisation, so that
+nothing depends on a reference contour or on a redistribution (an earlier version moved a
+reference along its normals and put the nodes back to equal arclength: that map is not
+idempotent at N = 64, its aliasing jitter of ~6e-6 R moved ΔU by ~1e-5 and, through the pair
+mode's slope of ~1e-3/τc, the stationary ΔX by ~0.006). Unknowns, per particle p of N nodes
+(``Layout``):
 
-- ``η_p`` (N): the nodes' normal displacement from a reference contour, ``X = X_ref + η n_ref``
-  (only normal: the tangential positions of the nodes are a gauge, not a shape);
+- ``X_p`` (2N): the node positions;
 - ``σ_p`` (N, vesicles): the membrane tension;
 - ``π_p``: a uniform normal velocity, the multiplier of the area constraint;
-- ``μ_p`` (vesicles): a uniform surface divergence, the multiplier of the perimeter constraint;
+- ``μ_p`` (vesicles): a normal velocity ∝ curvature, the multiplier of the perimeter;
 
 and the frame velocities (one shared ``U``, or one ``U_p`` per particle when ΔX is held). Rows:
 
-- normal (N): ``n·(u − U_p e1) + π_p = 0`` (the steady shape), scaled by a velocity ``V``;
-- inextensibility (N, vesicles): ``X_s·∂s u + μ_p = 0``, scaled by ``V`` (paper Eq. (4)'s
-  constraint on the membrane velocity);
-- area and perimeter at their reference values (the dynamics conserves both, so the steady
-  equations alone leave them free: the multipliers π, μ take the two rows' place in the count and
-  come out at the quadrature's error, ~1e-10, which ``SteadyState`` reports);
-- the frame: the area centroid of particle 0 (of every particle when ΔX is held) along x1 fixed.
+- normal (N): ``n·(u − U_p e1) + π_p + μ_p c = 0``: the shape is steady;
+- the nodes' spacing (N): vesicles ``|X_θ|_k = L₀/2π`` at every node, the stretch the stepper's
+  inextensibility holds (``stepper.uniform_reference``; it fixes the perimeter too); drops
+  ``|X_θ|_k`` equal to its mean for k ≥ 1 (the stepper's redistribution), and node 0's
+  tangential position;
+- inextensibility (N, vesicles): ``X_s·∂s u = 0`` (paper Eq. (4)'s constraint);
+- the area at its reference (the dynamics conserves it and the steady equations alone leave it
+  free: π takes the row's place in the count and comes out at the quadrature's error);
+- vesicles: node 0's tangential position (the labels' rotation), in μ's row;
+- the frame: the x1 area centroid of particle 0 (of every particle when ΔX is held).
 
-The Nyquist (node-to-node) mode of η has no stiffness in the spectral operators (the stepper
-removes it after every step, ``Curve.without_nyquist``): it is pinned to zero by its own row, in
-place of the normal row's Nyquist part. The tension's Nyquist mode is not: it is what holds the
-divergence's Nyquist part at zero (pinning it instead left a Nyquist stretching rate of 0.33 in
-the W = 6 stationary pair and moved its linearised pair rate from −1.2e-4 to +0.014).
+The zigzag (Nyquist) mode of the positions has no stiffness and the stepper removes it after
+every step (``Curve.without_nyquist``): its two components are pinned by the Nyquist parts of
+the normal and spacing rows, which they replace.
 
-The Jacobian is applied by finite differences of the residual; GMRES on it is preconditioned by
-the frozen linearisation that the semi-implicit step solves (``preconditioner``: the single-layer
-blocks and the stiff force operators of ``solver.stepper.freeze``, the Picard iteration of a
-semi-implicit step at Δt → ∞, as in Tuckerman's Stokes preconditioning). ``jacobian="dense"``
-builds the full finite-difference Jacobian instead (small problems, the eigenvalues).
+The Jacobian is applied by finite differences along the positions (the residual is linear in
+σ, π, μ and U, whose columns the preconditioner holds exactly); GMRES on it is preconditioned
+by the frozen linearisation that the semi-implicit step solves (``preconditioner``: the
+single-layer blocks and the stiff force operators of ``solver.stepper.freeze``, the Picard
+iteration of a semi-implicit step at Δt → ∞, as in Tuckerman's Stokes preconditioning).
+``jacobian="dense"`` builds the full Jacobian instead (small problems).
 """
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass, field
 from functools import partial
@@ -46,7 +53,7 @@ import numpy as np
 import scipy.linalg
 
 from . import membrane, potentials
-from .curve import Curve, fourier_eval
+from .curve import Curve, differentiation_matrix
 from .flow import poiseuille
 from .particles import make_kind
 
@@ -55,21 +62,18 @@ RESIDUAL_TOL = 1e-9
 is reported as stationary (issue 14)."""
 MAX_NEWTON = 30
 """Newton iterations before a solve gives up and says so."""
-FD_STEP = 1e-7
-"""Finite-difference step of the Jacobian–vector products, in the scaled unknowns (the error of a
-product is ~FD_STEP·|F''| + 1e-16/FD_STEP·|F|, both ~1e-8 of the residual's scale)."""
+FD_STEP = 1e-5
+"""Central-difference step (R) of the Jacobian–vector products along the positions, divided by
+the largest displacement of the direction: its quadratic error ~(FD_STEP·k²)² stays below 1e-8
+of the product for the resolved modes, and round-off (~1e-13/FD_STEP) too."""
 FD_STEP_SHAPE = 1e-5
 """Central-difference step of ``SteadyProblem.jacobian``'s Fourier columns (divided by 1 + k²)."""
 RESOLVED_MODES = 1.0 / 3.0
 """``eigenvalues`` keeps the shape modes of wavenumber ≤ this fraction of N (the 2/3 rule): the
-modes near N/2 are not resolved, and the steady discretisation gives one of them a spurious
-growth (a k = 31 mode of the W = 6, Ca = 10 parachute at N = 64 grew at +0.68/τc in the
-linearisation, while the time stepper started along it kept the shape)."""
-REDISTRIBUTE_TOL = 1e-15
-"""Arclength tolerance (× the perimeter) of each iterate's redistribution: at round-off, so that
-the residual is a smooth function of η (at ``Curve.redistribute``'s default 1e-12 the Newton
-iterations it stops after change with η, the finite-difference products carry ~1e-12/FD_STEP
-of noise, and the held W = 6 solve stalled at a residual of 2e-5)."""
+modes near N/2 are not resolved."""
+SPACING_START = 1e-6
+"""Relative spread of a starting contour's node spacing above which ``SteadyProblem`` first
+redistributes it to equal arclength."""
 GMRES_RESTART = 60
 """Krylov vectors kept per GMRES cycle (the preconditioned system needs ~5–30)."""
 
@@ -89,8 +93,8 @@ class Layout:
         return len(self.N)
 
     def block(self, p: int) -> int:
-        """Length of particle p's block: η, σ, π, (μ)."""
-        return self.N[p] + self.m[p] + 1 + (1 if self.m[p] else 0)
+        """Length of particle p's block: X, σ, π, (μ)."""
+        return 2 * self.N[p] + self.m[p] + 1 + (1 if self.m[p] else 0)
 
     def start(self, p: int) -> int:
         return sum(self.block(q) for q in range(p))
@@ -103,16 +107,25 @@ class Layout:
     def size(self) -> int:
         return self.start(self.n) + self.n_frames
 
-    def eta(self, p: int) -> slice:
+    def x(self, p: int) -> slice:
+        """The positions (interleaved x1, x2) and, as rows, the normal then the spacing rows."""
+        s = self.start(p)
+        return slice(s, s + 2 * self.N[p])
+
+    def normal_rows(self, p: int) -> slice:
         s = self.start(p)
         return slice(s, s + self.N[p])
 
-    def sigma(self, p: int) -> slice:
+    def spacing_rows(self, p: int) -> slice:
         s = self.start(p) + self.N[p]
+        return slice(s, s + self.N[p])
+
+    def sigma(self, p: int) -> slice:
+        s = self.start(p) + 2 * self.N[p]
         return slice(s, s + self.m[p])
 
     def pi(self, p: int) -> int:
-        return self.start(p) + self.N[p] + self.m[p]
+        return self.start(p) + 2 * self.N[p] + self.m[p]
 
     def mu(self, p: int) -> int | None:
         return self.pi(p) + 1 if self.m[p] else None
@@ -129,12 +142,12 @@ def _nyquist(N: int) -> np.ndarray | None:
     return (-1.0) ** np.arange(N) / math.sqrt(N)
 
 
-def _without_nyquist(v: np.ndarray) -> tuple[np.ndarray, float]:
-    q = _nyquist(len(v))
+def _pinned(rows: np.ndarray, pin: np.ndarray) -> np.ndarray:
+    """``rows`` with their Nyquist part replaced by that of ``pin`` (even N)."""
+    q = _nyquist(len(rows))
     if q is None:
-        return v, 0.0
-    a = float(q @ v)
-    return v - a * q, a
+        return rows
+    return rows - (q @ rows) * q + (q @ pin) * q
 
 
 @dataclass
@@ -160,35 +173,35 @@ class SteadyState:
 class SteadyProblem:
     """The steady equations of one configuration (module docstring).
 
-    ``kind``: a particle kind or its name; ``references``: the contours the normal displacements
-    are measured from (and whose area, perimeter and x1 centroids are held); ``sigmas``: the
-    starting tensions (vesicles); ``held``: ΔX held at the references' (each particle's x1
-    centroid fixed, one frame velocity each) instead of free with ΔU = 0 imposed.
+    ``kind``: a particle kind or its name; ``curves``: the starting contours (their x1 centroids
+    are held; their areas and perimeters unless ``area``/``perimeter`` are given); ``sigmas``:
+    the starting tensions (vesicles); ``held``: ΔX held (each particle's x1 centroid fixed, one
+    frame velocity each) instead of free with ΔU = 0 imposed.
     """
 
-    def __init__(self, kind, references: list[Curve], W, Ca: float, *, held: bool = False,
+    def __init__(self, kind, curves: list[Curve], W, Ca: float, *, held: bool = False,
                  sigmas: list[np.ndarray] | None = None, kernel_tol: float | None = None,
                  area: list[float] | None = None, perimeter: list[float] | None = None):
         self.kind = make_kind(kind)
         self.W = None if W is None or (isinstance(W, float) and math.isinf(W)) else float(W)
         self.Ca = float(Ca)
-        if not references:
+        if not curves:
             raise ValueError("a steady problem needs at least one particle")
         self.greens = (potentials.GreensFunction(self.W) if kernel_tol is None
                        else potentials.GreensFunction(self.W, kernel_tol))
-        # equal arclength, node 0 kept: the parametrisation every iterate is put back to
-        # (``curves_of``), the tensions carried to the same material parameters
-        thetas = [c.redistribution_parameters() for c in references]
-        self.refs = [c.resampled_at(th) for c, th in zip(references, thetas, strict=True)]
+        # a start far from equal arclength (an ellipse sampled in angle) is put there first: the
+        # spacing rows would otherwise spend the first Newton steps sliding nodes; a start that
+        # is there already (a stepper's or a solve's state) is left alone, node for node
+        self.refs = [c if float(np.ptp(c.speed)) <= SPACING_START * float(c.speed.mean())
+                     else c.redistribute() for c in curves]
         m = tuple(self.kind.multiplier_size(c.N) for c in self.refs)
         self.layout = Layout(tuple(c.N for c in self.refs), m, bool(held))
         self.area0 = np.array(area if area is not None else [c.area for c in self.refs])
         self.perimeter0 = np.array(perimeter if perimeter is not None
                                    else [c.perimeter for c in self.refs])
         self.x1_0 = np.array([c.centroid[0] for c in self.refs])
-        self.sigma0 = ([fourier_eval(np.asarray(s, dtype=float), th) if len(s) else np.zeros(0)
-                        for s, th in zip(sigmas, thetas, strict=True)] if sigmas is not None
-                       else [np.zeros(k) for k in m])
+        self.sigma0 = ([np.asarray(s, dtype=float).copy() for s in sigmas] if sigmas is not None
+                       else self._tension_for(self.refs))
         # scales: the velocity rows by the imposed flow's variation over the particles (a
         # symmetric parachute does not tank-tread: its membrane is at rest in its frame, so the
         # start's own relative speeds can be ~ΔU), at least the relaxation speed R/τc
@@ -207,14 +220,37 @@ class SteadyProblem:
             self.scale[L.frame(p)] = self.V
         self.evaluations = 0
 
+    def _tension_for(self, curves: list[Curve]) -> list[np.ndarray]:
+        """The tensions that make the starting contours' velocity inextensible (the residual is
+        linear in σ: one least-squares solve of its inextensibility rows, the tension's
+        grid-scale modes, which barely act, cut off at 1e-8 of the largest singular value).
+        A Newton solve from σ = 0 instead spent a dozen damped steps on them (ν = 0.9 at rest)."""
+        zeros = [np.zeros(self.kind.multiplier_size(c.N)) for c in curves]
+        if not self.kind.inextensible:
+            return zeros
+        u0, S = self._velocities(curves, zeros)
+        off = np.concatenate([[0], np.cumsum([2 * c.N for c in curves])])
+        blocks_D = [membrane.surface_divergence_operator(c) for c in curves]
+        rows = np.concatenate([D @ u.ravel() for D, u in zip(blocks_D, u0, strict=True)])
+        M = np.zeros((len(rows), len(rows)))
+        r = np.concatenate([[0], np.cumsum([c.N for c in curves])])
+        for i in range(len(curves)):
+            for j, cj in enumerate(curves):
+                M[r[i]:r[i + 1], r[j]:r[j + 1]] = blocks_D[i] @ (
+                    S[off[i]:off[i + 1], off[j]:off[j + 1]] @ membrane.tension_operator(cj))
+        sigma = np.linalg.lstsq(M, -rows, rcond=1e-8)[0]
+        return [sigma[r[i]:r[i + 1]] for i in range(len(curves))]
+
     # ---- the unknowns ------------------------------------------------------------------------
     def initial_guess(self) -> np.ndarray:
-        """η = 0, the given tensions, π = μ = 0, and each frame velocity the x1 velocity of its
-        particle's area centroid, ``(1/A)∮ x1 (u·n) ds`` (of particle 0 for a shared frame)."""
+        """The starting contours and tensions, π = μ = 0, and each frame velocity the x1
+        velocity of its particle's area centroid, ``(1/A)∮ x1 (u·n) ds`` (of particle 0 for a
+        shared frame)."""
         L = self.layout
         y = np.zeros(L.size)
         u, _ = self._velocities(self.refs, self.sigma0)
         for p, c in enumerate(self.refs):
+            y[L.x(p)] = c.nodes.ravel()
             y[L.sigma(p)] = self.sigma0[p]
             cx = c.centroid[0]
             vel = float(((c.nodes[:, 0] - cx) * (u[p] * c.normal).sum(1)) @ c.ds) / c.area
@@ -224,11 +260,7 @@ class SteadyProblem:
 
     def curves_of(self, y: np.ndarray) -> list[Curve]:
         L = self.layout
-        out = []
-        for p, c in enumerate(self.refs):
-            eta, _ = _without_nyquist(y[L.eta(p)])
-            out.append(Curve(c.nodes + eta[:, None] * c.normal).redistribute(tol=REDISTRIBUTE_TOL))
-        return out
+        return [Curve(y[L.x(p)].reshape(-1, 2)) for p in range(L.n)]
 
     def sigmas_of(self, y: np.ndarray) -> list[np.ndarray]:
         L = self.layout
@@ -258,17 +290,21 @@ class SteadyProblem:
         u, S = self._velocities(curves, sigmas)
         F = np.empty(L.size)
         for p, c in enumerate(curves):
-            U = y[L.frame(p)]
-            rel = u[p] - [U, 0.0]
+            X = y[L.x(p)].reshape(-1, 2)
+            rel = u[p] - [y[L.frame(p)], 0.0]
             normal = (rel * c.normal).sum(1) + y[L.pi(p)]
+            ref = self.perimeter0[p] / (2.0 * math.pi)
             if L.m[p]:
                 normal = normal + y[L.mu(p)] * c.curvature
-            normal, _ = _without_nyquist(normal)
-            F[L.eta(p)] = normal / self.V + _nyquist_part(y[L.eta(p)])
+                spacing = (c.speed - ref) / ref
+            else:
+                spacing = (c.speed - c.speed.mean()) / ref
+                spacing[0] = self._origin(p, X)
+            F[L.normal_rows(p)] = _pinned(normal / self.V, X[:, 1])
+            F[L.spacing_rows(p)] = _pinned(spacing, X[:, 0])
             if L.m[p]:
-                div = membrane.surface_divergence_operator(c) @ u[p].ravel()
-                F[L.sigma(p)] = div / self.V
-                F[L.mu(p)] = (c.perimeter - self.perimeter0[p]) / self.perimeter0[p]
+                F[L.sigma(p)] = membrane.surface_divergence_operator(c) @ u[p].ravel() / self.V
+                F[L.mu(p)] = self._origin(p, X)
             F[L.pi(p)] = (c.area - self.area0[p]) / self.area0[p]
         for p in range(L.n_frames):
             F[L.start(L.n) + p] = curves[p].centroid[0] - self.x1_0[p]
@@ -276,14 +312,20 @@ class SteadyProblem:
             return F, (curves, sigmas, u, S)
         return F
 
+    def _origin(self, p: int, X: np.ndarray) -> float:
+        """Node 0's tangential displacement from the start (the labels' rotation)."""
+        c = self.refs[p]
+        return float(c.tangent[0] @ (X[0] - c.nodes[0]))
+
     # ---- the linear algebra ------------------------------------------------------------------
     def preconditioner(self, y: np.ndarray, parts) -> np.ndarray:
-        """The frozen Jacobian (in the unknowns y, unscaled): the single-layer blocks ``S_ij`` of
-        the current state times the stiff force operators (``kind.stiff_operator``: bending, and
-        the tension's pull at the current σ) and the tension operator, projected on the normals
-        and on the surface divergence; the normal's rotation by ∂s η against the tangential
-        velocity; the gradients of area, perimeter and centroid. What it leaves out (the shape
-        dependence of S and of the operators themselves) GMRES supplies."""
+        """The frozen Jacobian (in the unknowns y): the single-layer blocks ``S_ij`` of the
+        current state times the stiff force operators (``kind.stiff_operator``: bending, and the
+        tension's pull at the current σ) and the tension operator, projected on the normals and
+        on the surface divergence; the normal's rotation against the tangential velocity and the
+        imposed flow's gradient; the spacing rows, and the gradients of area and centroid, all
+        exact. What it leaves out (the shape dependence of S and of the operators themselves)
+        GMRES supplies."""
         curves, sigmas, u, S = parts
         L = self.layout
         P = np.zeros((L.size, L.size))
@@ -294,134 +336,122 @@ class SteadyProblem:
             stiff.append(Lop)
             Cs.append(membrane.tension_operator(c) if s.size else None)
         for i, ci in enumerate(curves):
-            n_i = ci.normal
-            Ni = _normal_rows(n_i)  # (N, 2N): picks n·
+            N = ci.N
+            Ni = _normal_rows(ci.normal)  # (N, 2N): picks n·
             Di = membrane.surface_divergence_operator(ci) if L.m[i] else None
-            for j, cj in enumerate(curves):
+            for j in range(len(curves)):
                 Sij = S[off[i]:off[i + 1], off[j]:off[j + 1]]
-                # δX_j = n_ref δη_j  →  δf = (L ⊗ I) δX_j
-                nj = self.refs[j].normal
-                dX = np.zeros((2 * cj.N, cj.N))
-                dX[0::2] = np.diag(nj[:, 0])
-                dX[1::2] = np.diag(nj[:, 1])
-                SdF = membrane.times_per_component(Sij, stiff[j]) @ dX
-                P[L.eta(i), L.eta(j)] += Ni @ SdF / self.V
+                SL = membrane.times_per_component(Sij, stiff[j])
+                P[L.normal_rows(i), L.x(j)] += Ni @ SL / self.V
                 if Di is not None:
-                    P[L.sigma(i), L.eta(j)] += Di @ SdF / self.V
+                    P[L.sigma(i), L.x(j)] += Di @ SL / self.V
                 if L.m[j]:
                     SC = Sij @ Cs[j]
-                    P[L.eta(i), L.sigma(j)] += Ni @ SC / self.V
+                    P[L.normal_rows(i), L.sigma(j)] += Ni @ SC / self.V
                     if Di is not None:
                         P[L.sigma(i), L.sigma(j)] += Di @ SC / self.V
-            # the imposed flow's gradient and the normal's rotation, on the particle itself
             rel = u[i] - [y[L.frame(i)], 0.0]
-            ni_ref = self.refs[i].normal
-            grad = -2.0 * self.Ca * ci.nodes[:, 1] * n_i[:, 0] * ni_ref[:, 1]
             Ds = membrane.arclength_derivative_matrix(ci)
-            P[L.eta(i), L.eta(i)] += (np.diag(grad) - (rel * ci.tangent).sum(1)[:, None] * Ds
-                                      ) / self.V
-            P[L.eta(i), L.pi(i)] = 1.0 / self.V
-            P[L.eta(i), L.frame(i)] = -n_i[:, 0] / self.V
+            # δn = −t (n·∂s δX): the normal's rotation against the tangential velocity
+            rot = -(rel * ci.tangent).sum(1)[:, None] * (Ni @ membrane.per_component(Ds))
+            grad = np.zeros((N, 2 * N))
+            grad[np.arange(N), 2 * np.arange(N) + 1] = (-2.0 * self.Ca * ci.nodes[:, 1]
+                                                        * ci.normal[:, 0])
+            P[L.normal_rows(i), L.x(i)] += (rot + grad) / self.V
+            P[L.normal_rows(i), L.pi(i)] = 1.0 / self.V
+            P[L.normal_rows(i), L.frame(i)] = -ci.normal[:, 0] / self.V
+            ref = self.perimeter0[i] / (2.0 * math.pi)
+            # δ|X_θ|_k = t_k·(D_θ δX)_k
+            dspeed = _tangent_rows(ci.tangent) @ membrane.per_component(differentiation_matrix(N))
+            origin = np.zeros(2 * N)
+            origin[0:2] = self.refs[i].tangent[0]
             if L.m[i]:
-                P[L.eta(i), L.mu(i)] = ci.curvature / self.V
-                P[L.mu(i), L.eta(i)] = ci.curvature * ci.ds / self.perimeter0[i]
-            P[L.pi(i), L.eta(i)] = ci.ds / self.area0[i]
+                P[L.normal_rows(i), L.mu(i)] = ci.curvature / self.V
+                P[L.spacing_rows(i), L.x(i)] = dspeed / ref
+                P[L.mu(i), L.x(i)] = origin
+            else:
+                sp = (dspeed - dspeed.mean(axis=0)) / ref
+                sp[0] = origin
+                P[L.spacing_rows(i), L.x(i)] = sp
+            P[L.pi(i), L.x(i)] = (ci.normal * ci.ds[:, None]).ravel() / self.area0[i]
+            # the Nyquist pins (``_pinned``) of the normal and spacing rows
+            q = _nyquist(N)
+            if q is not None:
+                Q = np.outer(q, q)
+                for rows, comp in ((L.normal_rows(i), 1), (L.spacing_rows(i), 0)):
+                    P[rows] -= Q @ P[rows]
+                    cols = np.arange(L.x(i).start + comp, L.x(i).stop, 2)
+                    P[np.ix_(np.arange(rows.start, rows.stop), cols)] += Q
         for p in range(L.n_frames):
             c = curves[p]
             row = L.start(L.n) + p
-            P[row, L.eta(p)] = (c.nodes[:, 0] - c.centroid[0]) * c.ds / c.area
-        # the Nyquist part of η: the residual sees it only through its own rows
-        for i, ci in enumerate(curves):
-            q = _nyquist(ci.N)
-            if q is None:
-                continue
-            Q = np.outer(q, q)
-            sl = L.eta(i)
-            P[sl] -= Q @ P[sl]
-            P[:, sl] -= P[:, sl] @ Q
-            P[sl, sl] += Q
+            P[row, L.x(p)] = ((c.nodes[:, 0] - c.centroid[0]) * c.ds / c.area)[:, None].repeat(
+                2, 1).ravel() * c.normal.ravel()
         return P
 
     def _shape_columns(self) -> np.ndarray:
-        """Indices of the η unknowns: the only ones the residual is nonlinear in (it is linear in
-        σ, π, μ and U, whose columns ``preconditioner`` holds exactly)."""
+        """Indices of the positions: the only unknowns the residual is nonlinear in (it is
+        linear in σ, π, μ and U, whose columns ``preconditioner`` holds exactly)."""
         L = self.layout
-        return np.concatenate([np.arange(L.eta(p).start, L.eta(p).stop) for p in range(L.n)])
+        return np.concatenate([np.arange(L.x(p).start, L.x(p).stop) for p in range(L.n)])
 
     def jacobian(self, y: np.ndarray, F: np.ndarray | None = None, parts=None) -> np.ndarray:
-        """The full Jacobian. The η columns by central differences along each particle's Fourier
-        modes ``cos kθ``, ``sin kθ`` with steps ``FD_STEP_SHAPE/(1 + k²)`` (a mode's curvature
-        grows as k², so its quadratic term stays ~(FD_STEP_SHAPE)² of its linear one), then
-        mapped back to the nodes; the columns of the unknowns the residual is linear in (σ, π,
-        μ, U) from ``preconditioner``, which has them exactly. Node by node, one-sided, a kink's
-        curvature made the columns wrong by ~1e-4 of themselves, more than the pair mode's
-        whole rate (~1e-5 of the matrix scale)."""
+        """The full Jacobian. The position columns by central differences along each
+        particle's Fourier modes ``cos kθ``, ``sin kθ`` of each component, with steps
+        ``FD_STEP_SHAPE/(1 + k²)`` (a mode's curvature grows as k², so its quadratic term stays
+        ~FD_STEP_SHAPE² of its linear one), mapped back to the nodes; the columns of the
+        unknowns the residual is linear in (σ, π, μ, U) from ``preconditioner``, which has
+        them exactly."""
         if F is None or parts is None:
             F, parts = self.residual(y, with_parts=True)
         J = self.preconditioner(y, parts)
         L = self.layout
         for p in range(L.n):
-            cols = np.arange(L.eta(p).start, L.eta(p).stop)
             T, k = _fourier_basis(L.N[p])
-            JT = np.empty((len(F), L.N[p]))
-            for m in range(L.N[p]):
-                h = FD_STEP_SHAPE / (1.0 + k[m] ** 2)
-                d = np.zeros_like(y)
-                d[cols] = h * T[:, m]
-                JT[:, m] = (self.residual(y + d) - self.residual(y - d)) / (2.0 * h)
-            J[:, cols] = JT @ T.T  # T is orthogonal
+            for comp in (0, 1):
+                cols = np.arange(L.x(p).start + comp, L.x(p).stop, 2)
+                JT = np.empty((len(F), L.N[p]))
+                for m in range(L.N[p]):
+                    h = FD_STEP_SHAPE / (1.0 + k[m] ** 2)
+                    d = np.zeros_like(y)
+                    d[cols] = h * T[:, m]
+                    JT[:, m] = (self.residual(y + d) - self.residual(y - d)) / (2.0 * h)
+                J[:, cols] = JT @ T.T  # T is orthogonal
         return J
 
     def solve(self, y0: np.ndarray | None = None, *, tol: float = RESIDUAL_TOL,
               max_iter: int = MAX_NEWTON, jacobian: str = "krylov") -> SteadyState:
-        """Newton's method from ``y0`` (default ``initial_guess``) until the relative residual is
-        ≤ ``tol``. ``jacobian``: ``"krylov"`` (GMRES on finite-difference products,
-        preconditioned by ``preconditioner``) or ``"dense"`` (the full finite-difference
-        Jacobian: quadratic convergence, for small problems). Each step is damped by
-        backtracking until the residual falls."""
-        if jacobian not in ("krylov", "dense"):
-            raise ValueError(f"jacobian={jacobian!r}: expected 'krylov' or 'dense'")
+        """Newton's method (``newton``) from ``y0`` (default ``initial_guess``) until the
+        relative residual is ≤ ``tol``."""
         y = self.initial_guess() if y0 is None else np.array(y0, dtype=float)
         self.evaluations = 0
-        F, parts = self.residual(y, with_parts=True)
-        history = [float(np.abs(F).max())]
-        its: list[int] = []
-        converged = history[-1] <= tol
-        for _ in range(max_iter):
-            if converged:
-                break
-            if jacobian == "dense":
-                dy = scipy.linalg.solve(self.jacobian(y, F, parts), -F)
-            else:
-                P = self.preconditioner(y, parts)
-                lu = scipy.linalg.lu_factor(P)
-                forcing = min(1e-2, max(history[-1], 1e-12) ** 0.5)
-                dy, k = _gmres(partial(self._jv, y, F, P), -F,
-                               partial(scipy.linalg.lu_solve, lu), forcing)
-                its.append(k)
-            step = 1.0
-            for _ in range(12):
-                y_new = y + step * dy
-                try:
-                    F_new, parts_new = self.residual(y_new, with_parts=True)
-                except ValueError:  # a contour that is no longer a simple curve
-                    step *= 0.5
-                    continue
-                # descent in the 2-norm, which the Newton direction guarantees (GMRES minimises
-                # it); the max norm of one row block can rise while the rest falls
-                if np.linalg.norm(F_new) < (1.0 - 1e-4 * step) * np.linalg.norm(F):
-                    break
-                step *= 0.5
-            else:
-                break
-            y, F, parts = y_new, F_new, parts_new
-            history.append(float(np.abs(F).max()))
-            converged = history[-1] <= tol
+        y, history, converged, its = newton(self, y, tol, max_iter, jacobian)
         return self._state(y, history, converged, its)
 
+    def moved(self, shift: float, y: np.ndarray | None = None):
+        """The same problem with particle 1's held x1 centroid (and its starting contour) moved
+        by ``shift``; with ``y``, also those unknowns with particle 1 moved rigidly."""
+        out = copy.copy(self)
+        out.refs = list(self.refs)
+        out.refs[1] = self.refs[1].translated((shift, 0.0))
+        out.x1_0 = self.x1_0.copy()
+        out.x1_0[1] += shift
+        if y is None:
+            return out
+        y = y.copy()
+        y[self.layout.x(1).start:self.layout.x(1).stop:2] += shift
+        return out, y
+
+    def with_width(self, W: float) -> SteadyProblem:
+        """The same problem (references, measures, scales) in a channel of width ``W``."""
+        out = copy.copy(self)
+        out.W = float(W)
+        out.greens = potentials.GreensFunction(out.W, self.greens.tol)
+        return out
+
     def _jv(self, y: np.ndarray, F: np.ndarray, P: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """``J v``: finite differences along v's η part, ``P`` (``preconditioner``, exact there)
-        for the rest."""
+        """``J v``: central differences along v's positions, ``P`` (exact there) for the
+        rest."""
         e = self._shape_columns()
         ve = np.zeros_like(v)
         ve[e] = v[e]
@@ -429,7 +459,7 @@ class SteadyProblem:
         ne = float(np.abs(ve).max())
         if ne > 0.0:
             h = FD_STEP / ne
-            out += (self.residual(y + h * ve) - F) / h
+            out += (self.residual(y + h * ve) - self.residual(y - h * ve)) / (2.0 * h)
         return out
 
     def _state(self, y, history, converged, its) -> SteadyState:
@@ -444,9 +474,48 @@ class SteadyProblem:
                            its, self.evaluations)
 
 
-def _nyquist_part(v: np.ndarray) -> np.ndarray:
-    q = _nyquist(len(v))
-    return np.zeros_like(v) if q is None else (q @ v) * q
+def newton(system, y: np.ndarray, tol: float, max_iter: int, jacobian: str = "krylov"):
+    """Damped Newton on ``system`` (``residual(y, with_parts)``, ``preconditioner(y, parts)``,
+    ``_jv(y, F, P, v)``, ``jacobian(y, F, parts)``) from ``y``: ``(y, residual history,
+    converged, GMRES iterations per step)``. ``jacobian``: ``"krylov"`` (GMRES on
+    ``_jv``, right-preconditioned by the LU of ``preconditioner``, forcing term
+    min(1e-2, √‖F‖)) or ``"dense"``. Each step is halved until the 2-norm of the residual falls
+    (the Newton direction is a descent direction for it; a row block's max can still rise)."""
+    if jacobian not in ("krylov", "dense"):
+        raise ValueError(f"jacobian={jacobian!r}: expected 'krylov' or 'dense'")
+    F, parts = system.residual(y, with_parts=True)
+    history = [float(np.abs(F).max())]
+    its: list[int] = []
+    converged = history[-1] <= tol
+    for _ in range(max_iter):
+        if converged:
+            break
+        if jacobian == "dense":
+            dy = scipy.linalg.solve(system.jacobian(y, F, parts), -F)
+        else:
+            P = system.preconditioner(y, parts)
+            lu = scipy.linalg.lu_factor(P)
+            forcing = min(1e-2, max(history[-1], 1e-12) ** 0.5)
+            dy, k = _gmres(partial(system._jv, y, F, P), -F, partial(scipy.linalg.lu_solve, lu),
+                           forcing)
+            its.append(k)
+        step = 1.0
+        for _ in range(12):
+            y_new = y + step * dy
+            try:
+                F_new, parts_new = system.residual(y_new, with_parts=True)
+            except (ValueError, RuntimeError):  # no longer a simple curve, or not redistributable
+                step *= 0.5
+                continue
+            if np.linalg.norm(F_new) < (1.0 - 1e-4 * step) * np.linalg.norm(F):
+                break
+            step *= 0.5
+        else:
+            break
+        y, F, parts = y_new, F_new, parts_new
+        history.append(float(np.abs(F).max()))
+        converged = history[-1] <= tol
+    return y, history, converged, its
 
 
 def _fourier_basis(N: int) -> tuple[np.ndarray, np.ndarray]:
@@ -461,6 +530,11 @@ def _fourier_basis(N: int) -> tuple[np.ndarray, np.ndarray]:
         cols.append((-1.0) ** np.arange(N) / math.sqrt(N))
         ks.append(N // 2)
     return np.column_stack(cols), np.array(ks, dtype=float)
+
+
+def _tangent_rows(t: np.ndarray) -> np.ndarray:
+    """(N, 2N) matrix of ``v ↦ t·v`` at each node (interleaved columns)."""
+    return _normal_rows(t)
 
 
 def _normal_rows(n: np.ndarray) -> np.ndarray:
@@ -530,7 +604,7 @@ SECANT_DX = 0.05
 """First ΔX step (R) of the secant on held solves that brackets a stationary point."""
 SECANT_MAX = 25
 """Held solves a stationary point may take before it gives up and says so."""
-POLISH_DX = 0.05
+POLISH_DX = 1e-4
 """The secant hands over to the free Newton solve (ΔX an unknown, ΔU = 0 imposed) once its step
 is below this: inside the free solve's basin (measured at W = 6, Ca = 10: from 1.8 R away the
 damped free solve crawled, from 0.05 R it converges in 2–3 steps)."""
@@ -550,50 +624,62 @@ def _rebased(problem: SteadyProblem, state: SteadyState, held: bool,
 
 def stationary_point(problem: SteadyProblem, *, tol: float = RESIDUAL_TOL,
                      dx_step: float = SECANT_DX) -> tuple[SteadyState, SteadyProblem, list]:
-    """The stationary pair nearest (along the secant) to ``problem``'s held configuration: ΔU(ΔX)
-    by held Newton solves, each warm-started from the last (shapes moved rigidly), a secant on
-    it, then the free solve (ΔX an unknown, ΔU = 0) from the last held state. Returns the free
-    state, the free problem about it (for ``eigenvalues``) and the held samples ``(ΔX, ΔU)``.
+    """The stationary pair nearest (along the secant) to ``problem``'s configuration: ΔU(ΔX) by
+    held Newton solves (to ``tol``/2), each warm-started from the last with particle 1 moved
+    rigidly, and a secant on it until |ΔU| ≤ ``tol``·V/2. That held state solves the free
+    equations (ΔU = 0 imposed, one frame) to ``tol``: the free residual is the held one plus
+    ΔU·n1/V on particle 1's normal rows, and it is evaluated to say so. Returns the free state,
+    the free problem about it (for ``eigenvalues`` and continuation) and the held samples
+    ``(ΔX, ΔU)``. (A free Newton solve from the secant's neighbourhood instead crawled: the pair
+    mode is soft, ~1e-3/τc, and the damped steps along it were short.)
 
-    Raises ``RuntimeError`` (saying where it stopped) when a held solve does not converge, the
-    secant leaves the region it can trust, or the free solve does not converge."""
+    Raises ``RuntimeError`` (saying where it stopped) when a held solve does not converge or the
+    secant does not settle in ``SECANT_MAX`` solves."""
     if problem.layout.n != 2:
         raise ValueError(f"a stationary pair needs two particles, got {problem.layout.n}")
     held = problem if problem.layout.held else _rebased(problem, problem._state(
         problem.initial_guess(), [0.0], False, []), True)
     samples: list[tuple[float, float]] = []
-    st = held.solve(tol=tol)
-    if not st.converged:
-        raise RuntimeError(f"held solve at ΔX = {st.delta_x:.4f} did not converge (residual "
-                           f"{st.residual:.2e})")
-    samples.append((st.delta_x, st.delta_u))
     prob = held
+
+    def solve_held(pr: SteadyProblem) -> SteadyState:
+        st = pr.solve(tol=0.5 * tol)
+        if not st.converged:
+            raise RuntimeError(f"held solve at ΔX = {st.delta_x:.4f} did not converge "
+                               f"(residual {st.residual:.2e})")
+        samples.append((st.delta_x, st.delta_u))
+        return st
+
+    st = solve_held(prob)
     # ΔU > 0: the pair separates, so the zero is at larger ΔX if the point is stable there
     step = dx_step * (1.0 if st.delta_u > 0 else -1.0)
     for _ in range(SECANT_MAX):
+        if abs(st.delta_u) <= 0.5 * tol * prob.V:
+            break
         if len(samples) >= 2:
             (x0, u0), (x1, u1) = samples[-2], samples[-1]
             if u1 == u0:
                 raise RuntimeError(f"ΔU is flat at ΔX = {x1:.4f}: no secant step")
             step = -u1 * (x1 - x0) / (u1 - u0)
             step = max(-1.0, min(1.0, step))  # ΔU(ΔX) bends; do not jump past a branch
-        if abs(step) < POLISH_DX and len(samples) >= 2:
-            break
         prob = _rebased(prob, st, True, shift=-step)  # ΔX = c0 − c1: moving particle 1 back
-        st = prob.solve(tol=tol)
-        if not st.converged:
-            raise RuntimeError(f"held solve at ΔX = {st.delta_x:.4f} did not converge "
-                               f"(residual {st.residual:.2e})")
-        samples.append((st.delta_x, st.delta_u))
+        st = solve_held(prob)
     else:
         raise RuntimeError(f"no stationary point after {SECANT_MAX} held solves (last ΔX = "
                            f"{samples[-1][0]:.4f}, ΔU = {samples[-1][1]:.3e})")
-    free = _rebased(prob, st, False, shift=-step)
-    out = free.solve(tol=tol)
-    if not out.converged:
-        raise RuntimeError(f"free solve from ΔX = {st.delta_x - step:.4f} did not converge "
-                           f"(residual {out.residual:.2e})")
-    return out, free, samples
+    free = _rebased(prob, st, False)
+    y = free.initial_guess()
+    L = free.layout
+    y[L.frame(0)] = st.U[0]
+    mus = iter(st.mu)
+    for p in range(L.n):
+        y[L.pi(p)] = st.pi[p]
+        if L.mu(p) is not None:
+            y[L.mu(p)] = next(mus)
+    F = free.residual(y)
+    res = float(np.abs(F).max())
+    history = st.history + [res]
+    return free._state(y, history, res <= tol, st.gmres_iterations), free, samples
 
 
 @dataclass
@@ -636,47 +722,36 @@ def _grid_weight(v: np.ndarray, sizes) -> float:
 
 def shape_spectrum(problem: SteadyProblem, state: SteadyState) -> tuple[np.ndarray, np.ndarray]:
     """Eigenvalues (largest real part first) and the grid weight (``_grid_weight``) of each
-    eigenvector of ``dη/dt = n·(u − U_p e1)`` linearised at ``state`` with every particle's
-    centroid x1 held (for a pair: ΔX held): the Jacobian of the normal and inextensibility rows
-    in (η, σ) about ``state``'s own contours, U, π, μ at their values, σ eliminated (Schur
-    complement), restricted to the shapes of unchanged areas and perimeters (the dynamics
-    conserves them: their gradients are left null vectors and the complement is invariant),
-    without each particle's x1 translation (held) and the pinned Nyquist modes."""
+    eigenvector of the dynamics linearised at ``state`` with every particle's x1 centroid held
+    (for a pair: ΔX held): ``J v = λ B v`` with ``J`` the Jacobian of the held steady equations
+    and ``B`` the normal displacement ``n·δX`` on the normal rows (whose rate they give, over V)
+    and zero on every algebraic row (spacing, inextensibility, area, the labels' origin, the
+    frames, the Nyquist pins): the finite eigenvalues of the pencil (QZ)."""
     about = _rebased(problem, state, True)
     L = about.layout
     y = about.initial_guess()
     mus = iter(state.mu)
     for p in range(L.n):
         y[L.frame(p)] = state.U[p]
-        y[L.sigma(p)] = state.sigmas[p]
         y[L.pi(p)] = state.pi[p]
         if L.mu(p) is not None:
             y[L.mu(p)] = next(mus)
     J = about.jacobian(y)
-    e = about._shape_columns()
-    s = np.concatenate([np.arange(L.sigma(p).start, L.sigma(p).stop) for p in range(L.n)])
-    A = J[np.ix_(e, e)]
-    if s.size:
-        A = A - J[np.ix_(e, s)] @ np.linalg.solve(J[np.ix_(s, s)], J[np.ix_(s, e)])
-    A *= about.V  # rows were scaled by 1/V: back to dη/dt
-    out: list[np.ndarray] = []
-    k = 0
+    B = np.zeros_like(J)
     for p, c in enumerate(about.refs):
-        n = c.N
-        rows = [c.ds] + ([c.curvature * c.ds] if L.m[p] else []) + [c.normal[:, 0]]
-        q = _nyquist(n)
+        rows = L.normal_rows(p)
+        Bp = _normal_rows(c.normal) / about.V
+        q = _nyquist(c.N)
         if q is not None:
-            rows.append(q)
-        for r in rows:
-            v = np.zeros(len(e))
-            v[k:k + n] = r
-            out.append(v)
-        k += n
-    basis = scipy.linalg.null_space(np.array(out))
-    lam, vec = np.linalg.eig(basis.T @ A @ basis)
+            Bp = Bp - np.outer(q, q @ Bp)
+        B[rows, L.x(p)] = Bp
+    lam, vec = scipy.linalg.eig(J, B)
+    finite = np.isfinite(lam) & (np.abs(lam) < 1e8)
+    lam, vec = lam[finite], vec[:, finite]
     order = np.argsort(-lam.real)
-    lam, vec = lam[order], basis @ vec[:, order]
-    weight = np.array([_grid_weight(vec[:, i], L.N) for i in range(vec.shape[1])])
+    lam, vec = lam[order], vec[:, order]
+    etas = np.vstack([_normal_rows(c.normal) @ vec[L.x(p)] for p, c in enumerate(about.refs)])
+    weight = np.array([_grid_weight(etas[:, i], L.N) for i in range(etas.shape[1])])
     return lam, weight
 
 

@@ -17,13 +17,13 @@ def _drop_problem(N=32, W=6.0, Ca=0.3, **kw):
 
 
 def _quadratic_ratios(history):
-    """r_{k+1}/r_k² over the steps that are still above round-off."""
-    h = [r for r in history if r > 1e-12]
-    return [b / a**2 for a, b in zip(h, h[1:], strict=False)]
+    """r_{k+1}/r_k² over the steps whose predicted r_k² is above the residual's round-off
+    floor (~1e-10 here: the finite-difference Jacobian)."""
+    return [b / a**2 for a, b in zip(history, history[1:], strict=False) if a * a > 1e-10]
 
 
 def test_newton_converges_quadratically_with_the_dense_jacobian():
-    st = _drop_problem().solve(jacobian="dense")
+    st = _drop_problem(N=64).solve(jacobian="dense")
     print("residual history (dense Newton):", [f"{r:.1e}" for r in st.history])
     assert st.converged and st.residual <= steady.RESIDUAL_TOL
     ratios = _quadratic_ratios(st.history)
@@ -35,7 +35,7 @@ def test_newton_converges_quadratically_with_the_dense_jacobian():
 def test_picard_iteration_is_only_linear_must_fail_twin():
     """The frozen preconditioner alone (the semi-implicit step at Δt → ∞) converges, but linearly:
     the quadratic criterion above fails for it."""
-    pr = _drop_problem()
+    pr = _drop_problem(N=64)
     y = pr.initial_guess()
     history = []
     for _ in range(8):
@@ -48,13 +48,14 @@ def test_picard_iteration_is_only_linear_must_fail_twin():
 
 
 def test_krylov_and_dense_newton_agree():
-    a = _drop_problem().solve(jacobian="dense")
-    b = _drop_problem().solve(jacobian="krylov")
+    a = _drop_problem(N=64).solve(jacobian="dense")
+    b = _drop_problem(N=64).solve(jacobian="krylov")
     assert a.converged and b.converged
     assert b.U[0] == pytest.approx(a.U[0], rel=1e-9)
     assert np.abs(a.curves[0].nodes - b.curves[0].nodes).max() < 1e-8
-    # the multiplier of the area constraint is the quadrature's error, not a force
-    assert abs(b.pi[0]) < 1e-5
+    # the multiplier of the area constraint is the quadrature's error, not a force (6.9e-10
+    # measured at N = 64; 3e-5 at N = 32, where the drop is under-resolved)
+    assert abs(b.pi[0]) < 1e-8
 
 
 def _shape_change(a: Curve, b: Curve) -> float:
@@ -99,11 +100,11 @@ def test_held_pair_newton_du_is_the_time_steppers_drift(start):
     scene's ellipses (must-fail twin) its mean drift over the same time is far off, because the
     shapes are still relaxing. (The Newton ΔU lies within the bar of a 15 τc held relaxation,
     0.00212 against 0.0021 ± 0.0014, measured; that relaxation takes 50 s.)"""
-    scene = Scene(kind="drop", W=6.0, Ca=0.3, dx0=4.5, N=32, tol=1e-6)
+    scene = Scene(kind="drop", W=6.0, Ca=0.3, dx0=4.5, N=64, tol=1e-6)
     sim = Simulation(scene)
     # Newton's start, and the twin's: circles at ΔX = 4.5 (the steady drops differ from them by
     # ~0.1 R; from the scene's elongated ellipses the damped iteration crawls)
-    circles = [Curve.circle(1.0, 32, center=(x, 0.0)) for x in (2.25, -2.25)]
+    circles = [Curve.circle(1.0, 64, center=(x, 0.0)) for x in (2.25, -2.25)]
     sim.state.curves = circles
     pr = SteadyProblem("drop", circles, 6.0, 0.3, held=True)
     st = pr.solve()
@@ -154,15 +155,16 @@ def test_bad_requests_say_what_is_wrong():
         SteadyProblem("drop", [], 6.0, 0.3)
 
 
-def test_a_vesicle_at_rest_relaxes_and_its_rates_converge_in_N():
-    """A vesicle of ν = 0.9 in quiescent unbounded fluid: Newton finds its equilibrium shape,
-    every resolved shape mode decays (the rotation and the lateral translation are neutral,
-    ~0), and the slowest rates agree at N = 32 and 48 to 1e-4 (measured: −2.9117 and −3.1589
-    at both)."""
+def test_a_vesicle_in_weak_flow_relaxes_and_its_rates_converge_in_N():
+    """A vesicle of ν = 0.9 in a weak channel flow (W = 6, Ca = 0.05; at rest in unbounded
+    fluid its lateral position and orientation would be neutral and the steady problem
+    singular): Newton finds its steady shape from the ellipse, no resolved mode grows faster
+    than 1e-4/τc (a slow oscillation of rate ±0.0139i is within 5e-5 of neutral, measured) and
+    the decaying rates agree at N = 32 and 48 to 1e-4 (measured: −2.81623 and −3.05407 at
+    both)."""
     rates = []
     for N in (32, 48):
-        c = Curve.ellipse_with_reduced_area(0.9, N)
-        pr = SteadyProblem("vesicle", [c], None, 1e-8, sigmas=[np.zeros(N)])
+        pr = SteadyProblem("vesicle", [Curve.ellipse_with_reduced_area(0.9, N)], 6.0, 0.05)
         st = pr.solve()
         assert st.converged
         assert st.curves[0].reduced_area == pytest.approx(0.9, abs=1e-6)

@@ -1,0 +1,347 @@
+"""Branches of stationary pairs followed in the channel width W by pseudo-arclength continuation
+(docs/steady.md, "Continuation"), through their folds without bisection.
+
+A branch is a curve in the (W, ΔX) plane. From two points, the secant gives the tangent
+``t = (t_W, t_X)``; the predictor is a step ``ds`` along it, and the corrector solves the free
+steady equations (``steady.SteadyProblem``, ΔU = 0) together with
+
+    t_W (W − W_pred) + t_X (ΔX − ΔX_pred) = 0
+
+for the unknowns and W (``ArclengthSystem``). At a fold (a turning point in W) the branch is
+locally vertical, ΔX parametrises it, and this system stays regular where the free problem at
+fixed W is singular. A fold is where dW/ds changes sign; ``refine_fold`` fits the branch's
+W(ΔX) near it and returns the turning point.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import steady
+from .steady import SteadyProblem, SteadyState
+
+STEP_START = 0.25
+"""First arclength step (R, in the (W, ΔX) plane)."""
+STEP_MAX = 1.0
+"""Largest arclength step (R): the predictor is linear, and a branch bends over ~1 R."""
+STEP_MIN = 1e-3
+"""Smallest arclength step before the continuation stops and says why."""
+CORRECTOR_ITERATIONS = 8
+"""Newton iterations a corrector may take before the step is halved."""
+FOLD_STEP = 0.02
+"""Arclength step (R) of the dense pass through a fold that ``refine_fold`` fits."""
+
+
+@dataclass
+class BranchPoint:
+    """A converged stationary pair on a branch: width, ΔX, the state, the problem and its
+    unknowns there."""
+
+    W: float
+    delta_x: float
+    state: SteadyState
+    problem: SteadyProblem
+    y: np.ndarray
+
+
+@dataclass
+class FollowedBranch:
+    """``points`` in continuation order, the exact ``at_widths`` points (W → point), the folds
+    passed (indices i with the turning point between points i − 1, i, i + 1) and why it
+    stopped."""
+
+    points: list[BranchPoint]
+    at_widths: dict = field(default_factory=dict)
+    folds: list[int] = field(default_factory=list)
+    stopped: str = ""
+
+
+def unknowns_of(problem: SteadyProblem, state: SteadyState) -> np.ndarray:
+    """The unknowns of ``problem`` (built about ``state``'s contours, with ``state``'s tensions:
+    ``initial_guess`` carries them to its redistributed nodes) at ``state``."""
+    L = problem.layout
+    y = problem.initial_guess()
+    mus = iter(state.mu)
+    for p in range(L.n):
+        y[L.pi(p)] = state.pi[p]
+        if L.mu(p) is not None:
+            y[L.mu(p)] = next(mus)
+        if L.held or p == 0:
+            y[L.frame(p)] = state.U[p]
+    return y
+
+
+def rebased(problem: SteadyProblem, state: SteadyState, held: bool = False,
+            shift: float = 0.0, W: float | None = None) -> tuple[SteadyProblem, np.ndarray]:
+    """A problem about ``state``'s contours (particle 1 moved by ``shift`` along x1, at width
+    ``W`` if given) and its unknowns there."""
+    pr = steady._rebased(problem, state, held, shift)
+    if W is not None:
+        pr = pr.with_width(W)
+    return pr, unknowns_of(pr, state)
+
+
+def _delta_x(curves) -> float:
+    return float(curves[0].centroid[0] - curves[1].centroid[0])
+
+
+class ArclengthSystem:
+    """The corrector's system in ``z = (y, W)``: the free steady equations of ``base`` at width
+    W, and the arclength row (module docstring), for ``steady.newton``."""
+
+    def __init__(self, base: SteadyProblem, tangent: tuple[float, float],
+                 predicted: tuple[float, float]):
+        if base.layout.held:
+            raise ValueError("continuation follows free stationary pairs (held=False)")
+        self.base = base
+        self.tW, self.tX = tangent
+        self.Wp, self.Xp = predicted
+        self._cache: dict = {}
+
+    def _problem(self, W: float) -> SteadyProblem:
+        pr = self._cache.get(W)
+        if pr is None:
+            self._cache = {W: self.base.with_width(W)}  # one width at a time is enough
+            pr = self._cache[W]
+        return pr
+
+    def residual(self, z: np.ndarray, with_parts: bool = False):
+        y, W = z[:-1], float(z[-1])
+        pr = self._problem(W)
+        F, parts = pr.residual(y, with_parts=True)
+        a = self.tW * (W - self.Wp) + self.tX * (_delta_x(parts[0]) - self.Xp)
+        G = np.append(F, a)
+        return (G, (F, parts)) if with_parts else G
+
+    def preconditioner(self, z: np.ndarray, parts) -> np.ndarray:
+        y, W = z[:-1], float(z[-1])
+        F, inner = parts
+        pr = self._problem(W)
+        P = pr.preconditioner(y, inner)
+        h = 1e-6 * max(1.0, W)
+        F_W = (self.base.with_width(W + h).residual(y) - F) / h
+        L = pr.layout
+        grad = np.zeros(len(y))
+        for p, sign in ((0, 1.0), (1, -1.0)):
+            c = inner[0][p]
+            w = (c.nodes[:, 0] - c.centroid[0]) * c.ds / c.area
+            grad[L.x(p)] = sign * (w[:, None] * c.normal).ravel()
+        n = len(y)
+        B = np.zeros((n + 1, n + 1))
+        B[:n, :n] = P
+        B[:n, n] = F_W
+        B[n, :n] = self.tX * grad
+        B[n, n] = self.tW
+        return B
+
+    def _jv(self, z: np.ndarray, G: np.ndarray, P: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Finite differences along v's η and W parts, ``P`` (exact there) for the rest."""
+        nl = np.zeros_like(v)
+        e = self.base._shape_columns()
+        nl[e] = v[e]
+        nl[-1] = v[-1]
+        out = P @ (v - nl)
+        scale = float(np.abs(nl).max())
+        if scale > 0.0:
+            h = steady.FD_STEP / scale
+            out += (self.residual(z + h * nl) - G) / h
+        return out
+
+    def jacobian(self, z, F, parts):  # pragma: no cover - the corrector is Krylov only
+        raise NotImplementedError("the arclength corrector uses the Krylov solver")
+
+
+def _start_from(point: BranchPoint, delta_x: float, W: float):
+    """The problem and unknowns to start a solve at ``(W, delta_x)`` from ``point``: its own,
+    with particle 1 moved rigidly to ``delta_x`` (ΔX = c0 − c1)."""
+    pr, y = point.problem.moved(-(delta_x - point.delta_x), point.y)
+    # the frames follow the centre-line speed of the new width, Ca·W²/4 (paper Eq. (18))
+    L = pr.layout
+    frames = slice(L.start(L.n), L.size)
+    y[frames] += 0.25 * pr.Ca * (W * W - float(pr.W) ** 2)
+    return pr.with_width(W), y
+
+
+def _point(pr: SteadyProblem, y: np.ndarray, history) -> BranchPoint:
+    st = pr._state(y, history, True, [])
+    return BranchPoint(float(pr.W or math.inf), st.delta_x, st, pr, y)
+
+
+def _correct(point: BranchPoint, tangent, ds: float):
+    """One predictor–corrector step from ``point``: the new point (or None) and the corrector's
+    iterations."""
+    Wp = point.W + ds * tangent[0]
+    Xp = point.delta_x + ds * tangent[1]
+    base, y = _start_from(point, Xp, Wp)
+    system = ArclengthSystem(base, tangent, (Wp, Xp))
+    z, history, ok, _ = steady.newton(system, np.append(y, Wp), steady.RESIDUAL_TOL,
+                                      CORRECTOR_ITERATIONS)
+    if not ok:
+        return None, len(history)
+    return _point(base.with_width(float(z[-1])), z[:-1], history), len(history)
+
+
+def solve_at_width(point: BranchPoint, tangent, W: float, tol: float = 1e-8,
+                   max_tries: int = 6) -> BranchPoint | None:
+    """The branch's point at exactly width ``W``: correctors from ``point`` along ``tangent``
+    with the step length found by the secant method until the corrected width is ``W`` to
+    ``tol`` (the correctors' residual of 1e-9 leaves W uncertain at ~1e-9). (A solve at fixed
+    W instead, ΔX free, crawled: the pair mode is soft.)"""
+    ds = (W - point.W) / tangent[0]
+    tries = []
+    for _ in range(max_tries):
+        new, _ = _correct(point, tangent, ds)
+        if new is None:
+            return None
+        if abs(new.W - W) <= tol:
+            return new
+        tries.append((ds, new.W))
+        if len(tries) >= 2:
+            (d0, w0), (d1, w1) = tries[-2], tries[-1]
+            ds = d1 + (W - w1) * (d1 - d0) / (w1 - w0)
+        else:
+            ds += (W - new.W) / tangent[0]
+    return None
+
+
+GRADIENT_STEP = 0.01
+"""Step (R) of the held solves whose ΔU gives ``du_gradient``."""
+
+
+def held_du(point: BranchPoint, W: float, delta_x: float) -> float:
+    """ΔU of the pair held at ``delta_x`` in a channel of width ``W``, from ``point``'s shapes."""
+    pr, y = rebased(point.problem, point.state, held=True,
+                    shift=-(delta_x - point.delta_x), W=W)
+    st = pr.solve(y)
+    if not st.converged:
+        raise RuntimeError(f"held solve at W = {W:g}, ΔX = {delta_x:.4f} did not converge "
+                           f"(residual {st.residual:.2e})")
+    return st.delta_u
+
+
+def du_gradient(point: BranchPoint, h: float = GRADIENT_STEP) -> tuple[float, float]:
+    """(∂ΔU/∂W, ∂ΔU/∂ΔX) at a stationary point (ΔU = 0 there), by held solves at W + h and at
+    ΔX + h: the branch's tangent is normal to it, and ∂ΔU/∂ΔX is the pair mode's rate."""
+    return (held_du(point, point.W + h, point.delta_x) / h,
+            held_du(point, point.W, point.delta_x + h) / h)
+
+
+def start_point(problem: SteadyProblem, state: SteadyState) -> BranchPoint:
+    """A branch's first point: ``state`` (a converged free stationary pair of ``problem``),
+    re-based on its own contours and converged again there."""
+    pr, y = rebased(problem, state)
+    y, history, ok, _ = steady.newton(pr, y, steady.RESIDUAL_TOL, steady.MAX_NEWTON)
+    if not ok:
+        raise RuntimeError(f"the stationary pair at W = {problem.W:g} did not converge again "
+                           f"about its own contours (residual {history[-1]:.2e})")
+    return _point(pr, y, history)
+
+
+def follow_branch(start: BranchPoint, direction: float, W_min: float, W_max: float, *,
+                  widths=(), ds: float = STEP_START, ds_max: float = STEP_MAX,
+                  max_points: int = 400) -> FollowedBranch:
+    """Follow the branch through ``start`` with W first moving in ``direction`` (±1) until W
+    leaves [W_min, W_max], the step falls below ``STEP_MIN`` or ``max_points``; at each width
+    of ``widths`` the branch crosses, the exact point there (``solve_at_width``)."""
+    out = FollowedBranch([start])
+    gW, gX = du_gradient(start)
+    norm = math.hypot(gW, gX)
+    tangent = (gX / norm, -gW / norm)
+    if tangent[0] * direction < 0:
+        tangent = (-tangent[0], -tangent[1])
+    first, _ = _correct(start, tangent, 0.2 * ds)
+    if first is None:
+        out.stopped = f"no first step from W = {start.W:g}"
+        return out
+    out.points.append(first)
+    targets = sorted(float(w) for w in widths)
+    while len(out.points) < max_points:
+        a, b = out.points[-2], out.points[-1]
+        dW, dX = b.W - a.W, b.delta_x - a.delta_x
+        norm = math.hypot(dW, dX)
+        tangent = (dW / norm, dX / norm)
+        new, iterations = _correct(b, tangent, ds)
+        if new is None:
+            ds *= 0.5
+            if ds < STEP_MIN:
+                out.stopped = (f"the corrector failed at W = {b.W:.4f}, ΔX = {b.delta_x:.4f} "
+                               f"with steps down to {STEP_MIN:g}")
+                break
+            continue
+        if (new.W - b.W) * dW < 0:
+            out.folds.append(len(out.points) - 1)
+        for w in targets:
+            if min(b.W, new.W) < w <= max(b.W, new.W):
+                p = solve_at_width(b, tangent, w)
+                if p is None:  # from the other end of the step, looking back
+                    back = (new.W - b.W, new.delta_x - b.delta_x)
+                    nb = math.hypot(*back)
+                    p = solve_at_width(new, (-back[0] / nb, -back[1] / nb), w)
+                if p is not None:
+                    out.at_widths.setdefault(w, []).append(p)
+                else:
+                    out.at_widths.setdefault(w, [])
+        if start.W in targets and len(out.points) == 2:
+            out.at_widths.setdefault(start.W, []).append(start)
+        out.points.append(new)
+        if not (W_min <= new.W <= W_max):
+            out.stopped = f"left [{W_min:g}, {W_max:g}] at W = {new.W:.4f}"
+            break
+        if iterations <= 5:  # the initial residual and up to four steps
+            ds = min(ds_max, 1.5 * ds)
+    else:
+        out.stopped = f"{max_points} points"
+    return out
+
+
+@dataclass
+class FoldPoint:
+    """The turning point of a branch in W: ``W``, ``delta_x``, ``W_error`` (the change of the
+    fitted W between a quadratic and a cubic fit of the dense points around it)."""
+
+    W: float
+    delta_x: float
+    W_error: float
+    points: list[BranchPoint]
+
+
+def refine_fold(branch: FollowedBranch, fold: int, step: float = FOLD_STEP) -> FoldPoint:
+    """Pass the fold at ``branch.folds[k] = fold`` again with arclength steps of ``step`` and
+    fit W(ΔX) by least squares around the turning point (quadratic and cubic; the vertex of the
+    quadratic, W_error their difference at it)."""
+    a, b = branch.points[fold - 1], branch.points[fold]
+    dW, dX = b.W - a.W, b.delta_x - a.delta_x
+    norm = math.hypot(dW, dX)
+    tangent = (dW / norm, dX / norm)
+    pts = [a]
+    p = a
+    for _ in range(400):
+        new, _ = _correct(p, tangent, step)
+        if new is None:
+            break
+        t = (new.W - p.W, new.delta_x - p.delta_x)
+        n = math.hypot(*t)
+        tangent = (t[0] / n, t[1] / n)
+        pts.append(new)
+        p = new
+        # stop a few points past the turning point
+        far = np.abs(np.array([q.W for q in pts]) - pts[0].W)
+        if len(pts) - 1 - int(np.argmax(far)) >= 6:
+            break
+    Ws = np.array([q.W for q in pts])
+    Xs = np.array([q.delta_x for q in pts])
+    k = int(np.argmax(np.abs(Ws - Ws[0])))
+    sel = slice(max(0, k - 6), k + 7)
+    x0 = Xs[k]
+    c2 = np.polyfit(Xs[sel] - x0, Ws[sel], 2)
+    c3 = np.polyfit(Xs[sel] - x0, Ws[sel], 3)
+    xv = -c2[1] / (2.0 * c2[0])
+    Wv = float(np.polyval(c2, xv))
+    # the cubic's turning point nearest the quadratic's
+    roots = np.roots(np.polyder(c3))
+    roots = roots[np.isreal(roots)].real
+    x3 = float(roots[np.argmin(np.abs(roots - xv))]) if len(roots) else xv
+    W3 = float(np.polyval(c3, x3))
+    return FoldPoint(Wv, float(x0 + xv), abs(W3 - Wv), pts)
