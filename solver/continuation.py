@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import steady
+from .greens import kernels
 from .steady import SteadyProblem, SteadyState
 
 STEP_START = 0.25
@@ -30,6 +31,10 @@ STEP_MIN = 1e-3
 """Smallest arclength step before the continuation stops and says why."""
 CORRECTOR_ITERATIONS = 8
 """Newton iterations a corrector may take before the step is halved."""
+CONTACT_GAP = 0.2
+"""Smallest gap (R) between the two contours a branch is followed to: the held-relaxation
+scans stop where the pairs touch too, and closer the near-singular quadrature between the
+particles needs more nodes than N = 64 gives (two node spacings of ~0.1 R)."""
 FOLD_STEP = 0.02
 """Arclength step (R) of the dense pass through a fold that ``refine_fold`` fits."""
 
@@ -81,6 +86,14 @@ def rebased(problem: SteadyProblem, state: SteadyState, held: bool = False,
     if W is not None:
         pr = pr.with_width(W)
     return pr, unknowns_of(pr, state)
+
+
+def contour_gap(curves) -> float:
+    """The smallest distance between the nodes of the two contours (R)."""
+    out = np.empty(curves[0].N)
+    kernels.min_distance(np.ascontiguousarray(curves[0].nodes),
+                         np.ascontiguousarray(curves[1].nodes), out)
+    return float(out.min())
 
 
 def _delta_x(curves) -> float:
@@ -137,7 +150,8 @@ class ArclengthSystem:
         return B
 
     def _jv(self, z: np.ndarray, G: np.ndarray, P: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """Finite differences along v's η and W parts, ``P`` (exact there) for the rest."""
+        """Central differences along v's position and W parts (as ``SteadyProblem._jv``),
+        ``P`` (exact there) for the rest."""
         nl = np.zeros_like(v)
         e = self.base._shape_columns()
         nl[e] = v[e]
@@ -146,7 +160,7 @@ class ArclengthSystem:
         scale = float(np.abs(nl).max())
         if scale > 0.0:
             h = steady.FD_STEP / scale
-            out += (self.residual(z + h * nl) - G) / h
+            out += (self.residual(z + h * nl) - self.residual(z - h * nl)) / (2.0 * h)
         return out
 
     def jacobian(self, z, F, parts):  # pragma: no cover - the corrector is Krylov only
@@ -204,6 +218,28 @@ def solve_at_width(point: BranchPoint, tangent, W: float, tol: float = 1e-8,
         else:
             ds += (W - new.W) / tangent[0]
     return None
+
+
+def _at_width_between(b: BranchPoint, new: BranchPoint, tangent, W: float, depth: int = 3):
+    """``solve_at_width`` for a width between two consecutive branch points: from ``b``, else
+    from ``new`` looking back, else from a point corrected halfway (``depth`` times)."""
+    p = solve_at_width(b, tangent, W)
+    if p is not None:
+        return p
+    back = (b.W - new.W, b.delta_x - new.delta_x)
+    nb = math.hypot(*back)
+    p = solve_at_width(new, (back[0] / nb, back[1] / nb), W)
+    if p is not None or depth == 0:
+        return p
+    mid, _ = _correct(b, tangent, 0.5 * math.hypot(new.W - b.W, new.delta_x - b.delta_x))
+    if mid is None:
+        return None
+    t = (mid.W - b.W, mid.delta_x - b.delta_x)
+    nt = math.hypot(*t)
+    t = (t[0] / nt, t[1] / nt)
+    if min(b.W, mid.W) < W <= max(b.W, mid.W):
+        return _at_width_between(b, mid, t, W, depth - 1)
+    return _at_width_between(mid, new, t, W, depth - 1)
 
 
 GRADIENT_STEP = 0.01
@@ -274,11 +310,7 @@ def follow_branch(start: BranchPoint, direction: float, W_min: float, W_max: flo
             out.folds.append(len(out.points) - 1)
         for w in targets:
             if min(b.W, new.W) < w <= max(b.W, new.W):
-                p = solve_at_width(b, tangent, w)
-                if p is None:  # from the other end of the step, looking back
-                    back = (new.W - b.W, new.delta_x - b.delta_x)
-                    nb = math.hypot(*back)
-                    p = solve_at_width(new, (-back[0] / nb, -back[1] / nb), w)
+                p = _at_width_between(b, new, tangent, w)
                 if p is not None:
                     out.at_widths.setdefault(w, []).append(p)
                 else:
@@ -288,6 +320,12 @@ def follow_branch(start: BranchPoint, direction: float, W_min: float, W_max: flo
         out.points.append(new)
         if not (W_min <= new.W <= W_max):
             out.stopped = f"left [{W_min:g}, {W_max:g}] at W = {new.W:.4f}"
+            break
+        gap = contour_gap(new.state.curves)
+        if gap < CONTACT_GAP:
+            out.stopped = (f"the particles are {gap:.3f} R apart at W = {new.W:.4f}, "
+                           f"ΔX = {new.delta_x:.4f} (below {CONTACT_GAP:g} R the quadrature "
+                           "between them is not resolved at this N)")
             break
         if iterations <= 5:  # the initial residual and up to four steps
             ds = min(ds_max, 1.5 * ds)
@@ -307,17 +345,11 @@ class FoldPoint:
     points: list[BranchPoint]
 
 
-def refine_fold(branch: FollowedBranch, fold: int, step: float = FOLD_STEP) -> FoldPoint:
-    """Pass the fold at ``branch.folds[k] = fold`` again with arclength steps of ``step`` and
-    fit W(ΔX) by least squares around the turning point (quadratic and cubic; the vertex of the
-    quadratic, W_error their difference at it)."""
-    a, b = branch.points[fold - 1], branch.points[fold]
-    dW, dX = b.W - a.W, b.delta_x - a.delta_x
-    norm = math.hypot(dW, dX)
-    tangent = (dW / norm, dX / norm)
-    pts = [a]
-    p = a
-    for _ in range(400):
+def _pass(start: BranchPoint, tangent, step: float, past: int, max_steps: int):
+    """Correctors from ``start`` with arclength steps ``step`` until ``past`` points beyond the
+    extreme of W (or ``max_steps``): the points, and whether W turned."""
+    pts, p = [start], start
+    for _ in range(max_steps):
         new, _ = _correct(p, tangent, step)
         if new is None:
             break
@@ -326,13 +358,37 @@ def refine_fold(branch: FollowedBranch, fold: int, step: float = FOLD_STEP) -> F
         tangent = (t[0] / n, t[1] / n)
         pts.append(new)
         p = new
-        # stop a few points past the turning point
         far = np.abs(np.array([q.W for q in pts]) - pts[0].W)
-        if len(pts) - 1 - int(np.argmax(far)) >= 6:
-            break
+        if len(pts) - 1 - int(np.argmax(far)) >= past:
+            return pts, True
+    return pts, False
+
+
+def refine_fold(branch: FollowedBranch, fold: int, step: float = FOLD_STEP) -> FoldPoint | None:
+    """The turning point of ``branch`` near its point ``fold`` (an index of ``branch.folds``):
+    a pass with an eighth of the coarse step brackets the extreme of W, a second one through it
+    with arclength steps of ``step``, and W(ΔX) is fitted by least squares on the 13 points
+    around it (the quadratic's vertex; W_error its difference from the cubic's turning point).
+    None if W does not turn (a wiggle of the coarse steps, not a fold)."""
+    a, b = branch.points[fold - 1], branch.points[fold]
+    dW, dX = b.W - a.W, b.delta_x - a.delta_x
+    norm = math.hypot(dW, dX)
+    coarse, turned = _pass(a, (dW / norm, dX / norm), norm / 8.0, 3, 24)
+    if not turned:
+        return None
+    k = int(np.argmax(np.abs(np.array([q.W for q in coarse]) - coarse[0].W)))
+    s0 = coarse[max(0, k - 2)]
+    s1 = coarse[max(0, k - 2) + 1]
+    t = (s1.W - s0.W, s1.delta_x - s0.delta_x)
+    n = math.hypot(*t)
+    pts, turned = _pass(s0, (t[0] / n, t[1] / n), step, 6, 200)
+    if not turned:
+        return None
     Ws = np.array([q.W for q in pts])
     Xs = np.array([q.delta_x for q in pts])
     k = int(np.argmax(np.abs(Ws - Ws[0])))
+    if k < 3:
+        return None
     sel = slice(max(0, k - 6), k + 7)
     x0 = Xs[k]
     c2 = np.polyfit(Xs[sel] - x0, Ws[sel], 2)

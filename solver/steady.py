@@ -192,7 +192,7 @@ class SteadyProblem:
         # a start far from equal arclength (an ellipse sampled in angle) is put there first: the
         # spacing rows would otherwise spend the first Newton steps sliding nodes; a start that
         # is there already (a stepper's or a solve's state) is left alone, node for node
-        self.refs = [c if float(np.ptp(c.speed)) <= SPACING_START * float(c.speed.mean())
+        self.refs = [c if float(np.abs(self._spacing(c, c.perimeter, 0.0)).max()) <= SPACING_START
                      else c.redistribute() for c in curves]
         m = tuple(self.kind.multiplier_size(c.N) for c in self.refs)
         self.layout = Layout(tuple(c.N for c in self.refs), m, bool(held))
@@ -293,15 +293,10 @@ class SteadyProblem:
             X = y[L.x(p)].reshape(-1, 2)
             rel = u[p] - [y[L.frame(p)], 0.0]
             normal = (rel * c.normal).sum(1) + y[L.pi(p)]
-            ref = self.perimeter0[p] / (2.0 * math.pi)
             if L.m[p]:
                 normal = normal + y[L.mu(p)] * c.curvature
-                spacing = (c.speed - ref) / ref
-            else:
-                spacing = (c.speed - c.speed.mean()) / ref
-                spacing[0] = self._origin(p, X)
             F[L.normal_rows(p)] = _pinned(normal / self.V, X[:, 1])
-            F[L.spacing_rows(p)] = _pinned(spacing, X[:, 0])
+            F[L.spacing_rows(p)] = self._spacing(c, self.perimeter0[p], self._origin(p, X))
             if L.m[p]:
                 F[L.sigma(p)] = membrane.surface_divergence_operator(c) @ u[p].ravel() / self.V
                 F[L.mu(p)] = self._origin(p, X)
@@ -311,6 +306,19 @@ class SteadyProblem:
         if with_parts:
             return F, (curves, sigmas, u, S)
         return F
+
+    def _spacing(self, c: Curve, perimeter: float, origin: float) -> np.ndarray:
+        """The spacing rows of contour ``c`` (module docstring), relative to the mean spacing
+        ``perimeter``/2π; for drops, row 0 is node 0's tangential displacement ``origin``."""
+        ref = perimeter / (2.0 * math.pi)
+        if self.kind.inextensible:
+            return _pinned((c.speed - ref) / ref, c.nodes[:, 0])
+        # the deviations have zero mean, so rows 1 … N−1 of the pinned vector hold all it says
+        # (its Nyquist-free part and the pin); row 0 is free for the origin. Pinning after the
+        # origin was in row 0 mixed it in, and the solutions slid node 0 by 0.03 R
+        spacing = _pinned((c.speed - c.speed.mean()) / ref, c.nodes[:, 0])
+        spacing[0] = origin
+        return spacing
 
     def _origin(self, p: int, X: np.ndarray) -> float:
         """Node 0's tangential displacement from the start (the labels' rotation)."""
@@ -370,9 +378,7 @@ class SteadyProblem:
                 P[L.spacing_rows(i), L.x(i)] = dspeed / ref
                 P[L.mu(i), L.x(i)] = origin
             else:
-                sp = (dspeed - dspeed.mean(axis=0)) / ref
-                sp[0] = origin
-                P[L.spacing_rows(i), L.x(i)] = sp
+                P[L.spacing_rows(i), L.x(i)] = (dspeed - dspeed.mean(axis=0)) / ref
             P[L.pi(i), L.x(i)] = (ci.normal * ci.ds[:, None]).ravel() / self.area0[i]
             # the Nyquist pins (``_pinned``) of the normal and spacing rows
             q = _nyquist(N)
@@ -382,6 +388,10 @@ class SteadyProblem:
                     P[rows] -= Q @ P[rows]
                     cols = np.arange(L.x(i).start + comp, L.x(i).stop, 2)
                     P[np.ix_(np.arange(rows.start, rows.stop), cols)] += Q
+            if not L.m[i]:  # a drop's origin row, after the pin (``_spacing``)
+                row = L.spacing_rows(i).start
+                P[row] = 0.0
+                P[row, L.x(i)] = origin
         for p in range(L.n_frames):
             c = curves[p]
             row = L.start(L.n) + p

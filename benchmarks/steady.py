@@ -1,0 +1,214 @@
+"""The Ca = 10 vesicle diagram computed directly (issue 14): held Newton scans at the end widths
+seed every branch, pseudo-arclength continuation follows each across the 24 widths of
+``phase_diagram.py`` and through its folds; side by side with the held-relaxation scan of the
+same widths (``pairflow sweep``) in the same run.
+
+    python benchmarks/steady.py [--skip-relaxation] [--workers 2]
+
+Parts, all timed:
+- ``diagram``: the two end widths in two processes (W = 2 seeds followed up in W, W = 20 seeds
+  followed down), every point at the 24 widths with its pair rate dΔU/dΔX (held solves), the
+  fold refined; ``wall_time_s`` is this part's wall time;
+- ``relaxation``: the held-relaxation diagram of the same widths on the same 2 cores
+  (``phase_diagram.run_part``), ``relaxation_wall_time_s``, and the two compared point by point;
+- ``convergence``: the points at W = 3, 13 and 20 again at N = 96 (the error bar of ΔX*);
+- ``spectra``: the resolved shape eigenvalues at those points.
+
+Writes ``benchmarks/results/steady.json``.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import multiprocessing as mp
+import resource
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from pairflow.solver import continuation as C  # noqa: E402
+from pairflow.solver import stationary as SD  # noqa: E402
+from pairflow.solver import steady  # noqa: E402
+from pairflow.solver.curve import Curve, fourier_resample  # noqa: E402
+
+KIND, CA, N = "vesicle", 10.0, 64
+WIDTHS = [2, 2.5, 3, 3.5, 4, 5, 6, 7, 8, 9, 10, 11, 11.5, 12, 12.5, 13, 13.5, 14, 15, 16, 17,
+          18, 19, 20]
+ENDS = {"low": dict(W=2.0, dx_min=3.5, dx_max=12.0, dx_start=6.0, directions=(+1.0,)),
+        "high": dict(W=20.0, dx_min=2.4, dx_max=50.0, dx_start=10.0, directions=(-1.0,)),
+        "mid": dict(W=6.0, dx_min=3.0, dx_max=20.0, dx_start=8.0, directions=(-1.0, +1.0))}
+"""Seed widths: the two ends, each followed inwards, and W = 6, followed both ways (the
+stable branch seeded at W = 2 turns down to contact near W = 3.6, and the one through W = 6
+reaches W = 2 separately: docs/steady.md, "The diagram")."""
+CHECK_W = (3.0, 13.0, 20.0)
+
+
+def _end(name: str) -> dict:
+    """One end width: its seeds, their branches, the points at ``WIDTHS`` with pair rates, and
+    every fold refined (run in its own process)."""
+    spec = ENDS[name]
+    t0 = time.perf_counter()
+    seeds, scan = SD.seed_width(KIND, spec["W"], CA, N, spec["dx_min"], spec["dx_max"],
+                                dx_start=spec["dx_start"])
+    t_seed = time.perf_counter() - t0
+    branches = []
+    for d in spec["directions"]:
+        found, _ = SD.follow_seeds(seeds, [d] * len(seeds), WIDTHS, min(WIDTHS), max(WIDTHS))
+        branches += found
+    points, folds = [], []
+    for b, br in enumerate(branches):
+        print(f"{name}{b}: {len(br.points)} points, W {br.points[0].W:.3f} → "
+              f"{br.points[-1].W:.3f}, ΔX {br.points[0].delta_x:.3f} → "
+              f"{br.points[-1].delta_x:.3f}, folds {br.folds}, {br.stopped}", flush=True)
+        for w, qs in sorted(br.at_widths.items()):
+            for q in qs:
+                try:
+                    rate = SD.pair_rate(q)
+                except RuntimeError as e:  # recorded, not fatal: the point stays, unlabelled
+                    print(f"  pair rate at W = {w:g}, ΔX = {q.delta_x:.4f}: {e}", flush=True)
+                    rate = math.nan
+                points.append({"W": float(w), "delta_x": q.delta_x, "pair_rate": rate,
+                               "stable": (bool(rate < 0) if math.isfinite(rate) else None),
+                               "residual": q.state.residual,
+                               "resolution": 10 * steady.RESIDUAL_TOL * q.problem.V
+                               / max(abs(rate), 1e-300),
+                               "branch": f"{name}{b}", "state": _pack(q)})
+        for k in br.folds:
+            f = C.refine_fold(br, k)
+            if f is None:
+                print(f"  {name}{b}: the turn at W = {br.points[k].W:.4f} was a wiggle of the "
+                      "coarse steps (no turning point in the fine pass)", flush=True)
+                continue
+            folds.append({"W": f.W, "W_error": f.W_error, "delta_x": f.delta_x,
+                          "branch": f"{name}{b}", "points_fitted": len(f.points)})
+    return {"name": name, "wall_s": time.perf_counter() - t0, "seed_s": t_seed,
+            "scan": scan, "seeds": [s.point.delta_x for s in seeds],
+            "branches": [{"id": f"{name}{b}", "path": [[p.W, p.delta_x] for p in br.points],
+                          "folds": br.folds, "stopped": br.stopped}
+                         for b, br in enumerate(branches)],
+            "points": points, "folds": folds,
+            "peak_rss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
+
+
+def _pack(q: C.BranchPoint) -> dict:
+    st = q.state
+    return {"curves": [c.nodes.tolist() for c in st.curves],
+            "sigmas": [s.tolist() for s in st.sigmas], "area": list(q.problem.area0),
+            "perimeter": list(q.problem.perimeter0)}
+
+
+def _held_problem(p: dict, n_nodes: int) -> steady.SteadyProblem:
+    s = p["state"]
+    curves = [Curve(fourier_resample(np.array(c), n_nodes, axis=0)) for c in s["curves"]]
+    sig = [fourier_resample(np.array(x), n_nodes, axis=0) for x in s["sigmas"]]
+    return steady.SteadyProblem(KIND, curves, p["W"], CA, held=True, sigmas=sig,
+                                area=s["area"], perimeter=s["perimeter"])
+
+
+def _convergence(p: dict) -> dict:
+    """The point again at 1.5 N: ΔX* by the held secant from the resampled N = 64 state."""
+    t0 = time.perf_counter()
+    st, _, _ = steady.stationary_point(_held_problem(p, 3 * N // 2))
+    return {"W": p["W"], "N64": p["delta_x"], "N96": st.delta_x,
+            "difference": st.delta_x - p["delta_x"], "converged": st.converged,
+            "wall_s": time.perf_counter() - t0}
+
+
+def _spectrum(p: dict) -> dict:
+    t0 = time.perf_counter()
+    pr = _held_problem(p, N)
+    st = pr.solve()
+    lam, weight = steady.shape_spectrum(pr, st)
+    resolved = lam[weight <= 0.5]
+    return {"W": p["W"], "delta_x": p["delta_x"],
+            "eigenvalues": [[float(z.real), float(z.imag)] for z in resolved[:6]],
+            "unresolved": int((weight > 0.5).sum()), "wall_s": time.perf_counter() - t0}
+
+
+def _relaxation(workers: int) -> dict:
+    import phase_diagram as PD
+    r = PD.run_part("ca10", PD.PARTS["ca10"], ROOT / "runs" / "steady_relaxation", workers)
+    d = r["summary"]["diagram_objects"][0]
+    zeros = [{"W": s.W, "delta_x": z.delta_x, "error": z.error, "stable": z.stable,
+              "slope": z.slope} for s in d.scans for z in s.zeros]
+    return {"wall_s": r["wall_s"], "computed": r["computed"], "reused": r["reused"],
+            "zeros": zeros, "folds": [f.to_dict() for f in d.folds]}
+
+
+def compare(points: list[dict], zeros: list[dict]) -> list[dict]:
+    """Each held-relaxation zero against the Newton point of the same width and stability
+    nearest to it."""
+    out = []
+    for z in zeros:
+        cands = [p for p in points if p["W"] == z["W"] and p["stable"] == z["stable"]]
+        if not cands:
+            out.append({**z, "newton": None})
+            continue
+        p = min(cands, key=lambda q: abs(q["delta_x"] - z["delta_x"]))
+        diff = p["delta_x"] - z["delta_x"]
+        rate_ratio = (p["pair_rate"] / z["slope"] if z["slope"] and math.isfinite(z["slope"])
+                      else None)
+        out.append({"W": z["W"], "stable": z["stable"], "relaxation": z["delta_x"],
+                    "relaxation_error": z["error"], "newton": p["delta_x"],
+                    "difference": diff, "within": abs(diff) <= z["error"] + p["resolution"],
+                    "pair_rate": p["pair_rate"], "relaxation_slope": z["slope"],
+                    "rate_ratio": rate_ratio})
+    return out
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--skip-relaxation", action="store_true")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "steady.json")
+    args = ap.parse_args(argv)
+    t0 = time.perf_counter()
+    with mp.get_context("fork").Pool(args.workers) as pool:
+        ends = pool.map(_end, list(ENDS))
+    wall = time.perf_counter() - t0
+    points = [p for e in ends for p in e["points"]]
+    folds = [f for e in ends for f in e["folds"]]
+    out: dict = {
+        "method": "held Newton scans at W = 2 and 20 seed the branches; pseudo-arclength "
+                  "continuation in (W, ΔX) follows them (docs/steady.md)",
+        "kind": KIND, "Ca": CA, "N": N, "widths": WIDTHS, "workers": args.workers,
+        "wall_time_s": wall, "ends": [{k: v for k, v in e.items() if k != "points"}
+                                      for e in ends],
+        "fold": (min(folds, key=lambda f: f["W_error"]) if folds else None),
+        "folds": folds,
+        "points": [{k: v for k, v in p.items() if k != "state"} for p in points],
+        "residual_tol": steady.RESIDUAL_TOL,
+    }
+    checks = [p for p in points if p["W"] in CHECK_W]
+    t1 = time.perf_counter()
+    with mp.get_context("fork").Pool(args.workers) as pool:
+        conv = pool.map(_convergence, checks)
+        spectra = pool.map(_spectrum, checks)
+    out["convergence"] = conv
+    out["spectra"] = spectra
+    out["checks_wall_s"] = time.perf_counter() - t1
+    errs = {(c["W"], round(c["N64"], 6)): abs(c["difference"]) for c in conv}
+    for p in out["points"]:
+        p["error"] = errs.get((p["W"], round(p["delta_x"], 6)))
+        p["eigenvalues"] = next((s["eigenvalues"] for s in spectra if s["W"] == p["W"]
+                                 and abs(s["delta_x"] - p["delta_x"]) < 1e-9), None)
+    if not args.skip_relaxation:
+        rel = _relaxation(args.workers)
+        out["relaxation_wall_time_s"] = rel["wall_s"]
+        out["relaxation"] = {k: v for k, v in rel.items() if k != "zeros"}
+        out["comparison"] = compare(out["points"], rel["zeros"])
+        out["speedup_vs_relaxation"] = rel["wall_s"] / wall
+    out["peak_rss_MB"] = max(e["peak_rss_MB"] for e in ends)
+    args.out.write_text(json.dumps(out, indent=1, default=float))
+    print(json.dumps({k: out.get(k) for k in ("wall_time_s", "relaxation_wall_time_s", "fold",
+                                               "speedup_vs_relaxation")}, indent=1))
+
+
+if __name__ == "__main__":
+    main()
