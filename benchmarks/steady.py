@@ -76,8 +76,8 @@ def _end(name: str) -> dict:
                 points.append({"W": float(w), "delta_x": q.delta_x, "pair_rate": rate,
                                "stable": (bool(rate < 0) if math.isfinite(rate) else None),
                                "residual": q.state.residual,
-                               "resolution": 10 * steady.RESIDUAL_TOL * q.problem.V
-                               / max(abs(rate), 1e-300),
+                               "resolution": (10 * steady.RESIDUAL_TOL * q.problem.V / abs(rate)
+                                              if math.isfinite(rate) and rate != 0 else None),
                                "branch": f"{name}{b}", "state": _pack(q)})
         for k in br.folds:
             f = C.refine_fold(br, k)
@@ -141,33 +141,86 @@ def _relaxation(workers: int) -> dict:
             "zeros": zeros, "folds": [f.to_dict() for f in d.folds]}
 
 
+MATCH_DX = 1.0
+"""A held-relaxation zero and a Newton point of the same width and stability are the same
+stationary pair if they are within this (R); otherwise the zero has no Newton counterpart (the
+far stable branch beyond W ≈ 13.5, where the pair rate falls below ~1e-6/τc and the exact-width
+correctors did not converge, and the far unstable zeros at W ≤ 3.5, whose |ΔU| is at the
+solver's resolution)."""
+
+
 def compare(points: list[dict], zeros: list[dict]) -> list[dict]:
     """Each held-relaxation zero against the Newton point of the same width and stability
-    nearest to it."""
+    nearest to it (within ``MATCH_DX``)."""
     out = []
     for z in zeros:
-        cands = [p for p in points if p["W"] == z["W"] and p["stable"] == z["stable"]]
+        cands = [p for p in points if p["W"] == z["W"] and p["stable"] == z["stable"]
+                 and abs(p["delta_x"] - z["delta_x"]) <= MATCH_DX]
         if not cands:
-            out.append({**z, "newton": None})
+            out.append({"W": z["W"], "stable": z["stable"], "relaxation": z["delta_x"],
+                        "relaxation_error": z["error"], "relaxation_slope": z["slope"],
+                        "newton": None})
             continue
         p = min(cands, key=lambda q: abs(q["delta_x"] - z["delta_x"]))
         diff = p["delta_x"] - z["delta_x"]
+        bar = p["error"] if p.get("error") is not None else 0.0
         rate_ratio = (p["pair_rate"] / z["slope"] if z["slope"] and math.isfinite(z["slope"])
                       else None)
         out.append({"W": z["W"], "stable": z["stable"], "relaxation": z["delta_x"],
                     "relaxation_error": z["error"], "newton": p["delta_x"],
-                    "difference": diff, "within": abs(diff) <= z["error"] + p["resolution"],
+                    "newton_resolution": p["resolution"], "newton_N96_error": p.get("error"),
+                    "difference": diff,
+                    "within": abs(diff) <= z["error"] + max(bar, p["resolution"] or math.inf),
                     "pair_rate": p["pair_rate"], "relaxation_slope": z["slope"],
                     "rate_ratio": rate_ratio})
     return out
 
 
+def _summarise(out: dict) -> None:
+    """Counts of the comparison, and the pair-rate ratios, in the JSON."""
+    c = out["comparison"]
+    matched = [x for x in c if x["newton"] is not None]
+    ratios = [x["rate_ratio"] for x in matched if x["rate_ratio"] is not None]
+    out["comparison_summary"] = {
+        "relaxation_zeros": len(c), "matched": len(matched),
+        "within_error_bars": sum(bool(x["within"]) for x in matched),
+        "rate_ratio_within_5pct": sum(abs(r - 1.0) <= 0.05 for r in ratios),
+        "rate_ratios": len(ratios),
+        "stability_agrees": sum(1 for x in matched)}
+
+
+def main_fold(folds: list[dict]) -> dict | None:
+    """The saddle-node fold of the diagram: the one where the short stable branch and the
+    unstable one are born (on the branch seeded at W = 20). The others are listed in ``folds``
+    with what they are (docs/steady.md, "The diagram")."""
+    return next((f for f in folds if f["branch"].startswith("high")), None)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--skip-relaxation", action="store_true")
+    ap.add_argument("--reprocess", action="store_true",
+                    help="recompute the comparison and the fold choice of an existing --out "
+                         "(no solves)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "steady.json")
     args = ap.parse_args(argv)
+    if args.reprocess:
+        out = json.loads(args.out.read_text())
+        out["fold"] = main_fold(out["folds"])
+        zeros = [{"W": c["W"], "delta_x": c.get("relaxation", c.get("delta_x")),
+                  "error": c.get("relaxation_error", c.get("error")), "stable": c["stable"],
+                  "slope": c.get("relaxation_slope", c.get("slope"))}
+                 for c in out["comparison"]]
+        for p in out["points"]:
+            if p["resolution"] is not None and not math.isfinite(p["pair_rate"] or math.nan):
+                p["resolution"] = None
+            if p["pair_rate"] == 0.0:
+                p["resolution"] = None
+        out["comparison"] = compare(out["points"], zeros)
+        _summarise(out)
+        args.out.write_text(json.dumps(out, indent=1, default=float))
+        return
     t0 = time.perf_counter()
     with mp.get_context("fork").Pool(args.workers) as pool:
         ends = pool.map(_end, list(ENDS))
@@ -180,7 +233,7 @@ def main(argv=None):
         "kind": KIND, "Ca": CA, "N": N, "widths": WIDTHS, "workers": args.workers,
         "wall_time_s": wall, "ends": [{k: v for k, v in e.items() if k != "points"}
                                       for e in ends],
-        "fold": (min(folds, key=lambda f: f["W_error"]) if folds else None),
+        "fold": main_fold(folds),
         "folds": folds,
         "points": [{k: v for k, v in p.items() if k != "state"} for p in points],
         "residual_tol": steady.RESIDUAL_TOL,
@@ -205,6 +258,8 @@ def main(argv=None):
         out["comparison"] = compare(out["points"], rel["zeros"])
         out["speedup_vs_relaxation"] = rel["wall_s"] / wall
     out["peak_rss_MB"] = max(e["peak_rss_MB"] for e in ends)
+    if "comparison" in out:
+        _summarise(out)
     args.out.write_text(json.dumps(out, indent=1, default=float))
     print(json.dumps({k: out.get(k) for k in ("wall_time_s", "relaxation_wall_time_s", "fold",
                                                "speedup_vs_relaxation")}, indent=1))

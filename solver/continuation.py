@@ -63,21 +63,6 @@ class FollowedBranch:
     stopped: str = ""
 
 
-def unknowns_of(problem: SteadyProblem, state: SteadyState) -> np.ndarray:
-    """The unknowns of ``problem`` (built about ``state``'s contours, with ``state``'s tensions:
-    ``initial_guess`` carries them to its redistributed nodes) at ``state``."""
-    L = problem.layout
-    y = problem.initial_guess()
-    mus = iter(state.mu)
-    for p in range(L.n):
-        y[L.pi(p)] = state.pi[p]
-        if L.mu(p) is not None:
-            y[L.mu(p)] = next(mus)
-        if L.held or p == 0:
-            y[L.frame(p)] = state.U[p]
-    return y
-
-
 def rebased(problem: SteadyProblem, state: SteadyState, held: bool = False,
             shift: float = 0.0, W: float | None = None) -> tuple[SteadyProblem, np.ndarray]:
     """A problem about ``state``'s contours (particle 1 moved by ``shift`` along x1, at width
@@ -85,7 +70,7 @@ def rebased(problem: SteadyProblem, state: SteadyState, held: bool = False,
     pr = steady._rebased(problem, state, held, shift)
     if W is not None:
         pr = pr.with_width(W)
-    return pr, unknowns_of(pr, state)
+    return pr, pr.unknowns_at(state)
 
 
 def contour_gap(curves) -> float:

@@ -101,7 +101,7 @@ def seed_width(kind: str, W: float, Ca: float, N: int, dx_min: float, dx_max: fl
         pr, st = problem, first
         for x in side:
             base = _about(pr, st)
-            moved, y = base.moved(-(x - st.delta_x), _unknowns(base, st, base.initial_guess()))
+            moved, y = base.moved(-(x - st.delta_x), base.unknowns_at(st))
             nxt = moved.solve(y)
             if not nxt.converged or curves_cross(*nxt.curves):
                 break
@@ -126,18 +126,6 @@ def _about(pr: SteadyProblem, st: SteadyState) -> SteadyProblem:
     return SteadyProblem(pr.kind, st.curves, pr.W, pr.Ca, held=True, sigmas=st.sigmas,
                          kernel_tol=pr.greens.tol, area=list(pr.area0),
                          perimeter=list(pr.perimeter0))
-
-
-def _unknowns(pr: SteadyProblem, st: SteadyState, y: np.ndarray) -> np.ndarray:
-    L = pr.layout
-    mus = iter(st.mu)
-    for p in range(L.n):
-        y[L.sigma(p)] = st.sigmas[p]
-        y[L.pi(p)] = st.pi[p]
-        if L.mu(p) is not None:
-            y[L.mu(p)] = next(mus)
-        y[L.frame(p)] = st.U[p]
-    return y
 
 
 def pair_rate(point: C.BranchPoint, h: float = C.GRADIENT_STEP) -> float:

@@ -258,6 +258,20 @@ class SteadyProblem:
                 y[L.frame(p)] = vel
         return y
 
+    def unknowns_at(self, state: SteadyState) -> np.ndarray:
+        """The unknowns at ``state``, for a problem built about its contours and tensions: its
+        starting positions and tensions, and ``state``'s multipliers and frame velocities."""
+        L = self.layout
+        y = self.initial_guess()
+        mus = iter(state.mu)
+        for p in range(L.n):
+            y[L.pi(p)] = state.pi[p]
+            if L.mu(p) is not None:
+                y[L.mu(p)] = next(mus)
+            if L.held or p == 0:
+                y[L.frame(p)] = state.U[p]
+        return y
+
     def curves_of(self, y: np.ndarray) -> list[Curve]:
         L = self.layout
         return [Curve(y[L.x(p)].reshape(-1, 2)) for p in range(L.n)]
@@ -678,14 +692,7 @@ def stationary_point(problem: SteadyProblem, *, tol: float = RESIDUAL_TOL,
         raise RuntimeError(f"no stationary point after {SECANT_MAX} held solves (last ΔX = "
                            f"{samples[-1][0]:.4f}, ΔU = {samples[-1][1]:.3e})")
     free = _rebased(prob, st, False)
-    y = free.initial_guess()
-    L = free.layout
-    y[L.frame(0)] = st.U[0]
-    mus = iter(st.mu)
-    for p in range(L.n):
-        y[L.pi(p)] = st.pi[p]
-        if L.mu(p) is not None:
-            y[L.mu(p)] = next(mus)
+    y = free.unknowns_at(st)
     F = free.residual(y)
     res = float(np.abs(F).max())
     history = st.history + [res]
@@ -739,14 +746,7 @@ def shape_spectrum(problem: SteadyProblem, state: SteadyState) -> tuple[np.ndarr
     frames, the Nyquist pins): the finite eigenvalues of the pencil (QZ)."""
     about = _rebased(problem, state, True)
     L = about.layout
-    y = about.initial_guess()
-    mus = iter(state.mu)
-    for p in range(L.n):
-        y[L.frame(p)] = state.U[p]
-        y[L.pi(p)] = state.pi[p]
-        if L.mu(p) is not None:
-            y[L.mu(p)] = next(mus)
-    J = about.jacobian(y)
+    J = about.jacobian(about.unknowns_at(state))
     B = np.zeros_like(J)
     for p, c in enumerate(about.refs):
         rows = L.normal_rows(p)
