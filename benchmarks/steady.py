@@ -131,6 +131,64 @@ def _spectrum(p: dict) -> dict:
             "unresolved": int((weight > 0.5).sum()), "wall_s": time.perf_counter() - t0}
 
 
+FOLD_LINE_CA = (3.0, 5.0, 10.0, 20.0, 50.0, 100.0)
+"""Capillary numbers of the fold line W_c(Ca) (``--fold-line``)."""
+
+
+def _fold_at(Ca: float) -> dict:
+    """The fold of capillary number ``Ca``: a pair relaxed for 15 τc at W = 15 (18 below
+    Ca = 10, where the fold is wider) from ΔX = 4, the stationary pair its secant reaches, the
+    branch through it followed down in W and its turning point refined (as at Ca = 10)."""
+    from pairflow.solver.scene import Scene
+    from pairflow.solver.simulation import Simulation
+    t0 = time.perf_counter()
+    W = 15.0 if Ca >= 10 else 18.0
+    try:
+        sim = Simulation(Scene(kind=KIND, W=W, Ca=Ca, dx0=4.0, N=N, scheme="bdf2", tol=1e-5,
+                               dt_max=1.0))
+        if not sim.advance(15.0):
+            raise RuntimeError(f"the relaxation stopped: {sim.stopped}")
+        pr = steady.SteadyProblem(KIND, sim.state.curves, W, Ca, held=True,
+                                  sigmas=sim.state.multipliers, area=list(sim.area0),
+                                  perimeter=list(sim.perimeter0))
+        st, free, _ = steady.stationary_point(pr)
+        br = C.follow_branch(C.start_point(free, st), -1.0, 2.0, W + 0.5, max_points=80)
+        folds = [f for f in (C.refine_fold(br, k) for k in br.folds) if f is not None]
+        if not folds:
+            raise RuntimeError(f"no fold on the branch from W = {W:g}, ΔX = {st.delta_x:.3f} "
+                               f"({br.stopped})")
+        f = folds[0]
+        return {"Ca": Ca, "W": f.W, "W_error": f.W_error, "delta_x": f.delta_x,
+                "start": [W, st.delta_x], "wall_s": time.perf_counter() - t0}
+    except RuntimeError as e:
+        return {"Ca": Ca, "W": None, "failed": str(e), "wall_s": time.perf_counter() - t0}
+
+
+RELAXATION_FOLDS = [(10.0, 12.082, 0.008, "held relaxation, N = 64"),
+                    (100.0, 11.36, 0.02, "held relaxation, N = 96")]
+"""The held-relaxation folds of phase_diagram.json (README, "Phase diagrams"), for the plot."""
+
+
+def plot_fold_line(line: list[dict], html: Path, png: Path) -> None:
+    """W_c against Ca (log), the held-relaxation folds beside it."""
+    from bokeh.plotting import figure
+    from work_precision import save_page
+
+    ok = [r for r in line if r.get("W") is not None]
+    p = figure(title="Vesicles (ν = 0.65): the fold line W_c(Ca), N = 64",
+               x_axis_type="log", width=640, height=420, x_axis_label="Ca",
+               y_axis_label="W_c (R)")
+    p.line([r["Ca"] for r in ok], [r["W"] for r in ok], color="navy",
+           legend_label="continuation (turning point)")
+    p.scatter([r["Ca"] for r in ok], [r["W"] for r in ok], color="navy", size=8)
+    p.scatter([c for c, *_ in RELAXATION_FOLDS], [w for _, w, *_ in RELAXATION_FOLDS],
+              marker="square", color="firebrick", size=9, legend_label="held relaxation")
+    p.segment([c for c, *_ in RELAXATION_FOLDS], [w - e for _, w, e, _ in RELAXATION_FOLDS],
+              [c for c, *_ in RELAXATION_FOLDS], [w + e for _, w, e, _ in RELAXATION_FOLDS],
+              color="firebrick")
+    save_page(p, "pairflow fold line", html, png, 680, 460)
+
+
 def _relaxation(workers: int) -> dict:
     import phase_diagram as PD
     r = PD.run_part("ca10", PD.PARTS["ca10"], ROOT / "runs" / "steady_relaxation", workers)
@@ -199,12 +257,27 @@ def main_fold(folds: list[dict]) -> dict | None:
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--skip-relaxation", action="store_true")
+    ap.add_argument("--fold-line", action="store_true",
+                    help="compute the fold line W_c(Ca) into an existing --out (only that)")
     ap.add_argument("--reprocess", action="store_true",
                     help="recompute the comparison and the fold choice of an existing --out "
                          "(no solves)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "steady.json")
     args = ap.parse_args(argv)
+    if args.fold_line:
+        out = json.loads(args.out.read_text())
+        t0 = time.perf_counter()
+        with mp.get_context("fork").Pool(args.workers) as pool:
+            line = pool.map(_fold_at, FOLD_LINE_CA)
+        out["fold_line"] = line
+        out["fold_line_wall_s"] = time.perf_counter() - t0
+        out["fold_line_N"] = N
+        args.out.write_text(json.dumps(out, indent=1, default=float))
+        plot_fold_line(line, args.out.with_name("fold_line.html"),
+                       args.out.with_name("fold_line.png"))
+        print(json.dumps(line, indent=1))
+        return
     if args.reprocess:
         out = json.loads(args.out.read_text())
         out["fold"] = main_fold(out["folds"])

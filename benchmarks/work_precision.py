@@ -307,7 +307,6 @@ def headline(case: dict) -> dict:
 
 
 def plot(results: dict, html: Path, png: Path) -> None:
-    from bokeh.io import output_file, save
     from bokeh.layouts import row
     from bokeh.palettes import Category10
     from bokeh.plotting import figure
@@ -351,15 +350,23 @@ def plot(results: dict, html: Path, png: Path) -> None:
         p.legend.spacing = 0
         p.add_layout(p.legend[0], "below")  # outside the data
         figs.append(p)
-    output_file(html, title="pairflow work-precision")
-    save(row(*figs), filename=html, resources="inline")
+    save_page(row(*figs), "pairflow work-precision", html, png, 580 * len(figs) + 40, 760)
+
+
+def save_page(layout, title: str, html: Path, png: Path, width: int, height: int) -> None:
+    """Bokeh ``layout`` to a self-contained ``html`` and, through Debian's chromium, a ``png``
+    screenshot of it (also used by ``steady.py``)."""
+    from bokeh.io import output_file, save
+
+    output_file(html, title=title)
+    save(layout, filename=html, resources="inline")
     try:
         from playwright.sync_api import sync_playwright
 
         with sync_playwright() as pw:
             b = pw.chromium.launch(executable_path="/usr/bin/chromium",
                                    args=["--headless", "--no-sandbox", "--disable-gpu"])
-            page = b.new_page(viewport={"width": 580 * len(figs) + 40, "height": 760})
+            page = b.new_page(viewport={"width": width, "height": height})
             page.goto(html.resolve().as_uri())
             page.wait_for_timeout(1500)
             page.screenshot(path=str(png))
