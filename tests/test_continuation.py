@@ -59,3 +59,42 @@ def test_natural_continuation_stops_at_the_fold_must_fail_twin(unstable_start):
         q, p = p, C._point(base.with_width(float(z[-1])), z[:-1], history)
     assert p.W > 10.0  # it stopped above the fold
     assert p.delta_x > 3.8 and math.isfinite(p.delta_x)  # still on the unstable branch
+
+
+def test_a_growing_antisymmetric_mode_grows_in_the_unconstrained_stepper():
+    """At W = 3, Ca = 10 the mirror-symmetric stationary vesicle pair (ΔX* ≈ 5.84, where held
+    relaxations, which enforce the symmetry, converge) has a resolved mirror-antisymmetric mode
+    growing at ~+4.5/τc (``steady.shape_spectrum``; its symmetric modes decay). The stepper with
+    the symmetry not enforced, started from the Newton state with the particles offset by
+    ±1e-6 R across the channel, grows that asymmetry ~1000× in 2 τc (measured: 6e-7 → 9e-4 R),
+    at a mean rate between 2 and 6 /τc: the eigenvalue's real part, within what the mode's
+    oscillation (±1.8i) and its start from a lateral shift, not the eigenvector, allow."""
+    from pairflow.solver import stepper
+    from pairflow.solver.scene import Scene
+    from pairflow.solver.simulation import Simulation
+
+    sim = Simulation(Scene(kind="vesicle", W=3.0, Ca=10.0, dx0=6.0, N=64, scheme="bdf2",
+                           tol=1e-5, dt_max=1.0))
+    assert sim.advance(10.0), sim.stopped
+    held = steady.SteadyProblem("vesicle", sim.state.curves, 3.0, 10.0, held=True,
+                                sigmas=sim.state.multipliers, area=list(sim.area0),
+                                perimeter=list(sim.perimeter0))
+    st, free, _ = steady.stationary_point(held)
+    assert st.converged and 5.7 < st.delta_x < 6.0
+    lam, weight = steady.shape_spectrum(free, st)
+    resolved = lam[weight <= 0.5]
+    assert resolved.real.max() > 3.0  # the growing pair, +4.5 ± 1.8i measured
+
+    run = Simulation(Scene(kind="vesicle", W=3.0, Ca=10.0, dx0=6.0, N=64, scheme="bdf2",
+                           tol=1e-6, dt_max=0.05, symmetric=False))
+    c0, c1 = st.curves
+    xm = 0.5 * (c0.centroid[0] + c1.centroid[0])
+    run.state.curves = [c0.translated((-xm, 1e-6)), c1.translated((-xm, -1e-6))]
+    run.state.multipliers = [s.copy() for s in st.sigmas]
+    run.state.reference_speeds = [stepper.uniform_reference(c) for c in run.state.curves]
+    run.area0 = np.array([c.area for c in run.state.curves])
+    run.perimeter0 = np.array([c.perimeter for c in run.state.curves])
+    assert run.advance(2.0), run.stopped
+    grown = max(abs(c.centroid[1]) for c in run.state.curves)
+    assert grown > 1e-4  # from 1e-6
+    assert 2.0 < math.log(grown / 1e-6) / 2.0 < 6.0
