@@ -74,7 +74,7 @@ def _end(name: str) -> dict:
                     print(f"  pair rate at W = {w:g}, ΔX = {q.delta_x:.4f}: {e}", flush=True)
                     rate = math.nan
                 points.append({"W": float(w), "delta_x": q.delta_x, "pair_rate": rate,
-                               "stable": (bool(rate < 0) if math.isfinite(rate) else None),
+                               "stable": stability(rate),
                                "residual": q.state.residual,
                                "resolution": (10 * steady.RESIDUAL_TOL * q.problem.V / abs(rate)
                                               if math.isfinite(rate) and rate != 0 else None),
@@ -94,6 +94,12 @@ def _end(name: str) -> dict:
                          for b, br in enumerate(branches)],
             "points": points, "folds": folds,
             "peak_rss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
+
+
+def stability(rate: float) -> bool | None:
+    """Stable where dΔU/dΔX < 0; None where the rate is not resolved (not finite, or exactly 0:
+    the held solve's ΔU at ΔX + h below the tolerance, as at W = 20, ΔX = 45.3)."""
+    return bool(rate < 0) if math.isfinite(rate) and rate != 0.0 else None
 
 
 def _pack(q: C.BranchPoint) -> dict:
@@ -148,10 +154,7 @@ def _fold_at(Ca: float) -> dict:
                                dt_max=1.0))
         if not sim.advance(15.0):
             raise RuntimeError(f"the relaxation stopped: {sim.stopped}")
-        pr = steady.SteadyProblem(KIND, sim.state.curves, W, Ca, held=True,
-                                  sigmas=sim.state.multipliers, area=list(sim.area0),
-                                  perimeter=list(sim.perimeter0))
-        st, free, _ = steady.stationary_point(pr)
+        st, free, _ = steady.stationary_point(SD.held_problem(sim))
         br = C.follow_branch(C.start_point(free, st), -1.0, 2.0, W + 0.5, max_points=80)
         folds = [f for f in (C.refine_fold(br, k) for k in br.folds) if f is not None]
         if not folds:
@@ -244,7 +247,11 @@ def _summarise(out: dict) -> None:
         "within_error_bars": sum(bool(x["within"]) for x in matched),
         "rate_ratio_within_5pct": sum(abs(r - 1.0) <= 0.05 for r in ratios),
         "rate_ratios": len(ratios),
-        "stability_agrees": sum(1 for x in matched)}
+        # unmatched zeros with a Newton point of the other stability nearby: a disagreement
+        "stability_disagrees": sum(
+            1 for x in c if x["newton"] is None and any(
+                p["W"] == x["W"] and p["stable"] is not None and p["stable"] != x["stable"]
+                and abs(p["delta_x"] - x["relaxation"]) <= MATCH_DX for p in out["points"]))}
 
 
 def main_fold(folds: list[dict]) -> dict | None:
@@ -281,15 +288,11 @@ def main(argv=None):
     if args.reprocess:
         out = json.loads(args.out.read_text())
         out["fold"] = main_fold(out["folds"])
-        zeros = [{"W": c["W"], "delta_x": c.get("relaxation", c.get("delta_x")),
-                  "error": c.get("relaxation_error", c.get("error")), "stable": c["stable"],
-                  "slope": c.get("relaxation_slope", c.get("slope"))}
-                 for c in out["comparison"]]
         for p in out["points"]:
-            if p["resolution"] is not None and not math.isfinite(p["pair_rate"] or math.nan):
-                p["resolution"] = None
-            if p["pair_rate"] == 0.0:
-                p["resolution"] = None
+            p["stable"] = stability(p["pair_rate"])
+        zeros = [{"W": c["W"], "delta_x": c["relaxation"], "error": c["relaxation_error"],
+                  "stable": c["stable"], "slope": c["relaxation_slope"]}
+                 for c in out["comparison"]]
         out["comparison"] = compare(out["points"], zeros)
         _summarise(out)
         args.out.write_text(json.dumps(out, indent=1, default=float))

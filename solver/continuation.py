@@ -67,7 +67,7 @@ def rebased(problem: SteadyProblem, state: SteadyState, held: bool = False,
             shift: float = 0.0, W: float | None = None) -> tuple[SteadyProblem, np.ndarray]:
     """A problem about ``state``'s contours (particle 1 moved by ``shift`` along x1, at width
     ``W`` if given) and its unknowns there."""
-    pr = steady._rebased(problem, state, held, shift)
+    pr = steady.problem_about(problem, state, held, shift)
     if W is not None:
         pr = pr.with_width(W)
     return pr, pr.unknowns_at(state)

@@ -8,7 +8,7 @@ held scan at an inner width would find them, and ``seed_width`` does that for an
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -16,7 +16,7 @@ from . import continuation as C
 from .intersections import curves_cross
 from .scene import Scene
 from .simulation import Simulation
-from .steady import SteadyProblem, SteadyState, stationary_point
+from .steady import SteadyProblem, SteadyState, problem_about, stationary_point
 
 SEED_RELAX = 5.0
 """τc of free relaxation that gives a held scan its first shapes (parachutes form in ~2 τc at
@@ -40,37 +40,11 @@ class Seed:
     samples: list
 
 
-@dataclass
-class DiagramPoint:
-    """A stationary pair at one of the requested widths: ΔX, its stability (the pair mode's
-    rate dΔU/dΔX, held solves), the branch it was found on and its residual."""
-
-    W: float
-    delta_x: float
-    pair_rate: float
-    stable: bool
-    residual: float
-    branch: int
-
-    def to_dict(self) -> dict:
-        return {"W": self.W, "delta_x": self.delta_x, "pair_rate": self.pair_rate,
-                "stable": self.stable, "residual": self.residual, "branch": self.branch}
-
-
-@dataclass
-class Diagram:
-    """Every branch found (``FollowedBranch``), the points at the requested widths, the folds
-    refined, and the seeds' held scans."""
-
-    branches: list = field(default_factory=list)
-    points: list = field(default_factory=list)
-    folds: list = field(default_factory=list)
-    scans: dict = field(default_factory=dict)
-
-
-def _held(sim: Simulation, kind: str, W: float, Ca: float) -> SteadyProblem:
-    st = sim.state
-    return SteadyProblem(kind, st.curves, W, Ca, held=True, sigmas=st.multipliers,
+def held_problem(sim: Simulation) -> SteadyProblem:
+    """The held steady problem of a run's current pair, with the run's starting areas and
+    perimeters."""
+    st, sc = sim.state, sim.scene
+    return SteadyProblem(sc.kind, st.curves, sc.W, sc.Ca, held=True, sigmas=st.multipliers,
                          area=list(sim.area0), perimeter=list(sim.perimeter0))
 
 
@@ -86,7 +60,7 @@ def seed_width(kind: str, W: float, Ca: float, N: int, dx_min: float, dx_max: fl
                            dt_max=1.0))
     if not sim.advance(SEED_RELAX):
         raise RuntimeError(f"the seed run at W = {W:g} stopped: {sim.stopped}")
-    problem = _held(sim, kind, W, Ca)
+    problem = held_problem(sim)
     first = problem.solve()
     if not first.converged:
         raise RuntimeError(f"the held solve at W = {W:g}, ΔX = {first.delta_x:.3f} did not "
@@ -100,7 +74,7 @@ def seed_width(kind: str, W: float, Ca: float, N: int, dx_min: float, dx_max: fl
     for side in (grid[grid >= start], grid[grid < start][::-1]):
         pr, st = problem, first
         for x in side:
-            base = _about(pr, st)
+            base = problem_about(pr, st, True)
             moved, y = base.moved(-(x - st.delta_x), base.unknowns_at(st))
             nxt = moved.solve(y)
             if not nxt.converged or curves_cross(*nxt.curves):
@@ -114,18 +88,11 @@ def seed_width(kind: str, W: float, Ca: float, N: int, dx_min: float, dx_max: fl
         if ua * ub > 0 or min(abs(ua), abs(ub)) < DU_RESOLVED:
             continue
         _, st, pr = samples[a] if abs(ua) < abs(ub) else samples[b]
-        stat, free, secant = stationary_point(_about(pr, st))
+        stat, free, secant = stationary_point(problem_about(pr, st, True))
         if not stat.converged or not (a - 1e-6 <= stat.delta_x <= b + 1e-6):
             continue
         seeds.append(Seed(C.start_point(free, stat), secant))
     return seeds, [(x, samples[x][0]) for x in xs]
-
-
-def _about(pr: SteadyProblem, st: SteadyState) -> SteadyProblem:
-    """A held problem about ``st``'s contours with ``pr``'s measures."""
-    return SteadyProblem(pr.kind, st.curves, pr.W, pr.Ca, held=True, sigmas=st.sigmas,
-                         kernel_tol=pr.greens.tol, area=list(pr.area0),
-                         perimeter=list(pr.perimeter0))
 
 
 def pair_rate(point: C.BranchPoint, h: float = C.GRADIENT_STEP) -> float:

@@ -242,27 +242,35 @@ class SteadyProblem:
         return [sigma[r[i]:r[i + 1]] for i in range(len(curves))]
 
     # ---- the unknowns ------------------------------------------------------------------------
-    def initial_guess(self) -> np.ndarray:
-        """The starting contours and tensions, π = μ = 0, and each frame velocity the x1
-        velocity of its particle's area centroid, ``(1/A)∮ x1 (u·n) ds`` (of particle 0 for a
-        shared frame)."""
+    def _start(self) -> np.ndarray:
+        """The starting contours and tensions; everything else zero."""
         L = self.layout
         y = np.zeros(L.size)
-        u, _ = self._velocities(self.refs, self.sigma0)
         for p, c in enumerate(self.refs):
             y[L.x(p)] = c.nodes.ravel()
             y[L.sigma(p)] = self.sigma0[p]
-            cx = c.centroid[0]
-            vel = float(((c.nodes[:, 0] - cx) * (u[p] * c.normal).sum(1)) @ c.ds) / c.area
+        return y
+
+    def initial_guess(self) -> np.ndarray:
+        """The starting contours and tensions, π = μ = 0, and each frame velocity the x1
+        velocity of its particle's area centroid, ``(1/A)∮ x1 (u·n) ds`` (of particle 0 for a
+        shared frame): one velocity evaluation."""
+        L = self.layout
+        y = self._start()
+        u, _ = self._velocities(self.refs, self.sigma0)
+        for p, c in enumerate(self.refs):
             if L.held or p == 0:
-                y[L.frame(p)] = vel
+                cx = c.centroid[0]
+                y[L.frame(p)] = float(((c.nodes[:, 0] - cx) * (u[p] * c.normal).sum(1))
+                                      @ c.ds) / c.area
         return y
 
     def unknowns_at(self, state: SteadyState) -> np.ndarray:
         """The unknowns at ``state``, for a problem built about its contours and tensions: its
-        starting positions and tensions, and ``state``'s multipliers and frame velocities."""
+        starting positions and tensions, and ``state``'s multipliers and frame velocities (no
+        velocity evaluation: every held step of a scan or secant builds one of these)."""
         L = self.layout
-        y = self.initial_guess()
+        y = self._start()
         mus = iter(state.mu)
         for p in range(L.n):
             y[L.pi(p)] = state.pi[p]
@@ -359,7 +367,7 @@ class SteadyProblem:
             Cs.append(membrane.tension_operator(c) if s.size else None)
         for i, ci in enumerate(curves):
             N = ci.N
-            Ni = _normal_rows(ci.normal)  # (N, 2N): picks n·
+            Ni = _dot_rows(ci.normal)  # (N, 2N): picks n·
             Di = membrane.surface_divergence_operator(ci) if L.m[i] else None
             for j in range(len(curves)):
                 Sij = S[off[i]:off[i + 1], off[j]:off[j + 1]]
@@ -384,7 +392,7 @@ class SteadyProblem:
             P[L.normal_rows(i), L.frame(i)] = -ci.normal[:, 0] / self.V
             ref = self.perimeter0[i] / (2.0 * math.pi)
             # δ|X_θ|_k = t_k·(D_θ δX)_k
-            dspeed = _tangent_rows(ci.tangent) @ membrane.per_component(differentiation_matrix(N))
+            dspeed = _dot_rows(ci.tangent) @ membrane.per_component(differentiation_matrix(N))
             origin = np.zeros(2 * N)
             origin[0:2] = self.refs[i].tangent[0]
             if L.m[i]:
@@ -556,13 +564,9 @@ def _fourier_basis(N: int) -> tuple[np.ndarray, np.ndarray]:
     return np.column_stack(cols), np.array(ks, dtype=float)
 
 
-def _tangent_rows(t: np.ndarray) -> np.ndarray:
-    """(N, 2N) matrix of ``v ↦ t·v`` at each node (interleaved columns)."""
-    return _normal_rows(t)
-
-
-def _normal_rows(n: np.ndarray) -> np.ndarray:
-    """(N, 2N) matrix of ``u ↦ n·u`` at each node (interleaved columns)."""
+def _dot_rows(n: np.ndarray) -> np.ndarray:
+    """(N, 2N) matrix of ``u ↦ n·u`` at each node (interleaved columns): the normal rows with
+    the normals, the speed's derivative with the tangents."""
     N = n.shape[0]
     M = np.zeros((N, 2 * N))
     M[np.arange(N), 2 * np.arange(N)] = n[:, 0]
@@ -628,14 +632,10 @@ SECANT_DX = 0.05
 """First ΔX step (R) of the secant on held solves that brackets a stationary point."""
 SECANT_MAX = 25
 """Held solves a stationary point may take before it gives up and says so."""
-POLISH_DX = 1e-4
-"""The secant hands over to the free Newton solve (ΔX an unknown, ΔU = 0 imposed) once its step
-is below this: inside the free solve's basin (measured at W = 6, Ca = 10: from 1.8 R away the
-damped free solve crawled, from 0.05 R it converges in 2–3 steps)."""
 
 
-def _rebased(problem: SteadyProblem, state: SteadyState, held: bool,
-             shift: float = 0.0) -> SteadyProblem:
+def problem_about(problem: SteadyProblem, state: SteadyState, held: bool,
+                  shift: float = 0.0) -> SteadyProblem:
     """A problem about ``state``'s contours (particle 1 moved by ``shift`` along x1), with the
     areas and perimeters of ``problem``."""
     curves = list(state.curves)
@@ -661,7 +661,7 @@ def stationary_point(problem: SteadyProblem, *, tol: float = RESIDUAL_TOL,
     secant does not settle in ``SECANT_MAX`` solves."""
     if problem.layout.n != 2:
         raise ValueError(f"a stationary pair needs two particles, got {problem.layout.n}")
-    held = problem if problem.layout.held else _rebased(problem, problem._state(
+    held = problem if problem.layout.held else problem_about(problem, problem._state(
         problem.initial_guess(), [0.0], False, []), True)
     samples: list[tuple[float, float]] = []
     prob = held
@@ -686,12 +686,12 @@ def stationary_point(problem: SteadyProblem, *, tol: float = RESIDUAL_TOL,
                 raise RuntimeError(f"ΔU is flat at ΔX = {x1:.4f}: no secant step")
             step = -u1 * (x1 - x0) / (u1 - u0)
             step = max(-1.0, min(1.0, step))  # ΔU(ΔX) bends; do not jump past a branch
-        prob = _rebased(prob, st, True, shift=-step)  # ΔX = c0 − c1: moving particle 1 back
+        prob = problem_about(prob, st, True, shift=-step)  # ΔX = c0 − c1: moving particle 1 back
         st = solve_held(prob)
     else:
         raise RuntimeError(f"no stationary point after {SECANT_MAX} held solves (last ΔX = "
                            f"{samples[-1][0]:.4f}, ΔU = {samples[-1][1]:.3e})")
-    free = _rebased(prob, st, False)
+    free = problem_about(prob, st, False)
     y = free.unknowns_at(st)
     F = free.residual(y)
     res = float(np.abs(F).max())
@@ -744,13 +744,13 @@ def shape_spectrum(problem: SteadyProblem, state: SteadyState) -> tuple[np.ndarr
     and ``B`` the normal displacement ``n·δX`` on the normal rows (whose rate they give, over V)
     and zero on every algebraic row (spacing, inextensibility, area, the labels' origin, the
     frames, the Nyquist pins): the finite eigenvalues of the pencil (QZ)."""
-    about = _rebased(problem, state, True)
+    about = problem_about(problem, state, True)
     L = about.layout
     J = about.jacobian(about.unknowns_at(state))
     B = np.zeros_like(J)
     for p, c in enumerate(about.refs):
         rows = L.normal_rows(p)
-        Bp = _normal_rows(c.normal) / about.V
+        Bp = _dot_rows(c.normal) / about.V
         q = _nyquist(c.N)
         if q is not None:
             Bp = Bp - np.outer(q, q @ Bp)
@@ -760,7 +760,7 @@ def shape_spectrum(problem: SteadyProblem, state: SteadyState) -> tuple[np.ndarr
     lam, vec = lam[finite], vec[:, finite]
     order = np.argsort(-lam.real)
     lam, vec = lam[order], vec[:, order]
-    etas = np.vstack([_normal_rows(c.normal) @ vec[L.x(p)] for p, c in enumerate(about.refs)])
+    etas = np.vstack([_dot_rows(c.normal) @ vec[L.x(p)] for p, c in enumerate(about.refs)])
     weight = np.array([_grid_weight(etas[:, i], L.N) for i in range(etas.shape[1])])
     return lam, weight
 
@@ -775,7 +775,7 @@ def eigenvalues(problem: SteadyProblem, state: SteadyState, count: int = 6) -> S
     if problem.layout.n == 2:
         du = []
         for sgn in (1.0, -1.0):
-            held = _rebased(problem, state, True, shift=-sgn * PAIR_DX)
+            held = problem_about(problem, state, True, shift=-sgn * PAIR_DX)
             st = held.solve()
             if not st.converged:
                 raise RuntimeError(f"held solve at ΔX = {st.delta_x:.4f} did not converge "

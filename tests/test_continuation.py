@@ -76,10 +76,7 @@ def test_a_growing_antisymmetric_mode_grows_in_the_unconstrained_stepper():
     sim = Simulation(Scene(kind="vesicle", W=3.0, Ca=10.0, dx0=6.0, N=64, scheme="bdf2",
                            tol=1e-5, dt_max=1.0))
     assert sim.advance(10.0), sim.stopped
-    held = steady.SteadyProblem("vesicle", sim.state.curves, 3.0, 10.0, held=True,
-                                sigmas=sim.state.multipliers, area=list(sim.area0),
-                                perimeter=list(sim.perimeter0))
-    st, free, _ = steady.stationary_point(held)
+    st, free, _ = steady.stationary_point(SD.held_problem(sim))
     assert st.converged and 5.7 < st.delta_x < 6.0
     lam, weight = steady.shape_spectrum(free, st)
     resolved = lam[weight <= 0.5]
