@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from pairflow.solver import continuation as C
+from pairflow.solver import fold_line as FL
 from pairflow.solver import stationary as SD
 from pairflow.solver import steady
 from pairflow.solver.curve import Curve
@@ -29,7 +30,8 @@ def unstable_start():
 def test_the_branch_passes_its_fold_and_returns_on_the_stable_branch(unstable_start):
     """Followed down in W, the unstable branch turns at a fold (W ≈ 10.36 at N = 64 in the
     held-relaxation diagram) and comes back up as the stable short branch: one sign change of
-    dW/ds, the fold refined to |ΔW| ≤ 1e-4, and at W = 11 both points, of opposite stability."""
+    dW/ds, the fold refined to |ΔW| ≤ 1e-4 and equal to 1e-4 to the double zero of the held
+    pair's ΔU(ΔX), and at W = 11 both points, of opposite stability."""
     br = C.follow_branch(unstable_start, -1.0, 9.0, W0 + 0.2, widths=[W0])
     assert len(br.folds) == 1, br.stopped
     fold = C.refine_fold(br, br.folds[0])
@@ -37,6 +39,15 @@ def test_the_branch_passes_its_fold_and_returns_on_the_stable_branch(unstable_st
     print(f"fold W = {fold.W:.6f} ± {fold.W_error:.1e}, ΔX = {fold.delta_x:.4f}")
     assert 10.0 < fold.W < 10.7
     assert fold.W_error <= 1e-4
+    # the same fold as a double zero of the held ΔU(ΔX) (fold_line.fold_at, Newton on
+    # (ΔX, W) from the dense point nearest the turn): an independent construction
+    near_turn = min(fold.points, key=lambda q: abs(q.W - fold.W) + abs(q.delta_x - fold.delta_x))
+    pr, y = C.rebased(near_turn.problem, near_turn.state, held=True)
+    held = pr.solve(y, tol=FL.HELD_TOL)
+    double = FL.fold_at(FL.Anchor(pr, held), fold.delta_x, fold.W)
+    print(f"double zero W = {double.W:.7f}, ΔX = {double.delta_x:.4f}")
+    assert abs(double.W - fold.W) <= 1e-4
+    assert abs(double.delta_x - fold.delta_x) <= 0.02
     xs = sorted(q.delta_x for q in br.at_widths[W0])
     assert len(xs) == 2
     near, far = (p for x in xs for p in br.at_widths[W0] if p.delta_x == x)
