@@ -17,6 +17,7 @@ _EPILOG = """\
 examples:
   pairflow sweep --W 2:20:1 --Ca 10 --out runs/diagram          # the Ca = 10 vesicle diagram
   pairflow sweep --kind drop --Ca 0.3 --W 3:20:1 --out runs/drops
+  pairflow sweep --analysis newton --W 2:20:1 --Ca 10 --out runs/newton  # solved directly
   pairflow sweep --analysis free --W 6,13 --dx0 3,6,10 --t-end 500 --out runs/free
   pairflow sweep ... --scheduler tcp://10.0.0.5:8786             # an existing Dask cluster
 Run it again with the same options to resume: finished tasks (OUT/tasks/) are not recomputed.
@@ -36,9 +37,11 @@ def add_sweep_subparser(sub, kinds: tuple[str, ...]) -> argparse.ArgumentParser:
                    help=f"particle kinds, comma-separated ({', '.join(kinds)}; default vesicle)")
     g.add_argument("--Ca", default="10", help="capillary numbers (default 10)")
     g.add_argument("--W", default="2:20:1", help="channel widths in R (default 2:20:1)")
-    g.add_argument("--analysis", choices=("held", "free"), default="held",
-                   help="held: ΔU(ΔX) scans of held pairs, stationary points, branches, folds "
-                        "(default); free: free runs from each --dx0 to --t-end")
+    g.add_argument("--analysis", choices=("held", "newton", "free"), default="held",
+                   help="held: ΔU(ΔX) scans of held pairs relaxed in time, stationary points, "
+                        "branches, folds (default); newton: the steady equations solved "
+                        "directly, branches followed in W by continuation, folds refined and "
+                        "pair rates (docs/steady.md); free: free runs from each --dx0 to --t-end")
     g.add_argument("--dx0", default="4,10", help="initial distances for --analysis free")
     g.add_argument("--t-end", type=float, default=200.0, help="end time of free runs (τc)")
     a = p.add_argument_group("accuracy (held analysis: see solver.branches)")

@@ -33,6 +33,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from pairflow.solver import continuation as C  # noqa: E402
+from pairflow.solver import fold_line as FL  # noqa: E402
 from pairflow.solver import stationary as SD  # noqa: E402
 from pairflow.solver import steady  # noqa: E402
 from pairflow.solver.curve import Curve, fourier_resample  # noqa: E402
@@ -50,63 +51,17 @@ CHECK_W = (3.0, 13.0, 20.0)
 
 
 def _end(name: str) -> dict:
-    """One end width: its seeds, their branches, the points at ``WIDTHS`` with pair rates, and
-    every fold refined (run in its own process)."""
-    spec = ENDS[name]
-    t0 = time.perf_counter()
-    seeds, scan = SD.seed_width(KIND, spec["W"], CA, N, spec["dx_min"], spec["dx_max"],
-                                dx_start=spec["dx_start"])
-    t_seed = time.perf_counter() - t0
-    branches = []
-    for d in spec["directions"]:
-        found, _ = SD.follow_seeds(seeds, [d] * len(seeds), WIDTHS, min(WIDTHS), max(WIDTHS))
-        branches += found
-    points, folds = [], []
-    for b, br in enumerate(branches):
-        print(f"{name}{b}: {len(br.points)} points, W {br.points[0].W:.3f} → "
-              f"{br.points[-1].W:.3f}, ΔX {br.points[0].delta_x:.3f} → "
-              f"{br.points[-1].delta_x:.3f}, folds {br.folds}, {br.stopped}", flush=True)
-        for w, qs in sorted(br.at_widths.items()):
-            for q in qs:
-                try:
-                    rate = SD.pair_rate(q)
-                except RuntimeError as e:  # recorded, not fatal: the point stays, unlabelled
-                    print(f"  pair rate at W = {w:g}, ΔX = {q.delta_x:.4f}: {e}", flush=True)
-                    rate = math.nan
-                points.append({"W": float(w), "delta_x": q.delta_x, "pair_rate": rate,
-                               "stable": stability(rate),
-                               "residual": q.state.residual,
-                               "resolution": (10 * steady.RESIDUAL_TOL * q.problem.V / abs(rate)
-                                              if math.isfinite(rate) and rate != 0 else None),
-                               "branch": f"{name}{b}", "state": _pack(q)})
-        for k in br.folds:
-            f = C.refine_fold(br, k)
-            if f is None:
-                print(f"  {name}{b}: the turn at W = {br.points[k].W:.4f} was a wiggle of the "
-                      "coarse steps (no turning point in the fine pass)", flush=True)
-                continue
-            folds.append({"W": f.W, "W_error": f.W_error, "delta_x": f.delta_x,
-                          "branch": f"{name}{b}", "points_fitted": len(f.points)})
-    return {"name": name, "wall_s": time.perf_counter() - t0, "seed_s": t_seed,
-            "scan": scan, "seeds": [s.point.delta_x for s in seeds],
-            "branches": [{"id": f"{name}{b}", "path": [[p.W, p.delta_x] for p in br.points],
-                          "folds": br.folds, "stopped": br.stopped}
-                         for b, br in enumerate(branches)],
-            "points": points, "folds": folds,
-            "peak_rss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
-
-
-def stability(rate: float) -> bool | None:
-    """Stable where dΔU/dΔX < 0; None where the rate is not resolved (not finite, or exactly 0:
-    the held solve's ΔU at ΔX + h below the tolerance, as at W = 20, ΔX = 45.3)."""
-    return bool(rate < 0) if math.isfinite(rate) and rate != 0.0 else None
-
-
-def _pack(q: C.BranchPoint) -> dict:
-    st = q.state
-    return {"curves": [c.nodes.tolist() for c in st.curves],
-            "sigmas": [s.tolist() for s in st.sigmas], "area": list(q.problem.area0),
-            "perimeter": list(q.problem.perimeter0)}
+    """One seed width: its seeds, their branches, the points at ``WIDTHS`` with pair rates, and
+    every fold refined (``stationary.seeded_branches``, run in its own process)."""
+    spec = dict(ENDS[name])
+    W = spec.pop("W")
+    part = SD.seeded_branches(KIND, W, CA, N, WIDTHS, keep_states=True, label=name, **spec)
+    for b in part["branches"]:
+        print(f"{b['id']}: {len(b['path'])} points, folds {b['folds']}, {b['stopped']}",
+              flush=True)
+    for note in part["notes"]:
+        print("  " + note, flush=True)
+    return part
 
 
 def _held_problem(p: dict, n_nodes: int) -> steady.SteadyProblem:
@@ -137,59 +92,130 @@ def _spectrum(p: dict) -> dict:
             "unresolved": int((weight > 0.5).sum()), "wall_s": time.perf_counter() - t0}
 
 
-FOLD_LINE_CA = (3.0, 5.0, 10.0, 20.0, 50.0, 100.0)
-"""Capillary numbers of the fold line W_c(Ca) (``--fold-line``)."""
+FOLD_LINES = {
+    "vesicle": dict(Ca=CA, Ca_range=(2.0, 200.0), checks=(2.0, 10.0, 100.0, 200.0)),
+    "drop": dict(Ca=0.3, W=10.36, delta_x=3.83, Ca_range=(0.03, 3.0), checks=(0.03, 0.3, 3.0)),
+}
+"""The fold lines W_c(Ca) (``--fold-line``): each starts at a fold of its diagram (vesicles: this
+benchmark's Ca = 10 fold, from ``steady.json``; drops: the held-relaxation Ca = 0.3 fold of
+README's "Phase diagrams", W = 10.36, ΔX = 3.83) and is followed both ways in Ca over
+``Ca_range``; at the Ca of ``checks`` (the nearest point of the line) the fold is solved again at
+N = 96. Drops from Ca = 0.03, where the pair's ΔU is ~1e-3 of its Ca = 0.3 value and the shapes
+~circles, to 3, ten times the diagram's Ca: beyond Ca ~ 1 a 2D drop of viscosity ratio 1
+elongates along the flow and its ends need more than N = 64 nodes."""
 
 
-def _fold_at(Ca: float) -> dict:
-    """The fold of capillary number ``Ca``: a pair relaxed for 15 τc at W = 15 (18 below
-    Ca = 10, where the fold is wider) from ΔX = 4, the stationary pair its secant reaches, the
-    branch through it followed down in W and its turning point refined (as at Ca = 10)."""
+def _fold_start(kind: str, spec: dict, fold: dict | None) -> FL.FoldLinePoint:
+    """The fold the line starts from: a pair at the fold's (W, ΔX) (vesicles relaxed there for
+    3 τc, drops from circles), held there and its fold solved (``fold_line.fold_at``)."""
     from pairflow.solver.scene import Scene
     from pairflow.solver.simulation import Simulation
-    t0 = time.perf_counter()
-    W = 15.0 if Ca >= 10 else 18.0
-    try:
-        sim = Simulation(Scene(kind=KIND, W=W, Ca=Ca, dx0=4.0, N=N, scheme="bdf2", tol=1e-5,
+    Ca = spec["Ca"]
+    if kind == "vesicle":
+        if fold is None:
+            raise RuntimeError("steady.json has no Ca = 10 fold to start the vesicle line from")
+        W, dx = fold["W"], fold["delta_x"]
+        sim = Simulation(Scene(kind=kind, W=W, Ca=Ca, dx0=dx, N=N, scheme="bdf2", tol=1e-5,
                                dt_max=1.0))
-        if not sim.advance(15.0):
+        if not sim.advance(3.0):
             raise RuntimeError(f"the relaxation stopped: {sim.stopped}")
-        st, free, _ = steady.stationary_point(SD.held_problem(sim))
-        br = C.follow_branch(C.start_point(free, st), -1.0, 2.0, W + 0.5, max_points=80)
-        folds = [f for f in (C.refine_fold(br, k) for k in br.folds) if f is not None]
-        if not folds:
-            raise RuntimeError(f"no fold on the branch from W = {W:g}, ΔX = {st.delta_x:.3f} "
-                               f"({br.stopped})")
-        f = folds[0]
-        return {"Ca": Ca, "W": f.W, "W_error": f.W_error, "delta_x": f.delta_x,
-                "start": [W, st.delta_x], "wall_s": time.perf_counter() - t0}
+        pr = SD.held_problem(sim)
+    else:
+        W, dx = spec["W"], spec["delta_x"]
+        pr = steady.SteadyProblem(kind, [Curve.circle(1.0, N, center=(x, 0.0))
+                                         for x in (0.5 * dx, -0.5 * dx)], W, Ca, held=True)
+    st = pr.solve(tol=FL.HELD_TOL)
+    a = FL.held_at(FL.Anchor(pr, st), dx, W, Ca)
+    return FL.fold_at(a, dx, W, max_step=0.3)
+
+
+def _fold_record(p: FL.FoldLinePoint) -> dict:
+    return {"Ca": p.Ca, "W": p.W, "delta_x": p.delta_x, "curvature": p.curvature,
+            "dW_dlnCa": p.dW_dc, "G": [float(g) for g in p.G], "newton_steps": len(p.updates),
+            "gap": C.contour_gap(p.anchor.state.curves)}
+
+
+def _fold_line_part(task: tuple) -> dict:
+    """One direction of one kind's fold line, and its N = 96 checks on that side."""
+    kind, direction, fold = task
+    spec = FOLD_LINES[kind]
+    t0 = time.perf_counter()
+    try:
+        start = _fold_start(kind, spec, fold)
     except RuntimeError as e:
-        return {"Ca": Ca, "W": None, "failed": str(e), "wall_s": time.perf_counter() - t0}
+        return {"kind": kind, "direction": direction, "failed": str(e), "points": [],
+                "checks": [], "wall_s": time.perf_counter() - t0}
+    line = FL.follow_fold_line(start, direction, *spec["Ca_range"])
+    checks = []
+    side = [c for c in spec["checks"] if (c - spec["Ca"]) * direction > 0
+            or (c == spec["Ca"] and direction > 0)]
+    for c in side:
+        p = min(line.points, key=lambda q: abs(math.log(q.Ca / c)))
+        t1 = time.perf_counter()
+        try:
+            f = FL.fold_at(p.anchor.resampled(3 * N // 2), p.delta_x, p.W)
+            checks.append({"Ca": p.Ca, "N64": [p.W, p.delta_x], "N96": [f.W, f.delta_x],
+                           "W_difference": f.W - p.W, "wall_s": time.perf_counter() - t1})
+        except RuntimeError as e:
+            checks.append({"Ca": p.Ca, "N64": [p.W, p.delta_x], "failed": str(e)})
+    return {"kind": kind, "direction": direction, "points": [_fold_record(q) for q in line.points],
+            "turns": [line.points[i].Ca for i in line.turns], "stopped": line.stopped,
+            "checks": checks, "wall_s": time.perf_counter() - t0,
+            "peak_rss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
 
 
-RELAXATION_FOLDS = [(10.0, 12.082, 0.008, "held relaxation, N = 64"),
-                    (100.0, 11.36, 0.02, "held relaxation, N = 96")]
+def fold_lines(fold: dict | None, workers: int) -> dict:
+    """Both kinds' fold lines, each direction in its own process; per kind the points in
+    increasing Ca, the turns, why each side stopped and the N = 96 checks."""
+    tasks = [(k, d, fold) for k in FOLD_LINES for d in (-1.0, 1.0)]
+    with mp.get_context("fork").Pool(workers) as pool:
+        parts = pool.map(_fold_line_part, tasks)
+    out = {}
+    for k in FOLD_LINES:
+        down, up = (q for q in parts if q["kind"] == k)
+        pts = sorted(down["points"][1:] + up["points"], key=lambda r: r["Ca"])
+        out[k] = {"points": pts, "turns": down.get("turns", []) + up.get("turns", []),
+                  "stopped": {"down": down.get("stopped", down.get("failed")),
+                              "up": up.get("stopped", up.get("failed"))},
+                  "checks": down["checks"] + up["checks"],
+                  "wall_s": down["wall_s"] + up["wall_s"],
+                  "peak_rss_MB": max(q.get("peak_rss_MB", 0.0) for q in (down, up))}
+    return out
+
+
+RELAXATION_FOLDS = {"vesicle": [(10.0, 12.082, 0.008, "held relaxation, N = 64"),
+                                 (100.0, 11.36, 0.02, "held relaxation, N = 96")],
+                    "drop": [(0.3, 10.36, 0.02, "held relaxation, N = 64")]}
 """The held-relaxation folds of phase_diagram.json (README, "Phase diagrams"), for the plot."""
 
 
-def plot_fold_line(line: list[dict], html: Path, png: Path) -> None:
-    """W_c against Ca (log), the held-relaxation folds beside it."""
+def plot_fold_line(lines: dict, html: Path, png: Path) -> None:
+    """W_c against Ca (log) per kind: the followed line, its N = 96 checks and the
+    held-relaxation folds."""
+    from bokeh.layouts import row
     from bokeh.plotting import figure
     from work_precision import save_page
 
-    ok = [r for r in line if r.get("W") is not None]
-    p = figure(title="Vesicles (ν = 0.65): the fold line W_c(Ca), N = 64",
-               x_axis_type="log", width=640, height=420, x_axis_label="Ca",
-               y_axis_label="W_c (R)")
-    p.line([r["Ca"] for r in ok], [r["W"] for r in ok], color="navy",
-           legend_label="continuation (turning point)")
-    p.scatter([r["Ca"] for r in ok], [r["W"] for r in ok], color="navy", size=8)
-    p.scatter([c for c, *_ in RELAXATION_FOLDS], [w for _, w, *_ in RELAXATION_FOLDS],
-              marker="square", color="firebrick", size=9, legend_label="held relaxation")
-    p.segment([c for c, *_ in RELAXATION_FOLDS], [w - e for _, w, e, _ in RELAXATION_FOLDS],
-              [c for c, *_ in RELAXATION_FOLDS], [w + e for _, w, e, _ in RELAXATION_FOLDS],
-              color="firebrick")
-    save_page(p, "pairflow fold line", html, png, 680, 460)
+    figs = []
+    for kind, line in lines.items():
+        pts = line["points"]
+        p = figure(title=f"{kind}s: the fold line W_c(Ca)", x_axis_type="log", width=520,
+                   height=420, x_axis_label="Ca", y_axis_label="W_c (R)")
+        p.line([r["Ca"] for r in pts], [r["W"] for r in pts], color="navy",
+               legend_label="followed in Ca, N = 64")
+        p.scatter([r["Ca"] for r in pts], [r["W"] for r in pts], color="navy", size=4)
+        ok = [c for c in line["checks"] if "N96" in c]
+        if ok:
+            p.scatter([c["Ca"] for c in ok], [c["N96"][0] for c in ok], marker="triangle",
+                      color="darkorange", size=10, legend_label="N = 96")
+        rel = RELAXATION_FOLDS.get(kind, [])
+        p.scatter([c for c, *_ in rel], [w for _, w, *_ in rel], marker="square",
+                  color="firebrick", size=9, legend_label="held relaxation")
+        p.segment([c for c, *_ in rel], [w - e for _, w, e, _ in rel], [c for c, *_ in rel],
+                  [w + e for _, w, e, _ in rel], color="firebrick")
+        p.legend.location = "bottom_left"
+        figs.append(p)
+    save_page(row(*figs), "pairflow fold lines", html, png, 1080, 460)
 
 
 def _relaxation(workers: int) -> dict:
@@ -275,21 +301,24 @@ def main(argv=None):
     if args.fold_line:
         out = json.loads(args.out.read_text())
         t0 = time.perf_counter()
-        with mp.get_context("fork").Pool(args.workers) as pool:
-            line = pool.map(_fold_at, FOLD_LINE_CA)
-        out["fold_line"] = line
+        lines = fold_lines(out.get("fold"), args.workers)
+        out["fold_line"] = [{k: r[k] for k in ("Ca", "W", "delta_x")}
+                            for r in lines["vesicle"]["points"]]
+        out["fold_lines"] = lines
         out["fold_line_wall_s"] = time.perf_counter() - t0
         out["fold_line_N"] = N
         args.out.write_text(json.dumps(out, indent=1, default=float))
-        plot_fold_line(line, args.out.with_name("fold_line.html"),
+        plot_fold_line(lines, args.out.with_name("fold_line.html"),
                        args.out.with_name("fold_line.png"))
-        print(json.dumps(line, indent=1))
+        print(json.dumps({k: {"stopped": v["stopped"], "turns": v["turns"], "checks": v["checks"],
+                              "points": len(v["points"]), "wall_s": v["wall_s"]}
+                          for k, v in lines.items()}, indent=1))
         return
     if args.reprocess:
         out = json.loads(args.out.read_text())
         out["fold"] = main_fold(out["folds"])
         for p in out["points"]:
-            p["stable"] = stability(p["pair_rate"])
+            p["stable"] = SD.stability(p["pair_rate"])
         zeros = [{"W": c["W"], "delta_x": c["relaxation"], "error": c["relaxation_error"],
                   "stable": c["stable"], "slope": c["relaxation_slope"]}
                  for c in out["comparison"]]

@@ -53,12 +53,14 @@ class BranchPoint:
 
 @dataclass
 class FollowedBranch:
-    """``points`` in continuation order, the exact ``at_widths`` points (W → point), the folds
-    passed (indices i with the turning point between points i − 1, i, i + 1) and why it
-    stopped."""
+    """``points`` in continuation order, the exact ``at_widths`` points (W → point), the same
+    in continuation order (``crossings``: ``(i, W, point)``, i the index of the point before
+    it), the folds passed (indices i with the turning point between points i − 1, i, i + 1)
+    and why it stopped."""
 
     points: list[BranchPoint]
     at_widths: dict = field(default_factory=dict)
+    crossings: list = field(default_factory=list)
     folds: list[int] = field(default_factory=list)
     stopped: str = ""
 
@@ -298,10 +300,12 @@ def follow_branch(start: BranchPoint, direction: float, W_min: float, W_max: flo
                 p = _at_width_between(b, new, tangent, w)
                 if p is not None:
                     out.at_widths.setdefault(w, []).append(p)
+                    out.crossings.append((len(out.points) - 1, w, p))
                 else:
                     out.at_widths.setdefault(w, [])
         if start.W in targets and len(out.points) == 2:
             out.at_widths.setdefault(start.W, []).append(start)
+            out.crossings.insert(0, (0, start.W, start))
         out.points.append(new)
         if not (W_min <= new.W <= W_max):
             out.stopped = f"left [{W_min:g}, {W_max:g}] at W = {new.W:.4f}"
@@ -321,13 +325,15 @@ def follow_branch(start: BranchPoint, direction: float, W_min: float, W_max: flo
 
 @dataclass
 class FoldPoint:
-    """The turning point of a branch in W: ``W``, ``delta_x``, ``W_error`` (the change of the
-    fitted W between a quadratic and a cubic fit of the dense points around it)."""
+    """The turning point of a branch in W: ``W``, ``delta_x``, ``W_error`` and
+    ``delta_x_error`` (the changes between a quadratic and a cubic fit of the dense points
+    around it)."""
 
     W: float
     delta_x: float
     W_error: float
     points: list[BranchPoint]
+    delta_x_error: float = math.nan
 
 
 def _pass(start: BranchPoint, tangent, step: float, past: int, max_steps: int):
@@ -385,4 +391,4 @@ def refine_fold(branch: FollowedBranch, fold: int, step: float = FOLD_STEP) -> F
     roots = roots[np.isreal(roots)].real
     x3 = float(roots[np.argmin(np.abs(roots - xv))]) if len(roots) else xv
     W3 = float(np.polyval(c3, x3))
-    return FoldPoint(Wv, float(x0 + xv), abs(W3 - Wv), pts)
+    return FoldPoint(Wv, float(x0 + xv), abs(W3 - Wv), pts, abs(x3 - xv))

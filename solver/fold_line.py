@@ -267,10 +267,10 @@ class FoldLine:
 
 def follow_fold_line(start: FoldLinePoint, direction: float, Ca_min: float, Ca_max: float, *,
                      ds: float = STEP_START, ds_max: float = STEP_MAX, W_min: float = 2.0,
-                     max_points: int = 60) -> FoldLine:
+                     W_max: float = 30.0, max_points: int = 80) -> FoldLine:
     """Follow the fold line through ``start`` with Ca first moving in ``direction`` (±1) until
-    Ca leaves [``Ca_min``, ``Ca_max``], W falls below ``W_min``, the step falls below
-    ``STEP_MIN`` or ``max_points``."""
+    Ca leaves [``Ca_min``, ``Ca_max``], W leaves [``W_min``, ``W_max``], the particles touch,
+    the step falls below ``STEP_MIN`` or ``max_points``."""
     out = FoldLine([start])
     J = _columns(start.anchor, start.q, conditions(start.anchor, start.delta_x, start.W,
                                                      start.Ca))
@@ -295,8 +295,8 @@ def follow_fold_line(start: FoldLinePoint, direction: float, Ca_min: float, Ca_m
         if not (Ca_min <= new.Ca <= Ca_max):
             out.stopped = f"left Ca in [{Ca_min:g}, {Ca_max:g}] at Ca = {new.Ca:.4g}"
             break
-        if new.W < W_min:
-            out.stopped = f"W fell below {W_min:g} at Ca = {new.Ca:.4g}"
+        if not (W_min <= new.W <= W_max):
+            out.stopped = f"W left [{W_min:g}, {W_max:g}] at Ca = {new.Ca:.4g}, W = {new.W:.4f}"
             break
         gap = contour_gap(new.anchor.state.curves)
         if gap < CONTACT_GAP:

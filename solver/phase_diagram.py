@@ -15,7 +15,11 @@ from .folds import Fold
 class PhaseDiagram:
     """Stationary interdistances of one (kind, Ca) against W: the scans, the branches continued
     through them, the folds, the base scene (``scene``: a dict, ``Scene.from_dict``) and the wall
-    time of the whole computation."""
+    time of the whole computation. Diagrams solved directly (``stationary.diagram``, ``pairflow
+    sweep --analysis newton``) also carry ``eigenvalues``: per stationary point its pair rate
+    dΔU/dΔX (1/τc; ``{W, delta_x, pair_rate, branch}``, and ``shape``: the leading resolved
+    shape eigenvalues as ``[re, im]`` where computed); and any diagram may carry a
+    ``fold_line``: ``{Ca, W, delta_x}`` of its fold followed in Ca (``solver.fold_line``)."""
 
     kind: str
     Ca: float
@@ -24,6 +28,8 @@ class PhaseDiagram:
     folds: list[Fold]
     wall_time_s: float
     scene: dict = field(default_factory=dict)
+    eigenvalues: list[dict] = field(default_factory=list)
+    fold_line: list[dict] = field(default_factory=list)
 
     @classmethod
     def from_scans(cls, scans: list[WidthScan], folds: Sequence[Fold] = (),
@@ -44,14 +50,18 @@ class PhaseDiagram:
                 "widths": [_w_out(s.W) for s in self.scans],
                 "branches": [b.to_dict() for b in self.branches],
                 "folds": [f.to_dict() for f in self.folds],
-                "scans": [s.to_dict() for s in self.scans]}
+                "scans": [s.to_dict() for s in self.scans],
+                "eigenvalues": [{k: _num(v) if isinstance(v, float) else v for k, v in e.items()}
+                                for e in self.eigenvalues],
+                "fold_line": list(self.fold_line)}
 
     @classmethod
     def from_dict(cls, d: dict) -> PhaseDiagram:
         return cls(d["kind"], float(d["Ca"]), [WidthScan.from_dict(s) for s in d["scans"]],
                    [Branch.from_dict(b) for b in d["branches"]],
                    [Fold.from_dict(f) for f in d["folds"]], float(d["wall_time_s"]),
-                   d.get("scene", {}))
+                   d.get("scene", {}), list(d.get("eigenvalues", [])),
+                   list(d.get("fold_line", [])))
 
     def to_json(self, indent: int | None = None) -> str:
         return json.dumps(self.to_dict(), indent=indent, allow_nan=False)

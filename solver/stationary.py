@@ -16,7 +16,7 @@ from . import continuation as C
 from .intersections import curves_cross
 from .scene import Scene
 from .simulation import Simulation
-from .steady import SteadyProblem, SteadyState, problem_about, stationary_point
+from .steady import RESIDUAL_TOL, SteadyProblem, SteadyState, problem_about, stationary_point
 
 SEED_RELAX = 5.0
 """τc of free relaxation that gives a held scan its first shapes (parachutes form in ~2 τc at
@@ -49,15 +49,17 @@ def held_problem(sim: Simulation) -> SteadyProblem:
 
 
 def seed_width(kind: str, W: float, Ca: float, N: int, dx_min: float, dx_max: float,
-               step: float = SEED_STEP, dx_start: float | None = None) -> tuple[list, list]:
+               step: float = SEED_STEP, dx_start: float | None = None,
+               scene: dict | None = None) -> tuple[list, list]:
     """The stationary pairs at width ``W`` between ``dx_min`` and ``dx_max``: a pair relaxed
     for ``SEED_RELAX`` from ``dx_start``, then held Newton solves on a ΔX grid of ``step``
     marching out from there (each from the last), and a secant (``steady.stationary_point``)
     in every bracket where ΔU changes sign. Returns the seeds and the scan ``(ΔX, ΔU)``;
-    samples whose contours cross are left out."""
+    samples whose contours cross are left out. ``scene``: further ``Scene`` parameters of the
+    seed run (e.g. ``nu``)."""
     x0 = float(dx_start if dx_start is not None else 0.5 * (dx_min + dx_max))
-    sim = Simulation(Scene(kind=kind, W=W, Ca=Ca, N=N, dx0=x0, scheme="bdf2", tol=1e-5,
-                           dt_max=1.0))
+    sim = Simulation(Scene(**{**(scene or {}), "kind": kind, "W": W, "Ca": Ca, "N": N,
+                              "dx0": x0, "scheme": "bdf2", "tol": 1e-5, "dt_max": 1.0}))
     if not sim.advance(SEED_RELAX):
         raise RuntimeError(f"the seed run at W = {W:g} stopped: {sim.stopped}")
     problem = held_problem(sim)
@@ -129,3 +131,153 @@ def _on_path(path, W: float, delta_x: float, tol: float = 0.02) -> bool:
                 / np.maximum((d * d).sum(1), 1e-300), 0.0, 1.0)
     dist = np.hypot(a[:, 0] + t * d[:, 0] - W, a[:, 1] + t * d[:, 1] - delta_x)
     return bool(dist.min() < tol * (1 + delta_x))
+
+
+# ---- a whole diagram: seeded branches, and their PhaseDiagram ------------------------------
+
+def stability(rate: float) -> bool | None:
+    """Stable where dΔU/dΔX < 0; None where the rate is not resolved (not finite, or exactly
+    0: the held solve's ΔU at ΔX + h below the tolerance, as at W = 20, ΔX = 45.3, Ca = 10)."""
+    return bool(rate < 0) if math.isfinite(rate) and rate != 0.0 else None
+
+
+def _pack(q: C.BranchPoint) -> dict:
+    st = q.state
+    return {"curves": [c.nodes.tolist() for c in st.curves],
+            "sigmas": [s.tolist() for s in st.sigmas], "area": list(q.problem.area0),
+            "perimeter": list(q.problem.perimeter0)}
+
+
+def seeded_branches(kind: str, W: float, Ca: float, N: int, widths, *, dx_min: float,
+                    dx_max: float, dx_start: float | None = None, directions=(-1.0, 1.0),
+                    scene: dict | None = None, keep_states: bool = False,
+                    label: str | None = None) -> dict:
+    """The stationary pairs at width ``W`` (``seed_width``), each branch through them followed
+    in every direction of ``directions`` across [min(widths), max(widths)] (``follow_seeds``),
+    its exact point at each of ``widths`` with the pair rate dΔU/dΔX (``pair_rate``) and every
+    fold refined (``continuation.refine_fold``). JSON-ready: ``points`` (in continuation order
+    per branch, each with ``order``, its index along the branch), ``folds`` (with ``after``,
+    the order of the last point before the turn), ``branches`` (paths and why each stopped),
+    the seed scan and the wall time; ``keep_states`` keeps each point's contours and tensions
+    (``state``). A pair rate that fails is recorded as NaN (the point stays, unlabelled)."""
+    import resource
+    import time
+
+    name = label or f"W{W:g}"
+    t0 = time.perf_counter()
+    seeds, scan = seed_width(kind, W, Ca, N, dx_min, dx_max, dx_start=dx_start, scene=scene)
+    t_seed = time.perf_counter() - t0
+    widths = sorted(float(w) for w in widths)
+    branches = []
+    for d in directions:
+        found, _ = follow_seeds(seeds, [d] * len(seeds), widths, widths[0], widths[-1])
+        branches += found
+    points, folds, notes = [], [], []
+    for b, br in enumerate(branches):
+        for k, (_, w, q) in enumerate(br.crossings):
+            try:
+                rate = pair_rate(q)
+            except RuntimeError as e:
+                notes.append(f"pair rate at W = {w:g}, ΔX = {q.delta_x:.4f}: {e}")
+                rate = math.nan
+            p = {"W": float(w), "delta_x": q.delta_x, "pair_rate": rate,
+                 "stable": stability(rate), "residual": q.state.residual,
+                 "resolution": (10 * RESIDUAL_TOL * q.problem.V / abs(rate)
+                                if math.isfinite(rate) and rate != 0 else None),
+                 "branch": f"{name}:{b}", "order": k}
+            if keep_states:
+                p["state"] = _pack(q)
+            points.append(p)
+        for k in br.folds:
+            f = C.refine_fold(br, k)
+            if f is None:
+                notes.append(f"{name}:{b}: the turn at W = {br.points[k].W:.4f} was a wiggle of "
+                             "the coarse steps (no turning point in the fine pass)")
+                continue
+            after = max((j for j, (i, _, _) in enumerate(br.crossings) if i < k), default=-1)
+            folds.append({"W": f.W, "W_error": f.W_error, "delta_x": f.delta_x,
+                          "delta_x_error": f.delta_x_error, "branch": f"{name}:{b}",
+                          "after": after, "points_fitted": len(f.points),
+                          "maximum": bool(f.W >= br.points[k].W)})
+    return {"name": name, "W": W, "wall_s": time.perf_counter() - t0, "seed_s": t_seed,
+            "scan": scan, "seeds": [s.point.delta_x for s in seeds],
+            "branches": [{"id": f"{name}:{b}", "path": [[p.W, p.delta_x] for p in br.points],
+                          "folds": br.folds, "stopped": br.stopped}
+                         for b, br in enumerate(branches)],
+            "points": points, "folds": folds, "notes": notes,
+            "peak_rss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
+
+
+DUPLICATE_DX = 1e-3
+"""ΔX (R) within which two parts' points at the same width are the same stationary pair (a
+branch reached from two seeds)."""
+
+
+def diagram(parts: list[dict], kind: str, Ca: float, wall_time_s: float = 0.0,
+            scene: dict | None = None):
+    """The ``PhaseDiagram`` of ``seeded_branches`` parts of one (kind, Ca): per width a
+    ``WidthScan`` of its stationary pairs (the seed widths with their held Newton scans as
+    samples), branches of one stability each (the followed branches cut where the pair rate
+    changes sign: at their folds), the folds, and every point's pair rate in ``eigenvalues``.
+    A point another part found already (same width, ΔX within ``DUPLICATE_DX``) is left out."""
+    from .branches import Branch, Sample, WidthScan, Zero, width_order
+    from .folds import Fold
+    from .phase_diagram import PhaseDiagram
+
+    seen: list[tuple[float, float, int]] = []  # W, ΔX, the segment holding it
+    branches: list[Branch] = []
+    segment_of: dict[tuple[str, int], int] = {}
+    zeros: dict[float, list] = {}
+    rates = []
+    for part in parts:
+        by_branch: dict[str, list[dict]] = {}
+        for p in part["points"]:
+            by_branch.setdefault(p["branch"], []).append(p)
+        for bid, pts in by_branch.items():
+            current = None
+            for p in sorted(pts, key=lambda r: r["order"]):
+                if p["stable"] is None:
+                    continue
+                known = next((k for w, x, k in seen
+                              if w == p["W"] and abs(x - p["delta_x"]) < DUPLICATE_DX), None)
+                if known is not None:  # its fold may still be this part's to refine
+                    segment_of[(bid, p["order"])] = known
+                    current = None
+                    continue
+                err = p["resolution"] if p["resolution"] is not None else math.inf
+                if current is None or current.stable != p["stable"]:
+                    current = Branch(len(branches), p["stable"], [])
+                    branches.append(current)
+                current.points.append((p["W"], p["delta_x"], err))
+                seen.append((p["W"], p["delta_x"], current.id))
+                segment_of[(bid, p["order"])] = current.id
+                zeros.setdefault(p["W"], []).append(
+                    Zero(p["delta_x"], err, p["stable"], p["pair_rate"]))
+                rates.append({"W": p["W"], "delta_x": p["delta_x"], "pair_rate": p["pair_rate"],
+                              "branch": current.id})
+    for b in branches:
+        b.points.sort()
+    folds = []
+    for part in parts:
+        for f in part["folds"]:
+            a = segment_of.get((f["branch"], f["after"]))
+            c = segment_of.get((f["branch"], f["after"] + 1))
+            if a is None or c is None or branches[a].stable == branches[c].stable:
+                continue
+            st, un = (a, c) if branches[a].stable else (c, a)
+            if any(abs(g.W - f["W"]) < 1e-3 and {g.stable_branch, g.unstable_branch} == {st, un}
+                   for g in folds):
+                continue  # the same fold reached from two seeds
+            folds.append(Fold(f["W"], f["W_error"], f["delta_x"], f["delta_x_error"], st, un,
+                              "below" if f["maximum"] else "above"))
+    seed_scans = {float(part["W"]): part["scan"] for part in parts}
+    scans = [WidthScan(kind, Ca, W, [Sample(x, u, 0.0, 0.0, True)
+                                     for x, u in seed_scans.get(W, [])],
+                       sorted(zs, key=lambda z: z.delta_x), 0.0)
+             for W, zs in sorted(zeros.items())]
+    for W, scan in seed_scans.items():
+        if W not in zeros:
+            scans.append(WidthScan(kind, Ca, W, [Sample(x, u, 0.0, 0.0, True) for x, u in scan],
+                                   [], 0.0))
+    return PhaseDiagram(kind, Ca, sorted(scans, key=width_order), branches, folds,
+                        wall_time_s, scene or {}, eigenvalues=rates)

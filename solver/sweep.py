@@ -8,6 +8,10 @@ A sweep is a grid kind × Ca × W (× ΔX_init for free runs) turned into *tasks
 - ``fold``: once every width of a (kind, Ca) is scanned, the branches are continued through them
   (:func:`solver.branches.link_branches`) and every fold bracket is narrowed by bisection in W
   (:func:`solver.folds.locate_fold`);
+- ``steady`` (``--analysis newton``): :func:`solver.stationary.seeded_branches` at a seed width
+  of one (kind, Ca): the stationary pairs found by held Newton solves there, their branches
+  followed by pseudo-arclength continuation across every width of the grid, the folds refined
+  (docs/steady.md); the seeds of a (kind, Ca) make one diagram;
 - ``free`` (``--analysis free``): a free run from ΔX_init to t_end (the paper's way).
 
 Each finished task is written to ``OUT/tasks/<key>.json`` (``key``: a hash of its spec;
@@ -35,8 +39,9 @@ from .greens import is_unbounded
 from .taskstore import TASK_VERSION, ProgressCallback, TaskRunner, TaskStore, task_key
 
 __all__ = ["CSV_COLUMNS", "TASK_VERSION", "task_key", "TaskStore", "parse_values", "scan_specs",
-           "held_specs", "free_specs", "grid_specs", "specs_from_args", "run_task", "fold_specs",
-           "diagram_name", "table_rows", "write_table", "sweep", "make_client", "run_sweep"]
+           "held_specs", "newton_specs", "free_specs", "grid_specs", "specs_from_args",
+           "run_task", "fold_specs", "diagram_name", "table_rows", "write_table", "sweep",
+           "make_client", "run_sweep"]
 
 CSV_COLUMNS = ("row", "kind", "Ca", "W", "nu", "N", "tol", "delta_x", "delta_u", "error",
                "stable", "slope", "branch", "t", "settled", "stopped", "task", "wall_s", "scene")
@@ -110,6 +115,36 @@ def held_specs(base: dict, kinds, Cas, Ws, dx_max: float | None = None) -> list[
     return specs
 
 
+def newton_specs(base: dict, kinds, Cas, Ws, dx_max: float | None = None) -> list[dict]:
+    """The ``steady`` tasks of a Newton sweep: per (kind, Ca) the narrowest width (its branches
+    followed up in W), the widest (followed down) and, with more than two widths, the one
+    nearest their geometric mean (followed both ways: a branch that exists only inside the range
+    at one end, as the W ≥ 4 branch at Ca = 10, is seeded there). Each seed scans ΔX from
+    ``branches.SCAN_DX_MIN`` to ``dx_max`` (default max(10, 2.4 W))."""
+    from .branches import SCAN_DX_MIN
+    from .scene import Scene
+
+    Ws = sorted(float(w) for w in Ws)
+    if any(is_unbounded(w) for w in Ws) or len(Ws) < 2:
+        raise ValueError(f"--analysis newton follows branches in W: it needs two or more finite "
+                         f"widths, got --W {','.join(f'{w:g}' for w in Ws)}")
+    seeds: dict[float, tuple[float, ...]] = {Ws[0]: (1.0,), Ws[-1]: (-1.0,)}
+    if len(Ws) > 2:
+        mid = min(Ws[1:-1], key=lambda w: abs(math.log(w / math.sqrt(Ws[0] * Ws[-1]))))
+        seeds[mid] = (-1.0, 1.0)
+    specs = []
+    for kind in kinds:
+        for Ca in Cas:
+            for W, directions in seeds.items():
+                top = float(dx_max) if dx_max is not None else max(10.0, 2.4 * W)
+                start = min(top, 4.0 + 0.5 * W)  # the seed's relaxation, its first shapes
+                scene = Scene.from_dict({**base, "kind": kind, "Ca": Ca, "W": W, "dx0": start})
+                specs.append({"task": "steady", "scene": scene.to_dict(), "widths": Ws,
+                              "seed": {"dx_min": SCAN_DX_MIN, "dx_max": top, "dx_start": start,
+                                       "directions": list(directions)}})
+    return specs
+
+
 def grid_specs(kind: str = "vesicle", Ca: str = "10", W: str = "2:20:1", *,
                analysis: str = "held", N: int = 64, tol: float = 1e-4, nu: float = 0.65,
                dx_max: float | None = None, dx0: str = "4,10", t_end: float = 200.0
@@ -128,7 +163,9 @@ def grid_specs(kind: str = "vesicle", Ca: str = "10", W: str = "2:20:1", *,
         return held_specs(base, kinds, Cas, Ws, dx_max)
     if analysis == "free":
         return free_specs(base, kinds, Cas, Ws, parse_values(dx0, "dx0"), t_end)
-    raise ValueError(f"--analysis {analysis!r}: expected held or free")
+    if analysis == "newton":
+        return newton_specs(base, kinds, Cas, Ws, dx_max)
+    raise ValueError(f"--analysis {analysis!r}: expected held, newton or free")
 
 
 GRID_OPTIONS = ("kind", "Ca", "W", "analysis", "N", "tol", "nu", "dx_max", "dx0", "t_end")
@@ -162,6 +199,13 @@ def run_task(spec: dict) -> dict:
         bracket = folds.FoldBracket(spec["W_pair"], spec["W_none"], (z0, z1),
                                     spec["stable_branch"], spec["unstable_branch"])
         result = folds.locate_fold(scene, bracket, **spec.get("scan", {})).to_dict()
+    elif spec["task"] == "steady":
+        from . import stationary
+
+        sc = spec["scene"]
+        result = stationary.seeded_branches(sc["kind"], float(sc["W"]), float(sc["Ca"]),
+                                            int(sc["N"]), spec["widths"], scene={"nu": sc["nu"]},
+                                            **spec["seed"])
     elif spec["task"] == "free":
         result = _free_run(scene)
     else:
@@ -243,6 +287,20 @@ def table_rows(results: list[tuple[dict, dict]], diagrams) -> list[dict]:
                 rows.append(_row(kind, scene, row="zero", delta_x=z["delta_x"], error=z["error"],
                                  stable=z["stable"], slope=z.get("slope"), task=key, wall_s=wall,
                                  branch=branch_of.get((kind, scene["Ca"], W, z["delta_x"]))))
+        elif spec["task"] == "steady":
+            for p in res["points"]:
+                row = _row(kind, scene, row="zero", delta_x=p["delta_x"], error=p["resolution"],
+                           stable=p["stable"], slope=p["pair_rate"], task=key, wall_s=wall,
+                           branch=branch_of.get((kind, scene["Ca"], p["W"], p["delta_x"])))
+                row["W"] = p["W"]
+                row["scene"] = _scene_json({**scene, "W": p["W"]}, p["delta_x"])
+                rows.append(row)
+            for f in res["folds"]:
+                row = _row(kind, scene, row="fold", delta_x=f["delta_x"],
+                           error=f["delta_x_error"], task=key, wall_s=wall, branch=f["branch"])
+                row["W"] = f["W"]
+                row["scene"] = _scene_json({**scene, "W": f["W"]}, f["delta_x"])
+                rows.append(row)
         elif spec["task"] == "fold":
             row = _row(kind, scene, row="fold", delta_x=res["delta_x"],
                        error=res["delta_x_error"], task=key, wall_s=wall,
@@ -288,6 +346,7 @@ def sweep(specs: list[dict], out: str | os.PathLike, client=None,
     """Run ``specs`` (and, for scans, the fold tasks they lead to) serially or on the Dask
     ``client``, write the table and the diagrams; returns a summary (paths, counts, failures,
     wall time). ``progress(finished, total, failed)`` is called as tasks finish."""
+    from . import stationary
     from .branches import WidthScan
     from .folds import Fold
     from .phase_diagram import PhaseDiagram
@@ -299,9 +358,12 @@ def sweep(specs: list[dict], out: str | os.PathLike, client=None,
     done = runner.run(specs)
     results = [(s, d) for s, d in zip(specs, done, strict=True) if d is not None]
     groups: dict[tuple, list] = {}
+    solved: dict[tuple, list] = {}
     for s, d in results:
         if s["task"] == "scan":
             groups.setdefault(_group(s), []).append((s, d))
+        elif s["task"] == "steady":
+            solved.setdefault(_group(s), []).append((s, d))
     fold_done: list = []
     fspecs: list = []
     if folds and groups:
@@ -318,6 +380,13 @@ def sweep(specs: list[dict], out: str | os.PathLike, client=None,
         dg = PhaseDiagram.from_scans(scans, fl, wall_time_s=wall, scene=group[0][0]["scene"])
         diagrams.append(dg)
         text = json.dumps({**dg.to_dict(), "task_time_s": task_s}, allow_nan=False)
+        (out / diagram_name(kind, Ca)).write_text(text)
+    for (kind, Ca), group in solved.items():
+        dg = stationary.diagram([d["result"] for _, d in group], kind, Ca, wall_time_s=wall,
+                                scene=group[0][0]["scene"])
+        diagrams.append(dg)
+        text = json.dumps({**dg.to_dict(), "task_time_s": sum(d["wall_s"] for _, d in group)},
+                          allow_nan=False)
         (out / diagram_name(kind, Ca)).write_text(text)
     rows = table_rows(results + fold_done, diagrams)
     write_table(out / "sweep.csv", rows)

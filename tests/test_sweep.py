@@ -200,3 +200,43 @@ def test_command_line_sweep_serial(capsys, tmp_path):
     out, err = capsys.readouterr()
     assert "0 tasks computed, 1 reused" in out and err == ""
     assert len(read(tmp_path / "sweep.csv")) == 1
+
+
+def test_newton_sweep_solves_the_diagram_directly(capsys, tmp_path):
+    """``--analysis newton`` on drops (N = 32, Ca = 0.3) at W = 10, 10.5, 11: seeds at the three
+    widths, the branches followed by continuation. The diagram has the fold between W = 10 and
+    10.5 (10.355 at N = 32: test_continuation), a stable branch of short pairs and an unstable
+    one meeting there, every point's pair rate of the sign its stability says, and the fold and
+    the points in sweep.csv; a rerun reuses the three tasks."""
+    from pairflow.app.cli import main
+    from pairflow.solver.phase_diagram import PhaseDiagram
+
+    argv = ["sweep", "--analysis", "newton", "--kind", "drop", "--Ca", "0.3", "--W",
+            "10,10.5,11", "--N", "32", "--dx-max", "8", "--scheduler", "serial", "--quiet",
+            "--out", str(tmp_path)]
+    assert main(argv) == 0
+    out, _ = capsys.readouterr()
+    assert "3 tasks computed" in out
+    dg = PhaseDiagram.from_json((tmp_path / sweep.diagram_name("drop", 0.3)).read_text())
+    assert len(dg.folds) >= 1
+    f = min(dg.folds, key=lambda f: abs(f.W - 10.355))
+    assert abs(f.W - 10.355) < 1e-3 and f.W_error < 1e-4 and f.side == "above"
+    st, un = dg.branches[f.stable_branch], dg.branches[f.unstable_branch]
+    assert st.stable and not un.stable
+    assert min(x for _, x, _ in st.points) < f.delta_x < min(x for _, x, _ in un.points)
+    assert all(w > f.W for w, _, _ in st.points + un.points)
+    assert dg.eigenvalues
+    for e in dg.eigenvalues:
+        assert (e["pair_rate"] < 0) == dg.branches[e["branch"]].stable
+    rows = read(tmp_path / "sweep.csv")
+    assert any(r["row"] == "fold" and abs(float(r["W"]) - f.W) < 1e-9 for r in rows)
+    assert sum(r["row"] == "zero" for r in rows) >= len(dg.eigenvalues)
+    assert main(argv) == 0
+    assert "0 tasks computed, 3 reused" in capsys.readouterr()[0]
+
+
+def test_newton_sweep_needs_two_finite_widths(capsys, tmp_path):
+    from pairflow.app.cli import main
+
+    assert main(["sweep", "--analysis", "newton", "--W", "6", "--out", str(tmp_path)]) == 2
+    assert "needs two or more finite widths, got --W 6" in capsys.readouterr().err
