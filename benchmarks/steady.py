@@ -93,8 +93,8 @@ def _spectrum(p: dict) -> dict:
 
 
 FOLD_LINES = {
-    "vesicle": dict(Ca=CA, Ca_range=(2.0, 200.0), checks=(2.0, 10.0, 100.0, 200.0)),
-    "drop": dict(Ca=0.3, W=10.36, delta_x=3.83, Ca_range=(0.03, 3.0), checks=(0.03, 0.3, 3.0)),
+    "vesicle": dict(Ca=CA, Ca_range=(0.1, 200.0), checks=(0.3, 2.0, 10.0, 100.0, 200.0)),
+    "drop": dict(Ca=0.3, W=10.36, delta_x=3.83, Ca_range=(0.03, 3.0), checks=(0.03, 0.3, 0.65)),
 }
 """The fold lines W_c(Ca) (``--fold-line``): each starts at a fold of its diagram (vesicles: this
 benchmark's Ca = 10 fold, from ``steady.json``; drops: the held-relaxation Ca = 0.3 fold of

@@ -39,6 +39,11 @@ NEWTON_TOL = 1e-7
 """Newton update (in ΔX and W, R; and in ln Ca) below which a fold point has converged."""
 NEWTON_MAX = 8
 """Newton iterations a fold point may take."""
+NOISE_FLOOR = 10.0
+"""|ΔU| (in HELD_TOL·V) at or below which a corrector has converged even if its update has
+not reached NEWTON_TOL: near a turn in Ca the fold line's Jacobian has a small singular value
+(1e-3 against 0.6 for drops at Ca = 0.65) and amplifies the solves' noise into updates of
+~1e-7 that never contract."""
 STEP_START = 0.1
 """First arclength step along the fold line (in (ΔX, W, ln Ca), R and 1)."""
 STEP_MAX = 0.4
@@ -172,9 +177,26 @@ def _columns(anchor: Anchor, q: np.ndarray, cond: Conditions) -> np.ndarray:
     x, W, c = (float(v) for v in q)
     J = np.empty((2, 3))
     J[:, 0] = (cond.G[1], cond.curvature)
-    J[:, 1] = (conditions(cond.centre, x, W + PARAM_STEP, math.exp(c)).G - cond.G) / PARAM_STEP
-    J[:, 2] = (conditions(cond.centre, x, W, math.exp(c + PARAM_STEP)).G - cond.G) / PARAM_STEP
+    for j in (1, 2):
+        for h in (PARAM_STEP, -PARAM_STEP):  # backwards where the forward point has no solve
+            e = np.zeros(3)
+            e[j] = h
+            try:
+                G = conditions(cond.centre, x + e[0], W + e[1], math.exp(c + e[2])).G
+            except (RuntimeError, ValueError):
+                if h < 0:
+                    raise
+                continue
+            J[:, j] = (G - cond.G) / h
+            break
     return J
+
+
+def _settled(cond: Conditions, h: float = steady.PAIR_DX) -> bool:
+    """|G| at the held solves' noise floor (``NOISE_FLOOR``·HELD_TOL·V on ΔU, over h on its
+    slope): further updates are noise amplified by the fold's small singular value."""
+    v = NOISE_FLOOR * HELD_TOL * cond.centre.problem.V
+    return bool(abs(cond.G[0]) <= v and abs(cond.G[1]) <= v / h)
 
 
 def fold_at(anchor: Anchor, delta_x: float, W: float, Ca: float | None = None,
@@ -228,6 +250,10 @@ def _correct(point: FoldLinePoint, J0: np.ndarray, tangent: np.ndarray, ds: floa
         for _ in range(CHORD_MAX):
             cond = conditions(a, q[0], q[1], math.exp(q[2]))
             a = cond.centre
+            if updates and abs(tangent @ (q - qp)) <= NEWTON_TOL and _settled(cond):
+                break
+            if len(updates) > 2 and updates[-1] > 0.5 * updates[-2]:
+                return None, None  # the iteration is not contracting: a shorter step
             Jx = np.array([cond.G[1], cond.curvature])
             if last is not None:
                 # Broyden's update of the W and ln Ca columns from the change of G over the
@@ -244,8 +270,6 @@ def _correct(point: FoldLinePoint, J0: np.ndarray, tangent: np.ndarray, ds: floa
             updates.append(float(np.abs(dq).max()))
             if updates[-1] <= NEWTON_TOL:
                 break
-            if len(updates) > 2 and updates[-1] > 0.5 * updates[-2]:
-                return None, None  # the chord iteration is not contracting: a shorter step
         else:
             return None, None
         new = FoldLinePoint(math.exp(q[2]), float(q[1]), float(q[0]), cond.curvature,

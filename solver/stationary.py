@@ -257,7 +257,7 @@ def diagram(parts: list[dict], kind: str, Ca: float, wall_time_s: float = 0.0,
                               "branch": current.id})
     for b in branches:
         b.points.sort()
-    folds = []
+    folds: list[Fold] = []
     for part in parts:
         for f in part["folds"]:
             a = segment_of.get((f["branch"], f["after"]))
