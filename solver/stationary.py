@@ -50,13 +50,15 @@ def held_problem(sim: Simulation) -> SteadyProblem:
 
 def seed_width(kind: str, W: float, Ca: float, N: int, dx_min: float, dx_max: float,
                step: float = SEED_STEP, dx_start: float | None = None,
-               scene: dict | None = None) -> tuple[list, list]:
+               scene: dict | None = None, should_stop=None, on_sample=None
+               ) -> tuple[list, list]:
     """The stationary pairs at width ``W`` between ``dx_min`` and ``dx_max``: a pair relaxed
     for ``SEED_RELAX`` from ``dx_start``, then held Newton solves on a ΔX grid of ``step``
     marching out from there (each from the last), and a secant (``steady.stationary_point``)
     in every bracket where ΔU changes sign. Returns the seeds and the scan ``(ΔX, ΔU)``;
     samples whose contours cross are left out. ``scene``: further ``Scene`` parameters of the
-    seed run (e.g. ``nu``)."""
+    seed run (e.g. ``nu``); ``should_stop()`` is asked before each held solve (True ends the
+    scan there, with the seeds found so far) and ``on_sample(n)`` told after each."""
     x0 = float(dx_start if dx_start is not None else 0.5 * (dx_min + dx_max))
     sim = Simulation(Scene(**{**(scene or {}), "kind": kind, "W": W, "Ca": Ca, "N": N,
                               "dx0": x0, "scheme": "bdf2", "tol": 1e-5, "dt_max": 1.0}))
@@ -76,6 +78,8 @@ def seed_width(kind: str, W: float, Ca: float, N: int, dx_min: float, dx_max: fl
     for side in (grid[grid >= start], grid[grid < start][::-1]):
         pr, st = problem, first
         for x in side:
+            if should_stop is not None and should_stop():
+                break
             base = problem_about(pr, st, True)
             moved, y = base.moved(-(x - st.delta_x), base.unknowns_at(st))
             nxt = moved.solve(y)
@@ -83,9 +87,13 @@ def seed_width(kind: str, W: float, Ca: float, N: int, dx_min: float, dx_max: fl
                 break
             pr, st = moved, nxt
             samples[float(x)] = (st.delta_u, st, pr)
+            if on_sample is not None:
+                on_sample(len(samples))
     xs = sorted(samples)
     seeds = []
     for a, b in zip(xs, xs[1:], strict=False):
+        if should_stop is not None and should_stop():
+            break
         ua, ub = samples[a][0], samples[b][0]
         if ua * ub > 0 or min(abs(ua), abs(ub)) < DU_RESOLVED:
             continue
@@ -131,6 +139,43 @@ def _on_path(path, W: float, delta_x: float, tol: float = 0.02) -> bool:
                 / np.maximum((d * d).sum(1), 1e-300), 0.0, 1.0)
     dist = np.hypot(a[:, 0] + t * d[:, 0] - W, a[:, 1] + t * d[:, 1] - delta_x)
     return bool(dist.min() < tol * (1 + delta_x))
+
+
+# ---- one width, as the explorer's "Recompute this W" shows it -----------------------------
+
+def width_scan(scene, dx_min: float | None = None, dx_max: float | None = None,
+               should_stop=None, on_sample=None):
+    """The stationary pairs of ``scene`` at its W by held Newton solves (``seed_width`` from
+    ``dx_min``, default ``branches.SCAN_DX_MIN``, to ``dx_max``, default max(10, 2.4 W)), as a
+    ``branches.WidthScan``: the held scan's ΔU(ΔX) as samples (exact to the solver's tolerance:
+    no settling error) and every stationary pair as a zero with its pair rate and stability
+    (``pair_rate``) and its resolution bar 10·tol·V/|rate|."""
+    import time
+
+    from .branches import SCAN_DX_MIN, Sample, WidthScan, Zero
+
+    t0 = time.perf_counter()
+    lo = SCAN_DX_MIN if dx_min is None else float(dx_min)
+    hi = max(10.0, 2.4 * float(scene.W)) if dx_max is None else float(dx_max)
+    extra = {k: v for k, v in scene.to_dict().items() if k in ("nu", "shape")}
+    seeds, scan = seed_width(scene.kind, float(scene.W), float(scene.Ca), int(scene.N), lo, hi,
+                             dx_start=min(hi, max(lo, float(scene.dx0))), scene=extra,
+                             should_stop=should_stop, on_sample=on_sample)
+    zeros = []
+    for sd in seeds:
+        q = sd.point
+        try:
+            rate = pair_rate(q)
+        except RuntimeError:
+            rate = math.nan
+        stable = stability(rate)
+        if stable is None:
+            continue  # not resolved: no stability to show
+        zeros.append(Zero(q.delta_x, 10 * RESIDUAL_TOL * q.problem.V / abs(rate), stable, rate))
+    stopped = "cancelled" if should_stop is not None and should_stop() else None
+    return WidthScan(scene.kind, float(scene.Ca), float(scene.W),
+                     [Sample(x, u, 0.0, 0.0, True) for x, u in scan], zeros,
+                     time.perf_counter() - t0, stopped, scene.to_dict())
 
 
 # ---- a whole diagram: seeded branches, and their PhaseDiagram ------------------------------

@@ -18,7 +18,7 @@ import pytest
 from bokeh.models import Line
 from test_explorer import SMALL, new_page, pause, series_after_pause, small_page, wait_state
 
-from pairflow.app.explorer import diagrams
+from pairflow.app.explorer import diagrams, phase
 from pairflow.app.explorer.diagrams import available, nearest
 from pairflow.app.explorer.page import create_app
 from pairflow.app.explorer.scan import ScanJob
@@ -241,6 +241,7 @@ def test_recompute_overlays_the_scan_of_a_synthetic_evaluator(diagram):
     v = page.phase
     seen = []
     v.status.param.watch(lambda e: seen.append(e.new), ["object"])
+    v.scan_method = "relaxation"
     v.scan_kw = {"xs": [4.0, 6.0, 7.0, 9.0, 10.0], "evaluator": FakeCurve}
     v.recompute_button.clicks += 1
     scan = v.last_scan
@@ -266,6 +267,7 @@ def test_recompute_runs_the_real_scan_on_a_tiny_scene(static):
     page.load_scene_json(Scene(W=6.0, N=32, tol=1e-4, dx0=10.0).to_json())
     v = page.phase
     # three samples far to near, then the refinement of a sign change (~15 s on one core)
+    v.scan_method = "relaxation"
     v.scan_kw = {"xs": [8.0, 10.0, 13.0], "xtol": 0.3}
     v.recompute_button.clicks += 1  # synchronous without a document
     scan = v.last_scan
@@ -280,12 +282,37 @@ def test_recompute_runs_the_real_scan_on_a_tiny_scene(static):
     assert "done, W = 6 R" in v.status.object
 
 
+def test_recompute_solves_the_width_by_newton_by_default(static):
+    """The default "Recompute this W" (``phase.RECOMPUTE_METHOD``): held Newton solves at the
+    scene's width, for a drop pair at W = 11, Ca = 0.3 (N = 32; a few seconds): the stable
+    short pair and the unstable one of the drop diagram (3.048 and 5.793 at N = 32, as the
+    Newton sweep and the continuation tests find them), their pair rates of opposite sign, and
+    exact samples (no settling error)."""
+    page = new_page()
+    page.load_scene_json(Scene(kind="drop", W=11.0, Ca=0.3, N=32, tol=1e-4, dx0=6.0).to_json())
+    v = page.phase
+    assert v.scan_method == "newton"
+    v.scan_kw = {"dx_max": 8.0}
+    v.recompute_button.clicks += 1
+    scan = v.last_scan
+    assert scan is not None and scan.W == 11.0 and scan.kind == "drop"
+    assert [z.stable for z in scan.zeros] == [True, False]
+    assert [z.delta_x for z in scan.zeros] == pytest.approx([3.048, 5.793], abs=0.005)
+    assert scan.zeros[0].slope < 0 < scan.zeros[1].slope
+    assert all(s.error == 0.0 and s.settled for s in scan.samples)
+    assert v.scan_zeros.data["stable"] == [True, False]
+    assert "done, W = 11 R: 2 stationary point(s)" in v.status.object
+    with pytest.raises(ValueError, match="scan method 'bisection'"):
+        v.job.start(page.model.scene(), "bisection")
+
+
 def test_a_second_click_while_a_scan_runs_starts_nothing_and_cancel_ends_it(static):
     page = small_page()
     v = page.phase
     v.job.threaded = True  # as when served; its updates are delivered on the scan's thread
     GatedCurve.gate.clear()
     GatedCurve.made = 0
+    v.scan_method = "relaxation"
     v.scan_kw = {"xs": [4.0, 6.0, 9.0], "evaluator": GatedCurve}
     v.recompute_button.clicks += 1
     v.recompute_button.clicks += 1
@@ -302,8 +329,8 @@ def test_stopping_the_session_stops_the_scan_and_delivers_nothing_more(static):
     updates = []
     job = ScanJob(updates.append, slots=RunSlots(1), threaded=True)
     GatedCurve.gate.clear()
-    assert job.start(Scene(**SMALL), xs=[4.0, 6.0, 9.0], evaluator=GatedCurve)
-    assert not job.start(Scene(**SMALL), xs=[4.0], evaluator=GatedCurve)
+    assert job.start(Scene(**SMALL), "relaxation", xs=[4.0, 6.0, 9.0], evaluator=GatedCurve)
+    assert not job.start(Scene(**SMALL), "relaxation", xs=[4.0], evaluator=GatedCurve)
     deadline = time.monotonic() + 10
     while not updates and time.monotonic() < deadline:
         time.sleep(0.01)
@@ -312,13 +339,13 @@ def test_stopping_the_session_stops_the_scan_and_delivers_nothing_more(static):
     n = len(updates)
     job.stop()
     assert not job.alive and len(updates) == n and job.slots.running == 0
-    assert not job.start(Scene(**SMALL), evaluator=FakeCurve)
+    assert not job.start(Scene(**SMALL), "relaxation", evaluator=FakeCurve)
 
 
 def test_page_stop_stops_the_phase_job_too(static):
     page = small_page()
     page.stop()
-    assert not page.phase.job.start(page.worker.scene, evaluator=FakeCurve)
+    assert not page.phase.job.start(page.worker.scene, "relaxation", evaluator=FakeCurve)
 
 
 def test_a_busy_host_queues_the_threaded_scan_until_a_slot_frees():
@@ -326,7 +353,7 @@ def test_a_busy_host_queues_the_threaded_scan_until_a_slot_frees():
     slots.acquire("someone")
     updates = []
     job = ScanJob(updates.append, slots=slots, threaded=True)
-    assert job.start(Scene(**SMALL), xs=[4.0, 6.0, 9.0], evaluator=FakeCurve)
+    assert job.start(Scene(**SMALL), "relaxation", xs=[4.0, 6.0, 9.0], evaluator=FakeCurve)
     deadline = time.monotonic() + 10
     while not updates and time.monotonic() < deadline:
         time.sleep(0.01)
@@ -405,6 +432,8 @@ def test_phase_diagram_renders_follows_the_run_and_a_click_loads_a_point(phase_u
                                                                           monkeypatch):
     failed = []
     page.on("requestfailed", lambda r: failed.append(r.url))
+    # the session's "Recompute this W" relaxes held pairs, which FakeCurve replaces below
+    monkeypatch.setattr(phase, "RECOMPUTE_METHOD", "relaxation")
     page.goto(phase_url)
     wait_state(page, "s.series > 3")  # the default scene runs (W = 15.25)
     page.get_by_text("Phase diagram", exact=True).first.click()

@@ -51,6 +51,9 @@ __all__ = ["PhaseView"]
 FOLD_COLOUR = "#f2b705"
 CURRENT_COLOUR = "#e7298a"
 TOOLS = "pan,wheel_zoom,box_zoom,reset,save"
+RECOMPUTE_METHOD = "newton"
+""""Recompute this W" solves the steady equations at the width (``scan.SCANS``): seconds, where
+relaxing held pairs takes minutes."""
 
 
 def _minutes(seconds: float) -> str:
@@ -67,6 +70,7 @@ class PhaseView:
         self.model = model
         self.doc = doc
         self.scan_kw: dict = {}
+        self.scan_method = RECOMPUTE_METHOD
         """Extra ``scan_width`` keywords for "Recompute this W" (tests: ``xs``, ``evaluator``)."""
         # named: the browser tests find them in Bokeh's document by name
         self.points = ColumnDataSource(branch_points(None), name="phase_points")
@@ -281,7 +285,7 @@ class PhaseView:
         self.recompute_button.disabled = True
         self.cancel_button.disabled = False
         self.status.object = f"starting the scan at W = {scene.W:g} R …"
-        if not self.job.start(scene, **self.scan_kw):
+        if not self.job.start(scene, self.scan_method, **self.scan_kw):
             self.recompute_button.disabled = self.job.busy
 
     def stop(self, timeout: float = 0.5) -> None:

@@ -1,4 +1,5 @@
-""""Recompute this W" in the background: :func:`solver.branches.scan_width` of the current scene
+""""Recompute this W" in the background: :func:`solver.stationary.width_scan` (or
+:func:`solver.branches.scan_width`) of the current scene
 in a thread (one :class:`ScanJob` per session, holding a run slot like a simulation), its
 progress handed to the document as :class:`ScanUpdate`\\ s.
 
@@ -14,14 +15,19 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from pairflow.solver import branches
+from pairflow.solver import branches, stationary
 from pairflow.solver.branches import WidthScan
 
 from .mailbox import Mailbox
 from .slots import SLOTS, RunSlots
 from .status import ScanState
 
-__all__ = ["ScanJob", "ScanUpdate"]
+__all__ = ["SCANS", "ScanJob", "ScanUpdate"]
+
+SCANS: dict[str, Callable] = {"newton": stationary.width_scan,
+                              "relaxation": branches.scan_width}
+"""The ways to scan one width: the steady equations solved directly (seconds: ~20 s at
+W = 13, Ca = 10, N = 64) or held pairs relaxed in time (minutes), the independent check."""
 
 
 @dataclass
@@ -69,18 +75,22 @@ class ScanJob:
     def alive(self) -> bool:
         return self._thread is not None and self._thread.is_alive()
 
-    def start(self, scene, **scan_kw) -> bool:
-        """Scan ``scene`` at its W (``scan_kw`` go to ``scan_width``); False, doing nothing, if
+    def start(self, scene, method: str = "newton", **scan_kw) -> bool:
+        """Scan ``scene`` at its W, by held Newton solves (``method="newton"``:
+        :func:`solver.stationary.width_scan`) or held relaxations (``"relaxation"``:
+        :func:`solver.branches.scan_width`), ``scan_kw`` going to it; False, doing nothing, if
         a scan is already running or the job is stopped."""
+        if method not in SCANS:
+            raise ValueError(f"scan method {method!r}: expected one of {', '.join(SCANS)}")
         with self._lock:
             if self._busy or self._closed:
                 return False
             self._busy = True
             self._cancel.clear()
         if not self.threaded:
-            self._run(scene, scan_kw)
+            self._run(scene, SCANS[method], scan_kw)
             return True
-        self._thread = threading.Thread(target=self._run, args=(scene, scan_kw),
+        self._thread = threading.Thread(target=self._run, args=(scene, SCANS[method], scan_kw),
                                         name="pairflow-scan", daemon=True)
         self._thread.start()
         return True
@@ -103,7 +113,7 @@ class ScanJob:
         if not self.alive:
             self.slots.release(self)
 
-    def _run(self, scene, scan_kw: dict) -> None:
+    def _run(self, scene, scan: Callable, scan_kw: dict) -> None:
         t0 = time.perf_counter()
         W = scene.W
 
@@ -118,11 +128,10 @@ class ScanJob:
                               message="cancelled while waiting for a run slot")
             else:
                 self._post(update(ScanState.COMPUTING))
-                scan = branches.scan_width(
-                    scene, should_stop=self._cancel.is_set, **scan_kw,
-                    on_sample=lambda n: self._post(update(ScanState.COMPUTING, n)))
+                result = scan(scene, should_stop=self._cancel.is_set, **scan_kw,
+                              on_sample=lambda n: self._post(update(ScanState.COMPUTING, n)))
                 state = ScanState.CANCELLED if self._cancel.is_set() else ScanState.DONE
-                last = update(state, len(scan.samples), scan, scan.stopped or "")
+                last = update(state, len(result.samples), result, result.stopped or "")
         except Exception as exc:  # shown in the page; the session stays usable
             last = update(ScanState.ERROR, message=f"{type(exc).__name__}: {exc}")
         finally:
