@@ -178,6 +178,83 @@ def width_scan(scene, dx_min: float | None = None, dx_max: float | None = None,
                      time.perf_counter() - t0, stopped, scene.to_dict())
 
 
+MARCH_STEP = 0.25
+"""First ΔX step (R) of ``_march``; each next one 1.5× longer, at most ``MARCH_MAX_STEP``."""
+MARCH_MAX_STEP = 2.0
+MARCH_MAX = 40
+"""Held solves ``_march`` may take before it says no stationary pair lies ahead."""
+
+
+def _march(held: SteadyProblem, should_stop=None) -> tuple[SteadyProblem, list]:
+    """Held solves from ``held``'s configuration in the direction the pair moves (dΔX/dt = ΔU)
+    until ΔU changes sign: the held problem at the bracket's end nearer the zero (so that the
+    secant finds the stationary pair the run is heading for, not the nearest by ΔX: between a
+    stable and an unstable pair the secant may jump either way) and the samples."""
+    st = held.solve(tol=0.5 * RESIDUAL_TOL)
+    if not st.converged:
+        raise RuntimeError(f"held solve at ΔX = {st.delta_x:.4f} did not converge "
+                           f"(residual {st.residual:.2e})")
+    samples = [(st.delta_x, st.delta_u)]
+    pr, step = held, MARCH_STEP
+    sign = 1.0 if st.delta_u > 0 else -1.0
+    for _ in range(MARCH_MAX):
+        if abs(st.delta_u) <= 0.5 * RESIDUAL_TOL * pr.V or (should_stop and should_stop()):
+            return pr, samples
+        nxt_pr = problem_about(pr, st, True, shift=-sign * step)  # ΔX = c0 − c1
+        nxt = nxt_pr.solve(nxt_pr.unknowns_at(st), tol=0.5 * RESIDUAL_TOL)
+        if not nxt.converged or curves_cross(*nxt.curves):
+            raise RuntimeError(f"the pair touches, moving from ΔX = {st.delta_x:.4f} towards "
+                               f"{st.delta_x + sign * step:.4f}, before it reaches a stationary "
+                               "state")
+        samples.append((nxt.delta_x, nxt.delta_u))
+        if nxt.delta_u * st.delta_u <= 0:
+            return (nxt_pr if abs(nxt.delta_u) < abs(st.delta_u) else pr), samples
+        pr, st, step = nxt_pr, nxt, min(MARCH_MAX_STEP, 1.5 * step)
+    raise RuntimeError(f"no stationary pair ahead: ΔU keeps its sign from ΔX = "
+                       f"{samples[0][0]:.4f} to {samples[-1][0]:.4f}")
+
+
+def stationary_from(scene, curves, sigmas, area, perimeter, should_stop=None, on_sample=None):
+    """The stationary pair a running pair is heading for, from its shapes (``curves``, tensions
+    ``sigmas``, the run's starting ``area`` and ``perimeter``) at ``scene``'s W and Ca: held
+    solves marching the way ΔX moves until ΔU changes sign (``_march``), then the held-pair
+    secant (``steady.stationary_point``), as a ``branches.WidthScan`` with that one zero (its
+    pair rate, stability and resolution bar) and the held solves as samples.
+    ``should_stop`` and ``on_sample`` are accepted for ``ScanJob`` (the secant takes seconds
+    and is not interrupted). Raises ``RuntimeError`` (saying where) if the secant fails."""
+    import time
+
+    from .branches import Sample, WidthScan, Zero
+    from .curve import Curve
+
+    t0 = time.perf_counter()
+    if len(curves) != 2:
+        raise ValueError(f"a stationary pair needs two particles, got {len(curves)}")
+    pr = SteadyProblem(scene.kind, [c if isinstance(c, Curve) else Curve(np.asarray(c))
+                                    for c in curves], scene.W, scene.Ca, held=True,
+                       sigmas=[np.asarray(s, dtype=float) for s in sigmas],
+                       area=list(area), perimeter=list(perimeter))
+    hint = "run the scene longer (its shapes relax in a few τc) and try again"
+    try:
+        start, marched = _march(pr, should_stop)
+        st, free, samples = stationary_point(start)
+    except RuntimeError as e:
+        raise RuntimeError(f"{e}: {hint}") from None
+    samples = marched + samples
+    if not st.converged:
+        raise RuntimeError(f"the stationary pair near ΔX = {st.delta_x:.4f} did not converge "
+                           f"(residual {st.residual:.2e}): {hint}")
+    point = C.BranchPoint(float(scene.W), st.delta_x, st, free, free.unknowns_at(st))
+    rate = pair_rate(point)
+    stable = stability(rate)
+    zeros = [] if stable is None else [Zero(st.delta_x, 10 * RESIDUAL_TOL * free.V / abs(rate),
+                                            stable, rate)]
+    return WidthScan(scene.kind, float(scene.Ca), float(scene.W),
+                     [Sample(x, u, 0.0, 0.0, True) for x, u in sorted(samples)], zeros,
+                     time.perf_counter() - t0, None if zeros else "the pair rate is not resolved",
+                     scene.to_dict())
+
+
 # ---- a whole diagram: seeded branches, and their PhaseDiagram ------------------------------
 
 def stability(rate: float) -> bool | None:

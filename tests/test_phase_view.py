@@ -306,6 +306,37 @@ def test_recompute_solves_the_width_by_newton_by_default(static):
         v.job.start(page.model.scene(), "bisection")
 
 
+def test_go_to_the_stationary_state_from_the_running_pair(static):
+    """"Go to the stationary state" without a run says so; after a few steps of a pair of
+    circular drops at W = 11, Ca = 0.3 started at ΔX = 4.1 (N = 32), Newton from the run's
+    current shapes lands on the pair it is heading for, the stable short one (3.048, as
+    "Recompute this W" finds it; the unstable 5.793 is as near by ΔX, and a plain secant went
+    there), shown with its stability and pair rate; the run's own state is left alone."""
+    page = new_page()
+    v = page.phase
+    shapes = v.shapes
+    v.shapes = lambda: None  # as before a simulation exists
+    v.stationary_button.clicks += 1
+    assert "No run to start from yet" in v.status.object
+    v.shapes = shapes
+    page.load_scene_json(Scene(kind="drop", shape="circle", W=11.0, Ca=0.3, N=32, tol=1e-4,
+                               dx0=4.1).to_json())
+    page.run_button.clicks += 1
+    page.worker.process(max_steps=5)
+    page.pause_button.clicks += 1  # this page's one run slot goes back to the job
+    page.worker.process(max_steps=1)
+    t = page.worker.sim.state.t
+    x_run = page.worker.sim.delta_x()
+    v.stationary_button.clicks += 1
+    scan = v.last_scan
+    assert scan is not None and len(scan.zeros) == 1, v.status.object
+    z = scan.zeros[0]
+    assert z.stable and z.slope < 0 and abs(z.delta_x - 3.048) < 0.005
+    assert abs(x_run - 3.048) > 0.05  # it went there, the run had not
+    assert "stable, dΔU/dΔX = -" in v.status.object
+    assert page.worker.sim.state.t == t and page.worker.sim.delta_x() == x_run
+
+
 def test_a_second_click_while_a_scan_runs_starts_nothing_and_cancel_ends_it(static):
     page = small_page()
     v = page.phase

@@ -64,6 +64,7 @@ class ExplorerPage:
         self.plots.set_reference(paper_reference(self._scene))
         self._describe(self._scene)
         self.phase = PhaseView(self.model, doc=doc, slots=slots)
+        self.phase.shapes = self._current_shapes
         self.phase.set_scene(self._scene)
         self.layout = self._build_layout()
         self.model.param.watch(self._scene_edited, list(_SCENE_PARAMS))
@@ -81,6 +82,19 @@ class ExplorerPage:
         self.worker.start()
         if self._autorun:
             self.worker.run()
+
+    def _current_shapes(self) -> dict | None:
+        """The running pair's contours (co-moving frame) and tensions, and its starting areas
+        and perimeters, copied from the worker's last state (None before any run)."""
+        sim = self.worker.sim
+        snap = self.worker.snapshot_arrays()
+        if sim is None or "contour_0" not in snap:
+            return None
+        n = len(sim.area0)
+        return {"curves": [snap[f"contour_{i}"] for i in range(n)],
+                "sigmas": [snap[f"tension_{i}"] for i in range(n)],
+                "area": [float(a) for a in sim.area0],
+                "perimeter": [float(p) for p in sim.perimeter0]}
 
     def stop(self) -> None:
         """Stop the worker and a running phase-diagram scan (the session is gone)."""

@@ -70,8 +70,11 @@ class PhaseView:
         self.model = model
         self.doc = doc
         self.scan_kw: dict = {}
+        """Extra keywords for "Recompute this W"'s scan (tests: ``xs``, ``evaluator``)."""
         self.scan_method = RECOMPUTE_METHOD
-        """Extra ``scan_width`` keywords for "Recompute this W" (tests: ``xs``, ``evaluator``)."""
+        self.shapes: Callable[[], dict | None] | None = None
+        """The running pair's shapes for "Go to the stationary state" (``stationary_from``'s
+        keywords), set by the page; None or returning None: no run to start from."""
         # named: the browser tests find them in Bokeh's document by name
         self.points = ColumnDataSource(branch_points(None), name="phase_points")
         self.stable_line = ColumnDataSource(branch_lines(None, True), name="phase_stable_line")
@@ -88,7 +91,10 @@ class PhaseView:
         self.recompute_button = pn.widgets.Button(label="Recompute this W", color="primary",
                                                   width=150)
         self.cancel_button = pn.widgets.Button(label="Cancel", width=80, disabled=True)
+        self.stationary_button = pn.widgets.Button(label="Go to the stationary state",
+                                                   color="primary", width=190)
         self.recompute_button.on_click(lambda e: self.recompute())
+        self.stationary_button.on_click(lambda e: self.go_stationary())
         self.cancel_button.on_click(lambda e: self.job.cancel())
         self.job = ScanJob(self._scan_update, self._schedule, slots, threaded=doc is not None)
         self.shown: DiagramFile | None = None
@@ -104,7 +110,8 @@ class PhaseView:
         self.layout = pn.Column(
             self.caption,
             pn.Row(pn.pane.Bokeh(self.figure),
-                   pn.Column(pn.Row(self.recompute_button, self.cancel_button), self.status,
+                   pn.Column(pn.Row(self.recompute_button, self.stationary_button,
+                                    self.cancel_button), self.status,
                              pn.pane.Bokeh(self.scan_figure))),
             sizing_mode="stretch_width")
 
@@ -269,24 +276,47 @@ class PhaseView:
         self.model.param.update(values)
 
     # ---- "Recompute this W" ------------------------------------------------------------------
-    def recompute(self) -> None:
-        """Start a scan of the current scene at its W (nothing if one runs already)."""
+    def _pair_scene(self):
+        """The current scene if it is a pair in a channel and no job runs, else None (saying
+        why in the status)."""
         scene = self._scene
         if scene is None or self.job.busy:
-            return
+            return None
         if is_unbounded(scene.W):
             self.status.object = ("<span style='color:#b03a2e'>The scene is unbounded (no "
-                                  "W): nothing to recompute on this diagram.</span>")
-            return
+                                  "W): nothing to compute on this diagram.</span>")
+            return None
         if scene.n_particles != 2:
             self.status.object = (f"<span style='color:#b03a2e'>The diagram is for pairs; the "
                                   f"scene has {scene.n_particles} particles.</span>")
-            return
-        self.recompute_button.disabled = True
+            return None
+        return scene
+
+    def _start(self, scene, method: str, what: str, **kw) -> None:
+        self.recompute_button.disabled = self.stationary_button.disabled = True
         self.cancel_button.disabled = False
-        self.status.object = f"starting the scan at W = {scene.W:g} R …"
-        if not self.job.start(scene, self.scan_method, **self.scan_kw):
-            self.recompute_button.disabled = self.job.busy
+        self.status.object = f"starting {what} at W = {scene.W:g} R …"
+        if not self.job.start(scene, method, **kw):
+            self.recompute_button.disabled = self.stationary_button.disabled = self.job.busy
+
+    def recompute(self) -> None:
+        """Start a scan of the current scene at its W (nothing if one runs already)."""
+        scene = self._pair_scene()
+        if scene is not None:
+            self._start(scene, self.scan_method, "the scan", **self.scan_kw)
+
+    def go_stationary(self) -> None:
+        """Start Newton from the running pair's current shapes: the stationary pair it leads
+        to, shown as a recomputed point with its stability (nothing if a job runs)."""
+        scene = self._pair_scene()
+        if scene is None:
+            return
+        shapes = self.shapes() if self.shapes is not None else None
+        if not shapes:
+            self.status.object = ("<span style='color:#b03a2e'>No run to start from yet: press "
+                                  "Run or Step first.</span>")
+            return
+        self._start(scene, "stationary", "Newton from the current shapes", **shapes)
 
     def stop(self, timeout: float = 0.5) -> None:
         """End a running scan (session destroyed). Called on the server's event loop: it waits
@@ -295,7 +325,7 @@ class PhaseView:
         self.job.stop(timeout)
 
     def _scan_update(self, u: ScanUpdate) -> None:
-        self.recompute_button.disabled = u.busy
+        self.recompute_button.disabled = self.stationary_button.disabled = u.busy
         self.cancel_button.disabled = not u.busy
         W = f"W = {u.W:g} R"
         if u.state == ScanState.QUEUED:
@@ -312,6 +342,10 @@ class PhaseView:
             head = u.state.value  # done or cancelled
             text = (f"{head}, {W}: {zeros} stationary point(s) from {u.samples} samples in "
                     f"{u.elapsed:.0f} s")
+            if u.scan is not None and u.scan.zeros:
+                text += ": " + ", ".join(
+                    f"ΔX = {z.delta_x:.4g} R ({'stable' if z.stable else 'unstable'}, "
+                    f"dΔU/dΔX = {z.slope:.2e} /τc)" for z in u.scan.zeros)
             if u.message and u.message != "interrupted":
                 text += f" (the scan ended early {html.escape(u.message)})"
         self.status.object = text

@@ -25,9 +25,11 @@ from .status import ScanState
 __all__ = ["SCANS", "ScanJob", "ScanUpdate"]
 
 SCANS: dict[str, Callable] = {"newton": stationary.width_scan,
-                              "relaxation": branches.scan_width}
-"""The ways to scan one width: the steady equations solved directly (seconds: ~20 s at
-W = 13, Ca = 10, N = 64) or held pairs relaxed in time (minutes), the independent check."""
+                              "relaxation": branches.scan_width,
+                              "stationary": stationary.stationary_from}
+"""What a job computes at one width: all its stationary pairs by the steady equations solved
+directly (``newton``) or by held pairs relaxed in time (``relaxation``, the independent check),
+or the one nearest the running pair's shapes (``stationary``: "Go to the stationary state")."""
 
 
 @dataclass
