@@ -186,6 +186,28 @@ def test_caption_says_when_the_ca_differs_and_when_no_diagram_matches(diagram):
     assert len(page.phase.points.data["W"]) == 0 and len(page.phase.folds.data["W"]) == 0
 
 
+def test_the_fold_line_view_draws_the_diagrams_line_and_marks_the_scene(static):
+    """A diagram with a ``fold_line`` (kept through its JSON) is drawn in the fold-line figure
+    in increasing Ca, the running scene's (Ca, W) marked and moved with it; a diagram without
+    one draws nothing there and the caption says so."""
+    d = synthetic()
+    d.fold_line = [{"Ca": 20.0, "W": 8.8, "delta_x": 4.0}, {"Ca": 5.0, "W": 9.2, "delta_x": 4.2},
+                   {"Ca": 10.0, "W": 9.0, "delta_x": 4.1}]
+    write(static, d)
+    write(static, synthetic("drop", 0.3))
+    page = new_page()
+    v = page.phase
+    assert list(v.fold_line.data["Ca"]) == [5.0, 10.0, 20.0]
+    assert list(v.fold_line.data["W"]) == [9.2, 9.0, 8.8]
+    assert "fold line (below right) is the fold followed in Ca from 5 to 20" in v.caption.object
+    assert v.fold_scene.data == {"Ca": [page.model.Ca], "W": [page.model.W]}
+    page.model.W = 11.0
+    assert v.fold_scene.data["W"] == [11.0]
+    page.model.kind = "drop"
+    assert len(v.fold_line.data["Ca"]) == 0
+    assert "This diagram has no fold line." in v.caption.object
+
+
 def test_an_empty_directory_says_no_precomputed_diagram(static):
     page = new_page()
     assert "no precomputed diagram for vesicle, Ca = 10" in page.phase.caption.object

@@ -136,6 +136,14 @@ def branch_lines(d: PhaseDiagram | None, stable: bool) -> dict:
     return {"W": np.array(xs, dtype=float), "delta_x": np.array(ys, dtype=float)}
 
 
+def fold_line_points(d: PhaseDiagram | None) -> dict:
+    """The diagram's fold followed in Ca (``PhaseDiagram.fold_line``), in increasing Ca."""
+    rows = [] if d is None else sorted(d.fold_line, key=lambda r: r["Ca"])
+    return {"Ca": np.array([r["Ca"] for r in rows], dtype=float),
+            "W": np.array([r["W"] for r in rows], dtype=float),
+            "delta_x": np.array([r["delta_x"] for r in rows], dtype=float)}
+
+
 def fold_points(d: PhaseDiagram | None) -> dict:
     folds = [] if d is None else d.folds
     W = np.array([f.W for f in folds], dtype=float)

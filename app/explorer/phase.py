@@ -36,6 +36,7 @@ from .diagrams import (
     available,
     branch_lines,
     branch_points,
+    fold_line_points,
     fold_points,
     nearest,
     sample_points,
@@ -84,8 +85,11 @@ class PhaseView:
         self.current = ColumnDataSource({"W": [], "delta_x": []}, name="phase_current")
         self.scan_zeros = ColumnDataSource(zero_points(None), name="phase_scan_zeros")
         self.scan_samples = ColumnDataSource(sample_points(None), name="phase_scan_samples")
+        self.fold_line = ColumnDataSource(fold_line_points(None), name="phase_fold_line")
+        self.fold_scene = ColumnDataSource({"Ca": [], "W": []}, name="phase_fold_scene")
         self.figure = self._diagram_figure()
         self.scan_figure = self._scan_figure()
+        self.fold_line_figure = self._fold_line_figure()
         self.caption = pn.pane.HTML("", sizing_mode="stretch_width")
         self.status = pn.pane.HTML("", sizing_mode="stretch_width", min_height=20)
         self.recompute_button = pn.widgets.Button(label="Recompute this W", color="primary",
@@ -112,7 +116,8 @@ class PhaseView:
             pn.Row(pn.pane.Bokeh(self.figure),
                    pn.Column(pn.Row(self.recompute_button, self.stationary_button,
                                     self.cancel_button), self.status,
-                             pn.pane.Bokeh(self.scan_figure))),
+                             pn.pane.Bokeh(self.scan_figure),
+                             pn.pane.Bokeh(self.fold_line_figure))),
             sizing_mode="stretch_width")
 
     # ---- figures -----------------------------------------------------------------------------
@@ -169,6 +174,19 @@ class PhaseView:
             ("settled", "@settled")]))
         return p
 
+    def _fold_line_figure(self):
+        p = figure(height=260, width=380, tools=TOOLS, x_axis_type="log",
+                   title="The fold line W_c(Ca) (continuation)", x_axis_label="Ca",
+                   y_axis_label="W_c (R)")
+        r = p.line("Ca", "W", source=self.fold_line, color=FOLD_COLOUR, line_width=2)
+        p.scatter("Ca", "W", source=self.fold_scene, marker="circle", size=11,
+                  fill_color=CURRENT_COLOUR, line_color="white", legend_label="this scene")
+        p.add_tools(HoverTool(renderers=[r], tooltips=[
+            ("Ca", "@Ca{0.000}"), ("W_c", "@W{0.0000} R"),
+            ("ΔX at the fold", "@delta_x{0.000} R")]))
+        p.legend.location = "bottom_left"
+        return p
+
     # ---- the scene and its diagram (document thread) ----------------------------------------
     def set_scene(self, scene) -> None:
         """Show the diagram of ``scene``'s (kind, Ca); say whether its W can be placed."""
@@ -185,6 +203,8 @@ class PhaseView:
                           "placed on the diagram." if unbounded else "")
         if unbounded:
             self._set_point(None, None)
+        self.fold_scene.data = {"Ca": [float(scene.Ca)] if not unbounded else [],
+                                "W": [float(scene.W)] if not unbounded else []}
         self._render_caption()
 
     def refresh(self) -> None:
@@ -197,6 +217,7 @@ class PhaseView:
         self.stable_line.data = branch_lines(d, True)
         self.unstable_line.data = branch_lines(d, False)
         self.folds.data = fold_points(d)
+        self.fold_line.data = fold_line_points(d)
         self._diagram_note = self._describe()
         self._render_caption()
 
@@ -230,6 +251,14 @@ class PhaseView:
                 text += f" (The scene's ν = {nu:g} differs.)"
             text += (" Solid: stable, dashed: unstable, stars: folds; click a point to run that "
                      "scene from ΔX_init = its ΔX.")
+            if d.fold_line:
+                cas = [r["Ca"] for r in d.fold_line]
+                text += (f" The fold line (below right) is the fold followed in Ca from "
+                         f"{min(cas):.3g} to {max(cas):.3g}, the pink dot this scene: where the "
+                         "diagram's folds open above their W (as here), the short stable pair "
+                         "and its unstable partner exist only above the line.")
+            else:
+                text += " This diagram has no fold line."
         if bad:
             text += (" <span style='color:#b03a2e'>Unreadable: "
                      + html.escape("; ".join(bad)) + "</span>")
