@@ -100,9 +100,10 @@ FOLD_LINES = {
 benchmark's Ca = 10 fold, from ``steady.json``; drops: the held-relaxation Ca = 0.3 fold of
 README's "Phase diagrams", W = 10.36, ΔX = 3.83) and is followed both ways in Ca over
 ``Ca_range``; at the Ca of ``checks`` (the nearest point of the line) the fold is solved again at
-N = 96. Drops from Ca = 0.03, where the pair's ΔU is ~1e-3 of its Ca = 0.3 value and the shapes
-~circles, to 3, ten times the diagram's Ca: beyond Ca ~ 1 a 2D drop of viscosity ratio 1
-elongates along the flow and its ends need more than N = 64 nodes."""
+N = 96. Vesicles below the issue's Ca = 2, to where the line ends (near Ca = 0.107). Drops from
+Ca = 0.03, where the line is flat (dW_c/d ln Ca = −0.001: its Ca → 0 limit; the fold's ΔU''
+falls as ~Ca²) up: steady drop shapes stop converging near Ca = 0.65 (a single drop at W = 15:
+between 0.65 and 0.66 at N = 64, 0.63 and 0.65 at N = 96), so 3 is never reached."""
 
 
 def _fold_start(kind: str, spec: dict, fold: dict | None) -> FL.FoldLinePoint:
@@ -166,14 +167,15 @@ def _fold_line_part(task: tuple) -> dict:
 
 def fold_lines(fold: dict | None, workers: int) -> dict:
     """Both kinds' fold lines, each direction in its own process; per kind the points in
-    increasing Ca, the turns, why each side stopped and the N = 96 checks."""
+    continuation order (the down side reversed, then the up side), the turns, why each side
+    stopped and the N = 96 checks."""
     tasks = [(k, d, fold) for k in FOLD_LINES for d in (-1.0, 1.0)]
     with mp.get_context("fork").Pool(workers) as pool:
         parts = pool.map(_fold_line_part, tasks)
     out = {}
     for k in FOLD_LINES:
         down, up = (q for q in parts if q["kind"] == k)
-        pts = sorted(down["points"][1:] + up["points"], key=lambda r: r["Ca"])
+        pts = down["points"][::-1] + up["points"][1:]  # continuation order, Ca rising at Ca0
         out[k] = {"points": pts, "turns": down.get("turns", []) + up.get("turns", []),
                   "stopped": {"down": down.get("stopped", down.get("failed")),
                               "up": up.get("stopped", up.get("failed"))},
@@ -183,15 +185,74 @@ def fold_lines(fold: dict | None, workers: int) -> dict:
     return out
 
 
+FINE_LINE = dict(Ca_max=250.0, N=96, check_N=128, check_Ca=180.0)
+"""``--fold-line-fine``: the vesicle line from the Ca = 10 fold upwards again at N = 96 (where
+the N = 64 line drifts from its N = 96 checks: 0.15 at Ca = 94, 0.50 at 181), and that line
+checked at N = 128 near ``check_Ca``."""
+
+
+def fine_line(fold: dict | None) -> dict:
+    t0 = time.perf_counter()
+    spec = FOLD_LINES["vesicle"]
+    start64 = _fold_start("vesicle", spec, fold)
+    start = FL.fold_at(start64.anchor.resampled(FINE_LINE["N"]), start64.delta_x, start64.W)
+    line = FL.follow_fold_line(start, 1.0, spec["Ca"], FINE_LINE["Ca_max"])
+    p = min(line.points, key=lambda q: abs(math.log(q.Ca / FINE_LINE["check_Ca"])))
+    t1 = time.perf_counter()
+    try:
+        f = FL.fold_at(p.anchor.resampled(FINE_LINE["check_N"]), p.delta_x, p.W)
+        check = {"Ca": p.Ca, "N96": [p.W, p.delta_x], "N128": [f.W, f.delta_x],
+                 "W_difference": f.W - p.W, "wall_s": time.perf_counter() - t1}
+    except RuntimeError as e:
+        check = {"Ca": p.Ca, "N96": [p.W, p.delta_x], "failed": str(e)}
+    return {"N": FINE_LINE["N"], "points": [_fold_record(q) for q in line.points],
+            "turns": [line.points[i].Ca for i in line.turns], "stopped": line.stopped,
+            "check": check, "wall_s": time.perf_counter() - t0,
+            "peak_rss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
+
+
+def best_fold_lines(out: dict) -> dict:
+    """Per kind the fold line to show: the N = 64 line, and for vesicles above Ca = 10 the
+    N = 96 one where ``--fold-line-fine`` has run (N = 64 drifts there); each point with its N."""
+    lines = {}
+    for kind, line in out.get("fold_lines", {}).items():
+        pts = [{"Ca": r["Ca"], "W": r["W"], "delta_x": r["delta_x"], "N": N}
+               for r in line["points"]]
+        fine = out.get("fold_line_fine")
+        if kind == "vesicle" and fine:
+            top = min(r["Ca"] for r in fine["points"])
+            pts = [r for r in pts if r["Ca"] <= top] + [
+                {"Ca": r["Ca"], "W": r["W"], "delta_x": r["delta_x"], "N": fine["N"]}
+                for r in fine["points"] if r["Ca"] > top]
+        lines[kind] = pts
+    return lines
+
+
+def attach_static(out: dict) -> list[str]:
+    """Write each kind's fold line (``best_fold_lines``) into the precomputed diagrams of that
+    kind in ``static/`` (their ``fold_line``, which the explorer draws); returns the files."""
+    from pairflow.solver.phase_diagram import PhaseDiagram
+
+    lines, done = best_fold_lines(out), []
+    for path in sorted((ROOT / "static").glob("phase_diagram_*.json")):
+        raw = json.loads(path.read_text())
+        d = PhaseDiagram.from_dict(raw)
+        if d.kind in lines:
+            raw["fold_line"] = lines[d.kind]
+            path.write_text(json.dumps(raw, allow_nan=False))
+            done.append(path.name)
+    return done
+
+
 RELAXATION_FOLDS = {"vesicle": [(10.0, 12.082, 0.008, "held relaxation, N = 64"),
                                  (100.0, 11.36, 0.02, "held relaxation, N = 96")],
                     "drop": [(0.3, 10.36, 0.02, "held relaxation, N = 64")]}
 """The held-relaxation folds of phase_diagram.json (README, "Phase diagrams"), for the plot."""
 
 
-def plot_fold_line(lines: dict, html: Path, png: Path) -> None:
-    """W_c against Ca (log) per kind: the followed line, its N = 96 checks and the
-    held-relaxation folds."""
+def plot_fold_line(lines: dict, html: Path, png: Path, fine: dict | None = None) -> None:
+    """W_c against Ca (log) per kind: the followed line, its N = 96 checks, the vesicles'
+    N = 96 line above Ca = 10 (``fine``) and the held-relaxation folds."""
     from bokeh.layouts import row
     from bokeh.plotting import figure
     from work_precision import save_page
@@ -204,6 +265,10 @@ def plot_fold_line(lines: dict, html: Path, png: Path) -> None:
         p.line([r["Ca"] for r in pts], [r["W"] for r in pts], color="navy",
                legend_label="followed in Ca, N = 64")
         p.scatter([r["Ca"] for r in pts], [r["W"] for r in pts], color="navy", size=4)
+        if kind == "vesicle" and fine is not None:
+            fp = fine["points"]
+            p.line([r["Ca"] for r in fp], [r["W"] for r in fp], color="darkorange",
+                   line_dash="dashed", legend_label=f"followed at N = {fine['N']}")
         ok = [c for c in line["checks"] if "N96" in c]
         if ok:
             p.scatter([c["Ca"] for c in ok], [c["N96"][0] for c in ok], marker="triangle",
@@ -292,6 +357,11 @@ def main(argv=None):
     ap.add_argument("--skip-relaxation", action="store_true")
     ap.add_argument("--fold-line", action="store_true",
                     help="compute the fold line W_c(Ca) into an existing --out (only that)")
+    ap.add_argument("--fold-line-fine", action="store_true",
+                    help="the vesicle fold line above Ca = 10 at N = 96, checked at N = 128, "
+                         "into an existing --out (only that)")
+    ap.add_argument("--attach-static", action="store_true",
+                    help="write the fold lines of an existing --out into static/'s diagrams")
     ap.add_argument("--reprocess", action="store_true",
                     help="recompute the comparison and the fold choice of an existing --out "
                          "(no solves)")
@@ -313,6 +383,20 @@ def main(argv=None):
         print(json.dumps({k: {"stopped": v["stopped"], "turns": v["turns"], "checks": v["checks"],
                               "points": len(v["points"]), "wall_s": v["wall_s"]}
                           for k, v in lines.items()}, indent=1))
+        return
+    if args.fold_line_fine:
+        out = json.loads(args.out.read_text())
+        out["fold_line_fine"] = fine_line(out.get("fold"))
+        args.out.write_text(json.dumps(out, indent=1, default=float))
+        if "fold_lines" in out:
+            plot_fold_line(out["fold_lines"], args.out.with_name("fold_line.html"),
+                           args.out.with_name("fold_line.png"), out["fold_line_fine"])
+        print(json.dumps({k: v for k, v in out["fold_line_fine"].items() if k != "points"},
+                         indent=1))
+        print("fold lines written into", attach_static(out))
+        return
+    if args.attach_static:
+        print("fold lines written into", attach_static(json.loads(args.out.read_text())))
         return
     if args.reprocess:
         out = json.loads(args.out.read_text())
