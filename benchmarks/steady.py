@@ -278,7 +278,7 @@ def plot_fold_line(lines: dict, html: Path, png: Path, fine: dict | None = None)
                   color="firebrick", size=9, legend_label="held relaxation")
         p.segment([c for c, *_ in rel], [w - e for _, w, e, _ in rel], [c for c, *_ in rel],
                   [w + e for _, w, e, _ in rel], color="firebrick")
-        p.legend.location = "bottom_left"
+        p.legend.location = "bottom_right" if kind == "vesicle" else "top_left"
         figs.append(p)
     save_page(row(*figs), "pairflow fold lines", html, png, 1080, 460)
 
@@ -361,7 +361,8 @@ def main(argv=None):
                     help="the vesicle fold line above Ca = 10 at N = 96, checked at N = 128, "
                          "into an existing --out (only that)")
     ap.add_argument("--attach-static", action="store_true",
-                    help="write the fold lines of an existing --out into static/'s diagrams")
+                    help="write the fold lines of an existing --out into static/'s diagrams "
+                         "and plot them again")
     ap.add_argument("--reprocess", action="store_true",
                     help="recompute the comparison and the fold choice of an existing --out "
                          "(no solves)")
@@ -396,7 +397,10 @@ def main(argv=None):
         print("fold lines written into", attach_static(out))
         return
     if args.attach_static:
-        print("fold lines written into", attach_static(json.loads(args.out.read_text())))
+        out = json.loads(args.out.read_text())
+        print("fold lines written into", attach_static(out))
+        plot_fold_line(out["fold_lines"], args.out.with_name("fold_line.html"),
+                       args.out.with_name("fold_line.png"), out.get("fold_line_fine"))
         return
     if args.reprocess:
         out = json.loads(args.out.read_text())
