@@ -270,6 +270,29 @@ def _pack(q: C.BranchPoint) -> dict:
             "perimeter": list(q.problem.perimeter0)}
 
 
+DOUBLE_ZERO_STEP = 0.3
+"""Largest Newton step (R) of the double-zero fallback for a fold ``refine_fold`` missed."""
+
+
+def _double_zero(point: C.BranchPoint) -> C.FoldPoint | None:
+    """The fold nearest a branch point by ``fold_line.fold_at`` (Newton on ΔU = ∂ΔU/∂ΔX = 0 in
+    (ΔX, W) from the point's shapes held there), as a ``FoldPoint`` whose errors are
+    Newton's last update; None if it does not converge or lands farther than 1 R away."""
+    from . import fold_line as FL
+
+    try:
+        pr, y = C.rebased(point.problem, point.state, held=True)
+        st = pr.solve(y, tol=FL.HELD_TOL)
+        if not st.converged:
+            return None
+        f = FL.fold_at(FL.Anchor(pr, st), point.delta_x, point.W, max_step=DOUBLE_ZERO_STEP)
+    except (RuntimeError, ValueError):
+        return None
+    if math.hypot(f.W - point.W, f.delta_x - point.delta_x) > 1.0:
+        return None
+    return C.FoldPoint(f.W, f.delta_x, f.updates[-1], [point], f.updates[-1])
+
+
 def seeded_branches(kind: str, W: float, Ca: float, N: int, widths, *, dx_min: float,
                     dx_max: float, dx_start: float | None = None, directions=(-1.0, 1.0),
                     scene: dict | None = None, keep_states: bool = False,
@@ -313,9 +336,14 @@ def seeded_branches(kind: str, W: float, Ca: float, N: int, widths, *, dx_min: f
         for k in br.folds:
             f = C.refine_fold(br, k)
             if f is None:
-                notes.append(f"{name}:{b}: the turn at W = {br.points[k].W:.4f} was a wiggle of "
-                             "the coarse steps (no turning point in the fine pass)")
-                continue
+                f = _double_zero(br.points[k])
+                if f is None:
+                    notes.append(f"{name}:{b}: the turn at W = {br.points[k].W:.4f} was a "
+                                 "wiggle of the coarse steps (no turning point in the fine "
+                                 "pass, no double zero of ΔU near it)")
+                    continue
+                notes.append(f"{name}:{b}: the turn at W = {br.points[k].W:.4f} was not "
+                             "bracketed by refine_fold's passes; solved as a double zero of ΔU")
             after = max((j for j, (i, _, _) in enumerate(br.crossings) if i < k), default=-1)
             folds.append({"W": f.W, "W_error": f.W_error, "delta_x": f.delta_x,
                           "delta_x_error": f.delta_x_error, "branch": f"{name}:{b}",

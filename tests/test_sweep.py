@@ -230,6 +230,12 @@ def test_newton_sweep_solves_the_diagram_directly(capsys, tmp_path):
         assert (e["pair_rate"] < 0) == dg.branches[e["branch"]].stable
     rows = read(tmp_path / "sweep.csv")
     assert any(r["row"] == "fold" and abs(float(r["W"]) - f.W) < 1e-9 for r in rows)
+    # both seeds whose branches pass the fold give it (from W = 11, refine_fold's passes do not
+    # bracket it at N = 32 and the double zero of ΔU is solved instead), to 1e-4, and the
+    # diagram keeps it once
+    fold_rows = [float(r["W"]) for r in rows if r["row"] == "fold"]
+    assert len(fold_rows) >= 2 and max(fold_rows) - min(fold_rows) <= 1e-4
+    assert sum(abs(g.W - f.W) < 1e-3 for g in dg.folds) == 1
     assert sum(r["row"] == "zero" for r in rows) >= len(dg.eigenvalues)
     assert main(argv) == 0
     assert "0 tasks computed, 3 reused" in capsys.readouterr()[0]
