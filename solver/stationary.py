@@ -17,6 +17,7 @@ from .intersections import curves_cross
 from .scene import Scene
 from .simulation import Simulation
 from .steady import RESIDUAL_TOL, SteadyProblem, SteadyState, problem_about, stationary_point
+from .steady import pair_rate as steady_pair_rate
 
 SEED_RELAX = 5.0
 """τc of free relaxation that gives a held scan its first shapes (parachutes form in ~2 τc at
@@ -105,10 +106,9 @@ def seed_width(kind: str, W: float, Ca: float, N: int, dx_min: float, dx_max: fl
     return seeds, [(x, samples[x][0]) for x in xs]
 
 
-def pair_rate(point: C.BranchPoint, h: float = C.GRADIENT_STEP) -> float:
-    """dΔU/dΔX at a stationary point (ΔU = 0 there) from one held solve at ΔX + h: negative is
-    stable (a larger ΔX makes the pair close up again)."""
-    return C.held_du(point, point.W, point.delta_x + h) / h
+def pair_rate(point: C.BranchPoint) -> float:
+    """dΔU/dΔX at a branch point (``steady.pair_rate``: central, ±``steady.PAIR_DX``)."""
+    return steady_pair_rate(point.problem, point.state)
 
 
 def follow_seeds(seeds: list[Seed], directions: list[float], widths, W_min: float,

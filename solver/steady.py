@@ -765,22 +765,27 @@ def shape_spectrum(problem: SteadyProblem, state: SteadyState) -> tuple[np.ndarr
     return lam, weight
 
 
+def pair_rate(problem: SteadyProblem, state: SteadyState, h: float = PAIR_DX) -> float:
+    """The pair mode's rate dΔU/dΔX (1/τc) at the stationary pair ``state``: held solves at
+    ΔX ± ``h`` from its shapes, central difference (negative: stable, a larger ΔX closes up
+    again). Raises ``RuntimeError`` if a held solve does not converge."""
+    du = []
+    for sgn in (1.0, -1.0):
+        held = problem_about(problem, state, True, shift=-sgn * h)  # ΔX = c0 − c1
+        st = held.solve()
+        if not st.converged:
+            raise RuntimeError(f"held solve at ΔX = {st.delta_x:.4f} did not converge "
+                               f"(residual {st.residual:.2e})")
+        du.append(st.delta_u)
+    return (du[0] - du[1]) / (2.0 * h)
+
+
 def eigenvalues(problem: SteadyProblem, state: SteadyState, count: int = 6) -> Spectrum:
     """The stability of the stationary ``state`` (``Spectrum``): the resolved shape modes of
     ``shape_spectrum`` and, for a pair, the pair mode's rate from two held solves at
     ΔX ± ``PAIR_DX``."""
     lam, weight = shape_spectrum(problem, state)
     grid = weight > 0.5
-    rate = math.nan
-    if problem.layout.n == 2:
-        du = []
-        for sgn in (1.0, -1.0):
-            held = problem_about(problem, state, True, shift=-sgn * PAIR_DX)
-            st = held.solve()
-            if not st.converged:
-                raise RuntimeError(f"held solve at ΔX = {st.delta_x:.4f} did not converge "
-                                   f"(residual {st.residual:.2e})")
-            du.append(st.delta_u)
-        rate = (du[0] - du[1]) / (2.0 * PAIR_DX)
+    rate = pair_rate(problem, state) if problem.layout.n == 2 else math.nan
     return Spectrum(lam[~grid][:count], rate, int(grid.sum()),
                     float(lam[grid].real.max()) if grid.any() else -math.inf)
