@@ -32,7 +32,9 @@ from .steady import SteadyProblem, SteadyState
 
 HELD_TOL = 1e-10
 """Residual of the held solves behind G: their ΔU noise (~HELD_TOL·V) over the difference
-step enters G2 and the curvature ΔU''; at 1e-9 the curvature moved by ~5 %."""
+step enters G2 and the curvature ΔU''. Measured at the Ca = 10 fold from a pair held 0.3 R and
+0.2 R away: G and ΔU'' identical to all digits at 1e-11, 1e-10 and 1e-9 (Newton lands far below
+the tolerance); at 1e-8 ΔU'' moved by 7e-4 relative and G2 by 2.8e-7. 1e-10 keeps a margin."""
 PARAM_STEP = 0.01
 """Forward-difference step of the W (R) and ln Ca columns of the Jacobian."""
 NEWTON_TOL = 1e-7
