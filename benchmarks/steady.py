@@ -284,8 +284,12 @@ def plot_fold_line(lines: dict, html: Path, png: Path, fine: dict | None = None)
 
 
 def _relaxation(workers: int) -> dict:
+    import shutil
+
     import phase_diagram as PD
-    r = PD.run_part("ca10", PD.PARTS["ca10"], ROOT / "runs" / "steady_relaxation", workers)
+    work = ROOT / "runs" / "steady_relaxation"
+    shutil.rmtree(work, ignore_errors=True)  # a resumed sweep reuses its tasks: not a timing
+    r = PD.run_part("ca10", PD.PARTS["ca10"], work, workers)
     d = r["summary"]["diagram_objects"][0]
     zeros = [{"W": s.W, "delta_x": z.delta_x, "error": z.error, "stable": z.stable,
               "slope": z.slope} for s in d.scans for z in s.zeros]
