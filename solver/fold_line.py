@@ -109,8 +109,9 @@ def held_at(anchor: Anchor, delta_x: float, W: float, Ca: float,
     if not (math.isfinite(Ca) and Ca > 0.0):
         raise ValueError(f"Ca = {Ca} must be positive and finite")
     a = anchor
-    curves = list(a.state.curves)
-    curves[1] = curves[1].translated((-(delta_x - a.delta_x), 0.0))
+    pr = steady.problem_about(a.problem, a.state, True, shift=-(delta_x - a.delta_x), W=W,
+                              Ca=Ca)
+    curves = pr.refs
     reach = max(float(np.abs(c.nodes[:, 1]).max()) for c in curves)
     if reach >= 0.5 * W:
         raise ValueError(f"W = {W:.4g} is too narrow for these shapes: they reach |y| = "
@@ -118,9 +119,6 @@ def held_at(anchor: Anchor, delta_x: float, W: float, Ca: float,
     if curves_cross(curves[0], curves[1]):
         raise ValueError(f"the contours overlap when held at ΔX = {delta_x:.4f}: hold them "
                          "farther apart")
-    pr = SteadyProblem(a.problem.kind, curves, W, Ca, held=True, sigmas=a.state.sigmas,
-                       kernel_tol=a.problem.greens.tol, area=list(a.problem.area0),
-                       perimeter=list(a.problem.perimeter0))
     y = pr.unknowns_at(a.state)
     L = pr.layout
     for p in range(L.n):

@@ -106,6 +106,14 @@ def seed_width(kind: str, W: float, Ca: float, N: int, dx_min: float, dx_max: fl
     return seeds, [(x, samples[x][0]) for x in xs]
 
 
+def resolution(problem: SteadyProblem, rate: float) -> float | None:
+    """The ΔX bar a converged solve leaves a stationary pair with: the ΔU the residual
+    tolerance leaves (10·tol·V) over the pair rate; None where the rate is not resolved."""
+    if not math.isfinite(rate) or rate == 0.0:
+        return None
+    return 10 * RESIDUAL_TOL * problem.V / abs(rate)
+
+
 def pair_rate(point: C.BranchPoint) -> float:
     """dΔU/dΔX at a branch point (``steady.pair_rate``: central, ±``steady.PAIR_DX``)."""
     return steady_pair_rate(point.problem, point.state)
@@ -171,7 +179,7 @@ def width_scan(scene, dx_min: float | None = None, dx_max: float | None = None,
         stable = stability(rate)
         if stable is None:
             continue  # not resolved: no stability to show
-        zeros.append(Zero(q.delta_x, 10 * RESIDUAL_TOL * q.problem.V / abs(rate), stable, rate))
+        zeros.append(Zero(q.delta_x, resolution(q.problem, rate) or math.inf, stable, rate))
     stopped = "cancelled" if should_stop is not None and should_stop() else None
     return WidthScan(scene.kind, float(scene.Ca), float(scene.W),
                      [Sample(x, u, 0.0, 0.0, True) for x, u in scan], zeros,
@@ -247,8 +255,8 @@ def stationary_from(scene, curves, sigmas, area, perimeter, should_stop=None, on
     point = C.BranchPoint(float(scene.W), st.delta_x, st, free, free.unknowns_at(st))
     rate = pair_rate(point)
     stable = stability(rate)
-    zeros = [] if stable is None else [Zero(st.delta_x, 10 * RESIDUAL_TOL * free.V / abs(rate),
-                                            stable, rate)]
+    zeros = [] if stable is None else [Zero(st.delta_x, resolution(free, rate) or math.inf, stable,
+                                            rate)]
     return WidthScan(scene.kind, float(scene.Ca), float(scene.W),
                      [Sample(x, u, 0.0, 0.0, True) for x, u in sorted(samples)], zeros,
                      time.perf_counter() - t0, None if zeros else "the pair rate is not resolved",
@@ -327,8 +335,7 @@ def seeded_branches(kind: str, W: float, Ca: float, N: int, widths, *, dx_min: f
                 rate = math.nan
             p = {"W": float(w), "delta_x": q.delta_x, "pair_rate": rate,
                  "stable": stability(rate), "residual": q.state.residual,
-                 "resolution": (10 * RESIDUAL_TOL * q.problem.V / abs(rate)
-                                if math.isfinite(rate) and rate != 0 else None),
+                 "resolution": resolution(q.problem, rate),
                  "branch": f"{name}:{b}", "order": k}
             if keep_states:
                 p["state"] = _pack(q)

@@ -635,13 +635,14 @@ SECANT_MAX = 25
 
 
 def problem_about(problem: SteadyProblem, state: SteadyState, held: bool,
-                  shift: float = 0.0) -> SteadyProblem:
+                  shift: float = 0.0, W=..., Ca: float | None = None) -> SteadyProblem:
     """A problem about ``state``'s contours (particle 1 moved by ``shift`` along x1), with the
-    areas and perimeters of ``problem``."""
+    areas and perimeters of ``problem``, at its width and Ca unless ``W`` / ``Ca`` are given."""
     curves = list(state.curves)
     if shift:
         curves[1] = curves[1].translated((shift, 0.0))
-    return SteadyProblem(problem.kind, curves, problem.W, problem.Ca, held=held,
+    return SteadyProblem(problem.kind, curves, problem.W if W is ... else W,
+                         problem.Ca if Ca is None else Ca, held=held,
                          sigmas=state.sigmas, kernel_tol=problem.greens.tol,
                          area=list(problem.area0), perimeter=list(problem.perimeter0))
 
