@@ -9,8 +9,10 @@ at the end, ``checkpoint.npz``. ``--resume`` continues from DIR's checkpoint; a 
 ``--scheme bdf2``: up to the error of the restarted memory, :mod:`pairflow.solver.headless`).
 
 Exit statuses: 0 done; 2 invalid input (the message names the value and its limit); 3 the
-simulation stopped (reason, time and hint on stderr; every file written); 130 interrupted (Ctrl-C:
-the files and a checkpoint to resume from are written first; a second Ctrl-C aborts at once).
+simulation stopped (reason, time and hint on stderr; every file written); 130 interrupted by
+Ctrl-C, 143 by SIGTERM (``docker stop``, ``timeout``): the files and a checkpoint to resume from
+are written first; a second signal aborts at once. Temporary files that a killed write left
+behind are removed at the next start or resume.
 """
 from __future__ import annotations
 
@@ -29,6 +31,7 @@ EXIT_OK = 0
 EXIT_USAGE = 2
 EXIT_STOPPED = 3
 EXIT_INTERRUPTED = 130
+"""After SIGINT; after SIGTERM the status is 143 (128 + the signal, as a shell reports it)."""
 
 # option dest -> Scene field (the order of the help)
 _SCENE_OPTIONS = ("kind", "W", "Ca", "nu", "n_particles", "dx0", "x2_offset", "shape", "N",
@@ -148,7 +151,8 @@ _EPILOG = """\
 files in DIR: scene.json (the scene); history.csv (one row per step: t, delta_x, delta_u,
 area_err, perimeter_err, nu_err, dt, tension_min, tension_max, then x1_k, x2_k the centroid of
 particle k); shapes.npz (lab-frame contour_k, t, delta_x at the end); checkpoint.npz (to resume).
-exit status: 0 done, 2 invalid input, 3 the simulation stopped, 130 interrupted."""
+exit status: 0 done, 2 invalid input, 3 the simulation stopped, 130 / 143 interrupted
+(SIGINT / SIGTERM: a checkpoint is written first)."""
 
 
 def add_run_subparser(sub, kinds: tuple[str, ...]) -> argparse.ArgumentParser:
@@ -196,27 +200,41 @@ def _scene_from_args(args):
 
 
 class _Interrupt:
-    """SIGINT sets a flag the run checks between steps; a second one aborts at once."""
+    """SIGINT (Ctrl-C) and SIGTERM (``docker stop``, ``timeout``, a batch scheduler) set a flag
+    the run checks between steps, so that it writes its checkpoint and files before it exits;
+    a second signal aborts at once."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
     def __init__(self):
-        self.requested = False
-        self._old = None
+        self.signum: int | None = None
+        self._old: dict[int, object] = {}
+
+    @property
+    def requested(self) -> bool:
+        return self.signum is not None
 
     def __enter__(self):
-        try:
-            self._old = signal.signal(signal.SIGINT, self._handle)
-        except ValueError:  # not the main thread: Ctrl-C stays a KeyboardInterrupt
-            self._old = None
+        for sig in self.SIGNALS:
+            try:
+                self._old[sig] = signal.signal(sig, self._handle)
+            except ValueError:  # not the main thread: the signals keep their handlers
+                pass
         return self
 
     def _handle(self, signum, frame):
         if self.requested:
             raise KeyboardInterrupt
-        self.requested = True
+        self.signum = signum
+
+    @property
+    def exit_status(self) -> int:
+        """The shell's convention, 128 + the signal: 130 for SIGINT, 143 for SIGTERM."""
+        return 128 + (self.signum or signal.SIGINT)
 
     def __exit__(self, *exc):
-        if self._old is not None:
-            signal.signal(signal.SIGINT, self._old)
+        for sig, old in self._old.items():
+            signal.signal(sig, old)  # type: ignore[arg-type]
         return False
 
 
@@ -292,9 +310,10 @@ def _run(args) -> int:
         print(f"everything up to t = {sim.state.t:.6g} is written to {out}", file=sys.stderr)
         return EXIT_STOPPED
     if status == headless.INTERRUPTED:
-        print(f"{_prog(args)}: interrupted at t = {sim.state.t:.6g} τc; continue with --resume "
-              f"--out {out}", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        name = signal.Signals(interrupt.signum or signal.SIGINT).name
+        print(f"{_prog(args)}: interrupted ({name}) at t = {sim.state.t:.6g} τc; continue with "
+              f"--resume --out {out}", file=sys.stderr)
+        return interrupt.exit_status
     return EXIT_OK
 
 

@@ -50,6 +50,8 @@ __all__ = [
     "restore",
     "load",
     "atomic_write",
+    "remove_stale_temporaries",
+    "RUN_FILES",
     "write_checkpoint",
     "write_history_csv",
     "history_header",
@@ -62,6 +64,8 @@ CHECKPOINT_FILE = "checkpoint.npz"
 HISTORY_FILE = "history.csv"
 SHAPES_FILE = "shapes.npz"
 SCENE_FILE = "scene.json"
+RUN_FILES = (CHECKPOINT_FILE, HISTORY_FILE, SHAPES_FILE, SCENE_FILE)
+"""The files of a run directory, each written by :func:`atomic_write`."""
 _FORMAT = "pairflow-checkpoint"
 
 
@@ -201,6 +205,24 @@ def atomic_write(path: str | os.PathLike, write) -> None:
         except OSError:
             pass
         raise
+
+
+def remove_stale_temporaries(directory: str | os.PathLike) -> list[Path]:
+    """Delete the temporary files that :func:`atomic_write` leaves behind when the process is
+    killed mid-write (SIGKILL: no ``except`` runs); -> the paths removed. Only names of the form
+    ``.<file>.<random>.tmp`` for the files of a run directory are touched."""
+    directory = Path(directory)
+    removed: list[Path] = []
+    if not directory.is_dir():
+        return removed
+    for name in RUN_FILES:
+        for stale in directory.glob(f".{name}.*.tmp"):
+            try:
+                stale.unlink()
+            except OSError:
+                continue
+            removed.append(stale)
+    return removed
 
 
 def _umask() -> int:

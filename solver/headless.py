@@ -161,6 +161,7 @@ def open_run(scene: Scene, out: str | os.PathLike, *, resume: bool = False,
     if ckpt is not None:
         ck.restore(sim, ckpt)
     out.mkdir(parents=True, exist_ok=True)
+    ck.remove_stale_temporaries(out)  # a run killed mid-write (SIGKILL) left them
     ck.write_scene(out / ck.SCENE_FILE, scene)
     run = HeadlessRun(sim, out, ckpt.next_output if ckpt is not None else 1, checkpoint_every)
     if ckpt is None:

@@ -133,26 +133,49 @@ def test_resume_gives_the_uninterrupted_run(reference, tmp_path, capsys, t1):
     assert json.loads((out / SCENE_FILE).read_text())["t_end"] == T2
 
 
-def test_resume_after_an_interrupt_mid_interval(reference, tmp_path, capsys, monkeypatch):
-    """Ctrl-C between two output times: a checkpoint there, and the resumed run is the same."""
+@pytest.mark.parametrize(("signum", "expected"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)],
+                         ids=["SIGINT", "SIGTERM"])
+def test_resume_after_an_interrupt_mid_interval(reference, tmp_path, capsys, monkeypatch, signum,
+                                                expected):
+    """Ctrl-C, or the SIGTERM of ``docker stop`` / ``timeout``, between two output times: a
+    checkpoint there, the shell's exit status, and the resumed run is the same."""
     step, calls = Simulation.step, []
 
     def interrupted_step(self, max_dt=None):
         calls.append(1)
         if len(calls) == 7:
-            signal.raise_signal(signal.SIGINT)  # the handler only sets a flag
+            signal.raise_signal(signum)  # the handler only sets a flag
         return step(self, max_dt)
 
     out = tmp_path / "cut"
     monkeypatch.setattr(Simulation, "step", interrupted_step)
+    before = signal.getsignal(signum)
     status, _, err = run(capsys, *DROPS, "--t-end", T2, "--out", out)
-    assert status == 130 and "--resume" in err
+    assert status == expected and "--resume" in err
+    assert signal.Signals(signum).name in err
+    assert signal.getsignal(signum) == before  # the handler was given back
     with np.load(out / CHECKPOINT_FILE) as c:
         t_cut = float(c["t"])
     assert 0.0 < t_cut < T2 and len(read_history(out)[1]) == 8
     monkeypatch.setattr(Simulation, "step", step)
     assert run(capsys, *DROPS, "--t-end", T2, "--out", out, "--resume")[0] == 0
     assert_same_run(reference, out)
+
+
+def test_temporaries_of_a_killed_write_are_removed(tmp_path, capsys):
+    """A SIGKILL during ``atomic_write`` leaves ``.<file>.<random>.tmp``: a resume (and a fresh
+    run) removes them, and leaves other files alone."""
+    out = tmp_path / "killed"
+    assert run(capsys, *DROPS, "--t-end", 0.1, "--out", out, "--quiet")[0] == 0
+    stale = [out / f".{name}.k1ll3d.tmp" for name in (HISTORY_FILE, SHAPES_FILE)]
+    keep = out / "notes.tmp"
+    for path in [*stale, keep]:
+        path.write_text("half-written")
+    assert run(capsys, *DROPS, "--t-end", 0.15, "--out", out, "--resume", "--quiet")[0] == 0
+    assert not any(p.exists() for p in stale) and keep.exists()
+    stale[0].write_text("half-written")
+    assert run(capsys, *DROPS, "--t-end", 0.1, "--out", out, "--overwrite", "--quiet")[0] == 0
+    assert not stale[0].exists()
 
 
 def test_resume_refuses_another_scene(reference, tmp_path, capsys):
