@@ -333,6 +333,24 @@ def test_run_slots_queue_in_order_and_free_on_pause():
     assert frames[2][-1].status == RunStatus.RUNNING and slots.running == 1
 
 
+def test_step_waits_for_a_slot_like_run():
+    """Step is a computation: with the only slot taken by another run it queues, steps nothing,
+    and takes its step once the slot is free (it then gives the slot back)."""
+    slots = RunSlots(1)
+    frames: list = []
+    a = Worker(Scene(**SMALL), lambda f: None, slots=slots, field_mode=None)
+    b = Worker(Scene(**SMALL), frames.append, slots=slots, field_mode=None)
+    a.run()
+    a.process(max_steps=1)
+    b.step(1)
+    assert frames[-1].status == RunStatus.QUEUED and "Step waits" in frames[-1].message
+    assert b.sim.state.t == 0.0 and b.state.n_steps == 0
+    a.pause()
+    b.process()
+    assert b.state.n_steps == 1 and b.sim.state.t > 0.0
+    assert frames[-1].status == RunStatus.PAUSED and slots.running == 0
+
+
 def test_threaded_worker_runs_without_blocking_and_stops():
     frames = []
     w = Worker(Scene(**SMALL), frames.append, schedule=lambda fn: fn(), field_mode=None,

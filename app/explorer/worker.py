@@ -225,14 +225,25 @@ class Worker:
                 return
             st.begin_running()
             self._run_for(FRAME_INTERVAL, max_steps)
-        else:
-            self.slots.release(self)
-            if steps and sim.stopped is None:
+        elif steps and sim.stopped is None:
+            # a Step is a computation like a Run: it waits for a slot of the host-wide cap
+            wait = 0.2 if self._thread is not None else 0.0
+            if not self.slots.acquire(self, timeout=wait):
+                with self._cond:
+                    self._steps += steps  # still asked for: taken when a slot frees
+                st.set_status(RunStatus.QUEUED, "Step waits, " + self._queue_message())
+                self._publish()
+                return
+            try:
                 for _ in range(steps if max_steps is None else min(steps, max_steps)):
                     if not st.step_once():
                         break
                     st.check_t_end()
-                st.field_dirty = True
+            finally:
+                self.slots.release(self)
+            st.field_dirty = True
+        else:
+            self.slots.release(self)
         if sim is not None and sim.stopped is not None:
             with self._cond:
                 self._want_run = False
