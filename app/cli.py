@@ -43,6 +43,22 @@ def build_parser() -> argparse.ArgumentParser:
         "'queued' (default: the number of cores)",
     )
     serve.add_argument(
+        "--max-nodes",
+        type=_positive_int,
+        default=None,
+        metavar="NODES",
+        help="boundary nodes (N x particles) one browser tab may simulate; larger scenes are "
+        "refused with an estimate of their memory per step (default: 1024)",
+    )
+    serve.add_argument(
+        "--sign-sessions",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="accept only session ids this server signed, so that no one can attach to another "
+        "user's tab by its id; the key is $BOKEH_SECRET_KEY, or generated at start "
+        "(default: --sign-sessions; --no-sign-sessions only on loopback)",
+    )
+    serve.add_argument(
         "--show",
         action=argparse.BooleanOptionalAction,
         default=False,
@@ -66,42 +82,38 @@ def _positive_int(text: str) -> int:
     return value
 
 
-def websocket_origins(port: int, origins: Sequence[str] | None) -> list[str]:
-    """The websocket origins to allow: those given, or the two local names of ``port``."""
-    if origins:
-        return list(origins)
-    return [f"localhost:{port}", f"127.0.0.1:{port}"]
-
-
-def serve(port: int, address: str, origins: Sequence[str] | None, show: bool,
-          max_running: int | None = None) -> None:
-    """Serve the explorer (:func:`app.explorer.create_app`) until interrupted (``/liveness``
-    for health checks)."""
+def serve(hosting, show: bool = False) -> None:
+    """Serve the explorer (:func:`app.explorer.create_app`) with ``hosting``'s options
+    (:class:`app.explorer.hosting.Hosting`) until interrupted (``/liveness`` for health
+    checks)."""
     # Imported here so that parsing (and ``--help``) stays fast and needs no compiled kernels.
     import panel as pn
 
     from pairflow.app.explorer import create_app
+    from pairflow.app.explorer.limits import LIMITS
     from pairflow.app.explorer.slots import SLOTS
     from pairflow.app.explorer.worker import warm_up
 
-    SLOTS.configure(max_running)
+    SLOTS.configure(hosting.max_running)
+    LIMITS.configure(hosting.max_nodes)
     warm_up()  # load the compiled kernels now, not in the first visitor's session
-    pn.serve(
-        {"/": create_app},
-        port=port,
-        address=address,
-        websocket_origin=websocket_origins(port, origins),
-        show=show,
-        title="pairflow",
-        liveness=True,
-    )
+    pn.serve({"/": create_app}, show=show, **hosting.serve_kwargs())
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``pairflow`` console script; returns the exit status."""
     args = build_parser().parse_args(argv)
     if args.command == "serve":
-        serve(args.port, args.address, args.origins, args.show, args.max_running)
+        from pairflow.app.explorer.hosting import MAX_NODES, Hosting, HostingError
+
+        try:
+            hosting = Hosting(port=args.port, address=args.address,
+                              origins=tuple(args.origins) if args.origins else None,
+                              max_running=args.max_running, sign_sessions=args.sign_sessions,
+                              max_nodes=args.max_nodes or MAX_NODES)
+        except HostingError as e:
+            build_parser().error(str(e))
+        serve(hosting, args.show)
     elif args.command == "run":
         return run_cli.run(args)
     elif args.command == "sweep":

@@ -27,7 +27,7 @@ from . import particles
 
 __all__ = ["Field", "TABLE", "FIELDS", "SceneError", "check", "param_for", "markdown",
            "max_reduced_area", "SCENE_VERSION", "KINDS", "SHAPES", "SCHEMES", "MIN_NODES",
-           "MAX_NODES", "MAX_PARTICLES", "MIN_KERNEL_TOL", "INEXTENSIBLE_NU_MAX"]
+           "MAX_NODES", "MAX_PARTICLES", "MAX_WIDTH", "MIN_KERNEL_TOL", "INEXTENSIBLE_NU_MAX"]
 
 SCENE_VERSION = 1
 """The ``"version"`` a scene's JSON carries; raise it when a field changes meaning."""
@@ -39,6 +39,10 @@ MIN_NODES = 16
 MAX_NODES = 4096
 """Largest ``N``: far beyond any run on these machines, and keeps validation instantaneous."""
 MAX_PARTICLES = 32
+MAX_WIDTH = 1e4
+"""Widest channel, in R: at 10⁴ R the walls' effect on a pair is below the kernel's tolerance
+for any separation a run reaches, and wider values only overflow (W = 1e308 broke the plots'
+ranges and made the solve singular from W ≈ 1e200). Wider: choose unbounded flow."""
 MIN_KERNEL_TOL = 1e-16
 """Smallest channel-kernel cut-off tolerance (``solver.greens.decay_cutoff`` refuses less)."""
 INEXTENSIBLE_NU_MAX = 0.99
@@ -122,7 +126,8 @@ TABLE: dict[str, Field] = {f.name: f for f in (
     Field("kind", "choice", "vesicle", "", choices=KINDS, label="Particle",
           doc="Particle kind: 'vesicle' (inextensible membrane, bending rigidity) or 'drop' "
               "(line tension)."),
-    Field("W", "real", 20.0, "R", low=0.0, low_open=True, allow_none=True, inf_is_none=True,
+    Field("W", "real", 20.0, "R", low=0.0, high=MAX_WIDTH, low_open=True, allow_none=True,
+          inf_is_none=True,
           what="channel width in R; None or inf for unbounded flow", label="Channel width W (R)",
           step=0.25, softbounds=(1.5, 40.0),
           doc="Channel width, walls at x2 = ±W/2. None = unbounded flow (written 'inf' in "

@@ -66,7 +66,7 @@ from .fields import (
 from .greens import is_unbounded
 from .placement import AREA_RTOL, CENTRE_TOL, GAP_IN_DS, SYMMETRY_TOL
 
-__all__ = ["Scene", "SceneError", "SCENE_VERSION", "FIELDS",
+__all__ = ["Scene", "SceneError", "parse_json", "SCENE_VERSION", "FIELDS",
            "KINDS", "SHAPES", "SCHEMES", "MIN_NODES", "MAX_NODES", "MAX_PARTICLES", "GAP_IN_DS",
            "AREA_RTOL", "CENTRE_TOL", "SYMMETRY_TOL", "MIN_KERNEL_TOL", "INEXTENSIBLE_NU_MAX"]
 
@@ -263,11 +263,7 @@ class Scene(param.Parameterized):
 
     @classmethod
     def from_json(cls, text: str) -> Scene:
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as e:
-            raise SceneError(f"scene JSON does not parse: {e}") from None
-        return cls.from_dict(data)
+        return cls.from_dict(parse_json(text))
 
     # -- what a run starts from ----------------------------------------------------------------
 
@@ -299,3 +295,18 @@ class Scene(param.Parameterized):
         W = "inf" if is_unbounded(self.W) else f"{self.W:g}"
         return (f"Scene(kind={self.kind!r}, W={W}, Ca={self.Ca:g}, n_particles={self.n_particles}, "
                 f"dx0={self.dx0:g}, shape={self.shape!r}, N={self.N}, scheme={self.scheme!r})")
+
+
+def parse_json(text: str):
+    """The value a scene JSON text holds, or a :class:`SceneError` that says why there is none:
+    bad JSON, an integer literal beyond Python's 4300 digits (ValueError), or nesting too deep
+    for the parser (RecursionError), which would otherwise escape as other exceptions."""
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as e:
+        raise SceneError(f"scene JSON does not parse: {e}") from None
+    except ValueError as e:  # int('9' * 5000): "Exceeds the limit (4300 digits)..."
+        raise SceneError(f"scene JSON holds a number that cannot be read: {e}") from None
+    except RecursionError:
+        raise SceneError("scene JSON is nested too deeply to read (a scene is an object of "
+                         "numbers, strings and lists of points)") from None

@@ -58,6 +58,38 @@ def test_serve_defaults_and_options(monkeypatch):
     assert SLOTS.limit == 3
 
 
+def test_serve_signs_sessions_and_bounds_messages_and_tabs(monkeypatch, capsys):
+    """Sessions are signed by default (a key generated at start, or $BOKEH_SECRET_KEY), on
+    loopback and beyond; unsigned only on loopback; the message cap sits above the upload cap;
+    --max-nodes sets the per-tab limit."""
+    from pairflow.app.explorer.hosting import MAX_MESSAGE_BYTES, MAX_UPLOAD_BYTES
+    from pairflow.app.explorer.limits import LIMITS
+    from pairflow.app.explorer.slots import SLOTS
+
+    calls = []
+    monkeypatch.setattr(pn, "serve", lambda panels, **kw: calls.append(kw))
+    monkeypatch.setattr(SLOTS, "limit", SLOTS.limit)
+    monkeypatch.setattr(LIMITS, "max_nodes", LIMITS.max_nodes)
+    monkeypatch.delenv("BOKEH_SECRET_KEY", raising=False)
+    cli.main(["serve"])
+    cli.main(["serve", "--address", "0.0.0.0"])
+    a, b = calls
+    for kw in (a, b):
+        assert kw["sign_sessions"] is True and len(kw["secret_key"]) >= 32
+    assert a["secret_key"] != b["secret_key"]  # generated at each start
+    assert MAX_UPLOAD_BYTES < a["websocket_max_message_size"] == MAX_MESSAGE_BYTES
+    monkeypatch.setenv("BOKEH_SECRET_KEY", "k" * 44)
+    cli.main(["serve", "--max-nodes", "512"])
+    assert calls[-1]["secret_key"] == b"k" * 44 and LIMITS.max_nodes == 512
+    cli.main(["serve", "--no-sign-sessions"])
+    assert "sign_sessions" not in calls[-1]
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["serve", "--no-sign-sessions", "--address", "0.0.0.0"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "--no-sign-sessions with --address 0.0.0.0" in err and "loopback" in err
+
+
 @pytest.mark.parametrize("value", ["0", "-2", "two"])
 def test_serve_refuses_a_bad_max_running(value, capsys):
     with pytest.raises(SystemExit) as exc:

@@ -3,14 +3,15 @@ without a browser, then end to end in Debian's chromium (served in this process,
 registry is visible)."""
 from __future__ import annotations
 
+import html
 import io
 import threading
 import time
 
 import numpy as np
-import panel as pn
 import pytest
-from conftest import assert_subprocess_serves, find_free_port, wait_for_liveness
+from conftest import assert_subprocess_serves
+from explorer_browser import STATE_JS, click, pause, series_after_pause, serve_explorer, wait_state
 
 from pairflow.app.explorer import streamlines
 from pairflow.app.explorer.frames import build_frame
@@ -23,7 +24,7 @@ from pairflow.app.explorer.model import (
     ExplorerModel,
     presets,
 )
-from pairflow.app.explorer.page import ExplorerPage, create_app
+from pairflow.app.explorer.page import ExplorerPage
 from pairflow.app.explorer.run import DECIMATE_LOG10, RunState, SeriesBuffer
 from pairflow.app.explorer.slots import RunSlots
 from pairflow.app.explorer.status import RunStatus, ScanState
@@ -223,12 +224,68 @@ def test_exports_and_upload_reproduce_the_run():
 
     other = new_page()
     odd = Scene(W=13.0, dx0=6.0, N=40, tol=2e-3, Ca=7.0)
-    other.upload.value = odd.to_json().encode()
+    upload(other, odd.to_json())
     assert other.model.accuracy == AS_LOADED
     assert other.worker.scene.to_dict() == odd.to_dict()
     assert not other.alert.visible
-    other.upload.value = b'{"W": 3, "nonsense": 1}'
+    upload(other, '{"W": 3, "nonsense": 1}')
     assert other.alert.visible and "unknown scene key 'nonsense'" in other.alert.object
+
+
+def upload(page, text: str = "", refused: str = "") -> None:
+    """What the page's SceneUpload sends when a file is chosen in the browser."""
+    page.upload.param.update(text=text, refused=refused, filename="scene.json",
+                             count=page.upload.count + 1)
+
+
+@pytest.mark.parametrize(("text", "refused", "expected"), [
+    ('{"N": ' + "9" * 5000 + "}", "", "holds a number that cannot be read"),
+    ("[" * 100_000 + "]" * 100_000, "", "nested too deeply"),
+    ("", "scene.json is empty", "scene.json is empty"),
+    ("", "big.json has 16.8 MB; a scene file may have at most 2 MB", "at most 2 MB"),
+    ("[1, 2]", "", "must be a JSON object"),
+    ('{"N": 4096, "n_particles": 32}', "", "131072 boundary nodes is beyond this server's limit"),
+    ('{"[x](http://evil.example/)": 1}', "", "unknown scene key '[x](http://evil.example/)'"),
+], ids=["5000 digits", "deep", "empty", "too large", "not an object", "too many nodes",
+        "markdown key"])
+def test_a_bad_upload_gets_a_message_and_the_scene_stays(text, refused, expected):
+    page = small_page()
+    before = page.worker.scene.to_dict()
+    upload(page, text, refused)
+    assert page.alert.visible and "Not applied" in page.alert.object
+    assert html.escape(expected, quote=False) in page.alert.object
+    assert "<a " not in page.alert.object and "href" not in page.alert.object
+    assert page.worker.scene.to_dict() == before
+
+
+def test_the_node_limit_gives_the_memory_estimate_and_headless_keeps_the_range():
+    page = small_page()
+    upload(page, Scene(W=20.0, N=512, dx0=6.0).to_json())  # 1024 nodes: at the limit
+    assert not page.alert.visible and page.worker.scene.N == 512
+    upload(page, Scene(W=20.0, N=1024, dx0=6.0).to_json())
+    assert "2048 boundary nodes" in page.alert.object and "0.8 GB" in page.alert.object
+    assert "--max-nodes" in page.alert.object and page.worker.scene.N == 512
+    # the widgets are held to it too: publication accuracy (N = 128) for 32 particles
+    page.model.param.update(n_particles=32, accuracy="publication", W=40.0)
+    assert "4096 boundary nodes" in page.alert.object
+    Scene(N=1024, W=20.0, dx0=6.0)  # the solver itself (pairflow run) still accepts it
+
+
+@pytest.mark.parametrize(("name", "value", "expected"), [
+    ("W", -1.0, "W=-1.0 must lie in (0, 10000]"), ("W", 1e308, "W=1e+308 must lie in"),
+    ("Ca", 0.0, "Ca=0.0 must be > 0"), ("nu", 1.5, "nu=1.5 must lie in (0, 1]"),
+    ("n_particles", 0, "n_particles=0 must lie in [1, 32]"),
+    ("n_particles", 33, "n_particles=33 must lie in [1, 32]"),
+    ("t_end", 0.0, "t_end=0.0 must be > 0"),
+])
+def test_widget_values_beyond_the_fields_bounds_get_the_message(name, value, expected):
+    """Set as a widget sets them: the value reaches the model (no traceback in param) and the
+    page says why it is not applied."""
+    page = small_page()
+    before = page.worker.scene.to_dict()
+    page.w[name].value = value
+    assert page.alert.visible and html.escape(expected, quote=False) in page.alert.object
+    assert page.worker.scene.to_dict() == before
 
 
 def test_log_time_swaps_the_figure():
@@ -399,85 +456,12 @@ def test_panel_serve_of_the_script_answers(free_port):
 
 # --- end to end --------------------------------------------------------------------------------
 
-STATE_JS = """
-() => {
-  const docs = window.Bokeh && window.Bokeh.documents;
-  if (!docs || docs.length === 0) return null;
-  const col = (src, n) => (src.data instanceof Map ? src.data.get(n) : src.data[n]);
-  const has = (src, n) => (src.data instanceof Map ? src.data.has(n) : n in src.data);
-  const out = {series: null, lines: null, particles: null};
-  for (const m of docs[0].all_models) {
-    const k = m.constructor.__name__;
-    if (k === "ColumnDataSource" && has(m, "nu_err")) out.series = col(m, "t").length;
-    if (k === "ColumnDataSource" && has(m, "color") && has(m, "xs"))
-      out.particles = col(m, "xs").length;
-    if (k === "ContourRenderer") out.lines = (col(m.line_renderer.data_source, "xs") || []).length;
-  }
-  return out;
-}
-"""
-
-
 @pytest.fixture
 def explorer_url():
-    """The explorer served in this process, with sessions freed 0.5 s after their tab closes;
-    two run slots (both sessions of a test run at once), workers left over stopped after."""
-    from pairflow.app.explorer.slots import SLOTS
-    warm_up()
-    limit, existing = SLOTS.limit, set(live_workers())
-    SLOTS.configure(2)
-    port = find_free_port()
-    server = pn.serve({"/": create_app}, port=port, address="127.0.0.1", threaded=True,
-                      show=False, verbose=False, websocket_origin=[f"127.0.0.1:{port}"],
-                      liveness=True, check_unused_sessions_milliseconds=200,
-                      unused_session_lifetime_milliseconds=5000)
-    base = f"http://127.0.0.1:{port}"
-    wait_for_liveness(f"{base}/liveness")
-    yield f"{base}/"
-    server.stop()
-    server.join(timeout=10)
-    pn.state.kill_all_servers()
-    for w in set(live_workers()) - existing:  # stopping a server destroys no session
-        w.stop()
-    SLOTS.configure(limit)
-
-
-def pause(page, timeout: float = 30.0) -> None:
-    """Click Pause and wait until one more of the server's workers has stopped running: on a
-    loaded machine the click can wait behind frame deliveries on the server's event loop for
-    several seconds (the workers of every session live in this process)."""
-    running = sum(w.running for w in live_workers())
-    click(page, "Pause")
-    deadline = time.monotonic() + timeout
-    while running and sum(w.running for w in live_workers()) >= running:
-        if time.monotonic() > deadline:
-            raise AssertionError(f"no worker took the Pause within {timeout} s")
-        time.sleep(0.1)
-
-
-def series_after_pause(page, quiet: float = 1.0, timeout: float = 15.0) -> int:
-    """The ΔX(t) series length once it has stopped changing for ``quiet`` seconds: a frame
-    already in flight when the worker paused may land a little later on a loaded machine."""
-    last, since = page.evaluate(STATE_JS)["series"], time.monotonic()
-    deadline = since + timeout
-    while time.monotonic() < deadline:
-        time.sleep(0.1)
-        now = page.evaluate(STATE_JS)["series"]
-        if now != last:
-            last, since = now, time.monotonic()
-        elif time.monotonic() - since >= quiet:
-            return last
-    raise AssertionError(f"the series kept growing for {timeout} s after Pause")
-
-
-def wait_state(page, cond: str, timeout=30_000):
-    page.wait_for_function(f"(js) => {{ const s = eval(js)(); return s !== null && ({cond}); }}",
-                           arg=STATE_JS, timeout=timeout)
-    return page.evaluate(STATE_JS)
-
-
-def click(page, label: str):
-    page.locator("button", has_text=label).first.click()
+    """The explorer served in this process as ``pairflow serve`` serves it, with sessions freed
+    5 s after their tab closes; two run slots (both sessions of a test run at once)."""
+    with serve_explorer(max_running=2, session_lifetime_ms=5000) as (base, _):
+        yield f"{base}/"
 
 
 @pytest.mark.e2e

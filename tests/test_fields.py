@@ -144,7 +144,9 @@ def test_explorer_widgets_take_their_limits_from_the_table():
         if name != "t_end":  # the explorer pauses there: its own label
             assert p.label == f.label, name
         if f.type in ("real", "integer"):
-            assert (p.bounds, p.step) == ((f.low, f.high), f.step), name
+            # no hard bounds: a value beyond the field's reaches the Scene, whose message the
+            # page shows (test_explorer); the sliders' soft range and step are the field's
+            assert (p.bounds, p.softbounds, p.step) == (None, f.softbounds, f.step), name
         else:
             assert p.objects == list(f.choices), name
     assert ExplorerModel.param.W.allow_None is False  # unbounded flow is its own checkbox

@@ -16,7 +16,8 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 from bokeh.models import Line
-from test_explorer import SMALL, new_page, pause, series_after_pause, small_page, wait_state
+from explorer_browser import pause, series_after_pause, wait_state
+from test_explorer import SMALL, new_page, small_page
 
 from pairflow.app.explorer import diagrams, phase
 from pairflow.app.explorer.diagrams import available, nearest
@@ -468,7 +469,7 @@ def phase_url(tmp_path, monkeypatch, serve_app):
     looks (``PAIRFLOW_STATIC_DIR``); workers left running are stopped after.
 
     conftest's ``serve_app`` keeps Bokeh's default session lifetimes. ``explorer_url`` (of
-    test_explorer) frees unused sessions after 0.5 s: on a loaded machine a page whose websocket
+    test_explorer) frees unused sessions after 5 s: on a loaded machine a page whose websocket
     connects later than that gets its session rebuilt from scratch outside the page render, with
     stylesheet links to the CDN (console errors offline), which is not what this test is about."""
     write(tmp_path, synthetic())

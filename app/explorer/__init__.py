@@ -8,6 +8,10 @@ streams particle contours, streamlines and ΔX(t) to Bokeh plots.
 - :mod:`.mailbox` — the single-slot "latest wins" hand-over from a thread to the document;
 - :mod:`.status` — the run's and the scan's states (string enums);
 - :mod:`.slots` — the host-wide cap on running simulations (``--max-running``);
+- :mod:`.hosting` — ``pairflow serve``'s options as ``pn.serve`` keywords (signed sessions,
+  message size); :mod:`.limits` — what one tab may ask for (``--max-nodes``);
+- :mod:`.connection` — a closed websocket: the worker frees its slot, the page says so;
+- :mod:`.upload` — the scene-file input that checks a file's size in the browser;
 - :mod:`.streamlines` — which iso-lines of ψ to draw (the field: :mod:`solver.flowfield`);
 - :mod:`.plots` — the Bokeh figures and how a frame updates them;
 - :mod:`.diagrams` — the precomputed phase diagrams and the data drawn from them;

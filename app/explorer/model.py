@@ -19,6 +19,8 @@ from pairflow.solver.paper import presets as paper_presets
 from pairflow.solver.scene import Scene, SceneError
 from pairflow.solver.units import UNIT_SYSTEMS
 
+from .limits import LIMITS, TabLimits
+
 __all__ = ["ExplorerModel", "ACCURACY", "AS_LOADED", "CUSTOM", "DEFAULT_PRESET", "SPEEDS",
            "FIELDS_SHOWN", "presets"]
 
@@ -55,11 +57,18 @@ _PRESETS: dict[str, Scene] | None = None
 
 def _widget(name: str, **overrides):
     """The parameter of scene field ``name`` (solver.fields), starting at the default preset's
-    value; ``W`` never None (the unbounded flow is its own checkbox)."""
+    value; ``W`` never None (the unbounded flow is its own checkbox).
+
+    Numbers get no hard bounds here: a value outside the field's range must reach
+    :meth:`ExplorerModel.scene`, whose SceneError the page shows ("Not applied — ..."). With the
+    field's bounds on the parameter, ``param`` refused it inside Panel's widget link: a
+    traceback in the server's log, the widget snapping back, nothing in the page."""
     value = getattr(presets()[DEFAULT_PRESET], name)
     if name == "W":
         overrides["allow_None"] = False
         value = TABLE["W"].default if is_unbounded(value) else value
+    if TABLE[name].type in ("real", "integer"):
+        overrides.setdefault("bounds", None)
     return param_for(name, default=value, **overrides)
 
 
@@ -88,8 +97,9 @@ class ExplorerModel(param.Parameterized):
     log_time = param.Boolean(default=False, label="Log time axis")
     units = param.Selector(default=UNIT_SYSTEMS[0], objects=list(UNIT_SYSTEMS), label="Units")
 
-    def __init__(self, **params):
+    def __init__(self, limits: TabLimits = LIMITS, **params):
         super().__init__(**params)
+        self.limits = limits
         self.base: dict = {}
         self._loading = False
         self.param.watch(self._preset_chosen, ["preset"])
@@ -99,7 +109,8 @@ class ExplorerModel(param.Parameterized):
 
     # ---- scene ↔ parameters ------------------------------------------------------------------
     def scene(self) -> Scene:
-        """The scene the parameters describe; :class:`SceneError` if it cannot run."""
+        """The scene the parameters describe; :class:`SceneError` if it cannot run, or if it is
+        beyond this server's per-tab ``limits`` (checked first: it costs nothing)."""
         data = dict(self.base)
         data.update({k: getattr(self, k) for k in _WIDGET_FIELDS})
         data["W"] = None if self.unbounded else self.W
@@ -113,6 +124,7 @@ class ExplorerModel(param.Parameterized):
             raise SceneError(f"shape='contour' needs 1 contour or n_particles={n}: choose "
                              "'ellipse' or 'circle', or load a scene with its contours")
         data.pop("name", None)
+        self.limits.check(data)
         return Scene(**data)
 
     def load(self, scene: Scene, preset: str = CUSTOM) -> None:

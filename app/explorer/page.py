@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import html
 import io
-import json
 import math
 
 import numpy as np
@@ -18,14 +17,16 @@ import panel as pn
 
 from pairflow.solver.greens import is_unbounded
 from pairflow.solver.paper import paper_reference
-from pairflow.solver.scene import Scene, SceneError
+from pairflow.solver.scene import Scene, SceneError, parse_json
 
+from .connection import session_connected, watch_connection
 from .frames import Frame
 from .model import ACCURACY, ExplorerModel
 from .phase import PhaseView
 from .plots import ExplorerPlots
 from .slots import SLOTS, RunSlots
 from .status import RunStatus
+from .upload import SceneUpload
 from .worker import Worker
 
 _SCENE_PARAMS = ("kind", "unbounded", "W", "Ca", "dx0", "nu", "n_particles", "shape",
@@ -51,8 +52,9 @@ class ExplorerPage:
         self.model = model or ExplorerModel()
         self.doc = doc
         self.plots = ExplorerPlots(self.model.units)
-        self.alert = pn.pane.Alert("", alert_type="danger", visible=False,
-                                   sizing_mode="stretch_width")
+        # HTML, not Alert's Markdown: user text (a key of an uploaded scene) is shown escaped,
+        # as text; Markdown made "[x](http://evil.example/)" a live link
+        self.alert = pn.pane.HTML("", visible=False, sizing_mode="stretch_width")
         self.status = pn.pane.HTML("", sizing_mode="stretch_width", min_height=24)
         self.stats = pn.pane.HTML("", width=300)
         self.scene_note = pn.pane.HTML("", sizing_mode="stretch_width")
@@ -60,7 +62,9 @@ class ExplorerPage:
         self._scene = self._initial_scene()
         schedule = doc.add_next_tick_callback if doc is not None else None
         self.worker = Worker(self._scene, self._on_frame, schedule=schedule, slots=slots,
-                             field_mode=self.model.field_mode, speed=self.model.speed_value)
+                             field_mode=self.model.field_mode, speed=self.model.speed_value,
+                             connected=(lambda: session_connected(doc)) if doc is not None
+                             else None, on_disconnect=lambda: self.phase.stop())
         self.plots.set_reference(paper_reference(self._scene))
         self._describe(self._scene)
         self.phase = PhaseView(self.model, doc=doc, slots=slots)
@@ -138,8 +142,8 @@ class ExplorerPage:
                                             label="Scene (JSON)", color="light")
         self.npz_download = W.FileDownload(callback=self._npz, filename="pairflow-state.npz",
                                            label="Shapes + field (NPZ)", color="light")
-        self.upload = W.FileInput(accept=".json", multiple=False)
-        self.upload.param.watch(self._uploaded, ["value"])
+        self.upload = SceneUpload()
+        self.upload.param.watch(self._uploaded, ["count"])
 
     def _build_layout(self):
         w = self.w
@@ -229,7 +233,10 @@ class ExplorerPage:
 
     def _show_error(self, exc: Exception) -> None:
         reason = html.escape(str(exc), quote=False)
-        self.alert.object = f"**Not applied — {reason}**\n\nThe run keeps the last valid scene."
+        self.alert.object = (
+            "<div role='alert' style='background:#f8d7da;color:#58151c;border:1px solid "
+            "#f1aeb5;border-radius:4px;padding:10px 14px'>"
+            f"<b>Not applied — {reason}</b><br>The run keeps the last valid scene.</div>")
         self.alert.visible = True
 
     def _hide_error(self) -> None:
@@ -303,11 +310,19 @@ class ExplorerPage:
         return buf
 
     def load_scene_json(self, text: str) -> None:
-        """Load an uploaded scene: its values into the controls, then a paused fresh run."""
+        """Load an uploaded scene: its values into the controls, then a paused fresh run. Its
+        size is checked against this server's limits before the Scene is built."""
         try:
-            scene = Scene.from_json(text)
-        except (SceneError, json.JSONDecodeError, UnicodeDecodeError) as exc:
+            data = parse_json(text)
+            if isinstance(data, dict):
+                self.model.limits.check(data)
+            scene = Scene.from_dict(data)
+        except SceneError as exc:
             self._show_error(exc)
+            return
+        except Exception as exc:  # whatever a file holds, the page says so and goes on
+            self._show_error(SceneError(f"the file could not be read as a scene "
+                                        f"({type(exc).__name__}: {exc})"))
             return
         self.model.load(scene)  # fires _scene_edited with the batch
         try:
@@ -318,21 +333,17 @@ class ExplorerPage:
         if now.to_dict() != scene.to_dict():  # should not happen: say so rather than differ
             self._show_error(SceneError("the loaded scene could not be reproduced exactly by "
                                         "the controls; running it as loaded"))
-            self.worker.pause()
-            self._apply_scene(scene)
         else:
-            self.worker.pause()
-            self._apply_scene(scene)
+            self._hide_error()
+        self.worker.pause()
+        self._apply_scene(scene)
 
     def _uploaded(self, event) -> None:
-        if not event.new:
-            return
-        try:
-            text = event.new.decode("utf-8")
-        except UnicodeDecodeError as exc:
-            self._show_error(SceneError(f"the uploaded file is not UTF-8 text: {exc}"))
-            return
-        self.load_scene_json(text)
+        up = self.upload
+        if up.refused:
+            self._show_error(SceneError(up.refused))
+        else:
+            self.load_scene_json(up.text)
 
     def __panel__(self):
         return self.layout
@@ -346,6 +357,7 @@ def create_app(model: ExplorerModel | None = None, autorun: bool | None = None):
     page = ExplorerPage(model, doc=doc if served else None,
                         autorun=served if autorun is None else autorun)
     if served:
+        watch_connection(doc)
         pn.state.onload(page.start)
         pn.state.on_session_destroyed(lambda ctx: page.stop())
     return page.layout

@@ -17,6 +17,7 @@ one gives its slot back.
 """
 from __future__ import annotations
 
+import logging
 import math
 import threading
 import time
@@ -34,6 +35,8 @@ from .slots import SLOTS, RunSlots
 from .status import RunStatus
 
 __all__ = ["Worker", "FRAME_INTERVAL", "live_workers", "warm_up"]
+
+log = logging.getLogger(__name__)
 
 FRAME_INTERVAL = 0.05
 """Seconds between frames while running (≤ 20 frames/s: smooth, and cheap for the browser)."""
@@ -60,9 +63,17 @@ class Worker:
     def __init__(self, scene, deliver: Callable[[Frame], None],
                  schedule: Callable[[Callable[[], None]], None] | None = None,
                  slots: RunSlots = SLOTS, field_mode: str | None = "induced",
-                 speed: float = math.inf):
+                 speed: float = math.inf, connected: Callable[[], bool] | None = None,
+                 on_disconnect: Callable[[], None] | None = None):
         self._deliver = deliver
         self._schedule = schedule
+        # ``connected()``: whether the session's browser tab still has its websocket. Once it
+        # is gone the worker pauses, gives back its slot and sends nothing more: Bokeh destroys
+        # the session only 15-30 s later, and meanwhile every frame sent to it failed (and
+        # logged) and the slot stayed taken.
+        self._connected = connected
+        self._on_disconnect = on_disconnect
+        self.disconnected = False
         self.slots = slots
         self._cond = threading.Condition()
         self._thread: threading.Thread | None = None
@@ -173,8 +184,35 @@ class Worker:
                 self._cond.wait_for(self._has_work, timeout=0.5)
                 if self._stop:
                     break
+            if self._lost_connection():
+                continue
             self.process()
         self.slots.release(self)
+
+    def _lost_connection(self) -> bool:
+        """True once the tab's connection has closed: the run is paused, its slot released, the
+        page's other work ended (``on_disconnect``), and it is logged once."""
+        if self.disconnected:
+            with self._cond:  # nothing to do until stop(): wait for it, not for the timeout
+                self._cond.wait_for(lambda: self._stop, timeout=0.5)
+            return True
+        if self._connected is None or self._connected():
+            return False
+        self.disconnected = True
+        with self._cond:
+            self._want_run = False
+            self._steps = 0
+        self.slots.release(self)
+        self._box.close()
+        log.info("pairflow: a session lost its connection at t = %.4g: its run is paused and "
+                 "its slot released; the session ends when Bokeh expires it",
+                 self.state.sim.state.t if self.state.sim is not None else 0.0)
+        if self._on_disconnect is not None:
+            try:
+                self._on_disconnect()
+            except Exception:  # the page's cleanup must not kill this thread
+                log.exception("pairflow: on_disconnect failed")
+        return True
 
     def process(self, max_steps: int | None = None) -> None:
         """One round of work: apply the commands, run for one frame interval (at most

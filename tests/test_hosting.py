@@ -1,0 +1,134 @@
+"""The explorer hosted for a lab (issue 15), end to end in Debian's chromium: signed sessions, Step
+inside the run cap, a lost connection shown and its slot freed, the upload size limit, and the
+messages for values a widget or a file should never have sent."""
+from __future__ import annotations
+
+import json
+import time
+import urllib.error
+import urllib.request
+
+import panel as pn
+import pytest
+from explorer_browser import STATE_JS, click, serve_explorer, wait_state
+
+from pairflow.app.explorer import create_app
+from pairflow.app.explorer.connection import LOST_TEXT
+from pairflow.app.explorer.hosting import MAX_UPLOAD_BYTES
+from pairflow.app.explorer.slots import SLOTS
+from pairflow.app.explorer.worker import live_workers
+from pairflow.solver.scene import Scene
+
+pytestmark = pytest.mark.e2e
+
+
+def status_code(url: str) -> int:
+    try:
+        with urllib.request.urlopen(url, timeout=30) as r:
+            return r.status
+    except urllib.error.HTTPError as e:
+        return e.code
+
+
+def test_a_chosen_or_empty_session_id_is_refused_and_the_page_loads(page):
+    with serve_explorer() as (base, host):
+        assert host.signed
+        response = page.goto(f"{base}/?bokeh-session-id=victims-session")
+        assert response is not None and response.status == 403
+        assert status_code(f"{base}/?bokeh-session-id=") == 403  # was a 500 unsigned
+        page.errors.clear()  # the 403's own console line
+        response = page.goto(f"{base}/")
+        assert response is not None and response.status == 200
+        wait_state(page, "s.series > 3", timeout=60_000)
+        assert page.errors == []
+
+
+def test_step_waits_for_the_slot_that_another_tab_holds(browser):
+    with serve_explorer(max_running=1) as (base, _):
+        tabs = []
+        for _ in range(2):
+            ctx = browser.new_context(viewport={"width": 1400, "height": 900})
+            tabs.append((ctx, ctx.new_page()))
+        a, b = tabs[0][1], tabs[1][1]
+        a.goto(f"{base}/")
+        wait_state(a, "s.series > 3", timeout=60_000)  # A runs in the only slot
+        b.goto(f"{base}/")
+        b.get_by_text("number 1 in line").first.wait_for(timeout=30_000)  # B's autorun waits
+        click(b, "Pause")
+        b.get_by_text("paused", exact=True).first.wait_for(timeout=30_000)
+        click(b, "Step")
+        b.get_by_text("Step waits, number 1 in line").first.wait_for(timeout=30_000)
+        time.sleep(1.0)
+        assert b.evaluate(STATE_JS)["series"] == 0  # no step was taken outside the cap
+        click(a, "Pause")
+        wait_state(b, "s.series >= 1", timeout=30_000)  # the step ran once the slot was free
+        assert SLOTS.running == 0
+        for ctx, _ in tabs:
+            ctx.close()
+
+
+def test_a_lost_connection_covers_the_page_and_frees_the_slot(page):
+    docs = []
+
+    def factory():
+        docs.append(pn.state.curdoc)
+        return create_app()
+
+    with serve_explorer(factory, max_running=1) as (base, _):
+        page.goto(f"{base}/")
+        wait_state(page, "s.series > 3", timeout=60_000)
+        assert SLOTS.running == 1
+        doc = docs[-1]
+        session = doc.session_context._session
+
+        def close_sockets():  # what a server restart or an oversized message does
+            for connection in list(session._subscribed_connections):
+                connection._socket.close()
+
+        doc.add_next_tick_callback(close_sockets)
+        page.get_by_text(LOST_TEXT).first.wait_for(timeout=15_000)
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline and SLOTS.running:
+            time.sleep(0.1)
+        assert SLOTS.running == 0  # released at once, not when Bokeh expires the session
+        worker = next(w for w in live_workers() if w.disconnected)
+        assert not worker.running and worker.sim.state.t > 0  # paused, its run kept
+
+
+def test_an_oversized_upload_is_refused_in_the_page_and_the_tab_stays_connected(page, tmp_path):
+    with serve_explorer() as (base, _):
+        page.goto(f"{base}/")
+        wait_state(page, "s.series > 3", timeout=60_000)
+        big = tmp_path / "big.json"
+        big.write_text(json.dumps({"W": 8.0, "padding": "x" * (MAX_UPLOAD_BYTES + 10)}))
+        page.locator("input[type=file]").set_input_files(str(big))
+        page.get_by_text("a scene file may have at most 2 MB").first.wait_for(timeout=15_000)
+        # the connection is alive: a good file is applied afterwards
+        good = tmp_path / "good.json"
+        good.write_text(Scene(W=9.0, dx0=6.0).to_json())
+        page.locator("input[type=file]").set_input_files(str(good))
+        page.get_by_text("W = 9 R").first.wait_for(timeout=15_000)
+        assert page.get_by_text(LOST_TEXT).count() == 0
+        assert page.errors == []
+
+
+def test_bad_values_get_the_pages_message_as_plain_text(page, tmp_path):
+    with serve_explorer() as (base, _):
+        page.goto(f"{base}/")
+        wait_state(page, "s.series > 3", timeout=60_000)
+        box = page.locator("text=Channel width W").locator("xpath=..").locator("input").first
+        box.fill("1e308")
+        box.press("Enter")
+        page.get_by_text("Not applied — W=1e+308 must lie in (0, 10000]").first.wait_for(
+            timeout=15_000)
+        link = tmp_path / "link.json"
+        link.write_text('{"[x](http://evil.example/)": 1}')
+        page.locator("input[type=file]").set_input_files(str(link))
+        page.get_by_text("unknown scene key '[x](http://evil.example/)'").first.wait_for(
+            timeout=15_000)
+        assert page.locator("a[href*='evil.example']").count() == 0
+        deep = tmp_path / "deep.json"
+        deep.write_text("[" * 100_000 + "]" * 100_000)
+        page.locator("input[type=file]").set_input_files(str(deep))
+        page.get_by_text("nested too deeply").first.wait_for(timeout=15_000)
+        assert page.errors == []
