@@ -88,8 +88,10 @@ def serve(hosting, show: bool = False) -> None:
     checks)."""
     # Imported here so that parsing (and ``--help``) stays fast and needs no compiled kernels.
     import panel as pn
+    from tornado.ioloop import IOLoop
 
     from pairflow.app.explorer import create_app
+    from pairflow.app.explorer.hosting import quiet_closed_connections
     from pairflow.app.explorer.limits import LIMITS
     from pairflow.app.explorer.slots import SLOTS
     from pairflow.app.explorer.worker import warm_up
@@ -97,7 +99,9 @@ def serve(hosting, show: bool = False) -> None:
     SLOTS.configure(hosting.max_running)
     LIMITS.configure(hosting.max_nodes)
     warm_up()  # load the compiled kernels now, not in the first visitor's session
-    pn.serve({"/": create_app}, show=show, **hosting.serve_kwargs())
+    loop = IOLoop.current()
+    quiet_closed_connections(loop.asyncio_loop)  # type: ignore[attr-defined]
+    pn.serve({"/": create_app}, show=show, loop=loop, **hosting.serve_kwargs())
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -102,3 +102,51 @@ def test_python_m_pairflow_serve_answers(free_port):
     """The real command, in a subprocess: /liveness answers and / serves a Bokeh page."""
     assert_subprocess_serves([sys.executable, "-m", "pairflow", "serve", "--port", str(free_port),
                               "--address", "127.0.0.1"], free_port, cwd=ROOT)
+
+
+def test_closed_connections_log_nothing_and_other_errors_still_do(caplog):
+    """What a tab closing under load makes Bokeh and Tornado log, and nothing else, is dropped:
+    a message sent to a closed websocket, one received on a connection whose session detached,
+    and Tornado's unawaited write of a closed stream."""
+    import asyncio
+    import logging
+
+    from bokeh.server.connection import ServerConnection
+    from tornado.websocket import WebSocketClosedError
+
+    from pairflow.app.explorer.hosting import quiet_closed_connections
+
+    loop = asyncio.new_event_loop()
+    try:
+        quiet_closed_connections(loop)
+        seen = []
+        loop.default_exception_handler = lambda ctx: seen.append(ctx["exception"])  # type: ignore
+        loop.call_exception_handler({"message": "Task exception was never retrieved",
+                                     "exception": WebSocketClosedError()})
+        loop.call_exception_handler({"message": "boom", "exception": ValueError("real")})
+        assert [type(e) for e in seen] == [ValueError]
+    finally:
+        loop.close()
+
+    detached = ServerConnection.__new__(ServerConnection)
+    detached._session = None
+    try:
+        detached.session  # noqa: B018 - what Bokeh's patch handler does
+    except AssertionError:
+        import sys
+        bokeh_race = sys.exc_info()
+    try:
+        raise AssertionError("a real failed assertion")
+    except AssertionError:
+        import sys
+        other = sys.exc_info()
+    handler_log = logging.getLogger("bokeh.server.protocol_handler")
+    with caplog.at_level(logging.WARNING):
+        logging.getLogger("bokeh.server.views.ws").warning(
+            "Failed sending message as connection was closed")
+        handler_log.error("error handling message", exc_info=bokeh_race)
+        handler_log.error("error handling message", exc_info=other)
+        logging.getLogger("bokeh.server.views.ws").warning("something else")
+    messages = [(r.name, r.getMessage(), bool(r.exc_info)) for r in caplog.records]
+    assert messages == [("bokeh.server.protocol_handler", "error handling message", True),
+                        ("bokeh.server.views.ws", "something else", False)]

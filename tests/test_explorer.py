@@ -520,3 +520,45 @@ def test_two_sessions_run_independently_and_closing_one_frees_its_worker(explore
         time.sleep(0.2)
     assert len(live_workers()) == before + 1
     pages[0][0].close()
+
+
+def test_collapsed_cards_build_their_figures_when_first_opened():
+    """The phase diagram's and the diagnostics' figures (and the log-time ΔX(t)) are no part of a
+    new page; opened, they show the whole run so far (their sources followed every frame)."""
+    page = small_page()
+    page.run()
+    page.worker.process(max_steps=3)
+    assert "figure" not in page.phase.__dict__ and not page.plots._built("_diagnostics")
+    assert not page.plots._built("dx_log")
+    page.phase_card.collapsed = False
+    assert page.phase_card.objects == [page.phase.layout] and "figure" in page.phase.__dict__
+    page.diagnostics_card.collapsed = False
+    errors = page.plots.errors
+    assert page.plots._built("_diagnostics") and errors.xaxis[0].axis_label == "t (τc)"
+    assert all(r.data_source is page.plots.series for r in errors.renderers)
+    assert len(page.plots.series.data["t"]) == series_len(page) > 0
+    page.diagnostics_card.collapsed = True
+    page.diagnostics_card.collapsed = False  # built once
+    assert page.plots.errors is errors
+
+
+def test_ended_sessions_trim_the_heap_once_per_burst(monkeypatch):
+    from pairflow.app.explorer import hosting
+
+    trims: list[float] = []
+
+    def fake_trim():
+        trims.append(time.monotonic())
+        hosting._trim_due.clear()
+
+    monkeypatch.setattr(hosting, "TRIM_INTERVAL", 0.05)
+    monkeypatch.setattr(hosting, "_trim_now", fake_trim)
+    for _ in range(5):  # five tabs closing together
+        hosting.release_memory()
+    time.sleep(0.4)
+    assert len(trims) == 1
+    hosting.release_memory()
+    time.sleep(0.4)
+    assert len(trims) == 2
+    monkeypatch.undo()
+    hosting._trim_now()  # the real one: gc and glibc's malloc_trim, raising nothing

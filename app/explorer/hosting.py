@@ -18,12 +18,18 @@ what they check is what a lab runs.
 """
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
+import gc
+import logging
 import os
+import threading
 from dataclasses import dataclass
 from typing import Any
 
 __all__ = ["Hosting", "LOOPBACK", "MAX_MESSAGE_BYTES", "MAX_UPLOAD_BYTES", "MAX_NODES",
-           "HostingError", "step_memory_bytes"]
+           "HostingError", "SESSION_LIFETIME_MS", "step_memory_bytes",
+           "quiet_closed_connections", "release_memory"]
 
 LOOPBACK = frozenset({"localhost", "127.0.0.1", "::1"})
 MAX_UPLOAD_BYTES = 2_000_000
@@ -40,13 +46,24 @@ pair at N = 512."""
 STEP_BYTES_PER_NODE2 = 190.0
 """Bytes of one step's working memory per (node count)²: the 2 × 512 measurement above, the
 largest per node² of the three measured (2 × 1024: 135, 2 × 2048: 113)."""
+SESSION_LIFETIME_MS = 60_000
+"""How long a session lives without a connection (Bokeh's default: 15 s, checked every 17 s).
+A page's session is built when its HTML is served and waits for the page's websocket; one whose
+websocket connects later than this is built a second time at the connection. Under load
+(benchmarks/load.py, 30 tabs on 2 cores) websockets connected 20-120 s after their page, and
+these rebuilds were half of the event loop's work (py-spy: ``create_session_if_needed`` under
+``WSHandler._async_open``). A closed tab does not wait for it: its worker pauses and frees its
+slot as the websocket closes (:mod:`.connection`); only the session's memory stays this long."""
+
+
 class HostingError(ValueError):
     """Options that cannot be served safely; the message says which and how to fix it."""
 
 
 @dataclass(frozen=True)
 class Hosting:
-    """The server's options (``pairflow serve``). ``sign_sessions`` None: on."""
+    """The server's options (``pairflow serve``). ``sign_sessions`` None: on;
+    ``session_lifetime_ms`` None: Bokeh's default (:data:`SESSION_LIFETIME_MS` otherwise)."""
 
     port: int = 5006
     address: str = "localhost"
@@ -54,12 +71,7 @@ class Hosting:
     max_running: int | None = None
     sign_sessions: bool | None = None
     max_nodes: int = MAX_NODES
-    session_lifetime_ms: int | None = None
-    """How long a session without a connection lives (None: Bokeh's 15 s, checked every 17 s).
-    The worker already pauses and frees its slot the moment its tab's websocket closes
-    (:mod:`.connection`); this only bounds how long the session's memory stays. Shorter is
-    risky on a loaded host: a page whose websocket connects later than this gets its session
-    rebuilt outside the page render, with stylesheet links to the CDN."""
+    session_lifetime_ms: int | None = SESSION_LIFETIME_MS
 
     def __post_init__(self):
         if self.sign_sessions is False and self.address not in LOOPBACK:
@@ -99,7 +111,7 @@ class Hosting:
             websocket_max_message_size=MAX_MESSAGE_BYTES,
         )
         if self.session_lifetime_ms is not None:
-            kw.update(check_unused_sessions_milliseconds=max(self.session_lifetime_ms // 25, 100),
+            kw.update(check_unused_sessions_milliseconds=max(self.session_lifetime_ms // 4, 100),
                       unused_session_lifetime_milliseconds=self.session_lifetime_ms)
         if self.signed:
             kw.update(sign_sessions=True, secret_key=self.secret_key(),
@@ -111,3 +123,87 @@ def step_memory_bytes(nodes: int) -> float:
     """About how much memory one step of ``nodes`` boundary nodes needs
     (:data:`STEP_BYTES_PER_NODE2`)."""
     return STEP_BYTES_PER_NODE2 * float(nodes) ** 2
+
+
+class _ClosedConnectionFilter(logging.Filter):
+    """Drops Bokeh's "Failed sending message as connection was closed": a message that was
+    already on its way when a tab closed. The worker logs one line for the lost session instead
+    (:mod:`.connection`); a dropped tab wrote 3168 of these before."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return not str(record.msg).startswith("Failed sending message as connection was closed")
+
+
+class _DetachedConnectionFilter(logging.Filter):
+    """Drops Bokeh's "error handling message" for a message of a tab that closed while the
+    message waited for its document's lock (the connection has no session any more: Bokeh's
+    ``assert self._session is not None``). Seen when tabs close under load; any other error of
+    the protocol handler is logged as before."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        exc = record.exc_info
+        if not exc or exc[0] is not AssertionError or exc[2] is None:
+            return True
+        tb = exc[2]
+        while tb.tb_next is not None:
+            tb = tb.tb_next
+        code = tb.tb_frame.f_code
+        detached = code.co_name == "session" and code.co_filename.replace("\\", "/").endswith(
+            "bokeh/server/connection.py")
+        return not detached
+
+
+def _closed_socket(context: dict) -> bool:
+    from tornado.iostream import StreamClosedError
+    from tornado.websocket import WebSocketClosedError
+
+    return isinstance(context.get("exception"), (WebSocketClosedError, StreamClosedError))
+
+
+def quiet_closed_connections(asyncio_loop) -> None:
+    """On the server's loop: no log line per message lost to a closed websocket (sent to it, or
+    received from it after it closed). Tornado's
+    unawaited write of a closed socket ends as "Task exception was never retrieved" with two
+    tracebacks; every other exception goes to the loop's default handler as before."""
+    logging.getLogger("bokeh.server.views.ws").addFilter(_ClosedConnectionFilter())
+    logging.getLogger("bokeh.server.protocol_handler").addFilter(_DetachedConnectionFilter())
+
+    def handler(loop, context):
+        if not _closed_socket(context):
+            loop.default_exception_handler(context)
+
+    asyncio_loop.set_exception_handler(handler)
+
+
+TRIM_INTERVAL = 5.0
+"""Seconds between two heap trims (:func:`release_memory`): a burst of closing tabs trims once."""
+_trim_lock = threading.Lock()
+_trim_due: list[threading.Timer] = []
+
+
+def _trim_now() -> None:
+    with _trim_lock:
+        _trim_due.clear()
+    gc.collect()
+    name = ctypes.util.find_library("c")
+    if name is None:
+        return
+    try:
+        trim = ctypes.CDLL(name).malloc_trim
+    except (OSError, AttributeError):  # not glibc
+        return
+    trim(0)
+
+
+def release_memory() -> None:
+    """Give the memory of ended sessions back to the system, :data:`TRIM_INTERVAL` s from now
+    (once for a burst), in a thread of its own. glibc keeps freed memory in the arena of the
+    thread that used it (each session's worker had one), so without a trim the server's RSS
+    stayed at its peak after every tab had closed."""
+    with _trim_lock:
+        if _trim_due:
+            return
+        timer = threading.Timer(TRIM_INTERVAL, _trim_now)
+        timer.daemon = True
+        _trim_due.append(timer)
+    timer.start()

@@ -21,6 +21,7 @@ from pairflow.solver.scene import Scene, SceneError, parse_json
 
 from .connection import session_connected, watch_connection
 from .frames import Frame
+from .hosting import release_memory
 from .model import ACCURACY, ExplorerModel
 from .phase import PhaseView
 from .plots import ExplorerPlots
@@ -101,9 +102,11 @@ class ExplorerPage:
                 "perimeter": [float(p) for p in sim.perimeter0]}
 
     def stop(self) -> None:
-        """Stop the worker and a running phase-diagram scan (the session is gone)."""
+        """Stop the worker and a running phase-diagram scan (the session is gone), and have the
+        session's memory given back to the system."""
         self.worker.stop()
         self.phase.stop()
+        release_memory()
 
     # ---- controls ----------------------------------------------------------------------------
     def _build_controls(self) -> None:
@@ -160,11 +163,10 @@ class ExplorerPage:
             w["log_time"],
             pn.Row(self.dx_pane, pn.pane.Bokeh(p.du)),
             title="Pair dynamics", sizing_mode="stretch_width")
-        diagnostics = pn.Card(
-            pn.Row(pn.pane.Bokeh(p.errors), pn.pane.Bokeh(p.steps), self.stats),
-            title="Diagnostics", sizing_mode="stretch_width")
-        self.phase_card = pn.Card(self.phase.layout, title="Phase diagram", collapsed=True,
-                                  sizing_mode="stretch_width")
+        self.diagnostics_card = _lazy_card(
+            "Diagnostics",
+            lambda: pn.Row(pn.pane.Bokeh(p.errors), pn.pane.Bokeh(p.steps), self.stats))
+        self.phase_card = _lazy_card("Phase diagram", lambda: self.phase.layout)
         sidebar = pn.Column(
             pn.pane.HTML("<h2 style='margin:4px 0'>pairflow</h2>"
                          "<div>Soft particles pairing in Poiseuille flow between two walls "
@@ -180,7 +182,7 @@ class ExplorerPage:
             width=320,
         )
         main = pn.Column(self.status, self.alert, self.scene_note, self.channel_card, dynamics,
-                         self.phase_card, diagnostics, sizing_mode="stretch_width")
+                         self.phase_card, self.diagnostics_card, sizing_mode="stretch_width")
         return pn.Row(sidebar, main, sizing_mode="stretch_width")
 
     # ---- actions -----------------------------------------------------------------------------
@@ -258,6 +260,8 @@ class ExplorerPage:
         if self.doc is None:
             self._draw(frame)
             return
+        if not session_connected(self.doc):
+            return  # a frame scheduled before the tab's websocket closed: nothing to send to
         from panel.io.state import set_curdoc
         with set_curdoc(self.doc), pn.io.hold(self.doc):
             self._draw(frame)
@@ -347,6 +351,23 @@ class ExplorerPage:
 
     def __panel__(self):
         return self.layout
+
+
+def _lazy_card(title: str, build) -> pn.Card:
+    """A collapsed card whose content ``build()`` is put in on its first opening. Until then its
+    figures are in no document: a new tab's page is smaller to build, send and render (with 30
+    tabs opening on 2 cores, every one of them waited for the others' pages), and their updates
+    cost nothing to send. The Python objects exist from the start and follow every frame."""
+    card = pn.Card(pn.pane.HTML("<i>Open to show.</i>"), title=title, collapsed=True,
+                   sizing_mode="stretch_width")
+
+    def opened(event) -> None:
+        if not event.new and card.objects and not getattr(card, "_mounted", False):
+            card._mounted = True  # type: ignore[attr-defined]
+            card.objects = [build()]
+
+    card.param.watch(opened, ["collapsed"])
+    return card
 
 
 def create_app(model: ExplorerModel | None = None, autorun: bool | None = None):

@@ -18,6 +18,7 @@ from __future__ import annotations
 import html
 import math
 from collections.abc import Callable
+from functools import cached_property
 
 import numpy as np
 import panel as pn
@@ -27,6 +28,7 @@ from bokeh.plotting import figure
 from pairflow.solver.branches import WidthScan
 from pairflow.solver.greens import is_unbounded
 
+from .connection import session_connected
 from .diagrams import (
     PATTERN,
     SCAN_COLOUR,
@@ -87,9 +89,6 @@ class PhaseView:
         self.scan_samples = ColumnDataSource(sample_points(None), name="phase_scan_samples")
         self.fold_line = ColumnDataSource(fold_line_points(None), name="phase_fold_line")
         self.fold_scene = ColumnDataSource({"Ca": [], "W": []}, name="phase_fold_scene")
-        self.figure = self._diagram_figure()
-        self.scan_figure = self._scan_figure()
-        self.fold_line_figure = self._fold_line_figure()
         self.caption = pn.pane.HTML("", sizing_mode="stretch_width")
         self.status = pn.pane.HTML("", sizing_mode="stretch_width", min_height=20)
         self.recompute_button = pn.widgets.Button(label="Recompute this W", color="primary",
@@ -111,7 +110,25 @@ class PhaseView:
         self._run_note = ""
         self._point = None
         self.points.selected.on_change("indices", self._tapped)
-        self.layout = pn.Column(
+
+    # The figures and the layout are built on first use (the page opens its "Phase diagram"
+    # card): most tabs never open it, and building Bokeh models is most of what a new tab costs
+    # the server's event loop. The sources above exist from the start and follow every frame.
+    @cached_property
+    def figure(self):
+        return self._diagram_figure()
+
+    @cached_property
+    def scan_figure(self):
+        return self._scan_figure()
+
+    @cached_property
+    def fold_line_figure(self):
+        return self._fold_line_figure()
+
+    @cached_property
+    def layout(self):
+        return pn.Column(
             self.caption,
             pn.Row(pn.pane.Bokeh(self.figure),
                    pn.Column(pn.Row(self.recompute_button, self.stationary_button,
@@ -402,6 +419,8 @@ class PhaseView:
         if doc is None:
             fn()
             return
+        if not session_connected(doc):
+            return  # the tab has gone: a patch would only fail to send
         from panel.io.state import set_curdoc
         with set_curdoc(doc), pn.io.hold(doc):
             fn()

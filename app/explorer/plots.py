@@ -8,6 +8,7 @@ dimensionless units as well, so that a change of units rescales the whole histor
 from __future__ import annotations
 
 import math
+from functools import cached_property
 
 import numpy as np
 from bokeh.models import ColorBar, ColumnDataSource, Label, LinearColorMapper, Range1d, Span
@@ -53,7 +54,12 @@ def _empty_series() -> dict:
 
 class ExplorerPlots:
     """The figures: channel (walls, particles, streamlines over |u|), ΔX(t) on a linear and a
-    log time axis, ΔU against ΔX, errors and Δt against t."""
+    log time axis, ΔU against ΔX, errors and Δt against t.
+
+    The figures a page does not show at first (the log-time ΔX(t), the diagnostics) are built
+    on first use: building Bokeh models is most of the cost of a new tab on the server's event
+    loop (benchmarks/load.py), and their data sources are shared, so they show the whole run
+    whenever they appear."""
 
     def __init__(self, units: str = UNIT_SYSTEMS[0]):
         self.scales = Scales(units)
@@ -67,12 +73,36 @@ class ExplorerPlots:
         self._half = 1.0
         self._frame: Frame | None = None
         self._ref_glyphs: list = []
+        self._ref_figures: list = []  # the ΔX(t) figures built so far
         self.channel = self._channel_figure()
         self.dx_linear = self._dx_figure("linear")
-        self.dx_log = self._dx_figure("log")
         self.du = self._du_figure()
-        self.errors, self.steps = self._diagnostics_figures()
         self._label_axes()
+
+    @cached_property
+    def dx_log(self):
+        p = self._dx_figure("log")
+        self._label_axes()
+        self._draw_reference()
+        return p
+
+    @cached_property
+    def _diagnostics(self):
+        figures = self._diagnostics_figures()
+        self.__dict__["_diagnostics"] = figures  # _label_axes below sees them built
+        self._label_axes()
+        return figures
+
+    @property
+    def errors(self):
+        return self._diagnostics[0]
+
+    @property
+    def steps(self):
+        return self._diagnostics[1]
+
+    def _built(self, name: str) -> bool:
+        return name in self.__dict__
 
     # ---- figures -----------------------------------------------------------------------------
     def _channel_figure(self):
@@ -113,6 +143,7 @@ class ExplorerPlots:
         p.add_layout(span)
         p.add_layout(label)
         self._ref_glyphs.append((span, label))
+        self._ref_figures.append(p)
         return p
 
     def _du_figure(self):
@@ -142,14 +173,16 @@ class ExplorerPlots:
         s = self.scales
         self.channel.xaxis.axis_label = f"x1 − x_pair ({s.length}, flow →)"
         self.channel.yaxis.axis_label = f"x2 ({s.length})"
-        for p in (self.dx_linear, self.dx_log):
+        for p in [self.dx_linear] + [p for p in self._ref_figures if p is not self.dx_linear]:
             p.xaxis.axis_label = f"t ({s.time})"
             p.yaxis.axis_label = f"ΔX ({s.length})"
         self.du.xaxis.axis_label = f"ΔX ({s.length})"
         self.du.yaxis.axis_label = f"ΔU ({s.velocity})"
-        for p in (self.errors, self.steps):
-            p.xaxis.axis_label = f"t ({s.time})"
-        self.steps.yaxis.axis_label = f"Δt ({s.time})"
+        if self._built("_diagnostics"):
+            errors, steps = self.__dict__["_diagnostics"]
+            for p in (errors, steps):
+                p.xaxis.axis_label = f"t ({s.time})"
+            steps.yaxis.axis_label = f"Δt ({s.time})"
         self.colour_bar.title = f"|u| ({s.velocity})"
 
     # ---- updates (document thread) -----------------------------------------------------------

@@ -185,17 +185,13 @@ class Worker:
                 if self._stop:
                     break
             if self._lost_connection():
-                continue
+                break  # the thread ends; stop() (session destroyed) finds it done
             self.process()
         self.slots.release(self)
 
     def _lost_connection(self) -> bool:
         """True once the tab's connection has closed: the run is paused, its slot released, the
         page's other work ended (``on_disconnect``), and it is logged once."""
-        if self.disconnected:
-            with self._cond:  # nothing to do until stop(): wait for it, not for the timeout
-                self._cond.wait_for(lambda: self._stop, timeout=0.5)
-            return True
         if self._connected is None or self._connected():
             return False
         self.disconnected = True
@@ -204,7 +200,7 @@ class Worker:
             self._steps = 0
         self.slots.release(self)
         self._box.close()
-        log.info("pairflow: a session lost its connection at t = %.4g: its run is paused and "
+        log.warning("pairflow: a session lost its connection at t = %.4g: its run is paused and "
                  "its slot released; the session ends when Bokeh expires it",
                  self.state.sim.state.t if self.state.sim is not None else 0.0)
         if self._on_disconnect is not None:
@@ -262,7 +258,10 @@ class Worker:
                 self._publish()
                 return
             st.begin_running()
-            self._run_for(FRAME_INTERVAL, max_steps)
+            # the event loop draws every session's frames: all running tabs together get
+            # about 1 / FRAME_INTERVAL frames a second (22 ms each on the loop, measured with
+            # 6 tabs; at 20 frames/s each, 2 running tabs took 35-90 % of the loop)
+            self._run_for(FRAME_INTERVAL * max(1, self.slots.running), max_steps)
         elif steps and sim.stopped is None:
             # a Step is a computation like a Run: it waits for a slot of the host-wide cap
             wait = 0.2 if self._thread is not None else 0.0
