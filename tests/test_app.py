@@ -146,6 +146,8 @@ def test_closed_connections_log_nothing_and_other_errors_still_do(caplog):
             "Failed sending message as connection was closed")
         handler_log.error("error handling message", exc_info=bokeh_race)
         handler_log.error("error handling message", exc_info=other)
+        logging.getLogger("tornado.application").error("Uncaught exception GET /ws",
+                                                       exc_info=bokeh_race)
         logging.getLogger("bokeh.server.views.ws").warning("something else")
     messages = [(r.name, r.getMessage(), bool(r.exc_info)) for r in caplog.records]
     assert messages == [("bokeh.server.protocol_handler", "error handling message", True),

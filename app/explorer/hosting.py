@@ -135,10 +135,11 @@ class _ClosedConnectionFilter(logging.Filter):
 
 
 class _DetachedConnectionFilter(logging.Filter):
-    """Drops Bokeh's "error handling message" for a message of a tab that closed while the
-    message waited for its document's lock (the connection has no session any more: Bokeh's
-    ``assert self._session is not None``). Seen when tabs close under load; any other error of
-    the protocol handler is logged as before."""
+    """Drops the errors of a connection whose session Bokeh already detached (its ``assert
+    self._session is not None``): "error handling message" for a message of a tab that closed
+    while the message waited for its document's lock, and Tornado's "Uncaught exception GET
+    /ws" when such a websocket then closes. Seen when tabs close under load; any other error is
+    logged as before."""
 
     def filter(self, record: logging.LogRecord) -> bool:
         exc = record.exc_info
@@ -166,7 +167,8 @@ def quiet_closed_connections(asyncio_loop) -> None:
     unawaited write of a closed socket ends as "Task exception was never retrieved" with two
     tracebacks; every other exception goes to the loop's default handler as before."""
     logging.getLogger("bokeh.server.views.ws").addFilter(_ClosedConnectionFilter())
-    logging.getLogger("bokeh.server.protocol_handler").addFilter(_DetachedConnectionFilter())
+    for name in ("bokeh.server.protocol_handler", "tornado.application"):  # message, close
+        logging.getLogger(name).addFilter(_DetachedConnectionFilter())
 
     def handler(loop, context):
         if not _closed_socket(context):

@@ -7,6 +7,9 @@ A shorter run of ``benchmarks/load.py`` (12 sessions for 2 minutes against ``pai
 ``load.json`` must show: no server error, ``/liveness`` always under 1 s, no user whose page
 failed, and threads back at the baseline once every tab has closed, with RSS back within
 150 MB of it (Python keeps some freed memory; six rounds of 16 tabs held at 333–340 MB).
+
+It fails today on ``/liveness`` (the README's "Under load"): these are issue 15's targets, not
+what this host reaches.
 """
 from __future__ import annotations
 
