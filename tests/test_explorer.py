@@ -553,6 +553,10 @@ def test_ended_sessions_trim_the_heap_once_per_burst(monkeypatch):
 
     monkeypatch.setattr(hosting, "TRIM_INTERVAL", 0.05)
     monkeypatch.setattr(hosting, "_trim_now", fake_trim)
+    with hosting._trim_lock:  # a trim that earlier tests' sessions scheduled
+        for timer in hosting._trim_due:
+            timer.cancel()
+        hosting._trim_due.clear()
     for _ in range(5):  # five tabs closing together
         hosting.release_memory()
     time.sleep(0.4)

@@ -84,6 +84,29 @@ class ExplorerPage:
         page to load (``pn.state.onload``): a frame drawn before the server has rendered the page
         would build models before the document knows where its CSS is served from, and they
         then ask the CDN for it (a page that breaks offline)."""
+        if self.doc is None or not self._parts:
+            self._start_worker()
+            return
+        self._add_part(0)
+
+    def _add_part(self, i: int) -> None:
+        """Add the main column's part ``i``, then the next in a later tick of the event loop,
+        and start the worker after the last: one callback that built the whole page stalled
+        the loop (``/liveness``, other tabs' frames) for 0.6-0.9 s per new tab under load; each
+        part is about a tenth of it."""
+        from panel.io.state import set_curdoc
+
+        doc = self.doc
+        if not session_connected(doc):
+            return
+        with set_curdoc(doc), pn.io.hold(doc):
+            self._main.append(self._parts[i])
+        if i + 1 < len(self._parts):
+            doc.add_next_tick_callback(lambda: self._add_part(i + 1))
+        else:
+            self._start_worker()
+
+    def _start_worker(self) -> None:
         self.worker.start()
         if self._autorun:
             self.worker.run()
@@ -181,8 +204,11 @@ class ExplorerPage:
             pn.pane.HTML("<b>Load a scene</b> (JSON)"), self.upload,
             width=320,
         )
-        main = pn.Column(self.status, self.alert, self.scene_note, self.channel_card, dynamics,
-                         self.phase_card, self.diagnostics_card, sizing_mode="stretch_width")
+        main = pn.Column(self.status, self.alert, self.scene_note, sizing_mode="stretch_width")
+        self._main = main
+        self._parts = [self.channel_card, dynamics, self.phase_card, self.diagnostics_card]
+        if self.doc is None:  # served, start() adds them one by one
+            main.extend(self._parts)
         return pn.Row(sidebar, main, sizing_mode="stretch_width")
 
     # ---- actions -----------------------------------------------------------------------------
