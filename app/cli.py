@@ -42,13 +42,15 @@ def build_parser() -> argparse.ArgumentParser:
         help="simulations allowed to run at once on this host; more sessions wait, shown as "
         "'queued' (default: the number of cores)",
     )
+    from pairflow.app.explorer.limits import MAX_TAB_NODES
+
     serve.add_argument(
         "--max-nodes",
         type=_positive_int,
-        default=None,
+        default=MAX_TAB_NODES,
         metavar="NODES",
         help="boundary nodes (N x particles) one browser tab may simulate; larger scenes are "
-        "refused with an estimate of their memory per step (default: 1024)",
+        f"refused with an estimate of their memory per step (default: {MAX_TAB_NODES})",
     )
     serve.add_argument(
         "--sign-sessions",
@@ -108,13 +110,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``pairflow`` console script; returns the exit status."""
     args = build_parser().parse_args(argv)
     if args.command == "serve":
-        from pairflow.app.explorer.hosting import MAX_NODES, Hosting, HostingError
+        from pairflow.app.explorer.hosting import Hosting, HostingError
 
         try:
             hosting = Hosting(port=args.port, address=args.address,
                               origins=tuple(args.origins) if args.origins else None,
                               max_running=args.max_running, sign_sessions=args.sign_sessions,
-                              max_nodes=args.max_nodes or MAX_NODES)
+                              max_nodes=args.max_nodes)
         except HostingError as e:
             build_parser().error(str(e))
         serve(hosting, args.show)

@@ -26,7 +26,6 @@ import json
 import os
 import random
 import re
-import socket
 import subprocess
 import sys
 import tempfile
@@ -35,6 +34,9 @@ import urllib.request
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+from explorer import free_port  # noqa: E402  (the explorer benchmark's, the same server)
+
 CHROMIUM = "/usr/bin/chromium"
 CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
                  "--disable-component-update", "--disable-sync", "--no-first-run",
@@ -58,12 +60,6 @@ BAD_FILES = {
     "too-many-nodes.json": '{"N": 4096, "n_particles": 32}',
 }
 ERROR_LINE = re.compile(r"\bERROR\b|Traceback \(most recent call last\)")
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def proc_status(pid: int) -> tuple[float, int]:
@@ -179,7 +175,6 @@ async def drive(args, url: str, live: str, pid: int, files: dict[str, Path], log
 
 def plot(out: Path, log: dict) -> None:
     """RSS and threads over time, as a PNG beside the JSON (Bokeh, through chromium)."""
-    sys.path.insert(0, str(ROOT / "benchmarks"))
     from bokeh.models import LinearAxis, Range1d, Span
     from bokeh.plotting import figure
     from work_precision import save_page

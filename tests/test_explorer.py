@@ -549,14 +549,14 @@ def test_ended_sessions_trim_the_heap_once_per_burst(monkeypatch):
 
     def fake_trim():
         trims.append(time.monotonic())
-        hosting._trim_due.clear()
+        hosting._trim_due = None
 
     monkeypatch.setattr(hosting, "TRIM_INTERVAL", 0.05)
     monkeypatch.setattr(hosting, "_trim_now", fake_trim)
     with hosting._trim_lock:  # a trim that earlier tests' sessions scheduled
-        for timer in hosting._trim_due:
-            timer.cancel()
-        hosting._trim_due.clear()
+        if hosting._trim_due is not None:
+            hosting._trim_due.cancel()
+        hosting._trim_due = None
     for _ in range(5):  # five tabs closing together
         hosting.release_memory()
     time.sleep(0.4)

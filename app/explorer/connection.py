@@ -3,8 +3,8 @@
 - Server side, :func:`session_connected` tells the session's worker that its tab has gone (closed,
   reloaded, or the network dropped), so that it pauses and gives back its run slot at once.
   Bokeh destroys a session only when it has had no connection for its unused-session lifetime
-  (15 s, checked every 17 s): until then a closed tab held its slot and every frame sent to it
-  failed with a logged "Failed sending message".
+  (Bokeh's default 15 s, checked every 17 s; 60 s here, :mod:`.hosting`): until then a closed
+  tab held its slot and every frame sent to it failed with a logged "Failed sending message".
 - Browser side, :func:`watch_connection` shows a banner that covers the page when the websocket
   closes (a server restart, an upload beyond the websocket's message limit, a network cut): the
   page otherwise kept showing "running" and silently dropped every click.

@@ -27,9 +27,10 @@ import threading
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["Hosting", "LOOPBACK", "MAX_MESSAGE_BYTES", "MAX_UPLOAD_BYTES", "MAX_NODES",
-           "HostingError", "SESSION_LIFETIME_MS", "step_memory_bytes",
-           "quiet_closed_connections", "release_memory"]
+from .limits import MAX_TAB_NODES
+
+__all__ = ["Hosting", "LOOPBACK", "MAX_MESSAGE_BYTES", "MAX_UPLOAD_BYTES", "HostingError",
+           "SESSION_LIFETIME_MS", "quiet_closed_connections", "release_memory"]
 
 LOOPBACK = frozenset({"localhost", "127.0.0.1", "::1"})
 MAX_UPLOAD_BYTES = 2_000_000
@@ -38,14 +39,6 @@ of 32 particles at N = 256 about 0.5 MB)."""
 MAX_MESSAGE_BYTES = 4 * MAX_UPLOAD_BYTES
 """The websocket's message limit: an upload travels base64-encoded (4/3 of its size) inside a
 JSON patch, so twice the upload limit with margin (Bokeh's default is 20 MB)."""
-MAX_NODES = 1024
-"""Boundary nodes (N × particles) a tab may simulate. One step's memory grows as the square of
-the nodes (dense blocks of the implicit solve): measured 200 MB for 2 × 512 and 1.9 GB for
-2 × 2048 (issue 15). 1024 covers every accuracy preset with up to 32 particles at N = 32, or a
-pair at N = 512."""
-STEP_BYTES_PER_NODE2 = 190.0
-"""Bytes of one step's working memory per (node count)²: the 2 × 512 measurement above, the
-largest per node² of the three measured (2 × 1024: 135, 2 × 2048: 113)."""
 SESSION_LIFETIME_MS = 60_000
 """How long a session lives without a connection (Bokeh's default: 15 s, checked every 17 s).
 A page's session is built when its HTML is served and waits for the page's websocket; one whose
@@ -70,7 +63,7 @@ class Hosting:
     origins: tuple[str, ...] | None = None
     max_running: int | None = None
     sign_sessions: bool | None = None
-    max_nodes: int = MAX_NODES
+    max_nodes: int = MAX_TAB_NODES
     session_lifetime_ms: int | None = SESSION_LIFETIME_MS
 
     def __post_init__(self):
@@ -117,12 +110,6 @@ class Hosting:
             kw.update(sign_sessions=True, secret_key=self.secret_key(),
                       generate_session_ids=True)
         return kw
-
-
-def step_memory_bytes(nodes: int) -> float:
-    """About how much memory one step of ``nodes`` boundary nodes needs
-    (:data:`STEP_BYTES_PER_NODE2`)."""
-    return STEP_BYTES_PER_NODE2 * float(nodes) ** 2
 
 
 class _ClosedConnectionFilter(logging.Filter):
@@ -180,12 +167,13 @@ def quiet_closed_connections(asyncio_loop) -> None:
 TRIM_INTERVAL = 5.0
 """Seconds between two heap trims (:func:`release_memory`): a burst of closing tabs trims once."""
 _trim_lock = threading.Lock()
-_trim_due: list[threading.Timer] = []
+_trim_due: threading.Timer | None = None  # the trim that will run, if one is scheduled
 
 
 def _trim_now() -> None:
+    global _trim_due
     with _trim_lock:
-        _trim_due.clear()
+        _trim_due = None
     gc.collect()
     name = ctypes.util.find_library("c")
     if name is None:
@@ -202,10 +190,10 @@ def release_memory() -> None:
     (once for a burst), in a thread of its own. glibc keeps freed memory in the arena of the
     thread that used it (each session's worker had one), so without a trim the server's RSS
     stayed at its peak after every tab had closed."""
+    global _trim_due
     with _trim_lock:
-        if _trim_due:
+        if _trim_due is not None:
             return
-        timer = threading.Timer(TRIM_INTERVAL, _trim_now)
-        timer.daemon = True
-        _trim_due.append(timer)
-    timer.start()
+        _trim_due = threading.Timer(TRIM_INTERVAL, _trim_now)
+        _trim_due.daemon = True
+        _trim_due.start()

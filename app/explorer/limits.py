@@ -14,13 +14,26 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
-from pairflow.solver.fields import MAX_NODES as MAX_N
-from pairflow.solver.fields import MAX_PARTICLES
+from pairflow.solver.fields import MAX_NODES, MAX_PARTICLES
 from pairflow.solver.scene import SceneError
 
-from .hosting import MAX_NODES, step_memory_bytes
+__all__ = ["TabLimits", "LIMITS", "MAX_TAB_NODES", "step_memory_bytes"]
 
-__all__ = ["TabLimits", "LIMITS"]
+MAX_TAB_NODES = 1024
+"""Boundary nodes (N × particles) a tab may simulate. One step's memory grows as the square of
+the nodes (dense blocks of the implicit solve): measured 200 MB for 2 × 512 and 1.9 GB for
+2 × 2048 (issue 15). 1024 covers every accuracy preset with up to 32 particles at N = 32, or a
+pair at N = 512."""
+STEP_BYTES_PER_NODE2 = 190.0
+"""Bytes of one step's working memory per (node count)²: the 2 × 512 measurement above, the
+largest per node² of the three measured (2 × 1024: 135, 2 × 2048: 113)."""
+
+
+def step_memory_bytes(nodes: int) -> float:
+    """About how much memory one step of ``nodes`` boundary nodes needs
+    (:data:`STEP_BYTES_PER_NODE2`)."""
+    return STEP_BYTES_PER_NODE2 * float(nodes) ** 2
+
 
 def _size(value) -> int | None:
     """``value`` as a count, or None if it is no count at all (the Scene then refuses it with
@@ -35,18 +48,18 @@ def _size(value) -> int | None:
 class TabLimits:
     """At most ``max_nodes`` boundary nodes (N × particles) per tab."""
 
-    def __init__(self, max_nodes: int = MAX_NODES):
+    def __init__(self, max_nodes: int = MAX_TAB_NODES):
         self.max_nodes = max_nodes
 
     def configure(self, max_nodes: int | None) -> None:
-        self.max_nodes = int(max_nodes or MAX_NODES)
+        self.max_nodes = int(max_nodes or MAX_TAB_NODES)
 
     def check(self, data: Mapping[str, Any]) -> None:
         """Refuse a scene's raw values (a Scene's dict, or an uploaded JSON's) whose size is
         beyond this server's limits. Missing values are the Scene's to default."""
         N = _size(data.get("N", 1))
         particles = _size(data.get("n_particles", 1))
-        if N is None or particles is None or N > MAX_N or particles > MAX_PARTICLES:
+        if N is None or particles is None or N > MAX_NODES or particles > MAX_PARTICLES:
             return  # the Scene's field checks refuse it, naming the field's own range
         nodes = N * particles
         if nodes > self.max_nodes:

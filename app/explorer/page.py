@@ -387,9 +387,12 @@ def _lazy_card(title: str, build) -> pn.Card:
     card = pn.Card(pn.pane.HTML("<i>Open to show.</i>"), title=title, collapsed=True,
                    sizing_mode="stretch_width")
 
+    mounted = False
+
     def opened(event) -> None:
-        if not event.new and card.objects and not getattr(card, "_mounted", False):
-            card._mounted = True  # type: ignore[attr-defined]
+        nonlocal mounted
+        if not event.new and not mounted:
+            mounted = True
             card.objects = [build()]
 
     card.param.watch(opened, ["collapsed"])

@@ -72,8 +72,7 @@ class ExplorerPlots:
         self._window = (-1.0, 1.0)
         self._half = 1.0
         self._frame: Frame | None = None
-        self._ref_glyphs: list = []
-        self._ref_figures: list = []  # the ΔX(t) figures built so far
+        self._dx_figures: list = []  # (figure, reference span, label) of each ΔX(t) built
         self.channel = self._channel_figure()
         self.dx_linear = self._dx_figure("linear")
         self.du = self._du_figure()
@@ -88,10 +87,9 @@ class ExplorerPlots:
 
     @cached_property
     def _diagnostics(self):
-        figures = self._diagnostics_figures()
-        self.__dict__["_diagnostics"] = figures  # _label_axes below sees them built
-        self._label_axes()
-        return figures
+        errors, steps = self._diagnostics_figures()
+        self._label_diagnostics(errors, steps)
+        return errors, steps
 
     @property
     def errors(self):
@@ -142,8 +140,7 @@ class ExplorerPlots:
                       text_color="#2a7d2a", visible=False)
         p.add_layout(span)
         p.add_layout(label)
-        self._ref_glyphs.append((span, label))
-        self._ref_figures.append(p)
+        self._dx_figures.append((p, span, label))
         return p
 
     def _du_figure(self):
@@ -173,17 +170,20 @@ class ExplorerPlots:
         s = self.scales
         self.channel.xaxis.axis_label = f"x1 − x_pair ({s.length}, flow →)"
         self.channel.yaxis.axis_label = f"x2 ({s.length})"
-        for p in [self.dx_linear] + [p for p in self._ref_figures if p is not self.dx_linear]:
+        for p, _, _ in self._dx_figures:
             p.xaxis.axis_label = f"t ({s.time})"
             p.yaxis.axis_label = f"ΔX ({s.length})"
         self.du.xaxis.axis_label = f"ΔX ({s.length})"
         self.du.yaxis.axis_label = f"ΔU ({s.velocity})"
         if self._built("_diagnostics"):
-            errors, steps = self.__dict__["_diagnostics"]
-            for p in (errors, steps):
-                p.xaxis.axis_label = f"t ({s.time})"
-            steps.yaxis.axis_label = f"Δt ({s.time})"
+            self._label_diagnostics(*self._diagnostics)
         self.colour_bar.title = f"|u| ({s.velocity})"
+
+    def _label_diagnostics(self, errors, steps) -> None:
+        s = self.scales
+        for p in (errors, steps):
+            p.xaxis.axis_label = f"t ({s.time})"
+        steps.yaxis.axis_label = f"Δt ({s.time})"
 
     # ---- updates (document thread) -----------------------------------------------------------
     def set_reference(self, ref: Reference | None) -> None:
@@ -192,7 +192,7 @@ class ExplorerPlots:
 
     def _draw_reference(self) -> None:
         ref, s = self._reference, self.scales
-        for span, label in self._ref_glyphs:
+        for _, span, label in self._dx_figures:
             span.visible = label.visible = ref is not None
             if ref is not None:
                 span.location = ref.delta_x * s.L

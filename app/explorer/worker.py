@@ -69,8 +69,8 @@ class Worker:
         self._schedule = schedule
         # ``connected()``: whether the session's browser tab still has its websocket. Once it
         # is gone the worker pauses, gives back its slot and sends nothing more: Bokeh destroys
-        # the session only 15-30 s later, and meanwhile every frame sent to it failed (and
-        # logged) and the slot stayed taken.
+        # the session only after its unused-session lifetime (60 s), and until then every frame
+        # sent to it failed (and was logged) and the slot stayed taken.
         self._connected = connected
         self._on_disconnect = on_disconnect
         self.disconnected = False
@@ -200,9 +200,9 @@ class Worker:
             self._steps = 0
         self.slots.release(self)
         self._box.close()
-        log.warning("pairflow: a session lost its connection at t = %.4g: its run is paused and "
-                 "its slot released; the session ends when Bokeh expires it",
-                 self.state.sim.state.t if self.state.sim is not None else 0.0)
+        log.warning("pairflow: a session lost its connection at t = %.4g: its run is paused "
+                    "and its slot released; the session ends when Bokeh expires it",
+                    self.state.sim.state.t if self.state.sim is not None else 0.0)
         if self._on_disconnect is not None:
             try:
                 self._on_disconnect()
@@ -252,24 +252,18 @@ class Worker:
         if sim is None:
             pass
         elif want_run and sim.stopped is None:
-            wait = 0.2 if self._thread is not None else 0.0
-            if not self.slots.acquire(self, timeout=wait):
-                st.set_status(RunStatus.QUEUED, self._queue_message())
-                self._publish()
+            if not self._take_slot(""):
                 return
             st.begin_running()
             # the event loop draws every session's frames: all running tabs together get
-            # about 1 / FRAME_INTERVAL frames a second (22 ms each on the loop, measured with
-            # 6 tabs; at 20 frames/s each, 2 running tabs took 35-90 % of the loop)
+            # about 1 / FRAME_INTERVAL frames a second (17-22 ms of the loop each, median with
+            # 6 tabs; at 20 frames/s each, 2 running tabs took 21-35 % of the loop)
             self._run_for(FRAME_INTERVAL * max(1, self.slots.running), max_steps)
         elif steps and sim.stopped is None:
             # a Step is a computation like a Run: it waits for a slot of the host-wide cap
-            wait = 0.2 if self._thread is not None else 0.0
-            if not self.slots.acquire(self, timeout=wait):
+            if not self._take_slot("Step waits, "):
                 with self._cond:
                     self._steps += steps  # still asked for: taken when a slot frees
-                st.set_status(RunStatus.QUEUED, "Step waits, " + self._queue_message())
-                self._publish()
                 return
             try:
                 for _ in range(steps if max_steps is None else min(steps, max_steps)):
@@ -293,6 +287,15 @@ class Worker:
             self.slots.release(self)
             st.set_status(RunStatus.PAUSED, st.end_note)
         self._publish()
+
+    def _take_slot(self, what: str) -> bool:
+        """Hold a slot of the host-wide cap (the thread waits briefly for one); else show the
+        queue, ``what`` first, and False."""
+        if self.slots.acquire(self, timeout=0.2 if self._thread is not None else 0.0):
+            return True
+        self.state.set_status(RunStatus.QUEUED, what + self._queue_message())
+        self._publish()
+        return False
 
     def _run_for(self, seconds: float, max_steps: int | None) -> None:
         st = self.state
