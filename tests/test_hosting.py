@@ -32,7 +32,7 @@ def status_code(url: str) -> int:
 
 def test_a_chosen_or_empty_session_id_is_refused_and_the_page_loads(page):
     with serve_explorer() as (base, host):
-        assert host.signed
+        assert host.sign_sessions
         response = page.goto(f"{base}/?bokeh-session-id=victims-session")
         assert response is not None and response.status == 403
         assert status_code(f"{base}/?bokeh-session-id=") == 403  # was a 500 unsigned

@@ -55,19 +55,19 @@ class HostingError(ValueError):
 
 @dataclass(frozen=True)
 class Hosting:
-    """The server's options (``pairflow serve``). ``sign_sessions`` None: on;
-    ``session_lifetime_ms`` None: Bokeh's default (:data:`SESSION_LIFETIME_MS` otherwise)."""
+    """The server's options (``pairflow serve``); ``session_lifetime_ms`` None: Bokeh's
+    default."""
 
     port: int = 5006
     address: str = "localhost"
     origins: tuple[str, ...] | None = None
     max_running: int | None = None
-    sign_sessions: bool | None = None
+    sign_sessions: bool = True
     max_nodes: int = MAX_TAB_NODES
     session_lifetime_ms: int | None = SESSION_LIFETIME_MS
 
     def __post_init__(self):
-        if self.sign_sessions is False and self.address not in LOOPBACK:
+        if not self.sign_sessions and self.address not in LOOPBACK:
             raise HostingError(
                 f"--no-sign-sessions with --address {self.address}: anyone who learns a tab's "
                 "session id could take it over; sessions can be left unsigned only on loopback "
@@ -75,10 +75,6 @@ class Hosting:
         if self.max_nodes < 64:
             raise HostingError(f"--max-nodes {self.max_nodes} is below 64, the smallest scene "
                                "(two particles at N = 32)")
-
-    @property
-    def signed(self) -> bool:
-        return self.sign_sessions is not False
 
     @property
     def websocket_origins(self) -> list[str]:
@@ -89,7 +85,7 @@ class Hosting:
 
     def secret_key(self) -> bytes | None:
         """``$BOKEH_SECRET_KEY``, else a key generated now (None when not signing)."""
-        if not self.signed:
+        if not self.sign_sessions:
             return None
         from bokeh.util.token import generate_secret_key
 
@@ -106,7 +102,7 @@ class Hosting:
         if self.session_lifetime_ms is not None:
             kw.update(check_unused_sessions_milliseconds=max(self.session_lifetime_ms // 4, 100),
                       unused_session_lifetime_milliseconds=self.session_lifetime_ms)
-        if self.signed:
+        if self.sign_sessions:
             kw.update(sign_sessions=True, secret_key=self.secret_key(),
                       generate_session_ids=True)
         return kw
@@ -150,9 +146,9 @@ def _closed_socket(context: dict) -> bool:
 
 def quiet_closed_connections(asyncio_loop) -> None:
     """On the server's loop: no log line per message lost to a closed websocket (sent to it, or
-    received from it after it closed). Tornado's
-    unawaited write of a closed socket ends as "Task exception was never retrieved" with two
-    tracebacks; every other exception goes to the loop's default handler as before."""
+    received from it after it closed). Tornado's unawaited write of a closed socket ends as
+    "Task exception was never retrieved" with two tracebacks; every other exception goes to the
+    loop's default handler as before."""
     logging.getLogger("bokeh.server.views.ws").addFilter(_ClosedConnectionFilter())
     for name in ("bokeh.server.protocol_handler", "tornado.application"):  # message, close
         logging.getLogger(name).addFilter(_DetachedConnectionFilter())
@@ -188,8 +184,9 @@ def _trim_now() -> None:
 def release_memory() -> None:
     """Give the memory of ended sessions back to the system, :data:`TRIM_INTERVAL` s from now
     (once for a burst), in a thread of its own. glibc keeps freed memory in the arena of the
-    thread that used it (each session's worker had one), so without a trim the server's RSS
-    stayed at its peak after every tab had closed."""
+    thread that used it (each session's worker had one). Measured (benchmarks/load.py, 6
+    sessions, 90 s after the last tab): 383 MB without the trim, 326 MB with it (baseline
+    239)."""
     global _trim_due
     with _trim_lock:
         if _trim_due is not None:
