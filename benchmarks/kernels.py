@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from pairflow.solver import potentials as P
+from pairflow.solver.blas import one_blas_thread
 from pairflow.solver.curve import Curve, fourier_eval, fourier_resample
 from pairflow.solver.greens import channel_green_reference, channel_kernel, kernels
 from pairflow.solver.greens.table import compute_table
@@ -99,30 +100,56 @@ def sum_throughput(quick):
 
 
 def block_throughput(quick):
-    """Dense blocks K(x_i, y_j) (what implicit solves need): a vesicle's 128 nodes against its own
-    and against a neighbour's, free space vs the channel pair by pair vs the channel with the
-    per-target precontraction (``channel_matrix_fast``)."""
+    """Dense blocks K(x_i, y_j) (what implicit solves need), per pair: free space vs the channel
+    pair by pair vs the precontracted table path (``lowrank_tol=0``) vs the default, which takes
+    the low-rank path where ``lowrank_plan`` finds it cheaper. Two block shapes: a vesicle's 128
+    nodes against a neighbour's 128 (issue 13's measure), and the 33 × 64 blocks of a mirror-
+    reduced N = 64 step (the upper half's targets against a whole neighbour). Errors are against
+    the pairwise path, max over the block. BLAS on one thread: the low-rank path's products would
+    otherwise use both cores."""
     rows = []
-    N = 128
-    for W in (2.0, 6.0, 20.0):
-        a = vesicle(N)
-        b = a.translated((3.5, 0.1))
-        ck = channel_kernel(W)
-        out = np.zeros((2 * N, 2 * N))
-        t_free = median_time(lambda: kernels.free_matrix(a.nodes, b.nodes, out), 5)
-        t_pair = median_time(lambda: kernels.channel_matrix(a.nodes, b.nodes, W, *ck.args, False,
-                                                            out), 3)
-        t_fast = median_time(lambda: kernels.channel_matrix_fast(a.nodes, b.nodes, W, *ck.args,
-                                                                 False, out), 5)
-        n = N * N
-        rows.append({"W": W, "N": N, "free_ns_per_pair": 1e9 * t_free / n,
-                     "channel_pairs_ns_per_pair": 1e9 * t_pair / n,
-                     "channel_fast_ns_per_pair": 1e9 * t_fast / n,
-                     "ratio_fast_over_free": t_fast / t_free,
-                     "speedup_fast_over_pairs": t_pair / t_fast})
-        print(f"  W = {W:4.0f}: free {1e9 * t_free / n:.1f} ns/pair, channel pairwise "
-              f"{1e9 * t_pair / n:.0f}, precontracted {1e9 * t_fast / n:.0f} "
-              f"({t_fast / t_free:.0f}x free, {t_pair / t_fast:.1f}x faster than pairwise)")
+    with one_blas_thread():
+        for N, half in ((128, False), (64, True)):
+            for W in (2.0, 6.0, 20.0):
+                a = vesicle(N)
+                b = a.translated((3.5, 0.1))
+                tx = np.ascontiguousarray(a.nodes[a.nodes[:, 1] >= 0]) if half else a.nodes
+                sx = b.nodes
+                ck = channel_kernel(W)
+                t = ck.table
+                plan = kernels.lowrank_plan(tx, sx, W, ck.xb, t.hx, t.hy, t.order,
+                                            kernels.LOWRANK_TOL)
+                out = np.zeros((2 * len(tx), 2 * len(sx)))
+                pairs = np.zeros_like(out)
+                kernels.channel_matrix(tx, sx, W, *ck.args, False, pairs)
+                t_free = median_time(lambda: kernels.free_matrix(tx, sx, out), 7)
+                t_pair = median_time(lambda: kernels.channel_matrix(tx, sx, W, *ck.args, False,
+                                                                    out), 3)
+                t_pre = median_time(lambda: kernels.channel_matrix_fast(
+                    tx, sx, W, *ck.args, False, out, 0.0), 7)
+                err_pre = float(np.abs(out - pairs).max())
+                t_fast = median_time(lambda: kernels.channel_matrix_fast(
+                    tx, sx, W, *ck.args, False, out), 7)
+                err_fast = float(np.abs(out - pairs).max())
+                n = len(tx) * len(sx)
+                lowrank = bool(plan[0] > 0 and plan[4] < plan[5])
+                rows.append({"W": W, "targets": len(tx), "sources": len(sx),
+                             "free_ns_per_pair": 1e9 * t_free / n,
+                             "channel_pairs_ns_per_pair": 1e9 * t_pair / n,
+                             "precontracted_ns_per_pair": 1e9 * t_pre / n,
+                             "channel_fast_ns_per_pair": 1e9 * t_fast / n,
+                             "path": "low rank" if lowrank else "precontracted",
+                             "chebyshev_nodes": [int(v) for v in plan[:4]],
+                             "ratio_fast_over_free": t_fast / t_free,
+                             "ratio_precontracted_over_free": t_pre / t_free,
+                             "speedup_fast_over_precontracted": t_pre / t_fast,
+                             "max_error_fast_vs_pairs": err_fast,
+                             "max_error_precontracted_vs_pairs": err_pre})
+                print(f"  {len(tx):3d} x {len(sx):3d}, W = {W:4.0f}: free {1e9 * t_free / n:.1f} "
+                      f"ns/pair; channel pairwise {1e9 * t_pair / n:.0f}, precontracted "
+                      f"{1e9 * t_pre / n:.0f} ({t_pre / t_free:.1f}x free), default "
+                      f"{1e9 * t_fast / n:.0f} ({t_fast / t_free:.1f}x free, {rows[-1]['path']} "
+                      f"{tuple(plan[:4]) if lowrank else ''}, error {err_fast:.1e})")
     return rows
 
 
@@ -283,7 +310,7 @@ def main(argv=None):
           f"wall correction alone {tp['ratio_wall_correction_over_free']:.1f}x a Stokeslet")
     print("velocity sums on a streamline grid (two vesicles, N = 64):")
     ss = sum_throughput(args.quick)
-    print("dense blocks, 128 x 128 nodes:")
+    print("dense blocks (targets x sources):")
     bt = block_throughput(args.quick)
     print("remainder table: error against the Fourier reference vs cost:")
     tt = table_tradeoff(args.quick)
@@ -297,8 +324,12 @@ def main(argv=None):
         "throughput": tp,
         "sum_throughput": ss,
         "block_throughput": bt,
-        # issue 13's measure: channel dense block (the fast path) over free space, per pair
-        "dense_block_ratio_vs_free": {f"{r['W']:g}": r["ratio_fast_over_free"] for r in bt},
+        # issue 13's measure: channel dense block (the default path) over free space, per pair,
+        # 128 x 128; and the same for the 33 x 64 blocks of a mirror-reduced N = 64 step
+        "dense_block_ratio_vs_free": {f"{r['W']:g}": r["ratio_fast_over_free"] for r in bt
+                                      if r["targets"] == 128},
+        "dense_block_ratio_vs_free_step_blocks": {f"{r['W']:g}": r["ratio_fast_over_free"]
+                                                  for r in bt if r["targets"] != 128},
         "train_scaling": tr,
         "table_tradeoff": tt,
         "self_quadrature": sq,

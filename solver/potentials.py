@@ -56,6 +56,10 @@ class GreensFunction:
 
     W: float | None = None
     tol: float = DEFAULT_TOL
+    lowrank_tol: float = kernels.LOWRANK_TOL
+    """Error target of the low-rank smooth part in dense blocks (``kernels.channel_matrix_fast``);
+    0 keeps the precontracted table path, which is reciprocal to round-off (the low-rank one to
+    ~1e-9: a block and the reciprocal of its transpose interpolate over different boxes)."""
 
     def __post_init__(self):
         if is_unbounded(self.W):
@@ -110,7 +114,8 @@ class GreensFunction:
             if not regular_only:
                 kernels.free_matrix(targets, sources, out)
             return out
-        kernels.channel_matrix_fast(targets, sources, ck.W, *ck.args, regular_only, out)
+        kernels.channel_matrix_fast(targets, sources, ck.W, *ck.args, regular_only, out,
+                                    self.lowrank_tol)
         return out
 
 

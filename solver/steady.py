@@ -45,6 +45,7 @@ iteration of a semi-implicit step at Δt → ∞, as in Tuckerman's Stokes preco
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from functools import partial
@@ -478,7 +479,7 @@ class SteadyProblem:
         """The same problem (references, measures, scales) in a channel of width ``W``."""
         out = copy.copy(self)
         out.W = float(W)
-        out.greens = potentials.GreensFunction(out.W, self.greens.tol)
+        out.greens = dataclasses.replace(self.greens, W=out.W)
         return out
 
     def _jv(self, y: np.ndarray, F: np.ndarray, P: np.ndarray, v: np.ndarray) -> np.ndarray:

@@ -261,3 +261,72 @@ def test_numba_sums_match_numpy_reference():
     d = np.empty(30)
     kernels.min_distance(t, s, d)
     assert np.allclose(d, np.linalg.norm(t[:, None] - s[None], axis=-1).min(1))
+
+
+def _particle_blocks(W):
+    """A vesicle's 128 nodes (reduced area 0.65, R = 1) against a neighbour's and its own, at the
+    centre line, near a wall and across the channel: the blocks an implicit step builds."""
+    from pairflow.solver.curve import Curve
+
+    a = Curve.ellipse_with_reduced_area(0.65, 128)
+    lift = 0.5 * W - 1.0  # the nearest a wall a particle of half-height ~0.6 gets here
+    yield a.nodes, a.translated((3.5, 0.1)).nodes, False
+    yield a.nodes, a.nodes, True
+    near = a.translated((0.0, lift)).nodes
+    yield near, a.translated((3.0, -lift)).nodes, False
+    yield near, near, True
+
+
+@pytest.mark.parametrize("W", [6.0, 20.0, 100.0])
+def test_low_rank_blocks_match_the_pairwise_path(W):
+    """Blocks of particles small against W take the low-rank path (``lowrank_plan``), and agree
+    with the pairwise table path to 3e-9 (``LOWRANK_TOL`` = 1e-9, measured ≤ 1.2e-9; the fast
+    path is held to 1e-8 against the reference), and with the Fourier reference on a sample of
+    entries to 1e-8."""
+    ck = channel_kernel(W)
+    rng = np.random.default_rng(5)
+    for tx, sx, regular in _particle_blocks(W):
+        plan = kernels.lowrank_plan(tx, sx, W, ck.xb, ck.table.hx, ck.table.hy, ck.table.order,
+                                    kernels.LOWRANK_TOL)
+        assert plan[0] > 0 and plan[4] < plan[5], plan  # the low-rank path is the one taken
+        fast = np.zeros((2 * len(tx), 2 * len(sx)))
+        kernels.channel_matrix_fast(tx, sx, W, *ck.args, regular, fast)
+        pairs = np.zeros_like(fast)
+        kernels.channel_matrix(tx, sx, W, *ck.args, regular, pairs)
+        assert np.abs(fast - pairs).max() < 3e-9 * max(1.0, np.abs(pairs).max())
+        if not regular:
+            i = rng.integers(0, len(tx), 40)
+            j = rng.integers(0, len(sx), 40)
+            ref = channel_green_reference(tx[i], sx[j], W)
+            got = fast.reshape(len(tx), 2, len(sx), 2)[i, :, j, :]
+            assert np.abs(got - ref).max() < 1e-8 * max(1.0, np.abs(ref).max())
+
+
+def test_low_rank_too_few_nodes_is_caught():
+    """Must-fail twin of the test above: the same comparison, with fewer Chebyshev nodes than
+    ``lowrank_plan`` asks for, is 1e4 times off."""
+    W = 6.0
+    ck = channel_kernel(W)
+    tx, sx, regular = next(_particle_blocks(W))
+    pairs = np.zeros((2 * len(tx), 2 * len(sx)))
+    kernels.channel_matrix(tx, sx, W, *ck.args, regular, pairs)
+    coarse = np.zeros_like(pairs)
+    kernels._matrix_lowrank(tx, sx, W, *ck.args, regular, coarse, 4, 3, 4, 3)
+    assert np.abs(coarse - pairs).max() > 2e-5
+
+
+def test_blocks_that_fill_the_channel_and_the_switch_off():
+    """At W = 2 a vesicle spans most of the channel and the rule asks for 20 × 11 nodes per side:
+    whichever path the cost estimate picks, the block agrees with the pairwise one. With
+    ``lowrank_tol=0`` the precontracted path runs everywhere, exactly."""
+    for W, tol, bound in ((2.0, kernels.LOWRANK_TOL, 3e-9), (20.0, 0.0, 1e-13)):
+        ck = channel_kernel(W)
+        for tx, sx, regular in _particle_blocks(max(W, 2.5)):
+            plan = kernels.lowrank_plan(tx, sx, W, ck.xb, ck.table.hx, ck.table.hy,
+                                        ck.table.order, tol)
+            assert (plan[0] == 0) == (tol == 0.0), plan
+            fast = np.zeros((2 * len(tx), 2 * len(sx)))
+            kernels.channel_matrix_fast(tx, sx, W, *ck.args, regular, fast, tol)
+            pairs = np.zeros_like(fast)
+            kernels.channel_matrix(tx, sx, W, *ck.args, regular, pairs)
+            assert np.abs(fast - pairs).max() < bound * max(1.0, np.abs(pairs).max())

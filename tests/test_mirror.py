@@ -20,16 +20,18 @@ def pair(NA, NB):
 @pytest.mark.parametrize("NA,NB", [(32, 32), (32, 48)])
 def test_reciprocal_block_equals_the_computed_one(W, NA, NB):
     """B's rows against A from A's rows against B: equal to the directly evaluated block to the
-    round-off (the table is reciprocal to ~1e-14, measured); the twin without the mirror's signs
+    round-off with the precontracted table path (the table is reciprocal to ~1e-14, measured),
+    and to the kernel's accuracy with the default low-rank blocks (they interpolate over the
+    half's box one way and the whole curve's the other); the twin without the mirror's signs
     differs."""
-    greens = GreensFunction(W)
     a, b = pair(NA, NB)
-    K_ab = greens.matrix(np.ascontiguousarray(a.nodes[:n_rows(NA)]), b.nodes)
-    direct = greens.matrix(np.ascontiguousarray(b.nodes[:n_rows(NB)]), a.nodes)
-    derived = reciprocal_block(K_ab, NB, NA)
-    assert derived.shape == direct.shape
-    scale = np.abs(direct).max()
-    assert np.abs(derived - direct).max() < 1e-12 * max(1.0, scale)
+    for greens, bound in ((GreensFunction(W, lowrank_tol=0.0), 1e-12), (GreensFunction(W), 3e-9)):
+        K_ab = greens.matrix(np.ascontiguousarray(a.nodes[:n_rows(NA)]), b.nodes)
+        direct = greens.matrix(np.ascontiguousarray(b.nodes[:n_rows(NB)]), a.nodes)
+        derived = reciprocal_block(K_ab, NB, NA)
+        assert derived.shape == direct.shape
+        scale = np.abs(direct).max()
+        assert np.abs(derived - direct).max() < bound * max(1.0, scale)
     # the twin: reciprocity alone, lower-half columns taken as if they were upper-half ones
     T = K_ab.reshape(n_rows(NA), 2, NB, 2).transpose(2, 3, 0, 1)[:n_rows(NB)]
     unsigned = np.concatenate([T, T[:, :, NA // 2 - 1:0:-1, :]], axis=2).reshape(direct.shape)

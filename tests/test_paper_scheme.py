@@ -314,10 +314,11 @@ def test_matrix_and_mirror_paths_give_the_reference_sums_velocities(W):
     nodes = [c.nodes for c in st.curves]
     geoms = [fd_geometry(X) for X in nodes]
     forces = [fd_force(X, "vesicle", 1e3) for X in nodes]
-    ref = paper_velocities(nodes, forces, geoms, GreensFunction(W), 10.0, W, method="sum")
+    # the reciprocal table path: the low-rank blocks' ~1e-10 is not the mirror algebra's error
+    kern = GreensFunction(W, lowrank_tol=0.0)
+    ref = paper_velocities(nodes, forces, geoms, kern, 10.0, W, method="sum")
     for method, mirror in (("matrix", False), ("sum", True), ("matrix", True)):
-        u = paper_velocities(nodes, forces, geoms, GreensFunction(W), 10.0, W, mirror=mirror,
-                             method=method)
+        u = paper_velocities(nodes, forces, geoms, kern, 10.0, W, mirror=mirror, method=method)
         scale = max(np.abs(r).max() for r in ref)
         assert max(np.abs(a - b).max() for a, b in zip(u, ref, strict=True)) < 1e-12 * scale
     # must-fail twin: the mirror path on a pair that is not symmetric is wrong, not silently

@@ -2,6 +2,7 @@
 mirror symmetry."""
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -107,8 +108,11 @@ def test_a_bad_step_stops_with_a_reason_and_keeps_the_last_good_state(monkeypatc
 @pytest.mark.parametrize("kind", ["vesicle", "drop"])
 def test_the_mirror_reduced_step_equals_the_full_step(kind):
     """On a mirror-symmetric pair the half-size system of solver.mirror gives the full system's
-    positions and tensions to round-off."""
+    positions and tensions to round-off, with the kernel's reciprocal table path (the low-rank
+    blocks interpolate over the half's box in one and the whole curve's in the other: ~1e-12
+    apart, test_mirror.py)."""
     sim = S.Simulation(small_scene(kind=kind, N=32, symmetric=True, Ca=5.0))
+    sim.greens = dataclasses.replace(sim.greens, lowrank_tol=0.0)
     assert sim.step() and sim.step()
     st, sc = sim.state, sim.scene
     full = S.stepper.solve_step(st, S.stepper.freeze(st, sim.kind, sim.greens, sc.Ca, sc.W), 0.02)

@@ -579,15 +579,283 @@ def _matrix_fast(tx, sx, W, xa, xb, values, x0, y0, hx, hy, p, regular_only, out
             out[2 * i + 1, 2 * j + 1] = r22
 
 
+# ---- the smooth part of a dense block in low rank ----------------------------------------------
+# F(x1 − y1, x2, s) is analytic in each variable; its nearest singularities (docs/channel_green.md
+# §6) are the second images, at x2 − s = ±2 and, for fixed x2 and s, at X = ±i(2 − |x2 − s|) in
+# unit coordinates. Over a target box (x1, x2) and a source box (y1, s) that are small against that
+# distance, a tensor Chebyshev interpolant in each of the four variables separates it:
+#     F(x_i, y_j) ≈ Σ_{p,q} U_ip K_pq V_jq,   K_pq = F at node pairs (from the table),
+# so a block costs two matrix products of rank r = n1·n2 per side (BLAS) instead of p²-point table
+# sums per pair: worth it when r is well below the block's sizes (W ≳ 6 at 128 nodes; not at W = 2,
+# where a particle fills the channel and r > 200).
+
+LOWRANK_TOL = 1e-9
+"""Target error of the low-rank smooth part of dense blocks (``channel_matrix_fast``), absolute in
+the units of G: below the 1e-8 the fast path is held to against the reference, and near the
+table's own 4e-10. 0 disables the low-rank path."""
+LOWRANK_CONSTANT = 50.0
+"""Error ≈ C·ρ^(−n) per variable (ρ of the Bernstein ellipse to the nearest singularity, n nodes):
+fits of the measured block errors at W = 6 and 20 gave C ≈ 50; 200 is a margin (measured errors
+with this rule: ``benchmarks/kernels.py``, ``block_throughput``)."""
+LOWRANK_SPEED = 3.0
+"""How many times faster a multiply-add runs in BLAS's matrix products than in the table loops of
+``_matrix_fast`` (measured here: 25–40 Gflop/s for the 128-row products against ~8–12 in the
+loops); weighs the two costs when ``channel_matrix_fast`` picks a path."""
+_LOWRANK_MAX = 24  # nodes per variable; beyond it the block is not low rank at any useful size
+
+
 @njit(**_JIT)
-def channel_matrix_fast(tx, sx, W, xa, xb, values, x0, y0, hx, hy, p, regular_only, out):
-    """The same matrix as ``channel_matrix``, with the table's x2 interpolation done once per
-    target (over the rows and s-columns its sources need) instead of once per pair: p² instead of
-    p³ table reads per pair, for coherent blocks (a particle's nodes against another's). The
-    per-pair sum runs over the contiguous (s, component) run of each X row, so that it vectorises
-    (measured: 162 → 127 ns per pair at W = 20). The default order 8 is compiled with it as a
-    constant: with a run-time order (any other table) the same loops took twice as long (256 ns)."""
-    if p == 8:
+def chebyshev_count(half, dist, tol):
+    """Chebyshev nodes for an interval of half-length ``half`` whose function is analytic to a
+    distance ``dist`` from it (the worst case, off its middle): ρ = b + √(1 + b²), b = dist/half,
+    n = log(C/tol)/log ρ. One node for a point-like box."""
+    if half <= 1e-14:
+        return 1
+    b = dist / half
+    rho = b + math.sqrt(1.0 + b * b)
+    n = int(math.ceil(math.log(LOWRANK_CONSTANT / tol) / math.log(rho)))
+    if n < 2:
+        n = 2
+    return n
+
+
+@njit(**_JIT)
+def _box(pts, inv):
+    lo1 = hi1 = pts[0, 0] * inv
+    lo2 = hi2 = pts[0, 1] * inv
+    for i in range(1, pts.shape[0]):
+        lo1 = min(lo1, pts[i, 0] * inv)
+        hi1 = max(hi1, pts[i, 0] * inv)
+        lo2 = min(lo2, pts[i, 1] * inv)
+        hi2 = max(hi2, pts[i, 1] * inv)
+    return lo1, hi1, lo2, hi2
+
+
+@njit(**_JIT)
+def chebyshev_nodes(lo, hi, n, out):
+    """First-kind Chebyshev points of ``[lo, hi]`` (the midpoint for ``n = 1``)."""
+    for k in range(n):
+        out[k] = 0.5 * (lo + hi) + 0.5 * (hi - lo) * math.cos((2 * k + 1) * math.pi / (2 * n))
+
+
+@njit(**_JIT)
+def chebyshev_basis(x, nodes, n, out):
+    """Lagrange basis on ``nodes`` at ``x``, ``out[a] = Π_{l≠a}(x − x_l)/(x_a − x_l)`` (product
+    form: exact at the nodes, no special case)."""
+    for a in range(n):
+        v = 1.0
+        for m in range(n):
+            if m != a:
+                v *= (x - nodes[m]) / (nodes[a] - nodes[m])
+        out[a] = v
+
+
+@njit(**_JIT)
+def _interpolation_matrix(pts, inv, nodes1, nodes2, out):
+    """``out[i, a·n2 + b] = L_a(x1_i) L_b(x2_i)`` (unit coordinates)."""
+    n1, n2 = nodes1.shape[0], nodes2.shape[0]
+    l1 = np.empty(n1)
+    l2 = np.empty(n2)
+    for i in range(pts.shape[0]):
+        chebyshev_basis(pts[i, 0] * inv, nodes1, n1, l1)
+        chebyshev_basis(pts[i, 1] * inv, nodes2, n2, l2)
+        for a in range(n1):
+            for b in range(n2):
+                out[i, a * n2 + b] = l1[a] * l2[b]
+
+
+@njit(**_JIT)
+def lowrank_plan(tx, sx, W, xb, hx, hy, p, tol):
+    """Node counts ``(n1t, n2t, n1s, n2s)`` of the low-rank smooth part of a block, and the
+    estimated costs (multiply-adds, BLAS weighted by ``LOWRANK_SPEED``) of the low-rank and the
+    precontracted paths. ``n1t = 0`` if the block is not low rank at ``tol``."""
+    inv = 1.0 / W
+    M, N = tx.shape[0], sx.shape[0]
+    t1lo, t1hi, t2lo, t2hi = _box(tx, inv)
+    s1lo, s1hi, s2lo, s2hi = _box(sx, inv)
+    # nearest singularity of F: the second images, at |x2 − s| = 2 (and X = ±i(2 − |x2 − s|))
+    gap = max(t2hi - s2lo, s2hi - t2lo)
+    dist = 2.0 - gap
+    Xlo = t1lo - s1hi
+    Xhi = t1hi - s1lo
+    rows = (Xhi - Xlo) / hx + p
+    ne = 4.0 * ((s2hi - s2lo) / hy + p)
+    fast = M * N * (4.0 * p * p + 4.0 * p) + M * min(rows, xb / hx + p) * ne * p
+    if dist <= 0.0 or tol <= 0.0:
+        return 0, 0, 0, 0, np.inf, fast
+    n1t = chebyshev_count(0.5 * (t1hi - t1lo), dist, tol)
+    n2t = chebyshev_count(0.5 * (t2hi - t2lo), dist, tol)
+    n1s = chebyshev_count(0.5 * (s1hi - s1lo), dist, tol)
+    n2s = chebyshev_count(0.5 * (s2hi - s2lo), dist, tol)
+    if max(max(n1t, n2t), max(n1s, n2s)) > _LOWRANK_MAX:
+        return 0, 0, 0, 0, np.inf, fast
+    rt, rs = n1t * n2t, n1s * n2s
+    na = (t2hi - t2lo) / hy + p
+    build = (rows * na * n2s * 4.0 * p + rows * n2t * n2s * 4.0 * p
+             + n1t * n1s * n2t * n2s * 4.0 * p)
+    blas = 4.0 * rt * N * (M + rs) / LOWRANK_SPEED
+    return n1t, n2t, n1s, n2s, build + blas + 4.0 * (M * rt + N * rs), fast
+
+
+@njit(**_JIT)
+def smooth_lowrank(tx, sx, W, xb, values, x0, y0, hx, hy, p, n1t, n2t, n1s, n2s):
+    """The tabulated smooth part ``F`` of the block, ``C[c, i, j]`` for components c = (11, 12,
+    21, 22), by Chebyshev interpolation on the boxes of ``tx`` and ``sx`` (``n1·n2`` nodes per
+    side, see ``lowrank_plan``): the kernel matrix K at the node pairs from the table, then
+    ``U K Vᵀ`` by two BLAS products. Entries with ``|X| ≥ xb`` are left to the caller (F = G
+    < tol there; K is 0 at such node pairs)."""
+    inv = 1.0 / W
+    M, N = tx.shape[0], sx.shape[0]
+    nx, ny = values.shape[0], values.shape[1]
+    c = lagrange_coefficients(p)
+    t1lo, t1hi, t2lo, t2hi = _box(tx, inv)
+    s1lo, s1hi, s2lo, s2hi = _box(sx, inv)
+    a1 = np.empty(n1t)
+    a2 = np.empty(n2t)
+    b1 = np.empty(n1s)
+    b2 = np.empty(n2s)
+    chebyshev_nodes(t1lo, t1hi, n1t, a1)
+    chebyshev_nodes(t2lo, t2hi, n2t, a2)
+    chebyshev_nodes(s1lo, s1hi, n1s, b1)
+    chebyshev_nodes(s2lo, s2hi, n2s, b2)
+    # table stencils of the x2 and s nodes
+    ia = np.empty(n2t, np.int64)
+    wa = np.empty((n2t, p))
+    for b in range(n2t):
+        i0, t = _stencil(a2[b] - y0, hy, ny, p)
+        ia[b] = i0
+        _lagrange(t, p, c, wa[b])
+    ib = np.empty(n2s, np.int64)
+    wb = np.empty((n2s, p))
+    for d in range(n2s):
+        i0, t = _stencil(b2[d] - y0, hy, ny, p)
+        ib[d] = i0
+        _lagrange(t, p, c, wb[d])
+    # X stencils of the node pairs (|X|, with the parity sign of the 12, 21 components)
+    kx = np.empty((n1t, n1s), np.int64)
+    wx = np.empty((n1t, n1s, p))
+    sgn = np.empty((n1t, n1s))
+    klo = nx
+    khi = 0
+    for a in range(n1t):
+        for e in range(n1s):
+            X = a1[a] - b1[e]
+            sg = -1.0 if X < 0.0 else 1.0
+            k0, t = _stencil(sg * X - x0, hx, nx, p)
+            kx[a, e] = k0
+            _lagrange(t, p, c, wx[a, e])
+            sgn[a, e] = 0.0 if abs(X) >= xb else sg
+            klo = min(klo, k0)
+            khi = max(khi, k0 + p)
+    nr = khi - klo
+    amin = ia.min()
+    na = ia.max() + p - amin
+    # contract s, then x2, on the X rows the node pairs need: Q[k, b, d, c]
+    P = np.empty((nr, na, n2s, 4))
+    for k in range(nr):
+        for r in range(na):
+            for d in range(n2s):
+                q0 = q1 = q2 = q3 = 0.0
+                for m in range(p):
+                    w = wb[d, m]
+                    q0 += w * values[klo + k, amin + r, ib[d] + m, 0]
+                    q1 += w * values[klo + k, amin + r, ib[d] + m, 1]
+                    q2 += w * values[klo + k, amin + r, ib[d] + m, 2]
+                    q3 += w * values[klo + k, amin + r, ib[d] + m, 3]
+                P[k, r, d, 0] = q0
+                P[k, r, d, 1] = q1
+                P[k, r, d, 2] = q2
+                P[k, r, d, 3] = q3
+    nq = n2s * 4
+    Q = np.zeros((nr, n2t, nq))
+    Pf = P.reshape(nr, na, nq)
+    for k in range(nr):
+        for b in range(n2t):
+            for r in range(p):
+                w = wa[b, r]
+                for e in range(nq):
+                    Q[k, b, e] += w * Pf[k, ia[b] - amin + r, e]
+    # K at the node pairs, in the layout of the products: K[c, a·n2t + b, e·n2s + d]
+    rt = n1t * n2t
+    rs = n1s * n2s
+    K = np.zeros((4, rt, rs))
+    acc = np.empty((n2t, nq))
+    for a in range(n1t):
+        for e in range(n1s):
+            sg = sgn[a, e]
+            if sg == 0.0:
+                continue
+            k0 = kx[a, e] - klo
+            acc[:, :] = 0.0
+            for m in range(p):
+                w = wx[a, e, m]
+                for b in range(n2t):
+                    for f in range(nq):
+                        acc[b, f] += w * Q[k0 + m, b, f]
+            for b in range(n2t):
+                for d in range(n2s):
+                    K[0, a * n2t + b, e * n2s + d] = acc[b, 4 * d]
+                    K[1, a * n2t + b, e * n2s + d] = sg * acc[b, 4 * d + 1]
+                    K[2, a * n2t + b, e * n2s + d] = sg * acc[b, 4 * d + 2]
+                    K[3, a * n2t + b, e * n2s + d] = acc[b, 4 * d + 3]
+    U = np.empty((M, rt))
+    _interpolation_matrix(tx, inv, a1, a2, U)
+    V = np.empty((N, rs))
+    _interpolation_matrix(sx, inv, b1, b2, V)
+    KV = np.dot(K.reshape(4 * rt, rs), np.ascontiguousarray(V.T))  # (4 rt, N)
+    C = np.empty((4, M, N))
+    for m in range(4):
+        C[m] = np.dot(U, KV[m * rt:(m + 1) * rt])
+    return C
+
+
+@njit(**_JIT)
+def _matrix_lowrank(tx, sx, W, xa, xb, values, x0, y0, hx, hy, p, regular_only, out, n1t, n2t,
+                    n1s, n2s):
+    """``channel_matrix_fast`` with the smooth part from ``smooth_lowrank``; the closed-form part
+    stays pair by pair."""
+    C = smooth_lowrank(tx, sx, W, xb, values, x0, y0, hx, hy, p, n1t, n2t, n1s, n2s)
+    inv = 1.0 / W
+    lnW = math.log(W)
+    for i in range(tx.shape[0]):
+        x2 = tx[i, 1] * inv
+        for j in range(sx.shape[0]):
+            X = (tx[i, 0] - sx[j, 0]) * inv
+            r11 = r12 = r21 = r22 = 0.0
+            if abs(X) < xb:
+                r11, r12, r21, r22 = _closed_unit(X, x2, sx[j, 1] * inv, lnW, regular_only, xa,
+                                                  xb)
+                r11 += C[0, i, j]
+                r12 += C[1, i, j]
+                r21 += C[2, i, j]
+                r22 += C[3, i, j]
+            out[2 * i, 2 * j] = r11
+            out[2 * i, 2 * j + 1] = r12
+            out[2 * i + 1, 2 * j] = r21
+            out[2 * i + 1, 2 * j + 1] = r22
+
+
+@njit(**_JIT)
+def channel_matrix_fast(tx, sx, W, xa, xb, values, x0, y0, hx, hy, p, regular_only, out,
+                        lowrank_tol=LOWRANK_TOL):
+    """The same matrix as ``channel_matrix``, by the cheaper of two paths (``lowrank_plan``'s
+    estimate):
+
+    - low rank (``smooth_lowrank``): the smooth part by Chebyshev interpolation over the two
+      point sets' boxes, to ``lowrank_tol`` (0: never), for blocks that are large against the
+      rank the boxes need;
+    - precontracted (``_matrix_fast``): the table's x2 interpolation done once per target (over
+      the rows and s-columns its sources need) instead of once per pair, p² instead of p³ table
+      reads per pair. The per-pair sum runs over the contiguous (s, component) run of each X row,
+      so that it vectorises (measured: 162 → 127 ns per pair at W = 20). The default order 8 is
+      compiled with it as a constant: with a run-time order (any other table) the same loops took
+      twice as long (256 ns)."""
+    n1t, n2t, n1s, n2s, cost_lowrank, cost_fast = lowrank_plan(tx, sx, W, xb, hx, hy, p,
+                                                               lowrank_tol)
+    if n1t > 0 and cost_lowrank < cost_fast:
+        _matrix_lowrank(tx, sx, W, xa, xb, values, x0, y0, hx, hy, p, regular_only, out, n1t, n2t,
+                        n1s, n2s)
+    elif p == 8:
         _matrix_fast(tx, sx, W, xa, xb, values, x0, y0, hx, hy, 8, regular_only, out)
     else:
         _matrix_fast(tx, sx, W, xa, xb, values, x0, y0, hx, hy, p, regular_only, out)
