@@ -11,6 +11,7 @@ from __future__ import annotations
 import html
 import io
 import math
+from collections.abc import Mapping
 
 import numpy as np
 import panel as pn
@@ -22,6 +23,7 @@ from pairflow.solver.scene import Scene, SceneError, parse_json
 from .connection import session_connected, watch_connection
 from .frames import Frame
 from .hosting import release_memory
+from .links import apply_link, search_of
 from .model import ACCURACY, ExplorerModel
 from .phase import PhaseView
 from .plots import ExplorerPlots
@@ -49,9 +51,10 @@ class ExplorerPage:
     page."""
 
     def __init__(self, model: ExplorerModel | None = None, doc=None, autorun: bool = False,
-                 slots: RunSlots = SLOTS):
+                 slots: RunSlots = SLOTS, link: Mapping | None = None, location=None):
         self.model = model or ExplorerModel()
         self.doc = doc
+        self.location = location  # the session's pn.state.location: the link follows the view
         self.plots = ExplorerPlots(self.model.units)
         # HTML, not Alert's Markdown: user text (a key of an uploaded scene) is shown escaped,
         # as text; Markdown made "[x](http://evil.example/)" a live link
@@ -60,7 +63,15 @@ class ExplorerPage:
         self.stats = pn.pane.HTML("", width=300)
         self.scene_note = pn.pane.HTML("", sizing_mode="stretch_width")
         self._build_controls()
+        link_error = None
+        try:
+            if link:
+                apply_link(self.model, link)
+        except SceneError as exc:
+            link_error = SceneError(f"the link's scene: {exc}")
         self._scene = self._initial_scene()
+        if link_error is not None:
+            self._show_error(link_error)
         schedule = doc.add_next_tick_callback if doc is not None else None
         self.worker = Worker(self._scene, self._on_frame, schedule=schedule, slots=slots,
                              field_mode=self.model.field_mode, speed=self.model.speed_value,
@@ -77,6 +88,7 @@ class ExplorerPage:
         self.model.param.watch(lambda e: self.worker.set_speed(self.model.speed_value), ["speed"])
         self.model.param.watch(self._field_changed, ["field"])
         self.model.param.watch(self._log_time_changed, ["log_time"])
+        self.model.param.watch(self._update_link, ["field", "log_time", "units"])
         self._autorun = autorun
 
     def start(self) -> None:
@@ -249,6 +261,15 @@ class ExplorerPage:
         self._describe(scene)
         self.phase.set_scene(scene)
         self.worker.reset(scene)
+        self._update_link()
+
+    def _update_link(self, *events) -> None:
+        """The URL's query follows the running scene and the view (a link reproduces both)."""
+        if self.location is None:
+            return
+        search = search_of(self._scene, self.model)
+        if self.location.search != search:
+            self.location.search = search
 
     def _field_changed(self, *events) -> None:
         visible = not self.channel_card.collapsed
@@ -405,7 +426,9 @@ def create_app(model: ExplorerModel | None = None, autorun: bool | None = None):
     doc = pn.state.curdoc
     served = doc is not None and doc.session_context is not None
     page = ExplorerPage(model, doc=doc if served else None,
-                        autorun=served if autorun is None else autorun)
+                        autorun=served if autorun is None else autorun,
+                        link=dict(pn.state.session_args) if served else None,
+                        location=pn.state.location if served else None)
     if served:
         watch_connection(doc)
         pn.state.onload(page.start)
