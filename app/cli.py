@@ -61,6 +61,18 @@ def build_parser() -> argparse.ArgumentParser:
         "(default: --sign-sessions; --no-sign-sessions only on loopback)",
     )
     serve.add_argument(
+        "--prefix",
+        default="",
+        metavar="PATH",
+        help="serve under this URL path, e.g. /lab/pairflow, for a reverse proxy that forwards "
+        "it unchanged (default: the root)",
+    )
+    serve.add_argument(
+        "--use-xheaders",
+        action="store_true",
+        help="trust a reverse proxy's X-Forwarded-* headers (client address and scheme)",
+    )
+    serve.add_argument(
         "--show",
         action=argparse.BooleanOptionalAction,
         default=False,
@@ -116,7 +128,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             hosting = Hosting(port=args.port, address=args.address,
                               origins=tuple(args.origins) if args.origins else None,
                               max_running=args.max_running, sign_sessions=args.sign_sessions,
-                              max_nodes=args.max_nodes)
+                              max_nodes=args.max_nodes, prefix=args.prefix,
+                              use_xheaders=args.use_xheaders)
         except HostingError as e:
             build_parser().error(str(e))
         serve(hosting, args.show)

@@ -19,7 +19,8 @@ from pairflow.app.explorer.worker import live_workers, warm_up
 def serve_explorer(factory=create_app, max_running: int = 2,
                    **hosting) -> Iterator[tuple[str, Hosting]]:
     """Serve ``factory`` at ``/`` with ``pn.serve``'s keywords of :class:`Hosting` (what
-    ``pairflow serve`` passes), ``max_running`` slots; -> (base URL, the hosting). Workers left
+    ``pairflow serve`` passes), ``max_running`` slots; -> (base URL with the hosting's prefix,
+    the hosting). Workers left
     over are stopped after: stopping a server destroys no session."""
     warm_up()
     limit, existing = SLOTS.limit, set(live_workers())
@@ -28,7 +29,7 @@ def serve_explorer(factory=create_app, max_running: int = 2,
     host = Hosting(port=port, address="127.0.0.1", max_running=max_running, **hosting)
     server = pn.serve({"/": factory}, threaded=True, show=False, verbose=False,
                       **host.serve_kwargs())
-    base = f"http://127.0.0.1:{port}"
+    base = f"http://127.0.0.1:{port}{host.prefix}"  # the prefix, if any, included
     try:
         wait_for_liveness(f"{base}/liveness")
         yield base, host

@@ -56,6 +56,20 @@ def test_serve_defaults_and_options(monkeypatch):
 
     cli.main(["serve", "--max-running", "3"])
     assert SLOTS.limit == 3
+    assert "prefix" not in kw and "use_xheaders" not in kw
+    cli.main(["serve", "--prefix", "/lab/pairflow/", "--use-xheaders"])
+    _, kw = calls[-1]
+    assert kw["prefix"] == "/lab/pairflow" and kw["use_xheaders"] is True
+    assert [p[0] for p in kw["extra_patterns"]] == [r"/favicon.ico"]  # under the prefix
+
+
+@pytest.mark.parametrize("prefix", ["lab", "/lab pairflow", "/lab/../x", "/lab?x=1"])
+def test_serve_refuses_a_prefix_that_is_not_a_path(prefix, capsys):
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["serve", "--prefix", prefix])
+    assert exc.value.code == 2
+    assert f"--prefix {prefix!r} must be a URL path such as /lab/pairflow" in (
+        capsys.readouterr().err)
 
 
 def test_serve_signs_sessions_and_bounds_messages_and_tabs(monkeypatch, capsys):

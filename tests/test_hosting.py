@@ -132,3 +132,27 @@ def test_bad_values_get_the_pages_message_as_plain_text(page, tmp_path):
         page.locator("input[type=file]").set_input_files(str(deep))
         page.get_by_text("nested too deeply").first.wait_for(timeout=15_000)
         assert page.errors == []
+
+
+def test_under_a_path_prefix_behind_a_reverse_proxy(page):
+    """``pairflow serve --prefix /lab/pairflow`` behind a proxy that forwards that path (and its
+    websocket) unchanged: the page loads from the proxy's port, runs, and nothing is served at
+    the root; a prefix that is not a URL path is refused by name."""
+    from conftest import find_free_port
+    from reverse_proxy import reverse_proxy
+
+    from pairflow.app.explorer.hosting import Hosting, HostingError
+
+    with pytest.raises(HostingError, match="--prefix 'lab pairflow' must be a URL path"):
+        Hosting(prefix="lab pairflow")
+    assert Hosting(prefix="/lab/pairflow/").serve_kwargs()["prefix"] == "/lab/pairflow"
+    proxy = find_free_port()
+    origins = (f"127.0.0.1:{proxy}",)
+    with serve_explorer(prefix="/lab/pairflow", origins=origins) as (base, host):
+        root = base.removesuffix("/lab/pairflow")
+        upstream = root.removeprefix("http://")
+        assert status_code(f"{root}/") == 404 and status_code(f"{base}/liveness") == 200
+        with reverse_proxy(proxy, upstream, (r"/lab/pairflow/ws",)):
+            page.goto(f"http://127.0.0.1:{proxy}/lab/pairflow/")
+            wait_state(page, "s.series > 3", timeout=60_000)
+            assert page.errors == []

@@ -23,9 +23,13 @@ import ctypes.util
 import gc
 import logging
 import os
+import re
 import threading
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
+
+from tornado.web import RequestHandler
 
 from .limits import MAX_TAB_NODES
 
@@ -49,6 +53,9 @@ these rebuilds were half of the event loop's work (py-spy: ``create_session_if_n
 slot as the websocket closes (:mod:`.connection`); only the session's memory stays this long."""
 
 
+_PREFIX = re.compile(r"(/[A-Za-z0-9._~-]+)+")
+
+
 class HostingError(ValueError):
     """Options that cannot be served safely; the message says which and how to fix it."""
 
@@ -65,8 +72,20 @@ class Hosting:
     sign_sessions: bool = True
     max_nodes: int = MAX_TAB_NODES
     session_lifetime_ms: int | None = SESSION_LIFETIME_MS
+    prefix: str = ""
+    """URL path the explorer is served under (``/lab/pairflow``): behind a reverse proxy that
+    forwards that path unchanged (docs/explorer.md, "Behind a reverse proxy")."""
+    use_xheaders: bool = False
+    """Trust the proxy's ``X-Forwarded-*`` headers (the client's address and scheme)."""
 
     def __post_init__(self):
+        prefix = self.prefix.rstrip("/")
+        if prefix and (not _PREFIX.fullmatch(prefix)
+                       or any(part in (".", "..") for part in prefix.split("/"))):
+            raise HostingError(f"--prefix {self.prefix!r} must be a URL path such as "
+                               "/lab/pairflow: '/'-separated parts of letters, digits and "
+                               ". _ ~ - (not . or ..)")
+        object.__setattr__(self, "prefix", prefix)
         if not self.sign_sessions and self.address not in LOOPBACK:
             raise HostingError(
                 f"--no-sign-sessions with --address {self.address}: anyone who learns a tab's "
@@ -105,7 +124,22 @@ class Hosting:
         if self.sign_sessions:
             kw.update(sign_sessions=True, secret_key=self.secret_key(),
                       generate_session_ids=True)
+        if self.prefix:
+            # Bokeh routes /favicon.ico outside the prefix, where the page does not look for it
+            kw.update(prefix=self.prefix, extra_patterns=[(r"/favicon.ico", _Favicon)])
+        if self.use_xheaders:
+            kw["use_xheaders"] = True
         return kw
+
+
+class _Favicon(RequestHandler):
+    """Panel's favicon, at ``<prefix>/favicon.ico``."""
+
+    def get(self) -> None:
+        from panel.io.resources import DIST_DIR
+
+        self.set_header("Content-Type", "image/x-icon")
+        self.write((Path(DIST_DIR) / "images" / "favicon.ico").read_bytes())
 
 
 class _ClosedConnectionFilter(logging.Filter):
