@@ -566,3 +566,38 @@ def test_ended_sessions_trim_the_heap_once_per_burst(monkeypatch):
     assert len(trims) == 2
     monkeypatch.undo()
     hosting._trim_now()  # the real one: gc and glibc's malloc_trim, raising nothing
+
+
+def test_the_initial_relaxation_is_faded_and_the_pairs_du_sets_the_axis():
+    """ΔU(ΔX): points before ``relaxation_time(Ca)`` go to the faded line, later ones to the
+    pair's, which alone then scales the axis; the split follows a change of units, and a reset
+    starts over. Its twin: a run that has not passed the relaxation still ranges on all of it."""
+    from pairflow.app.explorer.plots import relaxation_time
+
+    assert relaxation_time(10.0) == 3.0 and relaxation_time(0.3) == pytest.approx(10.0)
+    page = small_page()
+    relax, pair, now = page.plots._du_renderers
+    page.plots.set_relaxation(1e9)  # the twin: never past it, the whole trace sets the range
+    page.run()
+    page.worker.process(max_steps=3)
+    assert np.isnan(np.array(page.plots.series.data["du_pair"])).all()
+    assert page.plots.du.y_range.renderers == [relax, pair, now]
+    page.reset_button.clicks += 1
+    page.plots.set_relaxation(0.05)  # short, so a few steps pass it
+    page.run()
+    while np.array(page.plots.series.data["t"]).max(initial=0.0) < 0.1:
+        page.worker.process(max_steps=3)
+    data = page.plots.series.data
+    t, du = np.array(data["t"]), np.array(data["delta_u"])
+    early = t < 0.05
+    assert early.any() and (~early).any()
+    assert np.allclose(np.array(data["du_relax"])[early], du[early])
+    assert np.isnan(np.array(data["du_relax"])[~early]).all()
+    assert np.allclose(np.array(data["du_pair"])[~early], du[~early])
+    assert np.isnan(np.array(data["du_pair"])[early]).all()
+    assert page.plots.du.y_range.renderers == [pair, now]
+    page.model.units = page.model.param.units.objects[1]
+    data = page.plots.series.data
+    assert np.allclose(np.array(data["du_pair"])[~early], np.array(data["delta_u"])[~early])
+    page.reset_button.clicks += 1
+    assert page.plots.du.y_range.renderers == [relax, pair, now]

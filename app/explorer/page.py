@@ -26,7 +26,7 @@ from .hosting import release_memory
 from .links import apply_link, search_of
 from .model import ACCURACY, ExplorerModel
 from .phase import PhaseView
-from .plots import ExplorerPlots
+from .plots import ExplorerPlots, relaxation_time
 from .slots import SLOTS, RunSlots
 from .status import RunStatus
 from .upload import SceneUpload
@@ -78,6 +78,7 @@ class ExplorerPage:
                              connected=(lambda: session_connected(doc)) if doc is not None
                              else None, on_disconnect=lambda: self.phase.stop())
         self.plots.set_reference(paper_reference(self._scene))
+        self.plots.set_relaxation(relaxation_time(self._scene.Ca))
         self._describe(self._scene)
         self.phase = PhaseView(self.model, doc=doc, slots=slots)
         self.phase.shapes = self._current_shapes
@@ -258,6 +259,7 @@ class ExplorerPage:
     def _apply_scene(self, scene: Scene) -> None:
         self._scene = scene
         self.plots.set_reference(paper_reference(scene))
+        self.plots.set_relaxation(relaxation_time(scene.Ca))
         self._describe(scene)
         self.phase.set_scene(scene)
         self.worker.reset(scene)

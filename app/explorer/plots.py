@@ -11,7 +11,15 @@ import math
 from functools import cached_property
 
 import numpy as np
-from bokeh.models import ColorBar, ColumnDataSource, Label, LinearColorMapper, Range1d, Span
+from bokeh.models import (
+    ColorBar,
+    ColumnDataSource,
+    DataRange1d,
+    Label,
+    LinearColorMapper,
+    Range1d,
+    Span,
+)
 from bokeh.palettes import interp_palette
 from bokeh.plotting import figure
 from bokeh.plotting.contour import contour_data
@@ -48,8 +56,23 @@ class Scales:
         return {k: (np.asarray(v, dtype=float) * f.get(k, 1.0)).tolist() for k, v in data.items()}
 
 
+RELAXATION_SPANS = 3.0
+"""The initial shape relaxation lasts about this many max(τc, τc/Ca) (``relaxation_time``); the
+ΔU(ΔX) plot draws it faded and scales its axis to the pair's own ΔU after it. Measured (draft
+accuracy, tol 1e-3): the default scene (vesicles, W = 15.25, Ca = 10) swings to |ΔU| = 0.75 and
+stays within the pair's 0.024 from t = 3; vesicles at W = 6, Ca = 1 from 0.05 to 0.005 by t = 1
+(the rule: 3); drops at W = 6, Ca = 0.3 from 0.055 to 0.0036 by t = 8 (the rule: 10)."""
+_PHASES = ("du_relax", "du_pair")  # ΔU before and after relaxation_time (NaN in the other)
+
+
+def relaxation_time(Ca: float) -> float:
+    """How long (τc) the initial shapes relax at capillary number ``Ca``: a few τc when the flow
+    deforms them faster than the membrane restores them (Ca ≥ 1), a few τc/Ca otherwise."""
+    return RELAXATION_SPANS * max(1.0, 1.0 / Ca)
+
+
 def _empty_series() -> dict:
-    return {k: [] for k in SERIES}
+    return {k: [] for k in SERIES + _PHASES}
 
 
 class ExplorerPlots:
@@ -72,6 +95,8 @@ class ExplorerPlots:
         self._window = (-1.0, 1.0)
         self._half = 1.0
         self._frame: Frame | None = None
+        self._t_relax = 0.0
+        self._pair_ranged = False  # the ΔU axis scaled to the pair's ΔU after the relaxation
         self._dx_figures: list = []  # (figure, reference span, label) of each ΔX(t) built
         self.channel = self._channel_figure()
         self.dx_linear = self._dx_figure("linear")
@@ -147,9 +172,34 @@ class ExplorerPlots:
         p = figure(height=300, width=440, tools="pan,wheel_zoom,box_zoom,reset,save",
                    title="Relative velocity ΔU against ΔX (> 0: repulsion)")
         p.add_layout(Span(location=0.0, dimension="width", line_color="#555555", line_width=1))
-        p.line("delta_x", "delta_u", source=self.series, line_width=1.5, color="#7a3b8f")
-        p.scatter("delta_x", "delta_u", source=self.now, size=7, color="#d1495b")
+        relax = p.line("delta_x", "du_relax", source=self.series, line_width=1.0,
+                       color="#7a3b8f", alpha=0.25, legend_label="initial shape relaxation")
+        pair = p.line("delta_x", "du_pair", source=self.series, line_width=1.5, color="#7a3b8f",
+                      legend_label="the pair")
+        now = p.scatter("delta_x", "delta_u", source=self.now, size=7, color="#d1495b")
+        self._du_renderers = (relax, pair, now)
+        p.y_range = DataRange1d(renderers=[relax, pair, now])
+        p.legend.location = "top_right"
+        p.legend.background_fill_alpha = 0.6
+        p.legend.label_text_font_size = "8pt"
         return p
+
+    def set_relaxation(self, t: float) -> None:
+        """The initial relaxation's duration (τc, ``relaxation_time``) of the scene to come."""
+        self._t_relax = float(t)
+
+    def _scaled(self, points: dict) -> dict:
+        """``points`` in the displayed units, with ΔU split at the relaxation's end."""
+        data = self.scales.series({k: points[k] for k in SERIES})
+        early = np.asarray(points["t"], dtype=float) < self._t_relax
+        du = np.asarray(data["delta_u"], dtype=float)
+        data["du_relax"] = np.where(early, du, np.nan).tolist()
+        data["du_pair"] = np.where(early, np.nan, du).tolist()
+        if not self._pair_ranged and not early.all():
+            relax, pair, now = self._du_renderers
+            self.du.y_range.renderers = [pair, now]  # from now on, the pair's ΔU sets the axis
+            self._pair_ranged = True
+        return data
 
     def _diagnostics_figures(self):
         err = figure(height=260, width=440, y_axis_type="log", tools="pan,wheel_zoom,reset,save",
@@ -208,7 +258,7 @@ class ExplorerPlots:
         self._label_axes()
         chunks = self._chunks
         full = {k: np.concatenate([c[k] for c in chunks]) if chunks else [] for k in SERIES}
-        self.series.data = self.scales.series(full)
+        self.series.data = self._scaled(full)
         self._draw_reference()
         if self._frame is not None:
             self._fit(self._frame)
@@ -219,6 +269,8 @@ class ExplorerPlots:
     def clear(self) -> None:
         self._chunks = []
         self.series.data = _empty_series()
+        self.du.y_range.renderers = list(self._du_renderers)
+        self._pair_ranged = False
         self.now.data = {"t": [], "delta_x": [], "delta_u": []}
 
     def apply(self, frame: Frame) -> None:
@@ -231,7 +283,7 @@ class ExplorerPlots:
         self._frame = frame
         if frame.points and len(frame.points["t"]):
             self._chunks.append(frame.points)
-            self.series.stream(self.scales.series(frame.points))
+            self.series.stream(self._scaled(frame.points))
         s = self.scales
         st = frame.stats
         if st and math.isfinite(st.get("delta_x", math.nan)):
