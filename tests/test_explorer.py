@@ -601,3 +601,44 @@ def test_the_initial_relaxation_is_faded_and_the_pairs_du_sets_the_axis():
     assert np.allclose(np.array(data["du_pair"])[~early], np.array(data["delta_u"])[~early])
     page.reset_button.clicks += 1
     assert page.plots.du.y_range.renderers == [relax, pair, now]
+
+
+SIDEBAR_JS = """() => {
+  const out = [];
+  const walk = (root) => {
+    for (const el of root.querySelectorAll('*')) {
+      if (el.shadowRoot) walk(el.shadowRoot);
+      if (['BUTTON', 'INPUT', 'SELECT', 'LABEL'].includes(el.tagName)) {
+        const r = el.getBoundingClientRect();
+        if (r.width > 0 && r.left < 300) out.push([el.tagName, el.textContent.trim(), r.right]);
+      }
+    }
+  };
+  walk(document);
+  return out;
+}"""
+
+
+@pytest.mark.parametrize("width", [1600, 1280])
+@pytest.mark.e2e
+def test_the_sidebar_holds_its_controls(browser, width):
+    """Every control of the 320 px sidebar ends inside it (issue 16: at 1600 px the Reset button
+    stuck out by 31 px), and Run, Pause, Step and Reset share one row."""
+    from explorer_browser import serve_explorer, wait_state
+
+    with serve_explorer() as (base, _):
+        ctx = browser.new_context(viewport={"width": width, "height": 1000})
+        page = ctx.new_page()
+        page.goto(f"{base}/")
+        wait_state(page, "s.series > 1", timeout=60_000)
+        controls = page.evaluate(SIDEBAR_JS)
+        assert len(controls) > 20
+        outside = [c for c in controls if c[2] > 320.5]
+        assert outside == []
+        rows = {c[1]: c for c in controls if c[0] == "BUTTON"}
+        tops = page.evaluate("""() => { const t = {}; const walk = (r) => { for (const e of
+          r.querySelectorAll('*')) { if (e.shadowRoot) walk(e.shadowRoot); if (e.tagName ===
+          'BUTTON') t[e.textContent.trim()] = e.getBoundingClientRect().top; } }; walk(document);
+          return t; }""")
+        assert len({tops[k] for k in ("▶ Run", "❚❚ Pause", "Step", "⟲ Reset")}) == 1, rows
+        ctx.close()

@@ -156,3 +156,4 @@ def test_under_a_path_prefix_behind_a_reverse_proxy(page):
             page.goto(f"http://127.0.0.1:{proxy}/lab/pairflow/")
             wait_state(page, "s.series > 3", timeout=60_000)
             assert page.errors == []
+

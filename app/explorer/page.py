@@ -167,10 +167,12 @@ class ExplorerPage:
         }
         self.w["W"].disabled = m.unbounded
         m.param.watch(lambda e: setattr(self.w["W"], "disabled", e.new), ["unbounded"])
-        self.run_button = W.Button(label="▶ Run", color="success", width=70)
-        self.pause_button = W.Button(label="❚❚ Pause", color="primary", width=80)
-        self.step_button = W.Button(label="Step", width=60)
-        self.reset_button = W.Button(label="⟲ Reset", color="warning", width=70)
+        # one row inside the 320 px sidebar (issue 16: with 10 px margins Reset overflowed it)
+        tight = dict(margin=(5, 3))
+        self.run_button = W.Button(label="▶ Run", color="success", width=64, **tight)
+        self.pause_button = W.Button(label="❚❚ Pause", color="primary", width=80, **tight)
+        self.step_button = W.Button(label="Step", width=56, **tight)
+        self.reset_button = W.Button(label="⟲ Reset", color="warning", width=72, **tight)
         self.run_button.on_click(lambda e: self.run())
         self.pause_button.on_click(lambda e: self.worker.pause())
         self.step_button.on_click(lambda e: self.worker.step(1))
