@@ -403,6 +403,10 @@ class ExplorerPage:
     def __panel__(self):
         return self.layout
 
+    def _repr_mimebundle_(self, include=None, exclude=None):
+        """A notebook shows the page as its layout (``pairflow.explore``)."""
+        return self.layout._repr_mimebundle_(include, exclude)
+
 
 def _lazy_card(title: str, build) -> pn.Card:
     """A collapsed card whose content ``build()`` is put in on its first opening. Until then its

@@ -16,3 +16,12 @@ try:
     __version__ = version("pairflow")
 except PackageNotFoundError:  # imported from a tree that was never installed
     __version__ = "0+unknown"
+
+
+def explore(scene=None, **kwargs):
+    """The explorer in a Jupyter notebook (after ``pn.extension()``): see
+    :func:`pairflow.app.explorer.notebook.explore`; imported on first use, so that ``import
+    pairflow`` stays light."""
+    from pairflow.app.explorer.notebook import explore as _explore
+
+    return _explore(scene, **kwargs)
