@@ -642,3 +642,39 @@ def test_the_sidebar_holds_its_controls(browser, width):
           return t; }""")
         assert len({tops[k] for k in ("▶ Run", "❚❚ Pause", "Step", "⟲ Reset")}) == 1, rows
         ctx.close()
+
+
+def test_fast_forward_runs_to_the_pause_time_at_full_speed_then_draws_the_field(monkeypatch):
+    """Fast-forward ignores the playback speed, computes no streamlines on the way, stops at
+    'Pause at t' and then draws the fine field there. Its twin: a plain Run at the same capped
+    speed, given the same rounds, is still far from it."""
+    from pairflow.app.explorer import frames
+
+    fields = []
+    real = frames._streamlines
+    monkeypatch.setattr(frames, "_streamlines", lambda run, mode, running: (
+        fields.append((run.sim.state.t, mode)) or real(run, mode, running)))
+    page = small_page()
+    page.model.speed = "0.5 τc/s"
+    page.model.t_end = 0.6
+    assert page.worker.scene.t_end == 0.6
+    fields.clear()
+    page.fast_button.clicks += 1
+    assert page.worker.fast_forwarding
+    for _ in range(200):
+        page.worker.process(max_steps=5)  # a frame every 5 steps: some frames on the way
+        if not page.worker.running:
+            break
+    sim = page.worker.sim
+    assert sim.state.t == pytest.approx(0.6, abs=1e-12) and not page.worker.running
+    assert "reached t_end = 0.6" in page.status.object
+    on_the_way = [m for t, m in fields if t < 0.6 - 1e-9]
+    assert len(on_the_way) > 2 and all(m is None for m in on_the_way)
+    assert page.worker.last_field is not None  # the field of where it arrived
+    twin = small_page()
+    twin.model.speed = "0.5 τc/s"
+    twin.model.t_end = 0.6
+    twin.run()
+    for _ in range(200):
+        twin.worker.process(max_steps=5)
+    assert twin.worker.sim.state.t < 0.3

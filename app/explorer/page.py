@@ -177,6 +177,10 @@ class ExplorerPage:
         self.pause_button.on_click(lambda e: self.worker.pause())
         self.step_button.on_click(lambda e: self.worker.step(1))
         self.reset_button.on_click(lambda e: self.reset())
+        self.fast_button = W.Button(label="⏩ Fast-forward to this t", width=200,
+                                    description="Run to 'Pause at t' at full speed: a frame a "
+                                    "second, streamlines when it arrives")
+        self.fast_button.on_click(lambda e: self.worker.fast_forward())
         self.csv_download = W.FileDownload(callback=self._csv, filename="pairflow-delta-x.csv",
                                            label="ΔX(t) history (CSV)", color="light")
         self.json_download = W.FileDownload(callback=self._json, filename="pairflow-scene.json",
@@ -212,7 +216,8 @@ class ExplorerPage:
             pn.Row(self.run_button, self.pause_button, self.step_button, self.reset_button),
             w["preset"], w["kind"], w["unbounded"], w["W"], w["Ca"], w["dx0"], w["nu"],
             w["n_particles"], w["shape"],
-            pn.pane.HTML("<b>Accuracy</b>"), w["accuracy"], w["t_end"], w["speed"],
+            pn.pane.HTML("<b>Accuracy</b>"), w["accuracy"], w["t_end"], self.fast_button,
+            w["speed"],
             pn.pane.HTML("<b>Units</b>"), w["units"],
             pn.pane.HTML("<b>Export</b>"), self.csv_download, self.json_download,
             self.npz_download,

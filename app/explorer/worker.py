@@ -40,6 +40,10 @@ log = logging.getLogger(__name__)
 
 FRAME_INTERVAL = 0.05
 """Seconds between frames while running (≤ 20 frames/s: smooth, and cheap for the browser)."""
+FAST_FORWARD_INTERVAL = 1.0
+"""Seconds between frames while fast-forwarding (:meth:`Worker.fast_forward`): one frame a
+second, without streamlines, so that nearly all of the time goes to the solver; the ΔX(t)
+points of the whole stretch still reach the plots (decimated in log t as always)."""
 
 _REGISTRY: weakref.WeakSet[Worker] = weakref.WeakSet()
 _REGISTRY_LOCK = threading.Lock()
@@ -88,6 +92,7 @@ class Worker:
         self._field_mode = field_mode
         self._refresh_field = False
         self._speed = speed
+        self._fast = False  # fast-forwarding to the scene's t_end
         self.state = RunState(scene)
 
     # ---- what the page reads -----------------------------------------------------------------
@@ -127,11 +132,21 @@ class Worker:
         return self
 
     def run(self) -> None:
-        self._command(_want_run=True)
+        self._command(_want_run=True, _fast=False)
+
+    def fast_forward(self) -> None:
+        """Run to the scene's t_end at full speed, whatever the playback speed: a frame every
+        ``FAST_FORWARD_INTERVAL`` without streamlines, then pause there with the fine field.
+        Past t_end (or with no end ahead) it is a plain Run."""
+        self._command(_want_run=True, _fast=True)
+
+    @property
+    def fast_forwarding(self) -> bool:
+        return self._fast and self._want_run
 
     def pause(self) -> None:
         """Stop stepping; the streamlines are redrawn on the fine grid."""
-        self._command(_want_run=False, _refresh_field=True)
+        self._command(_want_run=False, _fast=False, _refresh_field=True)
 
     def step(self, n: int = 1) -> None:
         """Pause, then take ``n`` steps."""
@@ -143,8 +158,9 @@ class Worker:
             self.process()
 
     def reset(self, scene) -> None:
-        """Start over from ``scene`` (validated :class:`solver.scene.Scene`), keeping run/pause."""
-        self._command(_pending_scene=scene)
+        """Start over from ``scene`` (validated :class:`solver.scene.Scene`), keeping run/pause
+        (a fast-forward becomes a plain run)."""
+        self._command(_pending_scene=scene, _fast=False)
 
     def set_field(self, mode: str | None) -> None:
         """Which streamlines to compute (one of ``streamlines.MODES``), None for none."""
@@ -255,10 +271,22 @@ class Worker:
             if not self._take_slot(""):
                 return
             st.begin_running()
-            # the event loop draws every session's frames: all running tabs together get
-            # about 1 / FRAME_INTERVAL frames a second (17-22 ms of the loop each, median with
-            # 6 tabs; at 20 frames/s each, 2 running tabs took 21-35 % of the loop)
-            self._run_for(FRAME_INTERVAL * max(1, self.slots.running), max_steps)
+            if self._fast and st.reached_end:  # nothing ahead to skip to: a plain Run
+                with self._cond:
+                    self._fast = False
+            if self._fast:
+                st.set_status(RunStatus.RUNNING, f"fast-forward to t = {st.scene.t_end:g} τc: "
+                              f"a frame every {FAST_FORWARD_INTERVAL:g} s, no streamlines")
+                self._run_for(FAST_FORWARD_INTERVAL, max_steps, fast=True)
+                if not self._want_run:  # arrived (or paused): the fine field of where it is
+                    with self._cond:
+                        self._fast = False
+                    st.field_dirty = True
+            else:
+                # the event loop draws every session's frames: all running tabs together get
+                # about 1 / FRAME_INTERVAL frames a second (17-22 ms of the loop each, median
+                # with 6 tabs; at 20 frames/s each, 2 running tabs took 21-35 % of the loop)
+                self._run_for(FRAME_INTERVAL * max(1, self.slots.running), max_steps)
         elif steps and sim.stopped is None:
             # a Step is a computation like a Run: it waits for a slot of the host-wide cap
             if not self._take_slot("Step waits, "):
@@ -297,7 +325,7 @@ class Worker:
         self._publish()
         return False
 
-    def _run_for(self, seconds: float, max_steps: int | None) -> None:
+    def _run_for(self, seconds: float, max_steps: int | None, fast: bool = False) -> None:
         st = self.state
         # synchronous callers (tests) ask for a number of steps, the thread for a time slice
         deadline = time.perf_counter() + seconds if max_steps is None else math.inf
@@ -306,7 +334,7 @@ class Worker:
             with self._cond:
                 if self._stop or self._pending_scene is not None or not self._want_run:
                     break
-                speed = self._speed
+                speed = math.inf if fast else self._speed
             wait = st.pace_wait(speed)
             if wait > 0:
                 if self._thread is None:
@@ -335,7 +363,8 @@ class Worker:
         with self._cond:
             if self._stop:
                 return
-            field_mode = self._field_mode
+            # no streamlines on the way: they cost more than the steps between two frames
+            field_mode = None if self._fast and self._want_run else self._field_mode
         if self._box.full or not self.state.wants_frame(field_mode):
             return
         self._seq += 1
