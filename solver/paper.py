@@ -134,7 +134,8 @@ same" with Δt = 5e-5."""
 def presets() -> dict[str, Scene]:
     """The paper's scenes (new ones at every call), with N = 64 (the paper: 120), Ca = 10.
 
-    Choices where the paper gives no number: ``dx0 = 4`` unless stated, ``t_end`` the time the
+    Choices where the paper gives no number: ``dx0 = 4`` unless stated (10 for W = 6, as the
+    same figure's W = 15.25 runs), ``t_end`` the time the
     paper quotes a result at (else 100 τc, the paper's 10⁶ steps of 1e-4), drops in ``W = 6``.
     The paper's ``ΔX_init = 2.2`` at ``W = 13`` (Fig. 12) cannot start from ellipses along the
     flow (2a = 3.51 > 2.2: they would overlap); that preset starts from the same ellipse turned
@@ -151,7 +152,10 @@ def presets() -> dict[str, Scene]:
         "W=13 long branch": dict(W=13.0, dx0=10.0, t_end=r["W=13 long branch"].t,
                                  output_dt=10.0),  # Fig. 12 (left)
         "W=3": dict(W=3.0, dx0=3.9),  # Fig. 8
-        "W=6": dict(W=6.0, t_end=r["W=6"].t, output_dt=5.0),  # Fig. 15 (c, d)
+        # Fig. 15 (c, d): no ΔX_init given; 10 as in (a, b), the same figure's W = 15.25 runs.
+        # From 10 the pair closes to 8.644 by 7000 τc (N = 64, tol 1e-3; a shrink of 1.36, the
+        # paper's ≈ 1.4), onto the stable zero at 8.625 of our diagram; from 4 it opens to 8.6
+        "W=6": dict(W=6.0, dx0=10.0, t_end=r["W=6"].t, output_dt=5.0),
         "W=15.25": dict(W=15.25, dx0=10.0, t_end=r["W=15.25"].t),  # Fig. 15 (a, b)
         "drops Ca=0.3": dict(kind="drop", W=6.0, Ca=DROP_CA),  # Sec. IV
     }

@@ -678,3 +678,42 @@ def test_fast_forward_runs_to_the_pause_time_at_full_speed_then_draws_the_field(
     for _ in range(200):
         twin.worker.process(max_steps=5)
     assert twin.worker.sim.state.t < 0.3
+
+
+NOW_JS = """() => {
+  const docs = window.Bokeh && window.Bokeh.documents;
+  if (!docs || docs.length === 0) return null;
+  for (const m of docs[0].all_models) {
+    if (m.constructor.__name__ !== "ColumnDataSource") continue;
+    const d = m.data instanceof Map ? Object.fromEntries(m.data) : m.data;
+    if ("delta_u" in d && !("nu_err" in d) && d.t.length) return [d.t[0], d.delta_x[0]];
+  }
+  return null;
+}"""
+
+
+@pytest.mark.e2e
+def test_fast_forward_in_the_page_lands_where_a_headless_run_does(page):
+    """A link opens the W = 6 pair with 'Pause at t' = 300 τc; Fast-forward lands there (the
+    page's ΔX equal to a headless run's to 1e-6) and then draws the streamlines."""
+    from explorer_browser import STATE_JS, pause, serve_explorer, wait_state
+
+    from pairflow.app.explorer.links import search_of
+    from pairflow.app.explorer.model import ACCURACY, presets
+    from pairflow.solver.simulation import Simulation
+
+    scene = Scene.from_dict({**presets()["W=6"].to_dict(), **ACCURACY["draft"], "t_end": 300.0})
+    sim = Simulation(scene)
+    assert sim.advance(300.0)
+    with serve_explorer() as (base, _):
+        page.goto(f"{base}/{search_of(scene)}")
+        wait_state(page, "s.series > 1", timeout=60_000)
+        pause(page)
+        page.locator("button", has_text="Fast-forward").first.click()
+        page.get_by_text("reached t_end = 300 τc").first.wait_for(timeout=180_000)
+        t, dx = page.evaluate(NOW_JS)
+        assert t == pytest.approx(300.0, abs=1e-9)
+        assert dx == pytest.approx(sim.delta_x(), abs=1e-6)
+        wait_state(page, "s.lines > 10", timeout=60_000)  # the field of where it arrived
+        assert page.evaluate(STATE_JS)["series"] > 20
+        assert page.errors == []
