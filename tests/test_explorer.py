@@ -717,3 +717,76 @@ def test_fast_forward_in_the_page_lands_where_a_headless_run_does(page):
         wait_state(page, "s.lines > 10", timeout=60_000)  # the field of where it arrived
         assert page.evaluate(STATE_JS)["series"] > 20
         assert page.errors == []
+
+
+def test_compared_runs_draw_over_the_figures_within_the_cap_and_clear():
+    """A preset's runs step in their own workers and stream their ΔX(t) over the page's ΔX(t),
+    ΔU(ΔX) and (when it appears) log-time figures; the units rescale them; a fourth compared run
+    is refused with the reason in the page; Clear stops them and takes their lines away."""
+    from pairflow.app.explorer.compare import COMPARE_PRESETS, MAX_COMPARED
+
+    page = small_page()  # its own slots: one
+    name = next(iter(COMPARE_PRESETS))
+    page.compare_preset.value = name
+    page.compare_preset_button.clicks += 1
+    runs = page.compare.runs
+    assert [r.scene.dx0 for r in runs] == [7.75, 10.0] and {r.scene.W for r in runs} == {13.0}
+    for r in runs:
+        r.worker.process(max_steps=3)
+    # one slot: the second waits in line, as another tab's run would
+    assert runs[1].worker.state.status == "queued" and runs[1].worker.sim.state.t == 0.0
+    assert "queued" in page.compare.rows()
+    runs[0].worker.slots.configure(2)
+    for _ in range(3):
+        for r in runs:
+            r.worker.process(max_steps=3)
+    assert all(len(r.source.data["t"]) > 2 for r in runs)
+    assert runs[0].source.data["delta_x"][0] == pytest.approx(7.75, abs=0.05)
+
+    def lines(fig, run):
+        return sum(1 for g in fig.renderers if getattr(g, "data_source", None) is run.source)
+
+    assert all(lines(page.plots.du, r) == 1 and lines(page.plots.dx_linear, r) == 1
+               for r in runs)
+    page.model.log_time = True
+    assert all(lines(page.plots.dx_log, r) == 1 for r in runs)
+    t = np.array(runs[0].source.data["t"])
+    page.model.units = page.model.param.units.objects[1]
+    assert np.allclose(runs[0].source.data["t"], 0.25 * t)
+    page.compare.add(Scene(**SMALL))
+    assert len(page.compare.runs) == MAX_COMPARED
+    page.compare_add_button.clicks += 1
+    assert page.alert.visible and "3 runs are compared already" in page.alert.object
+    assert "W = 13, ΔX_init = 7.75" in page.compare_rows.object
+    page.compare_clear_button.clicks += 1
+    assert page.compare.runs == [] and lines(page.plots.du, runs[0]) == 0
+    assert not any(r.worker.running for r in runs) or all(not r.worker.alive for r in runs)
+
+
+@pytest.mark.e2e
+def test_the_papers_bistable_pair_compared_in_one_view(page):
+    """In chromium: open "Compare runs", compare W = 13 from 7.75 and from 10; both runs' ΔX(t)
+    reach the page's figures (their own data sources, growing), within the host's two slots."""
+    from explorer_browser import serve_explorer, wait_state
+
+    count = """() => {
+      const docs = window.Bokeh && window.Bokeh.documents;
+      if (!docs || docs.length === 0) return 0;
+      let n = 0;
+      for (const m of docs[0].all_models) {
+        if (m.constructor.__name__ !== "ColumnDataSource") continue;
+        const d = m.data instanceof Map ? Object.fromEntries(m.data) : m.data;
+        const keys = Object.keys(d).sort().join(",");
+        if (keys === "delta_u,delta_x,t" && d.t.length > 5) n += 1;
+      }
+      return n;
+    }"""
+    with serve_explorer(max_running=3) as (base, _):
+        page.goto(f"{base}/")
+        wait_state(page, "s.series > 1", timeout=60_000)
+        page.get_by_text("Compare runs").first.click()
+        page.locator("button", has_text="Compare these").first.wait_for(timeout=30_000)
+        page.locator("button", has_text="Compare these").first.click()
+        page.wait_for_function(f"() => ({count})() >= 2", timeout=90_000)
+        page.get_by_text("W = 13, ΔX_init = 10").first.wait_for(timeout=30_000)
+        assert page.errors == []

@@ -11,6 +11,7 @@ from __future__ import annotations
 import html
 import io
 import math
+import time
 from collections.abc import Mapping
 
 import numpy as np
@@ -20,6 +21,7 @@ from pairflow.solver.greens import is_unbounded
 from pairflow.solver.paper import paper_reference
 from pairflow.solver.scene import Scene, SceneError, parse_json
 
+from .compare import COMPARE_PRESETS, Comparison
 from .connection import session_connected, watch_connection
 from .frames import Frame
 from .hosting import release_memory
@@ -80,12 +82,18 @@ class ExplorerPage:
         self.plots.set_reference(paper_reference(self._scene))
         self.plots.set_relaxation(relaxation_time(self._scene.Ca))
         self._describe(self._scene)
+        self.compare = Comparison(
+            self._compared_figures, lambda d: self.plots.scales.series(d),
+            schedule=self._compare_schedule() if doc is not None else None, slots=slots,
+            connected=(lambda: session_connected(doc)) if doc is not None else None,
+            on_frame=self._compared_frame)
+        self._rows_drawn = 0.0
         self.phase = PhaseView(self.model, doc=doc, slots=slots)
         self.phase.shapes = self._current_shapes
         self.phase.set_scene(self._scene)
         self.layout = self._build_layout()
         self.model.param.watch(self._scene_edited, list(_SCENE_PARAMS))
-        self.model.param.watch(lambda e: self.plots.set_units(e.new), ["units"])
+        self.model.param.watch(self._units_changed, ["units"])
         self.model.param.watch(lambda e: self.worker.set_speed(self.model.speed_value), ["speed"])
         self.model.param.watch(self._field_changed, ["field"])
         self.model.param.watch(self._log_time_changed, ["log_time"])
@@ -138,9 +146,10 @@ class ExplorerPage:
                 "perimeter": [float(p) for p in sim.perimeter0]}
 
     def stop(self) -> None:
-        """Stop the worker and a running phase-diagram scan (the session is gone), and have the
-        session's memory given back to the system."""
+        """Stop the worker, the compared runs and a running phase-diagram scan (the session is
+        gone), and have the session's memory given back to the system."""
         self.worker.stop()
+        self.compare.clear()
         self.phase.stop()
         release_memory()
 
@@ -187,6 +196,18 @@ class ExplorerPage:
                                             label="Scene (JSON)", color="light")
         self.npz_download = W.FileDownload(callback=self._npz, filename="pairflow-state.npz",
                                            label="Shapes + field (NPZ)", color="light")
+        self.compare_preset = W.Select(label="The paper's comparisons",
+                                       options=list(COMPARE_PRESETS), width=300)
+        self.compare_preset_button = W.Button(label="Compare these", width=130)
+        self.compare_add_button = W.Button(label="Add the controls' scene", width=180)
+        self.compare_clear_button = W.Button(label="Clear", width=70)
+        self.compare_preset_button.on_click(
+            lambda e: self._compare(lambda: self.compare.add_preset(self.compare_preset.value)))
+        self.compare_add_button.on_click(
+            lambda e: self._compare(lambda: self.compare.add(self.model.scene())))
+        self.compare_clear_button.on_click(lambda e: self._compare(self.compare.clear))
+        self.compare_rows = pn.pane.HTML("<i>No run compared yet.</i>",
+                                         sizing_mode="stretch_width")
         self.upload = SceneUpload()
         self.upload.param.watch(self._uploaded, ["count"])
 
@@ -209,6 +230,12 @@ class ExplorerPage:
             "Diagnostics",
             lambda: pn.Row(pn.pane.Bokeh(p.errors), pn.pane.Bokeh(p.steps), self.stats))
         self.phase_card = _lazy_card("Phase diagram", lambda: self.phase.layout)
+        self.compare_card = _lazy_card("Compare runs", lambda: pn.Column(
+            pn.pane.HTML("Up to 3 more scenes, their ΔX(t) and ΔU(ΔX) drawn over the figures "
+                         "above in their colour; each takes a run slot like any run."),
+            pn.Row(self.compare_preset, self.compare_preset_button),
+            pn.Row(self.compare_add_button, self.compare_clear_button),
+            self.compare_rows, sizing_mode="stretch_width"))
         sidebar = pn.Column(
             pn.pane.HTML("<h2 style='margin:4px 0'>pairflow</h2>"
                          "<div>Soft particles pairing in Poiseuille flow between two walls "
@@ -226,7 +253,8 @@ class ExplorerPage:
         )
         main = pn.Column(self.status, self.alert, self.scene_note, sizing_mode="stretch_width")
         self._main = main
-        self._parts = [self.channel_card, dynamics, self.phase_card, self.diagnostics_card]
+        self._parts = [self.channel_card, dynamics, self.compare_card, self.phase_card,
+                       self.diagnostics_card]
         if self.doc is None:  # served, start() adds them one by one
             main.extend(self._parts)
         return pn.Row(sidebar, main, sizing_mode="stretch_width")
@@ -287,7 +315,51 @@ class ExplorerPage:
             self.plots.hide_field()
 
     def _log_time_changed(self, event) -> None:
+        first = event.new and not self.plots._built("dx_log")
         self.dx_pane.object = self.plots.dx_log if event.new else self.plots.dx_linear
+        if first:
+            self.compare.attach(self.plots.dx_log, "t", "delta_x")
+
+    def _units_changed(self, event) -> None:
+        self.plots.set_units(event.new)
+        self.compare.rescale()
+
+    # ---- compared runs -----------------------------------------------------------------------
+    def _compared_figures(self) -> list:
+        figs = [(self.plots.dx_linear, "t", "delta_x"), (self.plots.du, "delta_x", "delta_u")]
+        if self.plots._built("dx_log"):
+            figs.append((self.plots.dx_log, "t", "delta_x"))
+        return figs
+
+    def _compare_schedule(self):
+        """Compared runs' frames drawn on the document's thread, as the page's own."""
+        doc = self.doc
+
+        def in_doc(fn) -> None:
+            if not session_connected(doc):
+                return
+            from panel.io.state import set_curdoc
+            with set_curdoc(doc), pn.io.hold(doc):
+                fn()
+
+        return lambda fn: doc.add_next_tick_callback(lambda: in_doc(fn))
+
+    def _compare(self, action) -> None:
+        """A button of the comparison: its refusal in the page's alert, the rows redrawn."""
+        try:
+            action()
+        except SceneError as exc:
+            self._show_error(exc)
+        else:
+            self._hide_error()
+        self.compare_rows.object = self.compare.rows()
+
+    def _compared_frame(self) -> None:
+        """The rows follow the compared runs, at most twice a second."""
+        now = time.monotonic()
+        if now - self._rows_drawn >= 0.5:
+            self._rows_drawn = now
+            self.compare_rows.object = self.compare.rows()
 
     def _show_error(self, exc: Exception) -> None:
         reason = html.escape(str(exc), quote=False)

@@ -1,0 +1,159 @@
+"""Runs compared in one view (issue 16): up to ``MAX_COMPARED`` scenes beside the page's own run,
+their ΔX(t) and ΔU(ΔX) drawn over its figures.
+
+Each compared run has its own :class:`~.worker.Worker` without streamlines: its frames carry
+only the decimated ΔX(t) points, which :class:`ComparedRun` streams to its own data source. The
+workers take the host's run slots like any run: with ``--max-running 2`` and three compared
+runs, two step at a time and the others wait in the queue ("queued" in their row). The presets
+are the paper's comparisons: bistability at W = 13 (ΔX_init = 7.75 and 10 end on different
+branches) and the family of ΔX_init at W = 20 (Fig. 6).
+"""
+from __future__ import annotations
+
+import html
+from collections.abc import Callable
+
+import numpy as np
+from bokeh.models import ColumnDataSource
+
+from pairflow.solver.scene import Scene, SceneError
+
+from .frames import Frame
+from .slots import SLOTS, RunSlots
+from .worker import Worker
+
+__all__ = ["MAX_COMPARED", "COMPARE_PRESETS", "ComparedRun", "Comparison"]
+
+MAX_COMPARED = 3
+"""Compared runs besides the page's own: four scenes in one view, as the issue asks."""
+COLOURS = ("#e07b00", "#2a9d3a", "#b03a2e")
+_PAIR = dict(kind="vesicle", Ca=10.0, nu=0.65, N=64, tol=1e-3)
+COMPARE_PRESETS: dict[str, list[dict]] = {
+    # Figs. 12, 13: the unstable stationary ΔX (8.03 in our diagram) separates the two
+    "W = 13 from ΔX_init 7.75 and 10 (two branches)": [
+        dict(_PAIR, W=13.0, dx0=7.75, t_end=2000.0), dict(_PAIR, W=13.0, dx0=10.0, t_end=2000.0)],
+    # Fig. 6: every ΔX_init ends at the one stationary ΔX (≈ 2.5)
+    "W = 20 from ΔX_init 3, 5 and 8": [dict(_PAIR, W=20.0, dx0=x, t_end=100.0)
+                                       for x in (3.0, 5.0, 8.0)],
+}
+"""The paper's comparisons, as scene fields (draft accuracy: N = 64, tol 1e-3)."""
+
+
+class ComparedRun:
+    """One compared scene: its worker, its ΔX(t) points (solver units) and its data source."""
+
+    def __init__(self, scene: Scene, colour: str, scale: Callable[[dict], dict],
+                 schedule: Callable[[Callable[[], None]], None] | None, slots: RunSlots,
+                 connected: Callable[[], bool] | None,
+                 on_frame: Callable[[], None] | None = None):
+        self.scene = scene
+        self.colour = colour
+        self.label = f"W = {scene.W:g}, ΔX_init = {scene.dx0:g}" if scene.W else (
+            f"unbounded, ΔX_init = {scene.dx0:g}")
+        self.source = ColumnDataSource({"t": [], "delta_x": [], "delta_u": []})
+        self._scale = scale
+        self._chunks: list[dict] = []
+        self.last: Frame | None = None
+        self._after = on_frame
+        self.worker = Worker(scene, self._on_frame, schedule=schedule, slots=slots,
+                             field_mode=None, connected=connected)
+
+    def _on_frame(self, frame: Frame) -> None:
+        """Runs on the document's thread: stream the new points."""
+        self.last = frame
+        if frame.reset:
+            self._chunks = []
+            self.source.data = {"t": [], "delta_x": [], "delta_u": []}
+        pts = frame.points
+        if pts and len(pts["t"]):
+            keep = {k: np.asarray(pts[k]) for k in ("t", "delta_x", "delta_u")}
+            self._chunks.append(keep)
+            self.source.stream(self._scale(keep))
+        if self._after is not None:
+            self._after()
+
+    def rescale(self) -> None:
+        """Redraw every point in the current units."""
+        if self._chunks:
+            full = {k: np.concatenate([c[k] for c in self._chunks])
+                    for k in ("t", "delta_x", "delta_u")}
+            self.source.data = self._scale(full)
+
+    def row(self) -> str:
+        f = self.last
+        where = "starting" if f is None else (
+            f"t = {f.t:.4g} τc, ΔX = {f.stats.get('delta_x', float('nan')):.4g} R, {f.status}")
+        return (f"<span style='color:{self.colour}'>■</span> {html.escape(self.label)} — "
+                f"{html.escape(where)}")
+
+
+class Comparison:
+    """The compared runs of one page and their lines over the page's ΔX(t) and ΔU(ΔX) figures
+    (``figures()`` gives the figures to draw on, built or not; the lazily built log-time ΔX(t)
+    gets its lines when it appears, through ``attach``)."""
+
+    def __init__(self, figures: Callable[[], list[tuple[object, str, str]]],
+                 scale: Callable[[dict], dict],
+                 schedule: Callable[[Callable[[], None]], None] | None = None,
+                 slots: RunSlots = SLOTS, connected: Callable[[], bool] | None = None,
+                 on_frame: Callable[[], None] | None = None):
+        self._figures = figures
+        self._scale = scale
+        self._schedule = schedule  # None: synchronous workers (no thread), as the page's
+        self._slots = slots
+        self._connected = connected
+        self._on_frame = on_frame
+        self.runs: list[ComparedRun] = []
+        self._renderers: list[tuple[object, object]] = []  # (figure, renderer)
+
+    def add(self, scene: Scene) -> ComparedRun:
+        """Start comparing ``scene`` (it runs at once); :class:`SceneError` beyond
+        ``MAX_COMPARED``."""
+        if len(self.runs) >= MAX_COMPARED:
+            raise SceneError(f"{MAX_COMPARED} runs are compared already (with the page's own, "
+                             f"{MAX_COMPARED + 1} scenes in one view): Clear them to compare "
+                             "others")
+        colour = COLOURS[len(self.runs) % len(COLOURS)]
+        run = ComparedRun(scene, colour, self._scale, self._schedule, self._slots,
+                          self._connected, self._on_frame)
+        self.runs.append(run)
+        for fig, x, y in self._figures():
+            self._draw(fig, x, y, run)
+        if self._schedule is not None:
+            run.worker.start()
+        run.worker.run()
+        return run
+
+    def add_preset(self, name: str) -> list[ComparedRun]:
+        """Replace the compared runs by one of ``COMPARE_PRESETS``."""
+        self.clear()
+        return [self.add(Scene(**fields)) for fields in COMPARE_PRESETS[name]]
+
+    def attach(self, fig, x: str, y: str) -> None:
+        """Draw the compared runs on a figure built later."""
+        for run in self.runs:
+            self._draw(fig, x, y, run)
+
+    def _draw(self, fig, x: str, y: str, run: ComparedRun) -> None:
+        r = fig.line(x, y, source=run.source, color=run.colour,  # type: ignore[attr-defined]
+                     line_width=1.5)
+        self._renderers.append((fig, r))
+
+    def clear(self) -> None:
+        """Stop and forget every compared run, and take their lines off the figures."""
+        for run in self.runs:
+            run.worker.stop()
+        self.runs = []
+        for fig, r in self._renderers:
+            if r in fig.renderers:  # type: ignore[attr-defined]
+                fig.renderers.remove(r)  # type: ignore[attr-defined]
+        self._renderers = []
+
+    def rescale(self) -> None:
+        for run in self.runs:
+            run.rescale()
+
+    def rows(self) -> str:
+        if not self.runs:
+            return "<i>No run compared yet.</i>"
+        return "<br>".join(run.row() for run in self.runs)
