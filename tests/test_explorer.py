@@ -790,3 +790,13 @@ def test_the_papers_bistable_pair_compared_in_one_view(page):
         page.wait_for_function(f"() => ({count})() >= 2", timeout=90_000)
         page.get_by_text("W = 13, ΔX_init = 10").first.wait_for(timeout=30_000)
         assert page.errors == []
+
+
+def test_every_comparison_preset_is_a_scene_that_starts():
+    """The presets are scenes whose particles fit and do not overlap (a ΔX_init of 3 at W = 20
+    did: the ellipses are 3.5 R long)."""
+    from pairflow.app.explorer.compare import COMPARE_PRESETS
+
+    for fields_list in COMPARE_PRESETS.values():
+        for fields in fields_list:
+            assert len(Scene(**fields).initial_curves()) == 2

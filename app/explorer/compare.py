@@ -33,8 +33,8 @@ COMPARE_PRESETS: dict[str, list[dict]] = {
     "W = 13 from ΔX_init 7.75 and 10 (two branches)": [
         dict(_PAIR, W=13.0, dx0=7.75, t_end=2000.0), dict(_PAIR, W=13.0, dx0=10.0, t_end=2000.0)],
     # Fig. 6: every ΔX_init ends at the one stationary ΔX (≈ 2.5)
-    "W = 20 from ΔX_init 3, 5 and 8": [dict(_PAIR, W=20.0, dx0=x, t_end=100.0)
-                                       for x in (3.0, 5.0, 8.0)],
+    "W = 20 from ΔX_init 4, 6 and 8": [dict(_PAIR, W=20.0, dx0=x, t_end=100.0)
+                                       for x in (4.0, 6.0, 8.0)],
 }
 """The paper's comparisons, as scene fields (draft accuracy: N = 64, tol 1e-3)."""
 

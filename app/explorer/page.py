@@ -186,7 +186,7 @@ class ExplorerPage:
         self.pause_button.on_click(lambda e: self.worker.pause())
         self.step_button.on_click(lambda e: self.worker.step(1))
         self.reset_button.on_click(lambda e: self.reset())
-        self.fast_button = W.Button(label="⏩ Fast-forward to this t", width=200,
+        self.fast_button = W.Button(label="▶▶ Fast-forward to this t", width=200,
                                     description="Run to 'Pause at t' at full speed: a frame a "
                                     "second, streamlines when it arrives")
         self.fast_button.on_click(lambda e: self.worker.fast_forward())
