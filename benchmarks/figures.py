@@ -15,12 +15,14 @@ phase diagrams (``static/``):
   t) from ΔX_init = 10; ``--quick`` stops W = 6 at 700 τc;
 - ``explorer.png``: the explorer's page after 25 s of its default scene.
 
-Draft accuracy (N = 64, tol 1e-3) throughout, as the explorer's default; ~4 min here.
+Draft accuracy (N = 64, tol 1e-3) throughout, as the explorer's default; ~4 min here. The
+figures (not the screenshot) are copied to ``static/figures/``, which the explorer's tour shows.
 """
 from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import tempfile
 import time
 from pathlib import Path
@@ -186,6 +188,10 @@ def main(argv=None) -> None:
         "solver/paper.py).")
 
     render(figs, out)
+    shipped = ROOT / "static" / "figures"  # the explorer's tour shows them (package data)
+    shipped.mkdir(exist_ok=True)
+    for name in figs:
+        shutil.copy(out / name, shipped / name)
     screenshot_explorer(out, 25.0)
     captions.append("**explorer.png**: the explorer's page 25 s after it opened on its default "
                     "scene (W = 15.25, Ca = 10, ΔX_init = 10, draft accuracy).")

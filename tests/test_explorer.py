@@ -800,3 +800,48 @@ def test_every_comparison_preset_is_a_scene_that_starts():
     for fields_list in COMPARE_PRESETS.values():
         for fields in fields_list:
             assert len(Scene(**fields).initial_curves()) == 2
+
+
+def test_every_tour_step_loads_its_scene_its_comparison_and_its_figure():
+    from pairflow.app.explorer.compare import COMPARE_PRESETS
+    from pairflow.app.explorer.model import ACCURACY
+    from pairflow.app.explorer.tour import TOUR, figure_path
+
+    page = new_page()
+    for i, step in enumerate(TOUR):
+        page.show_tour_step(i)
+        want = Scene(**{**step.scene, **ACCURACY["draft"]})
+        assert page._scene.to_dict() == want.to_dict(), step.title
+        assert page.worker.running
+        n = len(COMPARE_PRESETS[step.compare]) if step.compare else 0
+        assert len(page.compare.runs) == n
+        assert step.title in page.tour_text.object and step.paper in page.tour_text.object
+        assert figure_path(step.figure) is not None, step.figure  # shipped in static/figures
+        assert page.tour_figure.visible and page.tour_figure.object == figure_path(step.figure)
+    page.stop()
+
+
+@pytest.mark.e2e
+def test_the_tour_in_the_browser(page):
+    """Every step of "The paper in six steps", in chromium: its title, its scene in the page's
+    note, its figure."""
+    from explorer_browser import serve_explorer, wait_state
+
+    from pairflow.app.explorer.tour import TOUR
+
+    with serve_explorer(max_running=4) as (base, _):
+        page.goto(f"{base}/")
+        wait_state(page, "s.series > 1", timeout=60_000)
+        page.get_by_text("The paper in six steps").first.click()
+        button = page.locator("button", has_text="Show this step").first
+        button.wait_for(timeout=30_000)
+        for step in TOUR:
+            page.locator("select").filter(has_text=TOUR[0].title).first.select_option(
+                label=step.title)
+            button.click()
+            page.locator("h3", has_text=step.title).first.wait_for(timeout=90_000)
+            W = step.scene["W"]
+            page.get_by_text(f"W = {W:g} R, Ca = {step.scene['Ca']:g}, ΔX_init = "
+                             f"{step.scene['dx0']:g} R").first.wait_for(timeout=90_000)
+            assert page.locator("img").count() >= 1
+        assert page.errors == []

@@ -142,7 +142,8 @@ class Comparison:
     def clear(self) -> None:
         """Stop and forget every compared run, and take their lines off the figures."""
         for run in self.runs:
-            run.worker.stop()
+            # not joined: this runs on the event loop, and a worker ends its round on its own
+            run.worker.stop(timeout=0.05)
         self.runs = []
         for fig, r in self._renderers:
             if r in fig.renderers:  # type: ignore[attr-defined]

@@ -31,6 +31,7 @@ from .phase import PhaseView
 from .plots import ExplorerPlots, relaxation_time
 from .slots import SLOTS, RunSlots
 from .status import RunStatus
+from .tour import TOUR, figure_path
 from .upload import SceneUpload
 from .worker import Worker
 
@@ -208,6 +209,12 @@ class ExplorerPage:
         self.compare_clear_button.on_click(lambda e: self._compare(self.compare.clear))
         self.compare_rows = pn.pane.HTML("<i>No run compared yet.</i>",
                                          sizing_mode="stretch_width")
+        self.tour_step = W.Select(label="Step", options={s.title: i for i, s in enumerate(TOUR)},
+                                  width=300)
+        self.tour_button = W.Button(label="Show this step", color="primary", width=130)
+        self.tour_button.on_click(lambda e: self.show_tour_step(self.tour_step.value))
+        self.tour_text = pn.pane.HTML("", sizing_mode="stretch_width")
+        self.tour_figure = pn.pane.PNG(None, width=620, visible=False)
         self.upload = SceneUpload()
         self.upload.param.watch(self._uploaded, ["count"])
 
@@ -253,8 +260,11 @@ class ExplorerPage:
         )
         main = pn.Column(self.status, self.alert, self.scene_note, sizing_mode="stretch_width")
         self._main = main
-        self._parts = [self.channel_card, dynamics, self.compare_card, self.phase_card,
-                       self.diagnostics_card]
+        self.tour_card = _lazy_card("The paper in six steps", lambda: pn.Column(
+            pn.Row(self.tour_step, self.tour_button), self.tour_text, self.tour_figure,
+            sizing_mode="stretch_width"))
+        self._parts = [self.channel_card, dynamics, self.tour_card, self.compare_card,
+                       self.phase_card, self.diagnostics_card]
         if self.doc is None:  # served, start() adds them one by one
             main.extend(self._parts)
         return pn.Row(sidebar, main, sizing_mode="stretch_width")
@@ -323,6 +333,27 @@ class ExplorerPage:
     def _units_changed(self, event) -> None:
         self.plots.set_units(event.new)
         self.compare.rescale()
+
+    # ---- the tour ----------------------------------------------------------------------------
+    def show_tour_step(self, i: int) -> None:
+        """Load step ``i`` of :data:`~.tour.TOUR`: its scene (at the chosen accuracy), running;
+        the runs it compares (or none); its text and the paper's figure as we reproduce it."""
+        step = TOUR[i]
+        accuracy = ACCURACY.get(self.model.accuracy, ACCURACY["draft"])
+        scene = Scene(**{**step.scene, **accuracy})
+        self.model.load(scene)  # applies it (the page's watcher), paused
+        self._compare(lambda: self.compare.add_preset(step.compare) if step.compare
+                      else self.compare.clear())
+        self.run()
+        png = figure_path(step.figure)
+        self.tour_figure.object = png
+        self.tour_figure.visible = png is not None
+        missing = ("" if png is not None or step.figure is None else
+                   f"<br><i>(figure {html.escape(step.figure)} not generated: python "
+                   "benchmarks/figures.py)</i>")
+        self.tour_text.object = (f"<h3 style='margin:4px 0'>{html.escape(step.title)}</h3>"
+                                 f"<p>{html.escape(step.text)}</p><p style='color:#2a7d2a'>"
+                                 f"{html.escape(step.paper)}</p>{missing}")
 
     # ---- compared runs -----------------------------------------------------------------------
     def _compared_figures(self) -> list:
