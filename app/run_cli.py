@@ -46,7 +46,7 @@ class _UsageError(Exception):
 # --- parsing ----------------------------------------------------------------------------------
 
 
-def _number(text: str):
+def number_or_text(text: str):
     """An int or float if ``text`` reads as one, else the text itself, for the Scene to refuse
     with its own message (which names the value and the limit)."""
     try:
@@ -62,13 +62,13 @@ def _number(text: str):
 def _width(text: str):
     if text.strip().lower() in ("inf", "+inf", "infinity", "none", "unbounded"):
         return "inf"
-    return _number(text)
+    return number_or_text(text)
 
 
 def _step(text: str):
     if text.strip().lower() in ("none", "adaptive", "auto"):
         return None
-    return _number(text)
+    return number_or_text(text)
 
 
 def _symmetry(text: str):
@@ -105,29 +105,31 @@ def add_run_arguments(p: argparse.ArgumentParser, kinds: tuple[str, ...]) -> Non
     g.add_argument("--kind", choices=kinds, help="particle kind")
     g.add_argument("--W", type=_width, metavar="W|inf",
                    help="channel width in R; inf = unbounded flow")
-    g.add_argument("--Ca", type=_number, help="capillary number, > 0")
-    g.add_argument("--nu", type=_number, help="reduced area of the initial ellipse, (0, 1]")
-    g.add_argument("--n-particles", dest="n_particles", type=_number, metavar="N_PARTICLES",
+    g.add_argument("--Ca", type=number_or_text, help="capillary number, > 0")
+    g.add_argument("--nu", type=number_or_text, help="reduced area of the initial ellipse, (0, 1]")
+    g.add_argument("--n-particles", dest="n_particles", type=number_or_text, metavar="N_PARTICLES",
                    help="number of particles")
-    g.add_argument("--dx0", type=_number, help="initial distance between centres along x1, in R")
-    g.add_argument("--x2-offset", dest="x2_offset", type=_number, nargs="+", metavar="X2",
+    g.add_argument("--dx0", type=number_or_text,
+                   help="initial distance between centres along x1, in R")
+    g.add_argument("--x2-offset", dest="x2_offset", type=number_or_text, nargs="+", metavar="X2",
                    help="initial x2 of each particle's centre, in R (one per particle)")
     g.add_argument("--shape", metavar="{ellipse,circle}", help="initial shape")
-    g.add_argument("--N", type=_number, help="nodes per particle (even, >= 16)")
+    g.add_argument("--N", type=number_or_text, help="nodes per particle (even, >= 16)")
     g.add_argument("--scheme", metavar="{" + ",".join(SCHEMES) + "}",
                    help="time scheme: ours (semi-implicit, adaptive, second order: step doubling, "
                         "or BDF2 with one operator build per step) or the paper's")
     g.add_argument("--dt", type=_step, metavar="DT|none",
                    help="fixed time step in τc; none = adaptive")
-    g.add_argument("--dt-min", dest="dt_min", type=_number, help="smallest adaptive step, τc")
-    g.add_argument("--dt-max", dest="dt_max", type=_number, help="largest adaptive step, τc")
-    g.add_argument("--tol", type=_number, help="local error tolerance of the adaptive step")
-    g.add_argument("--t-end", dest="t_end", type=_number, help="end time in τc")
-    g.add_argument("--output-dt", dest="output_dt", type=_number,
+    g.add_argument("--dt-min", dest="dt_min", type=number_or_text,
+                   help="smallest adaptive step, τc")
+    g.add_argument("--dt-max", dest="dt_max", type=number_or_text, help="largest adaptive step, τc")
+    g.add_argument("--tol", type=number_or_text, help="local error tolerance of the adaptive step")
+    g.add_argument("--t-end", dest="t_end", type=number_or_text, help="end time in τc")
+    g.add_argument("--output-dt", dest="output_dt", type=number_or_text,
                    help="time between output times in τc (steps land on them)")
-    g.add_argument("--tau-tens", dest="tau_tens", type=_number,
+    g.add_argument("--tau-tens", dest="tau_tens", type=number_or_text,
                    help="the paper scheme's spring time τ_tens in τc (1e-4 to 1e-3 in the paper)")
-    g.add_argument("--kernel-tol", dest="kernel_tol", type=_number,
+    g.add_argument("--kernel-tol", dest="kernel_tol", type=number_or_text,
                    help="channel kernel cut-off tolerance")
     g.add_argument("--symmetric", type=_symmetry, metavar="{auto,on,off}",
                    help="mirror symmetry x2 → −x2: enforced (on, half the work), free (off: "

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import html
 import io
+import math
 import threading
 import time
 
@@ -645,15 +646,18 @@ def test_the_sidebar_holds_its_controls(browser, width):
 
 
 def test_fast_forward_runs_to_the_pause_time_at_full_speed_then_draws_the_field(monkeypatch):
-    """Fast-forward ignores the playback speed, computes no streamlines on the way, stops at
-    'Pause at t' and then draws the fine field there. Its twin: a plain Run at the same capped
-    speed, given the same rounds, is still far from it."""
+    """Fast-forward paces its steps at infinite speed whatever the playback speed, computes no
+    streamlines on the way, stops at 'Pause at t' and then draws the fine field there. Its twin:
+    a plain Run paces at the chosen 0.5 τc/s."""
     from pairflow.app.explorer import frames
+    from pairflow.app.explorer.run import RunState
 
-    fields = []
-    real = frames._streamlines
+    fields, speeds = [], []
+    real, pace = frames._streamlines, RunState.pace_wait
     monkeypatch.setattr(frames, "_streamlines", lambda run, mode, running: (
         fields.append((run.sim.state.t, mode)) or real(run, mode, running)))
+    monkeypatch.setattr(RunState, "pace_wait",
+                        lambda self, speed: speeds.append(speed) or pace(self, speed))
     page = small_page()
     page.model.speed = "0.5 τc/s"
     page.model.t_end = 0.6
@@ -667,18 +671,17 @@ def test_fast_forward_runs_to_the_pause_time_at_full_speed_then_draws_the_field(
             break
     sim = page.worker.sim
     assert sim.state.t == pytest.approx(0.6, abs=1e-12) and not page.worker.running
+    assert speeds and set(speeds) == {math.inf}
     assert "reached t_end = 0.6" in page.status.object
     on_the_way = [m for t, m in fields if t < 0.6 - 1e-9]
     assert len(on_the_way) > 2 and all(m is None for m in on_the_way)
     assert page.worker.last_field is not None  # the field of where it arrived
+    speeds.clear()
     twin = small_page()
     twin.model.speed = "0.5 τc/s"
-    twin.model.t_end = 0.6
     twin.run()
-    for _ in range(200):
-        twin.worker.process(max_steps=5)
-    assert twin.worker.sim.state.t < 0.3
-
+    twin.worker.process(max_steps=5)
+    assert speeds and set(speeds) == {0.5}
 
 NOW_JS = """() => {
   const docs = window.Bokeh && window.Bokeh.documents;
@@ -760,7 +763,7 @@ def test_compared_runs_draw_over_the_figures_within_the_cap_and_clear():
     assert "W = 13, ΔX_init = 7.75" in page.compare_rows.object
     page.compare_clear_button.clicks += 1
     assert page.compare.runs == [] and lines(page.plots.du, runs[0]) == 0
-    assert not any(r.worker.running for r in runs) or all(not r.worker.alive for r in runs)
+    assert runs[0].worker.slots.running == 0  # their slots are free again
 
 
 @pytest.mark.e2e

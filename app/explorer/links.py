@@ -14,8 +14,10 @@ import math
 from collections.abc import Mapping
 from urllib.parse import urlencode
 
+from pairflow.app.run_cli import number_or_text
 from pairflow.solver.fields import FIELDS, TABLE
 from pairflow.solver.scene import Scene, SceneError
+from pairflow.solver.units import UNIT_SYSTEMS
 
 from .model import FIELDS_SHOWN, ExplorerModel
 
@@ -28,23 +30,12 @@ _NONE_WORDS = ("none", "null", "auto", "adaptive")
 _INF_WORDS = ("inf", "+inf", "infinity", "unbounded")
 
 
-def _number(text: str):
-    """An int or a float if ``text`` reads as one, else the text, for the Scene to refuse with
-    its own message (which names the field, the value and the limit)."""
-    for kind in (int, float):
-        try:
-            return kind(text)
-        except ValueError:
-            pass
-    return text
-
-
 def _value(name: str, text: str):
     """The value of scene field ``name`` written as ``text`` in a link."""
     f = TABLE[name]
     low = text.strip().lower()
     if f.type == "reals":
-        return [_number(t) for t in text.split(",") if t.strip()]
+        return [number_or_text(t) for t in text.split(",") if t.strip()]
     if f.type == "choice":
         flags = {"true": True, "false": False, "1": True, "0": False}
         if any(isinstance(c, bool) for c in f.choices) and low in flags:
@@ -54,7 +45,7 @@ def _value(name: str, text: str):
         return "inf"
     if f.allow_none and low in _NONE_WORDS:
         return None
-    return _number(text)
+    return number_or_text(text)
 
 
 def _text(value) -> str:
@@ -104,8 +95,6 @@ def parse_query(args: Mapping) -> tuple[Scene | None, dict]:
 
 
 def _view_value(key: str, text: str) -> dict:
-    from pairflow.solver.units import UNIT_SYSTEMS
-
     if key == "streamlines":
         if text not in _STREAMLINES:
             raise SceneError(f"the link's streamlines={text!r} is not one of "

@@ -3,9 +3,9 @@
 A notebook has no Bokeh server document, so the page's worker runs without its thread: a Panel
 periodic callback on the kernel's event loop does one round of its work every
 ``NOTEBOOK_PERIOD_MS`` (apply the buttons' commands; while running, step for one frame
-interval, ``worker.FRAME_INTERVAL``, and draw the frame). The kernel is therefore busy about
-half of the time while a run plays; between rounds it answers other cells. Pause stops the
-stepping. ``page.stop()`` ends the callback and the worker.
+interval, ``worker.FRAME_INTERVAL``, and draw the frame). A round takes at most 50 ms of every
+100 ms (not counting the frame's drawing), and between rounds the kernel answers other cells.
+Pause stops the stepping. ``page.stop()`` ends the callback (``page.periodic``) and the worker.
 """
 from __future__ import annotations
 
@@ -26,19 +26,21 @@ interval (50 ms), so the kernel stays free for the other half."""
 
 
 def _scene(scene: Any, fields: dict) -> Scene | None:
-    if isinstance(scene, Scene):
-        if fields:
-            return Scene.from_dict({**scene.to_dict(), **fields})
-        return scene
-    if isinstance(scene, str):
-        return Scene.from_json(scene) if not fields else Scene.from_dict(
-            {**Scene.from_json(scene).to_dict(), **fields})
-    if isinstance(scene, dict):
-        return Scene.from_dict({**scene, **fields})
+    """``scene`` (a Scene, a dict of its fields, its JSON, or None) with ``fields`` over it."""
+    if scene is None and not fields:
+        return None
     if scene is None:
-        return Scene.from_dict(fields) if fields else None
-    raise SceneError(f"scene={scene!r}: expected a Scene, a dict of its fields, its JSON text or "
-                     "None (the explorer's default scene)")
+        base: dict = {}
+    elif isinstance(scene, Scene):
+        base = scene.to_dict()
+    elif isinstance(scene, str):
+        base = Scene.from_json(scene).to_dict()
+    elif isinstance(scene, dict):
+        base = scene
+    else:
+        raise SceneError(f"scene={scene!r}: expected a Scene, a dict of its fields, its JSON "
+                         "text or None (the explorer's default scene)")
+    return Scene.from_dict({**base, **fields})
 
 
 def explore(scene: Any = None, *, run: bool = False, period_ms: int = NOTEBOOK_PERIOD_MS,
@@ -54,14 +56,7 @@ def explore(scene: Any = None, *, run: bool = False, period_ms: int = NOTEBOOK_P
         model.limits.check(chosen.to_dict())
         model.load(chosen)
     page = ExplorerPage(model)
-    callback = pn.state.add_periodic_callback(page.worker.process, period=period_ms)
-    stop = page.stop
-
-    def stop_all() -> None:
-        callback.stop()
-        stop()
-
-    page.stop = stop_all  # type: ignore[method-assign]
+    page.periodic = pn.state.add_periodic_callback(page.worker.process, period=period_ms)
     if run:
         page.run()
     return page

@@ -58,6 +58,7 @@ class ExplorerPage:
         self.model = model or ExplorerModel()
         self.doc = doc
         self.location = location  # the session's pn.state.location: the link follows the view
+        self.periodic = None  # in a notebook, the callback that steps the worker (notebook.py)
         self.plots = ExplorerPlots(self.model.units)
         # HTML, not Alert's Markdown: user text (a key of an uploaded scene) is shown escaped,
         # as text; Markdown made "[x](http://evil.example/)" a live link
@@ -149,6 +150,8 @@ class ExplorerPage:
     def stop(self) -> None:
         """Stop the worker, the compared runs and a running phase-diagram scan (the session is
         gone), and have the session's memory given back to the system."""
+        if self.periodic is not None:
+            self.periodic.stop()
         self.worker.stop()
         self.compare.clear()
         self.phase.stop()

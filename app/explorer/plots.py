@@ -195,11 +195,14 @@ class ExplorerPlots:
         du = np.asarray(data["delta_u"], dtype=float)
         data["du_relax"] = np.where(early, du, np.nan).tolist()
         data["du_pair"] = np.where(early, np.nan, du).tolist()
-        if not self._pair_ranged and not early.all():
-            relax, pair, now = self._du_renderers
-            self.du.y_range.renderers = [pair, now]  # from now on, the pair's ΔU sets the axis
-            self._pair_ranged = True
         return data
+
+    def _range_on_the_pair(self, t) -> None:
+        """Once the run is past the relaxation, the pair's ΔU alone sets the ΔU axis."""
+        if not self._pair_ranged and len(t) and float(np.max(t)) >= self._t_relax:
+            _, pair, now = self._du_renderers
+            self.du.y_range.renderers = [pair, now]
+            self._pair_ranged = True
 
     def _diagnostics_figures(self):
         err = figure(height=260, width=440, y_axis_type="log", tools="pan,wheel_zoom,reset,save",
@@ -259,6 +262,7 @@ class ExplorerPlots:
         chunks = self._chunks
         full = {k: np.concatenate([c[k] for c in chunks]) if chunks else [] for k in SERIES}
         self.series.data = self._scaled(full)
+        self._range_on_the_pair(full["t"])
         self._draw_reference()
         if self._frame is not None:
             self._fit(self._frame)
@@ -284,6 +288,7 @@ class ExplorerPlots:
         if frame.points and len(frame.points["t"]):
             self._chunks.append(frame.points)
             self.series.stream(self._scaled(frame.points))
+            self._range_on_the_pair(frame.points["t"])
         s = self.scales
         st = frame.stats
         if st and math.isfinite(st.get("delta_x", math.nan)):

@@ -317,6 +317,15 @@ def free_matrix(tx, sx, out):
             out[2 * i + 1, 2 * j + 1] = g22
 
 
+@njit(inline="always", **_JIT)
+def _store(out, i, j, r11, r12, r21, r22):
+    """The 2×2 tensor of pair (i, j) into a matrix with interleaved rows and columns."""
+    out[2 * i, 2 * j] = r11
+    out[2 * i, 2 * j + 1] = r12
+    out[2 * i + 1, 2 * j] = r21
+    out[2 * i + 1, 2 * j + 1] = r22
+
+
 @njit(**_JIT)
 def channel_matrix(tx, sx, W, xa, xb, values, x0, y0, hx, hy, p, regular_only, out):
     """``out[2i+a, 2j+b] = G_ab(tx_i, sx_j)`` (or ``R_ab`` if ``regular_only``)."""
@@ -332,10 +341,7 @@ def channel_matrix(tx, sx, W, xa, xb, values, x0, y0, hx, hy, p, regular_only, o
             if abs(X) < xb:
                 r11, r12, r21, r22 = _green_unit(X, x2, sx[j, 1] * inv, lnW, regular_only, xa,
                                                  xb, values, x0, y0, hx, hy, p, c, wbuf)
-            out[2 * i, 2 * j] = r11
-            out[2 * i, 2 * j + 1] = r12
-            out[2 * i + 1, 2 * j] = r21
-            out[2 * i + 1, 2 * j + 1] = r22
+            _store(out, i, j, r11, r12, r21, r22)
 
 
 @njit(**_JIT)
@@ -573,10 +579,7 @@ def _matrix_fast(tx, sx, W, xa, xb, values, x0, y0, hx, hy, p, regular_only, out
                 r12 += sg * f1
                 r21 += sg * f2
                 r22 += f3
-            out[2 * i, 2 * j] = r11
-            out[2 * i, 2 * j + 1] = r12
-            out[2 * i + 1, 2 * j] = r21
-            out[2 * i + 1, 2 * j + 1] = r22
+            _store(out, i, j, r11, r12, r21, r22)
 
 
 # ---- the smooth part of a dense block in low rank ----------------------------------------------
@@ -595,12 +598,16 @@ the units of G: below the 1e-8 the fast path is held to against the reference, a
 table's own 4e-10. 0 disables the low-rank path."""
 LOWRANK_CONSTANT = 50.0
 """Error ≈ C·ρ^(−n) per variable (ρ of the Bernstein ellipse to the nearest singularity, n nodes):
-fits of the measured block errors at W = 6 and 20 gave C ≈ 50; 200 is a margin (measured errors
-with this rule: ``benchmarks/kernels.py``, ``block_throughput``)."""
+fits of the measured block errors gave C ≈ 20–35 at W = 6 and ≈ 50 at W = 20; the larger is used.
+With it the block errors are ≤ 1.2e-9 against the pairwise path from W = 2 to 20 (scratch runs;
+``benchmarks/kernels.py``'s ``block_throughput`` reports them), against the 1e-8 the fast path is
+held to; C = 200 gave ≤ 4e-10 and blocks 20–30 % dearer at W = 6."""
 LOWRANK_SPEED = 3.0
-"""How many times faster a multiply-add runs in BLAS's matrix products than in the table loops of
-``_matrix_fast`` (measured here: 25–40 Gflop/s for the 128-row products against ~8–12 in the
-loops); weighs the two costs when ``channel_matrix_fast`` picks a path."""
+"""Weight of a multiply-add in BLAS's matrix products against one in the table loops of
+``_matrix_fast``, in ``lowrank_plan``'s cost estimate. BLAS ran the 128-row products at 17–40
+Gflop/s here (one thread); the loops' rate was not measured apart, so 3 was set by trial: over
+blocks of 33 to 256 targets at W = 2 to 20 (scratch runs), the path it picks was never more than
+17 % slower than the other one, measured (W = 3, 65 × 128 self block)."""
 _LOWRANK_MAX = 24  # nodes per variable; beyond it the block is not low rank at any useful size
 
 
@@ -829,10 +836,7 @@ def _matrix_lowrank(tx, sx, W, xa, xb, values, x0, y0, hx, hy, p, regular_only, 
                 r12 += C[1, i, j]
                 r21 += C[2, i, j]
                 r22 += C[3, i, j]
-            out[2 * i, 2 * j] = r11
-            out[2 * i, 2 * j + 1] = r12
-            out[2 * i + 1, 2 * j] = r21
-            out[2 * i + 1, 2 * j + 1] = r22
+            _store(out, i, j, r11, r12, r21, r22)
 
 
 @njit(**_JIT)
