@@ -27,7 +27,7 @@ from pairflow.app.explorer.model import (
 )
 from pairflow.app.explorer.page import ExplorerPage
 from pairflow.app.explorer.run import DECIMATE_LOG10, RunState, SeriesBuffer
-from pairflow.app.explorer.slots import RunSlots
+from pairflow.app.explorer.slots import RunSlots, TabSlot
 from pairflow.app.explorer.status import RunStatus, ScanState
 from pairflow.app.explorer.worker import Worker, live_workers, warm_up
 from pairflow.solver.paper import paper_reference
@@ -391,6 +391,42 @@ def test_run_slots_queue_in_order_and_free_on_pause():
     assert frames[2][-1].status == RunStatus.RUNNING and slots.running == 1
 
 
+def test_a_tabs_runs_take_turns_on_one_host_slot():
+    """Three runs of one tab hold one host slot between them and advance in turns, a slice each;
+    another tab's run takes the host's other slot; the tab's slot is free once all three pause.
+    The twin: the same three runs on the host's slots directly fill both slots and leave the
+    other tab queued."""
+    def rounds(workers, n):
+        for _ in range(n):
+            for w in workers:
+                w.process(max_steps=2)
+
+    host = RunSlots(2)
+    tab = TabSlot(host)
+    runs = [Worker(Scene(**SMALL), lambda f: None, slots=tab, field_mode=None) for _ in range(3)]
+    other = Worker(Scene(**SMALL), lambda f: None, slots=host, field_mode=None)
+    for w in runs:
+        w.run()
+    rounds(runs, 3)
+    assert host.running == 1
+    assert [w.state.n_steps for w in runs] == [6, 6, 6]
+    assert all(w.state.status == RunStatus.RUNNING for w in runs)  # in turns, not queued
+    other.run()
+    other.process(max_steps=2)
+    assert other.state.status == RunStatus.RUNNING and host.running == 2
+    for w in runs:
+        w.pause()
+    assert host.running == 1 and tab.queue_message(runs[0]).startswith("waiting")
+
+    twin_host = RunSlots(2)
+    twins = [Worker(Scene(**SMALL), lambda f: None, slots=twin_host, field_mode=None)
+             for _ in range(3)]
+    for w in twins:
+        w.run()
+    rounds(twins, 3)
+    assert twin_host.running == 2 and twins[2].state.status == RunStatus.QUEUED
+
+
 def test_step_waits_for_a_slot_like_run():
     """Step is a computation: with the only slot taken by another run it queues, steps nothing,
     and takes its step once the slot is free (it then gives the slot back)."""
@@ -724,11 +760,15 @@ def test_fast_forward_in_the_page_lands_where_a_headless_run_does(page):
 
 def test_compared_runs_draw_over_the_figures_within_the_cap_and_clear():
     """A preset's runs step in their own workers and stream their ΔX(t) over the page's ΔX(t),
-    ΔU(ΔX) and (when it appears) log-time figures; the units rescale them; a fourth compared run
+    ΔU(ΔX) and (when it appears) log-time figures, taking turns on the tab's one slot (the tab
+    queues as a whole while the host is full); the units rescale them; a fourth compared run
     is refused with the reason in the page; Clear stops them and takes their lines away."""
     from pairflow.app.explorer.compare import COMPARE_PRESETS, MAX_COMPARED
 
     page = small_page()  # its own slots: one
+    host = page.tab_slot.host
+    other_tab = object()
+    assert host.acquire(other_tab, timeout=0)  # another tab holds the host's only slot
     name = next(iter(COMPARE_PRESETS))
     page.compare_preset.value = name
     page.compare_preset_button.clicks += 1
@@ -736,14 +776,16 @@ def test_compared_runs_draw_over_the_figures_within_the_cap_and_clear():
     assert [r.scene.dx0 for r in runs] == [7.75, 10.0] and {r.scene.W for r in runs} == {13.0}
     for r in runs:
         r.worker.process(max_steps=3)
-    # one slot: the second waits in line, as another tab's run would
-    assert runs[1].worker.state.status == "queued" and runs[1].worker.sim.state.t == 0.0
-    assert "queued" in page.compare.rows()
-    runs[0].worker.slots.configure(2)
-    for _ in range(3):
+    # the whole tab waits in line, as one run would
+    assert all(r.worker.state.status == "queued" and r.worker.sim.state.t == 0.0 for r in runs)
+    assert "queued" in page.compare.rows() and "number 1 in line" in runs[1].worker.state.message
+    host.release(other_tab)
+    for _ in range(4):
         for r in runs:
             r.worker.process(max_steps=3)
+        assert host.running == 1  # the tab's two runs in turns on its one slot
     assert all(len(r.source.data["t"]) > 2 for r in runs)
+    assert [r.worker.state.n_steps for r in runs] == [12, 12]  # turn about, a slice each
     assert runs[0].source.data["delta_x"][0] == pytest.approx(7.75, abs=0.05)
 
     def lines(fig, run):

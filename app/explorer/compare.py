@@ -3,8 +3,9 @@ their ΔX(t) and ΔU(ΔX) drawn over its figures.
 
 Each compared run has its own :class:`~.worker.Worker` without streamlines: its frames carry
 only the decimated ΔX(t) points, which :class:`ComparedRun` streams to its own data source. The
-workers take the host's run slots like any run: with ``--max-running 2`` and three compared
-runs, two step at a time and the others wait in the queue ("queued" in their row). The presets
+workers and the page's own take turns on the tab's one run slot (:class:`~.slots.TabSlot`): a
+tab comparing four runs loads one core, as a tab with one run does, and each run gets a time
+slice in turn; when the host's cap is full the tab waits in its queue as a whole. The presets
 are the paper's comparisons: bistability at W = 13 (ΔX_init = 7.75 and 10 end on different
 branches) and the family of ΔX_init at W = 20 (Fig. 6).
 """
@@ -19,7 +20,7 @@ from bokeh.models import ColumnDataSource
 from pairflow.solver.scene import Scene, SceneError
 
 from .frames import Frame
-from .slots import SLOTS, RunSlots
+from .slots import SLOTS, Slots
 from .worker import Worker
 
 __all__ = ["MAX_COMPARED", "COMPARE_PRESETS", "ComparedRun", "Comparison"]
@@ -43,7 +44,7 @@ class ComparedRun:
     """One compared scene: its worker, its ΔX(t) points (solver units) and its data source."""
 
     def __init__(self, scene: Scene, colour: str, scale: Callable[[dict], dict],
-                 schedule: Callable[[Callable[[], None]], None] | None, slots: RunSlots,
+                 schedule: Callable[[Callable[[], None]], None] | None, slots: Slots,
                  connected: Callable[[], bool] | None,
                  on_frame: Callable[[], None] | None = None):
         self.scene = scene
@@ -95,7 +96,7 @@ class Comparison:
     def __init__(self, figures: Callable[[], list[tuple[object, str, str]]],
                  scale: Callable[[dict], dict],
                  schedule: Callable[[Callable[[], None]], None] | None = None,
-                 slots: RunSlots = SLOTS, connected: Callable[[], bool] | None = None,
+                 slots: Slots = SLOTS, connected: Callable[[], bool] | None = None,
                  on_frame: Callable[[], None] | None = None):
         self._figures = figures
         self._scale = scale

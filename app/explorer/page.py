@@ -29,7 +29,7 @@ from .links import apply_link, search_of
 from .model import ACCURACY, ExplorerModel
 from .phase import PhaseView
 from .plots import ExplorerPlots, relaxation_time
-from .slots import SLOTS, RunSlots
+from .slots import SLOTS, RunSlots, TabSlot
 from .status import RunStatus
 from .tour import TOUR, figure_path
 from .upload import SceneUpload
@@ -77,7 +77,9 @@ class ExplorerPage:
         if link_error is not None:
             self._show_error(link_error)
         schedule = doc.add_next_tick_callback if doc is not None else None
-        self.worker = Worker(self._scene, self._on_frame, schedule=schedule, slots=slots,
+        # the page's run and its compared runs take turns on one slot of the host's cap
+        self.tab_slot = TabSlot(slots)
+        self.worker = Worker(self._scene, self._on_frame, schedule=schedule, slots=self.tab_slot,
                              field_mode=self.model.field_mode, speed=self.model.speed_value,
                              connected=(lambda: session_connected(doc)) if doc is not None
                              else None, on_disconnect=lambda: self.phase.stop())
@@ -86,7 +88,8 @@ class ExplorerPage:
         self._describe(self._scene)
         self.compare = Comparison(
             self._compared_figures, lambda d: self.plots.scales.series(d),
-            schedule=self._compare_schedule() if doc is not None else None, slots=slots,
+            schedule=self._compare_schedule() if doc is not None else None,
+            slots=self.tab_slot,
             connected=(lambda: session_connected(doc)) if doc is not None else None,
             on_frame=self._compared_frame)
         self._rows_drawn = 0.0
@@ -242,7 +245,8 @@ class ExplorerPage:
         self.phase_card = _lazy_card("Phase diagram", lambda: self.phase.layout)
         self.compare_card = _lazy_card("Compare runs", lambda: pn.Column(
             pn.pane.HTML("Up to 3 more scenes, their ΔX(t) and ΔU(ΔX) drawn over the figures "
-                         "above in their colour; each takes a run slot like any run."),
+                         "above in their colour. This tab's runs share one run slot and take "
+                         "turns: four runs each go at a quarter of the speed of one."),
             pn.Row(self.compare_preset, self.compare_preset_button),
             pn.Row(self.compare_add_button, self.compare_clear_button),
             self.compare_rows, sizing_mode="stretch_width"))

@@ -12,8 +12,9 @@ thread: unit tests drive :meth:`Worker.process` synchronously, without a thread 
 
 The solver's compiled kernels release the GIL (``nogil=True``), so stepping in a thread leaves
 the server's event loop free; ``Simulation.step`` keeps BLAS to one thread while it solves.
-Running workers hold a slot of :data:`app.explorer.slots.SLOTS` (the host-wide cap); a paused
-one gives its slot back.
+Running workers hold a slot of :data:`app.explorer.slots.SLOTS` (the host-wide cap), or take
+turns on their tab's one slot (:class:`~app.explorer.slots.TabSlot`); a paused one gives its
+slot back.
 """
 from __future__ import annotations
 
@@ -31,7 +32,7 @@ from . import streamlines
 from .frames import Frame, build_frame
 from .mailbox import Mailbox
 from .run import RunState
-from .slots import SLOTS, RunSlots
+from .slots import SLOTS, Slots
 from .status import RunStatus
 
 __all__ = ["Worker", "FRAME_INTERVAL", "live_workers", "warm_up"]
@@ -66,7 +67,7 @@ class Worker:
 
     def __init__(self, scene, deliver: Callable[[Frame], None],
                  schedule: Callable[[Callable[[], None]], None] | None = None,
-                 slots: RunSlots = SLOTS, field_mode: str | None = "induced",
+                 slots: Slots = SLOTS, field_mode: str | None = "induced",
                  speed: float = math.inf, connected: Callable[[], bool] | None = None,
                  on_disconnect: Callable[[], None] | None = None):
         self._deliver = deliver
@@ -287,6 +288,7 @@ class Worker:
                 # about 1 / FRAME_INTERVAL frames a second (17-22 ms of the loop each, median
                 # with 6 tabs; at 20 frames/s each, 2 running tabs took 21-35 % of the loop)
                 self._run_for(FRAME_INTERVAL * max(1, self.slots.running), max_steps)
+            self.slots.yield_turn(self)  # the tab's other runs, if any wait, step next
         elif steps and sim.stopped is None:
             # a Step is a computation like a Run: it waits for a slot of the host-wide cap
             if not self._take_slot("Step waits, "):
@@ -317,12 +319,14 @@ class Worker:
         self._publish()
 
     def _take_slot(self, what: str) -> bool:
-        """Hold a slot of the host-wide cap (the thread waits briefly for one); else show the
-        queue, ``what`` first, and False."""
+        """Hold a slot of the host-wide cap, or the turn of the tab's slot (the thread waits
+        briefly for it); else show the queue, ``what`` first, and False. Waiting for its turn
+        within the tab is not queuing: the status stays."""
         if self.slots.acquire(self, timeout=0.2 if self._thread is not None else 0.0):
             return True
-        self.state.set_status(RunStatus.QUEUED, what + self._queue_message())
-        self._publish()
+        if not self.slots.between_turns(self):
+            self.state.set_status(RunStatus.QUEUED, what + self.slots.queue_message(self))
+            self._publish()
         return False
 
     def _run_for(self, seconds: float, max_steps: int | None, fast: bool = False) -> None:
@@ -350,12 +354,6 @@ class Worker:
                 break
         assert st.sim is not None
         st.rates.add(st.n_steps, st.sim.state.t)
-
-    def _queue_message(self) -> str:
-        pos = self.slots.position(self)
-        where = f"number {pos} in line" if pos else "waiting"
-        return (f"{where}: {self.slots.running} of {self.slots.limit} simulations allowed on this "
-                "host are running; this one starts when one of them pauses or closes")
 
     # ---- handing over frames -----------------------------------------------------------------
     def _publish(self) -> None:
