@@ -773,7 +773,7 @@ def test_compared_runs_draw_over_the_figures_within_the_cap_and_clear():
     page.compare_preset.value = name
     page.compare_preset_button.clicks += 1
     runs = page.compare.runs
-    assert [r.scene.dx0 for r in runs] == [7.75, 10.0] and {r.scene.W for r in runs} == {13.0}
+    assert [r.scene.dx0 for r in runs] == [7.0, 10.0] and {r.scene.W for r in runs} == {13.0}
     for r in runs:
         r.worker.process(max_steps=3)
     # the whole tab waits in line, as one run would
@@ -786,7 +786,7 @@ def test_compared_runs_draw_over_the_figures_within_the_cap_and_clear():
         assert host.running == 1  # the tab's two runs in turns on its one slot
     assert all(len(r.source.data["t"]) > 2 for r in runs)
     assert [r.worker.state.n_steps for r in runs] == [12, 12]  # turn about, a slice each
-    assert runs[0].source.data["delta_x"][0] == pytest.approx(7.75, abs=0.05)
+    assert runs[0].source.data["delta_x"][0] == pytest.approx(7.0, abs=0.05)
 
     def lines(fig, run):
         return sum(1 for g in fig.renderers if getattr(g, "data_source", None) is run.source)
@@ -798,11 +798,20 @@ def test_compared_runs_draw_over_the_figures_within_the_cap_and_clear():
     t = np.array(runs[0].source.data["t"])
     page.model.units = page.model.param.units.objects[1]
     assert np.allclose(runs[0].source.data["t"], 0.25 * t)
+    # their channels, stacked under the page's: walls and particles in their colour
+    strips = [pane.object for pane in page.compare_strips.objects]
+    assert strips == [r.strip.figure for r in runs]
+    xs = runs[1].strip.particles.data["xs"]
+    gap = np.mean(xs[1]) - np.mean(xs[0])  # the pair's centres, about its ΔX apart
+    L = page.plots.scales.L  # µm per R: the strips follow the units too
+    assert L == 3.0 and len(xs) == 2
+    assert abs(abs(gap) / L - runs[1].last.stats["delta_x"]) < 0.5
+    assert runs[1].strip.walls.data["top"][0] == pytest.approx(-6.5 * L)  # W = 13
     page.compare.add(Scene(**SMALL))
     assert len(page.compare.runs) == MAX_COMPARED
     page.compare_add_button.clicks += 1
     assert page.alert.visible and "3 runs are compared already" in page.alert.object
-    assert "W = 13, ΔX_init = 7.75" in page.compare_rows.object
+    assert "W = 13, ΔX_init = 7" in page.compare_rows.object
     page.compare_clear_button.clicks += 1
     assert page.compare.runs == [] and lines(page.plots.du, runs[0]) == 0
     assert runs[0].worker.slots.running == 0  # their slots are free again
@@ -810,7 +819,7 @@ def test_compared_runs_draw_over_the_figures_within_the_cap_and_clear():
 
 @pytest.mark.e2e
 def test_the_papers_bistable_pair_compared_in_one_view(page):
-    """In chromium: open "Compare runs", compare W = 13 from 7.75 and from 10; both runs' ΔX(t)
+    """In chromium: open "Compare runs", compare W = 13 from 7 and from 10; both runs' ΔX(t)
     reach the page's figures (their own data sources, growing), within the host's two slots."""
     from explorer_browser import serve_explorer, wait_state
 
@@ -845,6 +854,27 @@ def test_every_comparison_preset_is_a_scene_that_starts():
     for fields_list in COMPARE_PRESETS.values():
         for fields in fields_list:
             assert len(Scene(**fields).initial_curves()) == 2
+
+
+def test_the_w13_comparison_ends_on_two_branches_and_the_papers_start_would_not():
+    """The bistability preset as the page runs it (draft accuracy): from ΔX_init = 7 the pair
+    closes between t = 20 and 100 τc, from 10 it opens. The twin is the paper's start 7.75,
+    which opens here (the ellipses' relaxation carries it past the unstable 8.03): a preset
+    built on it would show one branch, not two."""
+    from pairflow.app.explorer.compare import COMPARE_PRESETS
+    from pairflow.solver.simulation import Simulation
+
+    def drift(fields) -> float:
+        sim = Simulation(Scene(**fields))
+        assert sim.advance(20.0)
+        x20 = sim.history.column("delta_x")[-1]
+        assert sim.advance(100.0)
+        return sim.history.column("delta_x")[-1] - x20
+
+    close, far = COMPARE_PRESETS["W = 13 from ΔX_init 7 and 10 (two branches)"]
+    assert drift(close) < -0.2  # measured -0.31
+    assert drift(far) > 0.2  # measured +0.37
+    assert drift(dict(close, dx0=7.75)) > 0.05  # measured +0.16
 
 
 def test_every_tour_step_loads_its_scene_its_comparison_and_its_figure():

@@ -1,13 +1,15 @@
 """Runs compared in one view (issue 16): up to ``MAX_COMPARED`` scenes beside the page's own run,
-their ΔX(t) and ΔU(ΔX) drawn over its figures.
+their ΔX(t) and ΔU(ΔX) drawn over its figures, their channels stacked under its channel
+(:class:`~.plots.ChannelStrip`: walls and particles, no streamlines).
 
 Each compared run has its own :class:`~.worker.Worker` without streamlines: its frames carry
 only the decimated ΔX(t) points, which :class:`ComparedRun` streams to its own data source. The
 workers and the page's own take turns on the tab's one run slot (:class:`~.slots.TabSlot`): a
 tab comparing four runs loads one core, as a tab with one run does, and each run gets a time
 slice in turn; when the host's cap is full the tab waits in its queue as a whole. The presets
-are the paper's comparisons: bistability at W = 13 (ΔX_init = 7.75 and 10 end on different
-branches) and the family of ΔX_init at W = 20 (Fig. 6).
+are the paper's comparisons: bistability at W = 13 (ΔX_init = 7 and 10 end on different
+branches; the paper's 7.75 opens here, see ``COMPARE_PRESETS``) and the family of ΔX_init at
+W = 20 (Fig. 6).
 """
 from __future__ import annotations
 
@@ -20,6 +22,7 @@ from bokeh.models import ColumnDataSource
 from pairflow.solver.scene import Scene, SceneError
 
 from .frames import Frame
+from .plots import ChannelStrip, Scales
 from .slots import SLOTS, Slots
 from .worker import Worker
 
@@ -30,9 +33,12 @@ MAX_COMPARED = 3
 COLOURS = ("#e07b00", "#2a9d3a", "#b03a2e")
 _PAIR = dict(kind="vesicle", Ca=10.0, nu=0.65, N=64, tol=1e-3)
 COMPARE_PRESETS: dict[str, list[dict]] = {
-    # Figs. 12, 13: the unstable stationary ΔX (8.03 in our diagram) separates the two
-    "W = 13 from ΔX_init 7.75 and 10 (two branches)": [
-        dict(_PAIR, W=13.0, dx0=7.75, t_end=2000.0), dict(_PAIR, W=13.0, dx0=10.0, t_end=2000.0)],
+    # Figs. 12, 13: the unstable stationary ΔX (8.03 in our diagram) separates the two. Not the
+    # paper's 7.75: the ellipses' shape relaxation raises ΔX by ≈ 0.5 in the first 5 τc, and
+    # from 7.75 the pair then opens (9.16 at t = 300 at draft accuracy and at N = 96, tol 1e-5
+    # alike); from 7 it closes (3.19 at t = 300)
+    "W = 13 from ΔX_init 7 and 10 (two branches)": [
+        dict(_PAIR, W=13.0, dx0=7.0, t_end=2000.0), dict(_PAIR, W=13.0, dx0=10.0, t_end=2000.0)],
     # Fig. 6: every ΔX_init ends at the one stationary ΔX (≈ 2.5)
     "W = 20 from ΔX_init 4, 6 and 8": [dict(_PAIR, W=20.0, dx0=x, t_end=100.0)
                                        for x in (4.0, 6.0, 8.0)],
@@ -43,7 +49,7 @@ COMPARE_PRESETS: dict[str, list[dict]] = {
 class ComparedRun:
     """One compared scene: its worker, its ΔX(t) points (solver units) and its data source."""
 
-    def __init__(self, scene: Scene, colour: str, scale: Callable[[dict], dict],
+    def __init__(self, scene: Scene, colour: str, scales: Callable[[], Scales],
                  schedule: Callable[[Callable[[], None]], None] | None, slots: Slots,
                  connected: Callable[[], bool] | None,
                  on_frame: Callable[[], None] | None = None):
@@ -52,7 +58,8 @@ class ComparedRun:
         self.label = f"W = {scene.W:g}, ΔX_init = {scene.dx0:g}" if scene.W else (
             f"unbounded, ΔX_init = {scene.dx0:g}")
         self.source = ColumnDataSource({"t": [], "delta_x": [], "delta_u": []})
-        self._scale = scale
+        self.strip = ChannelStrip(self.label, colour)
+        self._scales = scales
         self._chunks: list[dict] = []
         self.last: Frame | None = None
         self._after = on_frame
@@ -69,16 +76,20 @@ class ComparedRun:
         if pts and len(pts["t"]):
             keep = {k: np.asarray(pts[k]) for k in ("t", "delta_x", "delta_u")}
             self._chunks.append(keep)
-            self.source.stream(self._scale(keep))
+            self.source.stream(self._scales().series(keep))
+        if frame.contours:
+            self.strip.apply(frame, self._scales().L)
         if self._after is not None:
             self._after()
 
     def rescale(self) -> None:
-        """Redraw every point in the current units."""
+        """Redraw every point and the channel in the current units."""
         if self._chunks:
             full = {k: np.concatenate([c[k] for c in self._chunks])
                     for k in ("t", "delta_x", "delta_u")}
-            self.source.data = self._scale(full)
+            self.source.data = self._scales().series(full)
+        if self.last is not None and self.last.contours:
+            self.strip.apply(self.last, self._scales().L)
 
     def row(self) -> str:
         f = self.last
@@ -94,12 +105,12 @@ class Comparison:
     gets its lines when it appears, through ``attach``)."""
 
     def __init__(self, figures: Callable[[], list[tuple[object, str, str]]],
-                 scale: Callable[[dict], dict],
+                 scales: Callable[[], Scales],
                  schedule: Callable[[Callable[[], None]], None] | None = None,
                  slots: Slots = SLOTS, connected: Callable[[], bool] | None = None,
                  on_frame: Callable[[], None] | None = None):
         self._figures = figures
-        self._scale = scale
+        self._scales = scales
         self._schedule = schedule  # None: synchronous workers (no thread), as the page's
         self._slots = slots
         self._connected = connected
@@ -115,7 +126,7 @@ class Comparison:
                              f"{MAX_COMPARED + 1} scenes in one view): Clear them to compare "
                              "others")
         colour = COLOURS[len(self.runs) % len(COLOURS)]
-        run = ComparedRun(scene, colour, self._scale, self._schedule, self._slots,
+        run = ComparedRun(scene, colour, self._scales, self._schedule, self._slots,
                           self._connected, self._on_frame)
         self.runs.append(run)
         for fig, x, y in self._figures():

@@ -87,7 +87,7 @@ class ExplorerPage:
         self.plots.set_relaxation(relaxation_time(self._scene.Ca))
         self._describe(self._scene)
         self.compare = Comparison(
-            self._compared_figures, lambda d: self.plots.scales.series(d),
+            self._compared_figures, lambda: self.plots.scales,
             schedule=self._compare_schedule() if doc is not None else None,
             slots=self.tab_slot,
             connected=(lambda: session_connected(doc)) if doc is not None else None,
@@ -215,6 +215,8 @@ class ExplorerPage:
         self.compare_clear_button.on_click(lambda e: self._compare(self.compare.clear))
         self.compare_rows = pn.pane.HTML("<i>No run compared yet.</i>",
                                          sizing_mode="stretch_width")
+        # the compared runs' channels, stacked under the page's own in the channel card
+        self.compare_strips = pn.Column(sizing_mode="stretch_width")
         self.tour_step = W.Select(label="Step", options={s.title: i for i, s in enumerate(TOUR)},
                                   width=300)
         self.tour_button = W.Button(label="Show this step", color="primary", width=130)
@@ -230,7 +232,7 @@ class ExplorerPage:
         self.channel_card = pn.Card(
             pn.Row(pn.pane.HTML("<b>Streamlines</b> (iso-lines of ψ, equal flux between "
                                 "neighbours; colour: speed)"), w["field"]),
-            pn.pane.Bokeh(p.channel),
+            pn.pane.Bokeh(p.channel), self.compare_strips,
             title="Channel", collapsed=False, sizing_mode="stretch_width")
         self.channel_card.param.watch(self._field_changed, ["collapsed"])
         # one pane, two figures: Bokeh cannot switch an axis between linear and log in place
@@ -391,6 +393,7 @@ class ExplorerPage:
         else:
             self._hide_error()
         self.compare_rows.object = self.compare.rows()
+        self.compare_strips.objects = [pn.pane.Bokeh(r.strip.figure) for r in self.compare.runs]
 
     def _compared_frame(self) -> None:
         """The rows follow the compared runs, at most twice a second."""

@@ -143,13 +143,10 @@ class ExplorerPlots:
                                  line_color=LINE_COLOUR, line_width=1.0, line_alpha=0.85)
         self.contour.set_data(contour_data(x=[0.0, 1.0], y=[0.0, 1.0], z=z, levels=[0.5],
                                            want_fill=False))
-        self.walls = ColumnDataSource({"left": [], "right": [], "bottom": [], "top": []})
-        p.quad(source=self.walls, fill_color="#9a9a9a", hatch_pattern="/", hatch_color="#5a5a5a",
-               line_color="#303030")
+        self.walls = _channel_base(p)
         self.particles = ColumnDataSource({"xs": [], "ys": [], "color": []})
         p.patches("xs", "ys", source=self.particles, fill_color="color", fill_alpha=0.3,
                   line_color="#3a2a00", line_width=2.0)
-        p.grid.visible = False
         return p
 
     def _dx_figure(self, axis: str):
@@ -311,32 +308,14 @@ class ExplorerPlots:
                                            want_fill=False))
 
     def _fit(self, frame: Frame) -> None:
-        """Ranges on the channel, and a frame height that keeps the axes' scales equal."""
         self._W, self._window, self._half = frame.W, frame.window, frame.half_height
-        s = self.scales
-        walls = not is_unbounded(frame.W)
-        h = frame.half_height
-        t = WALL_DRAWN * 2 * h if walls else 0.0
-        x_lo, x_hi = frame.window[0] * s.L, frame.window[1] * s.L
-        y_lo, y_hi = (-h - t) * s.L, (h + t) * s.L
-        p = self.channel
-        p.x_range.update(start=x_lo, end=x_hi)
-        p.y_range.update(start=y_lo, end=y_hi)
-        p.frame_height = max(int(round(FRAME_WIDTH * (y_hi - y_lo) / (x_hi - x_lo))), 80)
-        if walls:
-            self.walls.data = {"left": [x_lo, x_lo], "right": [x_hi, x_hi],
-                               "bottom": [y_lo, h * s.L], "top": [-h * s.L, y_hi]}
-        else:
-            self.walls.data = {"left": [], "right": [], "bottom": [], "top": []}
+        fit_channel(self.channel, self.walls, frame, self.scales.L, FRAME_WIDTH, 80)
 
     def _shapes(self, frame: Frame) -> None:
-        L = self.scales.L
         n = len(frame.contours)
-        self.particles.data = {
-            "xs": [(c[:, 0] * L).tolist() for c in frame.contours],
-            "ys": [(c[:, 1] * L).tolist() for c in frame.contours],
-            "color": [PARTICLE_COLOURS[i % len(PARTICLE_COLOURS)] for i in range(n)],
-        }
+        self.particles.data = dict(
+            shapes_data(frame, self.scales.L),
+            color=[PARTICLE_COLOURS[i % len(PARTICLE_COLOURS)] for i in range(n)])
 
     def _field(self, f: streamlines.Field) -> None:
         s = self.scales
@@ -352,3 +331,64 @@ class ExplorerPlots:
         x1 = flow.x1
         self.image.data = {"image": [speed], "x": [x1[0] * s.L], "y": [y[0] * s.L],
                            "dw": [(x1[-1] - x1[0]) * s.L], "dh": [(y[-1] - y[0]) * s.L]}
+
+
+def fit_channel(p, walls: ColumnDataSource, frame: Frame, L: float, width: int,
+                min_height: int) -> None:
+    """``p``'s ranges on the frame's channel (lengths times ``L``), its walls, and a frame height
+    that keeps the axes' scales equal at ``width`` pixels (at least ``min_height``)."""
+    bounded = not is_unbounded(frame.W)
+    h = frame.half_height
+    t = WALL_DRAWN * 2 * h if bounded else 0.0
+    x_lo, x_hi = frame.window[0] * L, frame.window[1] * L
+    y_lo, y_hi = (-h - t) * L, (h + t) * L
+    p.x_range.update(start=x_lo, end=x_hi)
+    p.y_range.update(start=y_lo, end=y_hi)
+    p.frame_height = max(int(round(width * (y_hi - y_lo) / (x_hi - x_lo))), min_height)
+    if bounded:
+        walls.data = {"left": [x_lo, x_lo], "right": [x_hi, x_hi],
+                      "bottom": [y_lo, h * L], "top": [-h * L, y_hi]}
+    else:
+        walls.data = {"left": [], "right": [], "bottom": [], "top": []}
+
+
+def shapes_data(frame: Frame, L: float) -> dict:
+    """The particles' outlines of ``frame`` for a ``patches`` glyph (lengths times ``L``)."""
+    return {"xs": [(c[:, 0] * L).tolist() for c in frame.contours],
+            "ys": [(c[:, 1] * L).tolist() for c in frame.contours]}
+
+
+def _channel_base(p) -> ColumnDataSource:
+    """Hatched grey walls on ``p`` (filled by :func:`fit_channel`); -> their data source."""
+    walls = ColumnDataSource({"left": [], "right": [], "bottom": [], "top": []})
+    p.quad(source=walls, fill_color="#9a9a9a", hatch_pattern="/", hatch_color="#5a5a5a",
+           line_color="#303030")
+    p.grid.visible = False
+    return walls
+
+
+STRIP_WIDTH = 560
+"""Pixels across a compared run's channel: small enough to stack three under the page's own."""
+
+
+class ChannelStrip:
+    """A compared run's channel, stacked under the page's: its walls and its particles in the
+    run's colour, in the frame co-moving with its pair, without streamlines (a compared run
+    computes none: its time goes to its steps)."""
+
+    def __init__(self, title: str, colour: str):
+        self.figure = figure(x_range=Range1d(-10, 10), y_range=Range1d(-2, 2),
+                             frame_width=STRIP_WIDTH, frame_height=60, toolbar_location=None,
+                             title=title, output_backend="canvas")
+        self.walls = _channel_base(self.figure)
+        self.particles = ColumnDataSource({"xs": [], "ys": []})
+        self.figure.patches("xs", "ys", source=self.particles, fill_color=colour,
+                            fill_alpha=0.35, line_color=colour, line_width=1.5)
+        self._fitted: tuple | None = None
+
+    def apply(self, frame: Frame, L: float) -> None:
+        key = (frame.W, frame.window, frame.half_height, L)
+        if key != self._fitted:
+            self._fitted = key
+            fit_channel(self.figure, self.walls, frame, L, STRIP_WIDTH, 30)
+        self.particles.data = shapes_data(frame, L)

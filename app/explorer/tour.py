@@ -43,10 +43,11 @@ TOUR: tuple[TourStep, ...] = (
     TourStep(
         "3. Two stable branches and an unstable one",
         "At W = 13 two starts on either side of the unstable distance (8.03 in our diagram) end "
-        "on different stable branches: 7.75 closes towards 3.2, 10 opens towards 23. This is "
-        "the bistability of the paper.",
-        dict(_PAIR, W=13.0, dx0=7.75, t_end=2000.0),
-        compare="W = 13 from ΔX_init 7.75 and 10 (two branches)",
+        "on different stable branches: from 7 the pair closes to 3.2 (by t ≈ 300), from 10 it "
+        "opens towards 23. This is the bistability of the paper. The paper's start 7.75 opens "
+        "here: the shape relaxation of the first 5 τc carries the pair 0.5 apart, past 8.03.",
+        dict(_PAIR, W=13.0, dx0=7.0, t_end=2000.0),
+        compare="W = 13 from ΔX_init 7 and 10 (two branches)",
         figure="phase_diagram_vesicles_Ca10.png",
         paper="the paper, Figs. 12, 13: ≈ 3.4 and ≈ 23, the unstable one between 7.75 and 10"),
     TourStep(
