@@ -9,7 +9,7 @@ tab comparing four runs loads one core, as a tab with one run does, and each run
 slice in turn; when the host's cap is full the tab waits in its queue as a whole. The presets
 are the paper's comparisons: bistability at W = 13 (ΔX_init = 7 and 10 end on different
 branches; the paper's 7.75 opens here, see ``COMPARE_PRESETS``) and the family of ΔX_init at
-W = 20 (Fig. 6).
+W = 20 (Fig. 3).
 """
 from __future__ import annotations
 
@@ -39,7 +39,7 @@ COMPARE_PRESETS: dict[str, list[dict]] = {
     # alike); from 7 it closes (3.19 at t = 300)
     "W = 13 from ΔX_init 7 and 10 (two branches)": [
         dict(_PAIR, W=13.0, dx0=7.0, t_end=2000.0), dict(_PAIR, W=13.0, dx0=10.0, t_end=2000.0)],
-    # Fig. 6: every ΔX_init ends at the one stationary ΔX (≈ 2.5)
+    # Fig. 3: every ΔX_init ends at the one stationary ΔX (≈ 2.5)
     "W = 20 from ΔX_init 4, 6 and 8": [dict(_PAIR, W=20.0, dx0=x, t_end=100.0)
                                        for x in (4.0, 6.0, 8.0)],
 }

@@ -33,13 +33,13 @@ TOUR: tuple[TourStep, ...] = (
         "distance: watch the three compared ΔX(t) curves meet. The pair's ΔU(ΔX) crosses zero "
         "from + to −, the sign of a stable pair.",
         dict(_PAIR, W=20.0, dx0=4.0, t_end=100.0), compare="W = 20 from ΔX_init 4, 6 and 8",
-        figure="dx_t_W20.png", paper="the paper, Fig. 6: ΔX_f ≈ 2.53 from any start"),
+        figure="dx_t_W20.png", paper="the paper, Fig. 3: ΔX_f ≈ 2.53 from any start"),
     TourStep(
         "2. Strong confinement: a wider pair",
         "At W = 3 the particles nearly fill the channel, and they pair at a larger distance, "
         "about 5 R. The approach is slow: the walls screen the interaction.",
         dict(_PAIR, W=3.0, dx0=3.9, t_end=400.0),
-        figure="phase_diagram_vesicles_Ca10.png", paper="the paper, Fig. 8: ΔX_f ≈ 5"),
+        figure="du_dx_W18_W3.png", paper="the paper, Figs. 8, 10: ΔX_f ≈ 5"),
     TourStep(
         "3. Two stable branches and an unstable one",
         "At W = 13 two starts on either side of the unstable distance (8.03 in our diagram) end "
@@ -48,7 +48,7 @@ TOUR: tuple[TourStep, ...] = (
         "here: the shape relaxation of the first 5 τc carries the pair 0.5 apart, past 8.03.",
         dict(_PAIR, W=13.0, dx0=7.0, t_end=2000.0),
         compare="W = 13 from ΔX_init 7 and 10 (two branches)",
-        figure="phase_diagram_vesicles_Ca10.png",
+        figure="du_dx_W13.png",
         paper="the paper, Figs. 12, 13: ≈ 3.4 and ≈ 23, the unstable one between 7.75 and 10"),
     TourStep(
         "4. The fold",
