@@ -849,11 +849,11 @@ def test_the_papers_bistable_pair_compared_in_one_view(page):
 def test_every_comparison_preset_is_a_scene_that_starts():
     """The presets are scenes whose particles fit and do not overlap (a ΔX_init of 3 at W = 20
     did: the ellipses are 3.5 R long)."""
-    from pairflow.app.explorer.compare import COMPARE_PRESETS
+    from pairflow.app.explorer.compare import COMPARE_PRESETS, preset_scenes
 
-    for fields_list in COMPARE_PRESETS.values():
-        for fields in fields_list:
-            assert len(Scene(**fields).initial_curves()) == 2
+    for name in COMPARE_PRESETS:
+        for scene, _ in preset_scenes(name):
+            assert len(scene.initial_curves()) == 2
 
 
 def test_the_w13_comparison_ends_on_two_branches_and_the_papers_start_would_not():

@@ -8,12 +8,13 @@ workers and the page's own take turns on the tab's one run slot (:class:`~.slots
 tab comparing four runs loads one core, as a tab with one run does, and each run gets a time
 slice in turn; when the host's cap is full the tab waits in its queue as a whole. The presets
 are the paper's comparisons: bistability at W = 13 (ΔX_init = 7 and 10 end on different
-branches; the paper's 7.75 opens here, see ``COMPARE_PRESETS``) and the family of ΔX_init at
-W = 20 (Fig. 3).
+branches; the paper's 7.75 opens here, see ``COMPARE_PRESETS``), the family of ΔX_init at
+W = 20 (Fig. 3), and ellipses against parachutes at W = 15.25 and 3 (Figs. 15 (b), 8 (b)).
 """
 from __future__ import annotations
 
 import html
+import json
 from collections.abc import Callable
 
 import numpy as np
@@ -21,17 +22,28 @@ from bokeh.models import ColumnDataSource
 
 from pairflow.solver.scene import Scene, SceneError
 
+from .diagrams import STATIC_DIR
 from .frames import Frame
 from .plots import ChannelStrip, Scales
 from .slots import SLOTS, Slots
 from .worker import Worker
 
-__all__ = ["MAX_COMPARED", "COMPARE_PRESETS", "ComparedRun", "Comparison"]
+__all__ = ["MAX_COMPARED", "COMPARE_PRESETS", "ComparedRun", "Comparison", "preset_scenes"]
 
 MAX_COMPARED = 3
 """Compared runs besides the page's own: four scenes in one view, as the issue asks."""
 COLOURS = ("#e07b00", "#2a9d3a", "#b03a2e")
 _PAIR = dict(kind="vesicle", Ca=10.0, nu=0.65, N=64, tol=1e-3)
+
+
+def _parachute(W: float) -> dict:
+    """Scene fields that start a pair at ``W`` from the lone vesicle's steady shape (shipped in
+    ``static/parachutes.json`` by ``benchmarks/parachutes.py``: Ca = 10, ν = 0.65, N = 64)."""
+    shapes = json.loads((STATIC_DIR / "parachutes.json").read_text())["shapes"]
+    shape = next(s for s in shapes if s["W"] == W)
+    return dict(shape="contour", contours=[shape["contour"]], label="parachutes")
+
+
 COMPARE_PRESETS: dict[str, list[dict]] = {
     # Figs. 12, 13: the unstable stationary ΔX (8.03 in our diagram) separates the two. Not the
     # paper's 7.75: the ellipses' shape relaxation raises ΔX by ≈ 0.5 in the first 5 τc, and
@@ -42,8 +54,27 @@ COMPARE_PRESETS: dict[str, list[dict]] = {
     # Fig. 3: every ΔX_init ends at the one stationary ΔX (≈ 2.5)
     "W = 20 from ΔX_init 4, 6 and 8": [dict(_PAIR, W=20.0, dx0=x, t_end=100.0)
                                        for x in (4.0, 6.0, 8.0)],
+    # Figs. 15 (b), 8 (b): ellipses and parachutes end at the same ΔX (at W = 15.25, 2.770
+    # and 2.749 at t = 120 after 9.88 and 9.56 at t = 20; at W = 3, 5.479 and 5.466 at t = 400)
+    "W = 15.25 from ellipses and from parachutes": [
+        dict(_PAIR, W=15.25, dx0=10.0, t_end=150.0, label="ellipses"),
+        dict(_PAIR, W=15.25, dx0=10.0, t_end=150.0, **_parachute(15.25))],
+    "W = 3 from ellipses and from parachutes": [
+        dict(_PAIR, W=3.0, dx0=3.9, t_end=400.0, label="ellipses"),
+        dict(_PAIR, W=3.0, dx0=3.9, t_end=400.0, **_parachute(3.0))],
 }
-"""The paper's comparisons, as scene fields (draft accuracy: N = 64, tol 1e-3)."""
+"""The paper's comparisons, as scene fields (draft accuracy: N = 64, tol 1e-3) and, where the
+scenes differ in more than W and ΔX_init, a ``label`` for their rows."""
+
+
+def preset_scenes(name: str) -> list[tuple[Scene, str | None]]:
+    """The scenes of ``COMPARE_PRESETS[name]``, each with its label (or None)."""
+    out = []
+    for fields in COMPARE_PRESETS[name]:
+        fields = dict(fields)
+        label = fields.pop("label", None)
+        out.append((Scene(**fields), label))
+    return out
 
 
 class ComparedRun:
@@ -52,11 +83,11 @@ class ComparedRun:
     def __init__(self, scene: Scene, colour: str, scales: Callable[[], Scales],
                  schedule: Callable[[Callable[[], None]], None] | None, slots: Slots,
                  connected: Callable[[], bool] | None,
-                 on_frame: Callable[[], None] | None = None):
+                 on_frame: Callable[[], None] | None = None, label: str | None = None):
         self.scene = scene
         self.colour = colour
-        self.label = f"W = {scene.W:g}, ΔX_init = {scene.dx0:g}" if scene.W else (
-            f"unbounded, ΔX_init = {scene.dx0:g}")
+        self.label = (f"W = {scene.W:g}, ΔX_init = {scene.dx0:g}" if scene.W else
+                      f"unbounded, ΔX_init = {scene.dx0:g}") + (f", {label}" if label else "")
         self.source = ColumnDataSource({"t": [], "delta_x": [], "delta_u": []})
         self.strip = ChannelStrip(self.label, colour)
         self._scales = scales
@@ -118,16 +149,16 @@ class Comparison:
         self.runs: list[ComparedRun] = []
         self._renderers: list[tuple[object, object]] = []  # (figure, renderer)
 
-    def add(self, scene: Scene) -> ComparedRun:
-        """Start comparing ``scene`` (it runs at once); :class:`SceneError` beyond
-        ``MAX_COMPARED``."""
+    def add(self, scene: Scene, label: str | None = None) -> ComparedRun:
+        """Start comparing ``scene`` (it runs at once; ``label`` is added to its row's name);
+        :class:`SceneError` beyond ``MAX_COMPARED``."""
         if len(self.runs) >= MAX_COMPARED:
             raise SceneError(f"{MAX_COMPARED} runs are compared already (with the page's own, "
                              f"{MAX_COMPARED + 1} scenes in one view): Clear them to compare "
                              "others")
         colour = COLOURS[len(self.runs) % len(COLOURS)]
         run = ComparedRun(scene, colour, self._scales, self._schedule, self._slots,
-                          self._connected, self._on_frame)
+                          self._connected, self._on_frame, label)
         self.runs.append(run)
         for fig, x, y in self._figures():
             self._draw(fig, x, y, run)
@@ -139,7 +170,7 @@ class Comparison:
     def add_preset(self, name: str) -> list[ComparedRun]:
         """Replace the compared runs by one of ``COMPARE_PRESETS``."""
         self.clear()
-        return [self.add(Scene(**fields)) for fields in COMPARE_PRESETS[name]]
+        return [self.add(scene, label) for scene, label in preset_scenes(name)]
 
     def attach(self, fig, x: str, y: str) -> None:
         """Draw the compared runs on a figure built later."""
