@@ -18,10 +18,10 @@ from __future__ import annotations
 
 import argparse
 import math
-import signal
 import sys
 from pathlib import Path
 
+from pairflow.app.interrupt import Interrupt
 from pairflow.app.progress import Progress
 
 __all__ = ["add_run_subparser", "add_run_arguments", "run", "EXIT_OK", "EXIT_USAGE",
@@ -201,45 +201,6 @@ def _scene_from_args(args):
 # --- the run ----------------------------------------------------------------------------------
 
 
-class _Interrupt:
-    """SIGINT (Ctrl-C) and SIGTERM (``docker stop``, ``timeout``, a batch scheduler) set a flag
-    the run checks between steps, so that it writes its checkpoint and files before it exits;
-    a second signal aborts at once."""
-
-    SIGNALS = (signal.SIGINT, signal.SIGTERM)
-
-    def __init__(self):
-        self.signum: int | None = None
-        self._old: dict[int, object] = {}
-
-    @property
-    def requested(self) -> bool:
-        return self.signum is not None
-
-    def __enter__(self):
-        for sig in self.SIGNALS:
-            try:
-                self._old[sig] = signal.signal(sig, self._handle)
-            except ValueError:  # not the main thread: the signals keep their handlers
-                pass
-        return self
-
-    def _handle(self, signum, frame):
-        if self.requested:
-            raise KeyboardInterrupt
-        self.signum = signum
-
-    @property
-    def exit_status(self) -> int:
-        """The shell's convention, 128 + the signal: 130 for SIGINT, 143 for SIGTERM."""
-        return 128 + (self.signum or signal.SIGINT)
-
-    def __exit__(self, *exc):
-        for sig, old in self._old.items():
-            signal.signal(sig, old)  # type: ignore[arg-type]
-        return False
-
-
 def run(args: argparse.Namespace) -> int:
     """Run the parsed ``run`` options; returns the exit status (messages on stdout / stderr)."""
     try:
@@ -297,7 +258,7 @@ def _run(args) -> int:
     def on_step(sim):
         progress.update(sim.state.t, note=f"ΔX = {sim.delta_x():.6g}")
 
-    with _Interrupt() as interrupt:
+    with Interrupt() as interrupt:
         try:
             status = run.run(on_step, lambda: interrupt.requested)
         finally:
@@ -312,9 +273,8 @@ def _run(args) -> int:
         print(f"everything up to t = {sim.state.t:.6g} is written to {out}", file=sys.stderr)
         return EXIT_STOPPED
     if status == headless.INTERRUPTED:
-        name = signal.Signals(interrupt.signum or signal.SIGINT).name
-        print(f"{_prog(args)}: interrupted ({name}) at t = {sim.state.t:.6g} τc; continue with "
-              f"--resume --out {out}", file=sys.stderr)
+        print(f"{_prog(args)}: interrupted ({interrupt.name}) at t = {sim.state.t:.6g} τc; "
+              f"continue with --resume --out {out}", file=sys.stderr)
         return interrupt.exit_status
     return EXIT_OK
 

@@ -1,6 +1,9 @@
 """``pairflow sweep``: its options parsed here, the sweep run by :mod:`pairflow.solver.sweep`.
 
-Exit statuses: 0 done; 1 some tasks failed (listed; run again to retry them); 2 invalid input.
+Exit statuses: 0 done; 1 some tasks failed (listed; run again to retry them); 2 invalid input;
+130 interrupted by Ctrl-C, 143 by SIGTERM (``docker stop``, ``timeout``): the finished tasks are
+kept in OUT/tasks and the same command run again resumes (:mod:`pairflow.app.interrupt`, as
+``pairflow run``); a second signal aborts at once.
 """
 from __future__ import annotations
 
@@ -9,6 +12,7 @@ import os
 import sys
 from pathlib import Path
 
+from pairflow.app.interrupt import Interrupt
 from pairflow.app.progress import Progress
 
 __all__ = ["add_sweep_subparser", "main", "run_sweep", "print_summary"]
@@ -21,7 +25,8 @@ examples:
   pairflow sweep --analysis free --W 6,13 --dx0 3,6,10 --t-end 500 --out runs/free
   pairflow sweep ... --scheduler tcp://10.0.0.5:8786             # an existing Dask cluster
 Run it again with the same options to resume: finished tasks (OUT/tasks/) are not recomputed.
-exit status: 0 done, 1 some tasks failed (listed; run again to retry them), 2 invalid input."""
+exit status: 0 done, 1 some tasks failed (listed; run again to retry them), 2 invalid input,
+130 / 143 interrupted (SIGINT / SIGTERM: the finished tasks are kept; run again to resume)."""
 
 
 def add_sweep_subparser(sub, kinds: tuple[str, ...]) -> argparse.ArgumentParser:
@@ -73,16 +78,24 @@ def main(args: argparse.Namespace) -> int:
     except (ValueError, SceneError) as exc:
         print(f"pairflow sweep: {exc}", file=sys.stderr)
         return 2
-    summary = run_sweep(specs, args.out, args.scheduler, args.workers, not args.quiet,
-                        not args.no_folds)
+    with Interrupt() as interrupt:
+        summary = run_sweep(specs, args.out, args.scheduler, args.workers, not args.quiet,
+                            not args.no_folds, lambda: interrupt.requested)
+    if summary["interrupted"]:
+        print(f"pairflow sweep: interrupted ({interrupt.name}): {summary['kept']} finished tasks "
+              f"are kept in {Path(args.out) / 'tasks'}; run the same command again to compute "
+              "the rest", file=sys.stderr)
+        return interrupt.exit_status
     print_summary(summary)
     return 1 if summary["failures"] else 0
 
 
 def run_sweep(specs: list[dict], out: str | os.PathLike, scheduler: str | None = None,
-              workers: int | None = None, progress: bool = True, folds: bool = True) -> dict:
+              workers: int | None = None, progress: bool = True, folds: bool = True,
+              should_stop=None) -> dict:
     """:func:`pairflow.solver.sweep.run_sweep` as ``pairflow sweep`` runs it: a progress bar on
-    stderr (unless ``progress`` is False) and the Dask dashboard's link once the cluster runs."""
+    stderr (unless ``progress`` is False) and the Dask dashboard's link once the cluster runs;
+    ``should_stop()`` True ends it early (``summary["interrupted"]``)."""
     from pairflow.solver import sweep
 
     bar = Progress(0, "tasks", bar=True, quiet=not progress)
@@ -95,7 +108,8 @@ def run_sweep(specs: list[dict], out: str | os.PathLike, scheduler: str | None =
               file=sys.stderr)
 
     try:
-        return sweep.run_sweep(specs, out, scheduler, workers, on_progress, folds, on_client)
+        return sweep.run_sweep(specs, out, scheduler, workers, on_progress, folds, on_client,
+                               should_stop)
     finally:
         bar.close()
 

@@ -17,6 +17,7 @@ from itertools import pairwise
 import numpy as np
 import scipy.optimize
 
+from .cancel import ShouldStop, check
 from .simulation import Simulation
 
 SETTLE_MIN_T = 10.0
@@ -102,7 +103,8 @@ def _standard_error(t: np.ndarray, drift: np.ndarray, lo: float, hi: float,
 
 def hold_pair(scene, delta_x: float | None = None, *, t_min: float = SETTLE_MIN_T,
               t_max: float = SETTLE_MAX_T, tol: float = SETTLE_TOL,
-              rtol: float = SETTLE_RTOL, start: HeldPair | None = None) -> HeldPair:
+              rtol: float = SETTLE_RTOL, start: HeldPair | None = None,
+              should_stop: ShouldStop = None) -> HeldPair:
     """Relax the pair of ``scene`` at fixed ΔX (``delta_x``, default the scene's ``dx0``) and
     return the drift that holding it removed.
 
@@ -113,6 +115,9 @@ def hold_pair(scene, delta_x: float | None = None, *, t_min: float = SETTLE_MIN_
     ``start``: a held pair of the same scene at another ΔX whose settled shapes (and step size)
     this run starts from, moved rigidly to ``delta_x``: along a scan in ΔX the shapes change
     little, so the relaxation is a fraction of a cold start's (the limit ``tol`` is the same).
+
+    ``should_stop()`` is asked before every step (True raises ``solver.cancel.Cancelled``): a
+    held run takes up to ``t_max``, seconds to minutes, a step a fraction of a second.
 
     ΔU is paper Eq. (20) at a ΔX (Eq. (19)) held fixed.
     """
@@ -131,6 +136,7 @@ def hold_pair(scene, delta_x: float | None = None, *, t_min: float = SETTLE_MIN_
     mean, err = math.nan, math.inf
     while sim.state.t < t_max:
         t0 = sim.state.t
+        check(should_stop, f"the held run at ΔX = {target:.4g}")
         if not sim.step(max_dt=t_max - t0):
             assert sim.stopped is not None
             raise sim.stopped
@@ -234,3 +240,77 @@ def _stable_at(samples, x) -> bool:
     below = [(s, v) for s, v in samples if s < x]
     above = [(s, v) for s, v in samples if s > x]
     return bool(below and above and max(below)[1] > 0 > min(above)[1])
+
+
+RELAXATION_SPANS = 3.0
+"""The initial shape relaxation lasts about this many max(τc, τc/Ca) (``relaxation_time``): the
+explorer's ΔU(ΔX) plot draws it faded and scales its axis to the pair's own ΔU after it, and
+:func:`distance_to_stationary` fits only after it. Measured (draft accuracy, tol 1e-3): the
+default scene (vesicles, W = 15.25, Ca = 10) swings to |ΔU| = 0.75 and
+stays within the pair's 0.024 from t = 3; vesicles at W = 6, Ca = 1 from 0.05 to 0.005 by t = 1
+(the rule: 3); drops at W = 6, Ca = 0.3 from 0.055 to 0.0036 by t = 8 (the rule: 10)."""
+
+
+def relaxation_time(Ca: float) -> float:
+    """How long (τc) the initial shapes relax at capillary number ``Ca``: a few τc when the flow
+    deforms them faster than the membrane restores them (Ca ≥ 1), a few τc/Ca otherwise."""
+    return RELAXATION_SPANS * max(1.0, 1.0 / Ca)
+
+
+STEADY_WINDOW = 0.25
+"""Share of the run since its shape relaxation over which :func:`distance_to_stationary` fits
+ΔU against ΔX: recent enough to be in the linear regime of the zero it approaches, long enough
+(at least ``STEADY_MIN_SPAN``) to average the step-to-step scatter of ΔU out."""
+STEADY_MIN_SPAN = 10.0
+"""Shortest window (τc) of that fit: a few shape relaxation times."""
+
+
+@dataclass
+class Approach:
+    """Where a free pair is heading, from its recent history: ``remaining`` = ΔX* − ΔX(now) to
+    the stationary ΔX* it approaches, ``rate`` = dΔU/dΔX there (< 0: a stable zero, the pair's
+    rate of approach in 1/τc), ``span`` the τc fitted and ``travel`` the ΔX covered in them.
+    NaN where the history is too short."""
+
+    remaining: float
+    rate: float
+    span: float
+    travel: float = math.nan
+
+    @property
+    def credible(self) -> bool:
+        """A stable zero no farther than the fitted stretch's own travel: an interpolation of
+        ΔU's line, not its extrapolation far beyond (far from the zero ΔU(ΔX) bends, and the
+        line's zero is where the pair is not going: at W = 13 from 10, "15.8" at t = 100)."""
+        return self.rate < 0 and abs(self.remaining) <= self.travel
+
+    def settled(self, tol: float) -> bool:
+        """Within ``tol`` (R) of a stable stationary ΔX, by a fit over ≥ ``STEADY_MIN_SPAN``."""
+        return (self.span >= STEADY_MIN_SPAN and self.rate < 0
+                and abs(self.remaining) <= tol)
+
+
+def distance_to_stationary(t: np.ndarray, delta_x: np.ndarray, delta_u: np.ndarray,
+                           t_from: float) -> Approach:
+    """How far a free pair is from the stationary ΔX* it approaches. Near a zero of ΔU (paper
+    Eq. (20)), ΔU = b (ΔX − ΔX*) with b = dΔU/dΔX, so ΔX relaxes exponentially at rate −b and a
+    least-squares line ΔU ≈ a + b ΔX over the recent history (the last ``STEADY_WINDOW`` of the
+    run after ``t_from``, its shape relaxation, and at least ``STEADY_MIN_SPAN``) gives
+    ΔX* = −a/b. Far from any zero ΔU barely varies with ΔX, |b| is small and the remaining
+    distance large: the estimate only says "settled" where the linear regime holds."""
+    nan = Approach(math.nan, math.nan, 0.0)
+    if len(t) < 8 or t[-1] <= t_from:
+        return nan
+    span = max(STEADY_MIN_SPAN, STEADY_WINDOW * (t[-1] - t_from))
+    sel = t >= max(t_from, t[-1] - span)
+    x, u = delta_x[sel], delta_u[sel]
+    if len(x) < 8:
+        return nan
+    covered = float(t[-1] - t[sel][0])
+    spread = float(np.ptp(x))
+    if spread == 0.0:  # not moving at all: held exactly at a zero
+        return Approach(0.0, -math.inf if abs(u).max() == 0 else math.nan, covered, 0.0)
+    b, a = np.polyfit(x - x[-1], u, 1)  # about the current ΔX: a is the fitted ΔU now
+    if b == 0.0:
+        return Approach(math.inf, 0.0, covered, spread)
+    return Approach(float(-a / b), float(b), covered, spread)

@@ -22,6 +22,7 @@ from typing import cast
 import numpy as np
 
 from .analysis import HeldPair, StationaryPoint, hold_pair, refine_zero
+from .cancel import Cancelled, ShouldStop
 from .greens import is_unbounded
 from .particles import make_kind
 from .simulation import SimulationStopped
@@ -161,11 +162,14 @@ def _w_in(W):
 
 
 class HeldCurve:
-    """ΔU(ΔX) of held pairs of one scene, each run warm-started from the nearest settled run."""
+    """ΔU(ΔX) of held pairs of one scene, each run warm-started from the nearest settled run;
+    :attr:`should_stop` (``scan_width`` sets it) is asked in every step of a run
+    (``hold_pair``)."""
 
     def __init__(self, scene, atol: float, t_max: float):
         scale = flow_time_scale(scene)
         self.scene, self.atol, self.t_max = scene, atol, t_max * scale
+        self.should_stop: ShouldStop = None
         self.t_min = SCAN_T_MIN * scale
         self.runs: dict[float, HeldPair] = {}
 
@@ -175,7 +179,8 @@ class HeldCurve:
             start = min(self.runs.values(), key=lambda h: abs(h.delta_x - x), default=None)
             self.runs[x] = hold_pair(self.scene, x, start=start, t_min=self.t_min,
                                      t_max=self.t_max,
-                                     tol=self.atol if atol is None else atol)
+                                     tol=self.atol if atol is None else atol,
+                                     should_stop=self.should_stop)
         return self.runs[x].delta_u
 
 
@@ -190,7 +195,10 @@ def scan_width(scene, W=..., *, xs=None, atol: float = SCAN_ATOL, t_max: float =
     A zero's ``error`` is the larger of its final bracket's half-width and the settling error of
     its bracketing samples divided by the local slope. A run that stops (``SimulationStopped``,
     typically particles touching at small ΔX) ends the descent there, with the reason in
-    ``stopped``. ``should_stop()`` (if given) is polled between runs; a True ends the scan early.
+    ``stopped``. ``should_stop()`` (if given) is asked between runs and, given to an evaluator
+    with a ``should_stop`` attribute (as :class:`HeldCurve`), in every time step of its runs; a
+    True ends the scan within a step, with the runs finished so far and ``stopped``
+    "interrupted".
     ``on_sample(n)`` (if given) is called after each new held run, ``n`` runs so far (progress).
     ``t_max`` is the longest relaxation at Ca ≤ 10 (scaled by :func:`flow_time_scale`).
     ``evaluator(scene, atol, t_max)`` makes the ΔU(ΔX) evaluator (default: held pairs); an
@@ -202,6 +210,8 @@ def scan_width(scene, W=..., *, xs=None, atol: float = SCAN_ATOL, t_max: float =
         scene = scene.replace(W=W)
     xs = scan_grid(scene.W) if xs is None else np.sort(np.asarray(xs, dtype=float))
     held = (evaluator or HeldCurve)(scene, atol, t_max)
+    if hasattr(held, "should_stop"):  # HeldCurve: asked in every step of its runs
+        held.should_stop = should_stop
 
     def f(x, atol=None):
         n = len(held.runs)
@@ -217,6 +227,9 @@ def scan_width(scene, W=..., *, xs=None, atol: float = SCAN_ATOL, t_max: float =
             break
         try:
             f(x)
+        except Cancelled:
+            stopped = "interrupted"
+            break
         except SimulationStopped as exc:
             stopped = f"at ΔX = {x:.4g}: {exc}"
             break
@@ -234,6 +247,9 @@ def scan_width(scene, W=..., *, xs=None, atol: float = SCAN_ATOL, t_max: float =
         try:
             p = refine_zero(lambda x, atol_here=atol_here: f(x, atol_here), a, b, fa, fb,
                             xtol=max(xtol, xtol_rel * a), max_evals=12)
+        except Cancelled:
+            stopped = stopped or "interrupted"
+            break
         except SimulationStopped as exc:
             stopped = stopped or f"refining ({a:.4g}, {b:.4g}): {exc}"
             continue

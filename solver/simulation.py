@@ -17,6 +17,7 @@ import numpy as np
 
 from . import paper_scheme, stepper
 from .blas import one_blas_thread
+from .cancel import ShouldStop, check
 from .curve import Curve
 from .greens import is_unbounded
 from .intersections import curves_cross, self_intersects
@@ -329,9 +330,12 @@ class Simulation:
         self.state = new
         self._record(new, dt, (self.delta_x() - old_dx) / dt)
 
-    def advance(self, t_end: float) -> bool:
-        """Step until ``t ≥ t_end`` (the last step is shortened to land on it); False if stopped."""
+    def advance(self, t_end: float, should_stop: ShouldStop = None) -> bool:
+        """Step until ``t ≥ t_end`` (the last step is shortened to land on it); False if stopped.
+        ``should_stop()`` is asked before every step (``solver.cancel``: True raises
+        ``Cancelled``, the state that of the last step)."""
         while self.state.t < t_end - T_EPS:
+            check(should_stop, f"the run at t = {self.state.t:.4g}")
             if not self.step(max_dt=t_end - self.state.t):
                 return False
         return True

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import continuation as C
+from .cancel import Cancelled, check
 from .intersections import curves_cross
 from .scene import Scene
 from .simulation import Simulation
@@ -58,15 +59,19 @@ def seed_width(kind: str, W: float, Ca: float, N: int, dx_min: float, dx_max: fl
     marching out from there (each from the last), and a secant (``steady.stationary_point``)
     in every bracket where ΔU changes sign. Returns the seeds and the scan ``(ΔX, ΔU)``;
     samples whose contours cross are left out. ``scene``: further ``Scene`` parameters of the
-    seed run (e.g. ``nu``); ``should_stop()`` is asked before each held solve (True ends the
-    scan there, with the seeds found so far) and ``on_sample(n)`` told after each."""
+    seed run (e.g. ``nu``); ``should_stop()`` is asked in every step of the seed run and every
+    Newton iteration of the solves (True ends the scan there, with the seeds found so far:
+    none during the seed run) and ``on_sample(n)`` told after each held solve."""
     x0 = float(dx_start if dx_start is not None else 0.5 * (dx_min + dx_max))
     sim = Simulation(Scene(**{**(scene or {}), "kind": kind, "W": W, "Ca": Ca, "N": N,
                               "dx0": x0, "scheme": "bdf2", "tol": 1e-5, "dt_max": 1.0}))
-    if not sim.advance(SEED_RELAX):
-        raise RuntimeError(f"the seed run at W = {W:g} stopped: {sim.stopped}")
-    problem = held_problem(sim)
-    first = problem.solve()
+    try:
+        if not sim.advance(SEED_RELAX, should_stop):
+            raise RuntimeError(f"the seed run at W = {W:g} stopped: {sim.stopped}")
+        problem = held_problem(sim)
+        first = problem.solve(should_stop=should_stop)
+    except Cancelled:
+        return [], []
     if not first.converged:
         raise RuntimeError(f"the held solve at W = {W:g}, ΔX = {first.delta_x:.3f} did not "
                            "converge")
@@ -76,30 +81,33 @@ def seed_width(kind: str, W: float, Ca: float, N: int, dx_min: float, dx_max: fl
     grid = np.array(nodes)
     samples: dict[float, tuple[float, SteadyState, SteadyProblem]] = {}
     start = first.delta_x
-    for side in (grid[grid >= start], grid[grid < start][::-1]):
-        pr, st = problem, first
-        for x in side:
-            if should_stop is not None and should_stop():
-                break
-            base = problem_about(pr, st, True)
-            moved, y = base.moved(-(x - st.delta_x), base.unknowns_at(st))
-            nxt = moved.solve(y)
-            if not nxt.converged or curves_cross(*nxt.curves):
-                break
-            pr, st = moved, nxt
-            samples[float(x)] = (st.delta_u, st, pr)
-            if on_sample is not None:
-                on_sample(len(samples))
+    try:
+        for side in (grid[grid >= start], grid[grid < start][::-1]):
+            pr, st = problem, first
+            for x in side:
+                base = problem_about(pr, st, True)
+                moved, y = base.moved(-(x - st.delta_x), base.unknowns_at(st))
+                nxt = moved.solve(y, should_stop=should_stop)
+                if not nxt.converged or curves_cross(*nxt.curves):
+                    break
+                pr, st = moved, nxt
+                samples[float(x)] = (st.delta_u, st, pr)
+                if on_sample is not None:
+                    on_sample(len(samples))
+    except Cancelled:
+        return [], [(x, samples[x][0]) for x in sorted(samples)]
     xs = sorted(samples)
     seeds = []
     for a, b in zip(xs, xs[1:], strict=False):
-        if should_stop is not None and should_stop():
-            break
         ua, ub = samples[a][0], samples[b][0]
         if ua * ub > 0 or min(abs(ua), abs(ub)) < DU_RESOLVED:
             continue
         _, st, pr = samples[a] if abs(ua) < abs(ub) else samples[b]
-        stat, free, secant = stationary_point(problem_about(pr, st, True))
+        try:
+            stat, free, secant = stationary_point(problem_about(pr, st, True),
+                                                  should_stop=should_stop)
+        except Cancelled:
+            break  # the seeds found so far
         if not stat.converged or not (a - 1e-6 <= stat.delta_x <= b + 1e-6):
             continue
         seeds.append(Seed(C.start_point(free, stat), secant))
@@ -114,9 +122,9 @@ def resolution(problem: SteadyProblem, rate: float) -> float | None:
     return 10 * RESIDUAL_TOL * problem.V / abs(rate)
 
 
-def pair_rate(point: C.BranchPoint) -> float:
+def pair_rate(point: C.BranchPoint, should_stop=None) -> float:
     """dΔU/dΔX at a branch point (``steady.pair_rate``: central, ±``steady.PAIR_DX``)."""
-    return steady_pair_rate(point.problem, point.state)
+    return steady_pair_rate(point.problem, point.state, should_stop=should_stop)
 
 
 def follow_seeds(seeds: list[Seed], directions: list[float], widths, W_min: float,
@@ -173,7 +181,9 @@ def width_scan(scene, dx_min: float | None = None, dx_max: float | None = None,
     for sd in seeds:
         q = sd.point
         try:
-            rate = pair_rate(q)
+            rate = pair_rate(q, should_stop)
+        except Cancelled:
+            break  # the zeros whose stability is known
         except RuntimeError:
             rate = math.nan
         stable = stability(rate)
@@ -198,7 +208,7 @@ def _march(held: SteadyProblem, should_stop=None) -> tuple[SteadyProblem, list]:
     until ΔU changes sign: the held problem at the bracket's end nearer the zero (so that the
     secant finds the stationary pair the run is heading for, not the nearest by ΔX: between a
     stable and an unstable pair the secant may jump either way) and the samples."""
-    st = held.solve(tol=0.5 * RESIDUAL_TOL)
+    st = held.solve(tol=0.5 * RESIDUAL_TOL, should_stop=should_stop)
     if not st.converged:
         raise RuntimeError(f"held solve at ΔX = {st.delta_x:.4f} did not converge "
                            f"(residual {st.residual:.2e})")
@@ -206,10 +216,11 @@ def _march(held: SteadyProblem, should_stop=None) -> tuple[SteadyProblem, list]:
     pr, step = held, MARCH_STEP
     sign = 1.0 if st.delta_u > 0 else -1.0
     for _ in range(MARCH_MAX):
-        if abs(st.delta_u) <= 0.5 * RESIDUAL_TOL * pr.V or (should_stop and should_stop()):
+        if abs(st.delta_u) <= 0.5 * RESIDUAL_TOL * pr.V:
             return pr, samples
         nxt_pr = problem_about(pr, st, True, shift=-sign * step)  # ΔX = c0 − c1
-        nxt = nxt_pr.solve(nxt_pr.unknowns_at(st), tol=0.5 * RESIDUAL_TOL)
+        nxt = nxt_pr.solve(nxt_pr.unknowns_at(st), tol=0.5 * RESIDUAL_TOL,
+                           should_stop=should_stop)
         if not nxt.converged or curves_cross(*nxt.curves):
             raise RuntimeError(f"the pair touches, moving from ΔX = {st.delta_x:.4f} towards "
                                f"{st.delta_x + sign * step:.4f}, before it reaches a stationary "
@@ -228,8 +239,9 @@ def stationary_from(scene, curves, sigmas, area, perimeter, should_stop=None, on
     solves marching the way ΔX moves until ΔU changes sign (``_march``), then the held-pair
     secant (``steady.stationary_point``), as a ``branches.WidthScan`` with that one zero (its
     pair rate, stability and resolution bar) and the held solves as samples.
-    ``should_stop`` and ``on_sample`` are accepted for ``ScanJob`` (the secant takes seconds
-    and is not interrupted). Raises ``RuntimeError`` (saying where) if the secant fails."""
+    ``should_stop()`` is asked in every Newton iteration (True: the scan ends with no zero,
+    ``stopped`` "cancelled"); ``on_sample`` is accepted for ``ScanJob``. Raises
+    ``RuntimeError`` (saying where) if the secant fails."""
     import time
 
     from .branches import Sample, WidthScan, Zero
@@ -245,15 +257,23 @@ def stationary_from(scene, curves, sigmas, area, perimeter, should_stop=None, on
     hint = "run the scene longer (its shapes relax in a few τc) and try again"
     try:
         start, marched = _march(pr, should_stop)
-        st, free, samples = stationary_point(start)
+        st, free, samples = stationary_point(start, should_stop=should_stop)
     except RuntimeError as e:
         raise RuntimeError(f"{e}: {hint}") from None
+    except Cancelled:
+        return WidthScan(scene.kind, float(scene.Ca), float(scene.W), [], [],
+                         time.perf_counter() - t0, "cancelled", scene.to_dict())
     samples = marched + samples
     if not st.converged:
         raise RuntimeError(f"the stationary pair near ΔX = {st.delta_x:.4f} did not converge "
                            f"(residual {st.residual:.2e}): {hint}")
     point = C.BranchPoint(float(scene.W), st.delta_x, st, free, free.unknowns_at(st))
-    rate = pair_rate(point)
+    try:
+        rate = pair_rate(point, should_stop)
+    except Cancelled:
+        return WidthScan(scene.kind, float(scene.Ca), float(scene.W),
+                         [Sample(x, u, 0.0, 0.0, True) for x, u in sorted(samples)], [],
+                         time.perf_counter() - t0, "cancelled", scene.to_dict())
     stable = stability(rate)
     zeros = [] if stable is None else [Zero(st.delta_x, resolution(free, rate) or math.inf, stable,
                                             rate)]
@@ -304,7 +324,7 @@ def _double_zero(point: C.BranchPoint) -> C.FoldPoint | None:
 def seeded_branches(kind: str, W: float, Ca: float, N: int, widths, *, dx_min: float,
                     dx_max: float, dx_start: float | None = None, directions=(-1.0, 1.0),
                     scene: dict | None = None, keep_states: bool = False,
-                    label: str | None = None) -> dict:
+                    label: str | None = None, should_stop=None) -> dict:
     """The stationary pairs at width ``W`` (``seed_width``), each branch through them followed
     in every direction of ``directions`` across [min(widths), max(widths)] (``follow_seeds``),
     its exact point at each of ``widths`` with the pair rate dΔU/dΔX (``pair_rate``) and every
@@ -312,13 +332,18 @@ def seeded_branches(kind: str, W: float, Ca: float, N: int, widths, *, dx_min: f
     per branch, each with ``order``, its index along the branch), ``folds`` (with ``after``,
     the order of the last point before the turn), ``branches`` (paths and why each stopped),
     the seed scan and the wall time; ``keep_states`` keeps each point's contours and tensions
-    (``state``). A pair rate that fails is recorded as NaN (the point stays, unlabelled)."""
+    (``state``). A pair rate that fails is recorded as NaN (the point stays, unlabelled).
+    ``should_stop()`` reaches the seed scan (``seed_width``); True raises
+    ``solver.cancel.Cancelled`` after it (the continuation is not interrupted)."""
     import resource
     import time
 
     name = label or f"W{W:g}"
     t0 = time.perf_counter()
-    seeds, scan = seed_width(kind, W, Ca, N, dx_min, dx_max, dx_start=dx_start, scene=scene)
+    seeds, scan = seed_width(kind, W, Ca, N, dx_min, dx_max, dx_start=dx_start, scene=scene,
+                             should_stop=should_stop)
+    # the seed scan ends early on a stop; the continuation after it is not to run on its seeds
+    check(should_stop, "the seed scan")
     t_seed = time.perf_counter() - t0
     widths = sorted(float(w) for w in widths)
     branches = []

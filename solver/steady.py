@@ -54,6 +54,7 @@ import numpy as np
 import scipy.linalg
 
 from . import membrane, potentials
+from .cancel import ShouldStop, check
 from .curve import Curve, differentiation_matrix
 from .flow import poiseuille
 from .particles import make_kind
@@ -453,12 +454,14 @@ class SteadyProblem:
         return J
 
     def solve(self, y0: np.ndarray | None = None, *, tol: float = RESIDUAL_TOL,
-              max_iter: int = MAX_NEWTON, jacobian: str = "krylov") -> SteadyState:
+              max_iter: int = MAX_NEWTON, jacobian: str = "krylov",
+              should_stop: ShouldStop = None) -> SteadyState:
         """Newton's method (``newton``) from ``y0`` (default ``initial_guess``) until the
-        relative residual is ≤ ``tol``."""
+        relative residual is ≤ ``tol``; ``should_stop()`` asked before every iteration (True
+        raises ``solver.cancel.Cancelled``)."""
         y = self.initial_guess() if y0 is None else np.array(y0, dtype=float)
         self.evaluations = 0
-        y, history, converged, its = newton(self, y, tol, max_iter, jacobian)
+        y, history, converged, its = newton(self, y, tol, max_iter, jacobian, should_stop)
         return self._state(y, history, converged, its)
 
     def moved(self, shift: float, y: np.ndarray | None = None):
@@ -507,13 +510,16 @@ class SteadyProblem:
                            its, self.evaluations)
 
 
-def newton(system, y: np.ndarray, tol: float, max_iter: int, jacobian: str = "krylov"):
+def newton(system, y: np.ndarray, tol: float, max_iter: int, jacobian: str = "krylov",
+           should_stop: ShouldStop = None):
     """Damped Newton on ``system`` (``residual(y, with_parts)``, ``preconditioner(y, parts)``,
     ``_jv(y, F, P, v)``, ``jacobian(y, F, parts)``) from ``y``: ``(y, residual history,
     converged, GMRES iterations per step)``. ``jacobian``: ``"krylov"`` (GMRES on
     ``_jv``, right-preconditioned by the LU of ``preconditioner``, forcing term
     min(1e-2, √‖F‖)) or ``"dense"``. Each step is halved until the 2-norm of the residual falls
-    (the Newton direction is a descent direction for it; a row block's max can still rise)."""
+    (the Newton direction is a descent direction for it; a row block's max can still rise).
+    ``should_stop()`` is asked before every iteration (True raises
+    ``solver.cancel.Cancelled``): a solve takes seconds, an iteration a fraction of one."""
     if jacobian not in ("krylov", "dense"):
         raise ValueError(f"jacobian={jacobian!r}: expected 'krylov' or 'dense'")
     F, parts = system.residual(y, with_parts=True)
@@ -523,6 +529,7 @@ def newton(system, y: np.ndarray, tol: float, max_iter: int, jacobian: str = "kr
     for _ in range(max_iter):
         if converged:
             break
+        check(should_stop, "the Newton solve")
         if jacobian == "dense":
             dy = scipy.linalg.solve(system.jacobian(y, F, parts), -F)
         else:
@@ -649,7 +656,8 @@ def problem_about(problem: SteadyProblem, state: SteadyState, held: bool,
 
 
 def stationary_point(problem: SteadyProblem, *, tol: float = RESIDUAL_TOL,
-                     dx_step: float = SECANT_DX) -> tuple[SteadyState, SteadyProblem, list]:
+                     dx_step: float = SECANT_DX, should_stop: ShouldStop = None
+                     ) -> tuple[SteadyState, SteadyProblem, list]:
     """The stationary pair nearest (along the secant) to ``problem``'s configuration: ΔU(ΔX) by
     held Newton solves (to ``tol``/2), each warm-started from the last with particle 1 moved
     rigidly, and a secant on it until |ΔU| ≤ ``tol``·V/2. That held state solves the free
@@ -660,7 +668,8 @@ def stationary_point(problem: SteadyProblem, *, tol: float = RESIDUAL_TOL,
     mode is soft, ~1e-3/τc, and the damped steps along it were short.)
 
     Raises ``RuntimeError`` (saying where it stopped) when a held solve does not converge or the
-    secant does not settle in ``SECANT_MAX`` solves."""
+    secant does not settle in ``SECANT_MAX`` solves; ``Cancelled`` once ``should_stop()`` is
+    True (asked in every Newton iteration of the held solves)."""
     if problem.layout.n != 2:
         raise ValueError(f"a stationary pair needs two particles, got {problem.layout.n}")
     held = problem if problem.layout.held else problem_about(problem, problem._state(
@@ -669,7 +678,7 @@ def stationary_point(problem: SteadyProblem, *, tol: float = RESIDUAL_TOL,
     prob = held
 
     def solve_held(pr: SteadyProblem) -> SteadyState:
-        st = pr.solve(tol=0.5 * tol)
+        st = pr.solve(tol=0.5 * tol, should_stop=should_stop)
         if not st.converged:
             raise RuntimeError(f"held solve at ΔX = {st.delta_x:.4f} did not converge "
                                f"(residual {st.residual:.2e})")
@@ -767,14 +776,16 @@ def shape_spectrum(problem: SteadyProblem, state: SteadyState) -> tuple[np.ndarr
     return lam, weight
 
 
-def pair_rate(problem: SteadyProblem, state: SteadyState, h: float = PAIR_DX) -> float:
+def pair_rate(problem: SteadyProblem, state: SteadyState, h: float = PAIR_DX,
+              should_stop: ShouldStop = None) -> float:
     """The pair mode's rate dΔU/dΔX (1/τc) at the stationary pair ``state``: held solves at
     ΔX ± ``h`` from its shapes, central difference (negative: stable, a larger ΔX closes up
-    again). Raises ``RuntimeError`` if a held solve does not converge."""
+    again). Raises ``RuntimeError`` if a held solve does not converge (``Cancelled`` if
+    ``should_stop()`` says so, as ``SteadyProblem.solve``)."""
     du = []
     for sgn in (1.0, -1.0):
         held = problem_about(problem, state, True, shift=-sgn * h)  # ΔX = c0 − c1
-        st = held.solve()
+        st = held.solve(should_stop=should_stop)
         if not st.converged:
             raise RuntimeError(f"held solve at ΔX = {st.delta_x:.4f} did not converge "
                                f"(residual {st.residual:.2e})")

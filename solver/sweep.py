@@ -25,6 +25,12 @@ Tasks run (:func:`run_sweep`) on a ``distributed.LocalCluster`` (one single-thre
 process per core) unless ``scheduler`` names a running scheduler, or ``scheduler="serial"`` runs
 them one after another in this process (no Dask: for debugging, and the reference the Dask path
 is tested against).
+
+A sweep given ``should_stop`` (``pairflow sweep`` under SIGINT / SIGTERM: ``app.interrupt``) ends
+early once it says True: the tasks finished so far stay in ``OUT/tasks/``, what was running is
+dropped (serially, stopped within a time step or a Newton iteration of a scan or a free run;
+on Dask, cancelled), no table or diagram is written, and the summary says ``interrupted``.
+Running the sweep again resumes it.
 """
 from __future__ import annotations
 
@@ -33,8 +39,10 @@ import json
 import math
 import os
 import time
+from functools import partial
 from pathlib import Path
 
+from .cancel import ShouldStop
 from .greens import is_unbounded
 from .taskstore import TASK_VERSION, ProgressCallback, TaskRunner, TaskStore, task_key
 
@@ -180,8 +188,11 @@ def specs_from_args(args) -> list[dict]:
 
 # --- what a worker runs -------------------------------------------------------------------------
 
-def run_task(spec: dict) -> dict:
-    """Compute one task (in a worker process); returns its JSON-ready result."""
+def run_task(spec: dict, should_stop: ShouldStop = None) -> dict:
+    """Compute one task (in a worker process); returns its JSON-ready result. ``should_stop``
+    (serial sweeps) reaches the time steps and Newton iterations of scans, free runs and the
+    seed scans of steady tasks: True cuts them short (the result is then not to be stored) or
+    raises ``solver.cancel.Cancelled``; fold tasks and continuation stop only between tasks."""
     from . import branches, folds
     from .scene import Scene
 
@@ -191,7 +202,7 @@ def run_task(spec: dict) -> dict:
         kw = dict(spec.get("scan", {}))
         if "xs" in kw and kw["xs"] is not None:
             kw["xs"] = list(kw["xs"])
-        result = branches.scan_width(scene, **kw).to_dict()
+        result = branches.scan_width(scene, **kw, should_stop=should_stop).to_dict()
     elif spec["task"] == "fold":
         # the bracket's pair of zeros at W_pair (two: unpacking checks it)
         z0, z1 = (branches.Zero(**{**z, "slope": branches._nan(z.get("slope"))})
@@ -205,19 +216,19 @@ def run_task(spec: dict) -> dict:
         sc = spec["scene"]
         result = stationary.seeded_branches(sc["kind"], float(sc["W"]), float(sc["Ca"]),
                                             int(sc["N"]), spec["widths"], scene={"nu": sc["nu"]},
-                                            **spec["seed"])
+                                            should_stop=should_stop, **spec["seed"])
     elif spec["task"] == "free":
-        result = _free_run(scene)
+        result = _free_run(scene, should_stop)
     else:
         raise ValueError(f"unknown task {spec['task']!r}")
     return {"result": result, "wall_s": time.perf_counter() - t0}
 
 
-def _free_run(scene) -> dict:
+def _free_run(scene, should_stop: ShouldStop = None) -> dict:
     from .simulation import Simulation
 
     sim = Simulation(scene)
-    sim.advance(scene.t_end)
+    sim.advance(scene.t_end, should_stop)
     h = sim.history
     du = h.column("delta_u")
     return {"delta_x": sim.delta_x(), "delta_u": float(du[-1]) if len(du) else math.nan,
@@ -342,10 +353,11 @@ def write_table(path: Path, rows: list[dict]) -> None:
 
 def sweep(specs: list[dict], out: str | os.PathLike, client=None,
           progress: ProgressCallback | None = None, folds: bool = True,
-          scan_kw: dict | None = None) -> dict:
+          scan_kw: dict | None = None, should_stop: ShouldStop = None) -> dict:
     """Run ``specs`` (and, for scans, the fold tasks they lead to) serially or on the Dask
     ``client``, write the table and the diagrams; returns a summary (paths, counts, failures,
-    wall time). ``progress(finished, total, failed)`` is called as tasks finish."""
+    wall time, ``interrupted``). ``progress(finished, total, failed)`` is called as tasks
+    finish; ``should_stop()`` True ends the sweep early (the module's docstring)."""
     from . import stationary
     from .branches import WidthScan
     from .folds import Fold
@@ -353,9 +365,14 @@ def sweep(specs: list[dict], out: str | os.PathLike, client=None,
 
     t0 = time.perf_counter()
     out = Path(out)
-    # run_task looked up now, not bound at import: a test may replace it (serial runs)
-    runner = TaskRunner(TaskStore(out), run_task, client, progress)
+    # run_task looked up now, not bound at import: a test may replace it (serial runs). Only a
+    # serial task is given should_stop: a Dask task is pickled to a worker, the flag is not.
+    compute = run_task if client is not None or should_stop is None else partial(
+        run_task, should_stop=should_stop)
+    runner = TaskRunner(TaskStore(out), compute, client, progress, should_stop)
     done = runner.run(specs)
+    if runner.interrupted:
+        return _interrupted(out, specs, runner, time.perf_counter() - t0)
     results = [(s, d) for s, d in zip(specs, done, strict=True) if d is not None]
     groups: dict[tuple, list] = {}
     solved: dict[tuple, list] = {}
@@ -370,6 +387,8 @@ def sweep(specs: list[dict], out: str | os.PathLike, client=None,
         fspecs = [f for g in groups.values() for f in fold_specs(g, scan_kw or {})]
         fold_done = [(s, d) for s, d in zip(fspecs, runner.run(fspecs), strict=True)
                      if d is not None]
+        if runner.interrupted:
+            return _interrupted(out, specs + fspecs, runner, time.perf_counter() - t0)
     wall = time.perf_counter() - t0
     diagrams = []
     for (kind, Ca), group in groups.items():
@@ -394,7 +413,17 @@ def sweep(specs: list[dict], out: str | os.PathLike, client=None,
             "diagrams": [str(out / diagram_name(d.kind, d.Ca)) for d in diagrams],
             "tasks": len(specs) + len(fspecs), "computed": runner.computed,
             "failures": runner.failures, "wall_time_s": wall, "rows": len(rows),
-            "diagram_objects": diagrams}
+            "diagram_objects": diagrams, "interrupted": False}
+
+
+def _interrupted(out: Path, specs: list[dict], runner: TaskRunner, wall: float) -> dict:
+    """The summary of a sweep stopped early: no table, no diagrams (they would show the
+    finished part of the grid as if it were all of it); its finished tasks are in
+    ``OUT/tasks``."""
+    return {"out": str(out), "table": None, "diagrams": [], "tasks": len(specs),
+            "computed": runner.computed, "failures": runner.failures, "wall_time_s": wall,
+            "rows": 0, "diagram_objects": [], "interrupted": True,
+            "kept": len(list(runner.store.dir.glob("*.json")))}
 
 
 def _group(spec: dict) -> tuple[str, float]:
@@ -421,14 +450,16 @@ def make_client(scheduler: str | None, workers: int | None):
 
 def run_sweep(specs: list[dict], out: str | os.PathLike, scheduler: str | None = None,
               workers: int | None = None, progress: ProgressCallback | None = None,
-              folds: bool = True, on_client=None) -> dict:
-    """:func:`sweep` on the client :func:`make_client` makes (closed afterwards);
-    ``on_client(client)`` once it runs (``pairflow sweep`` shows its dashboard link)."""
+              folds: bool = True, on_client=None, should_stop: ShouldStop = None) -> dict:
+    """:func:`sweep` on the client :func:`make_client` makes (closed afterwards: a
+    LocalCluster's workers end with it); ``on_client(client)`` once it runs (``pairflow sweep``
+    shows its dashboard link); ``should_stop`` as :func:`sweep`'s."""
     client, cluster = make_client(scheduler, workers)
     try:
         if on_client is not None and client is not None:
             on_client(client)
-        return sweep(specs, out, client, progress=progress, folds=folds)
+        return sweep(specs, out, client, progress=progress, folds=folds,
+                     should_stop=should_stop)
     finally:
         if client is not None:
             client.close()

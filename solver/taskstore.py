@@ -4,7 +4,8 @@ or on a Dask client (the machinery of :mod:`solver.sweep`, which says what the t
 A task is a JSON-ready spec (a dict); its result is a JSON-ready dict. The store keeps each
 finished task as ``OUT/tasks/<key>.json`` (``key``: a hash of its spec and :data:`TASK_VERSION`),
 written atomically, so a sweep killed at any moment and run again recomputes only what is missing
-or failed.
+or failed. A runner given ``should_stop`` (``pairflow sweep`` under SIGINT / SIGTERM) ends early
+once it says True, keeping the tasks finished before (:attr:`TaskRunner.interrupted`).
 """
 from __future__ import annotations
 
@@ -13,6 +14,8 @@ import json
 import os
 from collections.abc import Callable
 from pathlib import Path
+
+from .cancel import Cancelled, ShouldStop
 
 __all__ = ["TASK_VERSION", "task_key", "TaskStore", "TaskRunner"]
 
@@ -56,23 +59,42 @@ ProgressCallback = Callable[[int, int, int], None]
 the tasks given so far, and how many of them failed."""
 
 
+POLL_S = 0.5
+"""How often (s) a runner on Dask asks ``should_stop`` while it waits for its tasks."""
+
+
 class TaskRunner:
     """Runs task specs with ``compute(spec) -> result``, skipping stored ones: serially here, or on
-    a Dask ``client`` (``compute`` must then be a module-level function, to be pickled)."""
+    a Dask ``client`` (``compute`` must then be a module-level function, to be pickled).
+
+    ``should_stop()`` (if given) is asked between tasks, and on Dask every :data:`POLL_S` s; once
+    True the runner cancels what is left and returns, :attr:`interrupted` set. Serially, a task
+    that ends while a stop is asked is not stored, whatever it returned (``compute`` may have
+    been given the same ``should_stop`` and cut short), and one that raises
+    ``solver.cancel.Cancelled`` is neither stored nor failed: the next run computes them. (Dask
+    workers are not given ``should_stop``: what they finish is whole, and stored.)"""
 
     def __init__(self, store: TaskStore, compute: Callable[[dict], dict], client=None,
-                 on_progress: ProgressCallback | None = None):
+                 on_progress: ProgressCallback | None = None, should_stop: ShouldStop = None):
         self.store, self.compute, self.client = store, compute, client
         self.on_progress = on_progress
+        self.should_stop = should_stop
+        self.interrupted = False
         self.total = self.finished = self.computed = 0
         self.failures: list[tuple[dict, str]] = []
+
+    def _stopping(self) -> bool:
+        if not self.interrupted and self.should_stop is not None and self.should_stop():
+            self.interrupted = True
+        return self.interrupted
 
     def _report(self) -> None:
         if self.on_progress is not None:
             self.on_progress(self.finished, self.total, len(self.failures))
 
     def run(self, specs: list[dict]) -> list[dict | None]:
-        """The stored or computed result of every spec, in order (None for a failed task)."""
+        """The stored or computed result of every spec, in order (None for a failed task, and
+        for those not computed when interrupted)."""
         out: list[dict | None] = [None] * len(specs)
         todo = []
         for i, spec in enumerate(specs):
@@ -84,28 +106,47 @@ class TaskRunner:
         self.total += len(specs)
         self.finished += len(specs) - len(todo)
         self._report()
+        if self._stopping():
+            return out
         if self.client is None:
             for i in todo:
                 out[i] = self._finish(specs[i], lambda i=i: self.compute(specs[i]))
+                if self._stopping():
+                    break
             return out
-        from distributed import as_completed
+        from distributed import wait
 
         futures = {self.client.submit(self.compute, specs[i],
                                       key=f"pairflow-{task_key(specs[i])}", pure=False): i
                    for i in todo}
-        for fut in as_completed(futures):
-            i = futures[fut]
-            out[i] = self._finish(specs[i], fut.result)
+        pending = set(futures)
+        while pending:
+            if self._stopping():
+                self.client.cancel(list(pending))
+                break
+            try:  # a timeout, not a blocking wait: the signal's flag is asked every POLL_S
+                done, pending = wait(pending, timeout=POLL_S, return_when="FIRST_COMPLETED")
+            except TimeoutError:
+                continue
+            for fut in sorted(done, key=futures.__getitem__):
+                i = futures[fut]
+                out[i] = self._finish(specs[i], fut.result)
         return out
 
     def _finish(self, spec: dict, get) -> dict | None:
-        self.finished += 1
         try:
             done = get()
+        except Cancelled:  # stopped inside the task: not finished, not failed
+            self.interrupted = True
+            return None
         except Exception as exc:  # a task's own failure must not end the sweep
+            self.finished += 1
             self.failures.append((spec, f"{type(exc).__name__}: {exc}"))
             self._report()
             return None
+        if self.client is None and self._stopping():
+            return None  # it may have been cut short by the stop: computed again next time
+        self.finished += 1
         self.store.save(spec, done)
         self.computed += 1
         self._report()

@@ -113,3 +113,46 @@ def test_must_fail_twin_the_last_two_quarters_alone_understate_a_slow_relaxation
     m3 = _windowed_mean(t, drift, 0.75 * now, now)
     old_error = abs(m3 - _windowed_mean(t, drift, 0.5 * now, 0.75 * now))
     assert abs(m3 - (-1e-6)) > 1.5 * old_error
+
+
+def test_the_distance_to_a_stable_zero_is_read_off_an_exponential_approach():
+    """ΔX = 5 + 2 e^(−0.01 t): at t = 300 the pair is 2 e^(−3) = 0.0996 from 5, approaching at
+    rate −0.01/τc; the estimate gives both (to 1e-3 relative: the fit is exact on this line).
+    The twins: a constant drift (no zero near) is never settled, an unstable zero (e^(+0.01 t),
+    moving away) is found but not stable, and a noisy ΔU still reads the distance to 1 %."""
+    from pairflow.solver.analysis import distance_to_stationary
+
+    t = np.linspace(0.0, 300.0, 3001)
+    x = 5.0 + 2.0 * np.exp(-0.01 * t)
+    u = -0.02 * np.exp(-0.01 * t)
+    a = distance_to_stationary(t, x, u, t_from=5.0)
+    assert a.remaining == pytest.approx(-2.0 * math.exp(-3.0), rel=1e-3)
+    assert a.rate == pytest.approx(-0.01, rel=1e-3) and a.span >= 10.0
+    assert a.settled(0.1) and not a.settled(0.05)
+    drift = distance_to_stationary(t, 5.0 + 1e-3 * t, np.full_like(t, 1e-3), t_from=5.0)
+    assert not drift.settled(1.0)
+    away = distance_to_stationary(t, 5.0 + 1e-3 * np.exp(0.01 * t),
+                                  1e-5 * np.exp(0.01 * t), t_from=5.0)
+    assert away.rate > 0 and not away.settled(10.0)
+    rng = np.random.default_rng(1)
+    noisy = distance_to_stationary(t, x, u * (1 + 0.05 * rng.standard_normal(len(t))), 5.0)
+    assert noisy.remaining == pytest.approx(-2.0 * math.exp(-3.0), rel=1e-2)
+    assert distance_to_stationary(t[:5], x[:5], u[:5], 0.0).span == 0.0  # too short: unknown
+
+
+def test_a_far_zero_of_the_fitted_line_is_not_credible():
+    """The line's zero is trusted only within the ΔX its fitted stretch covered: an approach to
+    ΔX* = 20 at rate 1/1000 τc, seen over t ≤ 300 (the last 74 τc cover 0.57 R), puts the zero
+    7.4 R away: right here, but an extrapolation that a bending ΔU(ΔX) would make wrong (the
+    W = 13 pair from 10 gave 15.8 at t = 100 for a zero at 23.2). At rate 1/100, 0.1 R away,
+    it is credible."""
+    from pairflow.solver.analysis import distance_to_stationary
+
+    t = np.linspace(0.0, 300.0, 3001)
+    x = 10.0 + 10.0 * (1.0 - np.exp(-t / 1000.0))
+    far = distance_to_stationary(t, x, 0.01 * np.exp(-t / 1000.0), t_from=5.0)
+    assert far.rate < 0 and far.remaining == pytest.approx(20.0 - x[-1], rel=1e-3)
+    assert far.travel == pytest.approx(0.567, abs=0.005) and not far.credible
+    close = distance_to_stationary(t, 5.0 + 2.0 * np.exp(-0.01 * t),
+                                   -0.02 * np.exp(-0.01 * t), t_from=5.0)
+    assert close.credible

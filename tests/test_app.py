@@ -155,7 +155,11 @@ def test_closed_connections_log_nothing_and_other_errors_still_do(caplog):
         import sys
         other = sys.exc_info()
     handler_log = logging.getLogger("bokeh.server.protocol_handler")
-    with caplog.at_level(logging.WARNING):
+    # importing distributed (test_sweep's Dask test) sets the bokeh and tornado loggers to
+    # ERROR: set their levels here, so that what they drop is the filters' doing
+    with caplog.at_level(logging.WARNING), caplog.at_level(logging.WARNING, logger="bokeh"), \
+            caplog.at_level(logging.WARNING, logger="tornado"), \
+            caplog.at_level(logging.WARNING, logger="tornado.application"):
         logging.getLogger("bokeh.server.views.ws").warning(
             "Failed sending message as connection was closed")
         handler_log.error("error handling message", exc_info=bokeh_race)

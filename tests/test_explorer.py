@@ -609,7 +609,7 @@ def test_the_initial_relaxation_is_faded_and_the_pairs_du_sets_the_axis():
     """ΔU(ΔX): points before ``relaxation_time(Ca)`` go to the faded line, later ones to the
     pair's, which alone then scales the axis; the split follows a change of units, and a reset
     starts over. Its twin: a run that has not passed the relaxation still ranges on all of it."""
-    from pairflow.app.explorer.plots import relaxation_time
+    from pairflow.solver.analysis import relaxation_time
 
     assert relaxation_time(10.0) == 3.0 and relaxation_time(0.3) == pytest.approx(10.0)
     page = small_page()
@@ -729,6 +729,32 @@ NOW_JS = """() => {
   }
   return null;
 }"""
+
+
+def test_run_to_the_steady_state_stops_at_the_stationary_distance_past_t_end():
+    """"Run to the steady state" from the W = 20 pair at ΔX_init = 4 runs past 'Pause at t'
+    (10 τc) and pauses once the pair is within 0.01 R of its stable stationary ΔX, 2.502 ± 0.005
+    in our diagram, saying so. The twin: at W = 11, below the fold, the pair started at 4 drifts
+    towards the far branch and is still running after as many steps."""
+    def run_to_steady(fields, rounds):
+        page = new_page()
+        page.load_scene_json(Scene(**fields).to_json())
+        page.steady_button.clicks += 1
+        for _ in range(rounds):
+            page.worker.process(max_steps=20)
+            if not page.worker.running:
+                break
+        return page
+
+    pair = dict(kind="vesicle", Ca=10.0, N=64, tol=1e-3, dx0=4.0, t_end=10.0)
+    page = run_to_steady(dict(pair, W=20.0), 100)
+    sim = page.worker.sim
+    assert not page.worker.running and sim.state.t > 30.0
+    assert sim.delta_x() == pytest.approx(2.502, abs=0.015)
+    assert "steady at t = " in page.status.object and "stationary value 2.5" in page.status.object
+    far = run_to_steady(dict(pair, W=11.0), 15)
+    assert far.worker.running and far.worker.sim.state.t > 30.0
+    assert "to the steady state" in far.worker.state.message
 
 
 @pytest.mark.e2e

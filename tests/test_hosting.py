@@ -4,6 +4,7 @@ messages for values a widget or a file should never have sent."""
 from __future__ import annotations
 
 import json
+import logging
 import time
 import urllib.error
 import urllib.request
@@ -41,6 +42,32 @@ def test_a_chosen_or_empty_session_id_is_refused_and_the_page_loads(page):
         assert response is not None and response.status == 200
         wait_state(page, "s.series > 3", timeout=60_000)
         assert page.errors == []
+
+
+def http_get(url: str) -> tuple[int, str]:
+    """The status and body of a GET, an error status included."""
+    try:
+        with urllib.request.urlopen(url, timeout=30) as r:
+            return r.status, r.read().decode("utf-8", "replace")
+    except urllib.error.HTTPError as e:
+        return e.code, e.read().decode("utf-8", "replace")
+
+
+@pytest.mark.parametrize("sign", [True, False], ids=["signed", "unsigned"])
+def test_an_empty_session_id_is_refused_without_a_traceback(sign, caplog):
+    """``/?bokeh-session-id=`` is refused with a 403 that says why, signed or not (unsigned,
+    Bokeh raised "Session ID must not be empty" inside its handler: a 500 and a traceback in
+    the log), and the page still loads without an id."""
+    # the levels set: importing distributed (an earlier test's Dask) sets tornado's to ERROR+
+    with caplog.at_level(logging.WARNING), caplog.at_level(logging.WARNING, logger="tornado"), \
+            caplog.at_level(logging.WARNING, logger="tornado.application"), \
+            serve_explorer(sign_sessions=sign) as (base, host):
+        assert host.sign_sessions is sign
+        status, body = http_get(f"{base}/?bokeh-session-id=")
+        assert status == 403 and "empty bokeh-session-id" in body
+        assert http_get(f"{base}/")[0] == 200
+    tracebacks = [r.getMessage() for r in caplog.records if r.exc_info]
+    assert tracebacks == []
 
 
 def test_step_waits_for_the_slot_that_another_tab_holds(browser):

@@ -396,6 +396,65 @@ def test_stopping_the_session_stops_the_scan_and_delivers_nothing_more(static):
     assert not job.start(Scene(**SMALL), "relaxation", evaluator=FakeCurve)
 
 
+class Counter:
+    """Counts the calls of a method (monkeypatched on its class) and sets ``stop_at`` on the
+    ``at``-th one. After the stop, a call beyond ``limit`` raises: the computation ignored the
+    stop, and it ends here rather than run on for minutes in the test's background."""
+
+    def __init__(self, monkeypatch, cls, name: str, at: int, limit: int = 30):
+        self.calls, self.at, self.limit = 0, at, limit
+        self.stop_at: int | None = None
+        self.stopped = threading.Event()
+        real = getattr(cls, name)
+
+        def counted(obj, *args, **kw):
+            self.calls += 1
+            if self.calls == self.at:
+                self.stopped.set()  # the test thread stops the job now
+            if self.stop_at is not None and self.calls - self.stop_at > self.limit:
+                raise RuntimeError(f"{self.limit} calls of {name} after the stop")
+            return real(obj, *args, **kw)
+
+        monkeypatch.setattr(cls, name, counted)
+
+    @property
+    def after_stop(self) -> int:
+        assert self.stop_at is not None
+        return self.calls - self.stop_at
+
+
+@pytest.mark.parametrize("method", ["relaxation", "newton"])
+def test_a_lost_connection_stops_the_scan_inside_its_held_run(method, monkeypatch):
+    """The session's stop (a lost connection; the Cancel button the same) reaches into the held
+    run in progress: a held relaxation (tolerances it never meets, so that the run would go on
+    to its t_max, hundreds of steps) ends at the next time step, a held Newton solve at its next
+    iteration, and the thread ends and frees its slot at once. They used to go on to the end of
+    the run (minutes at N = 64) holding the slot, and only then see the stop."""
+    from pairflow.solver.simulation import Simulation
+    from pairflow.solver.steady import SteadyProblem
+
+    updates: list = []
+    slots = RunSlots(1)
+    job = ScanJob(updates.append, slots=slots, threaded=True)
+    if method == "relaxation":
+        count = Counter(monkeypatch, Simulation, "step", at=5)
+        kw = dict(xs=[6.0], atol=1e-14, t_max=1e4)
+        scene = Scene(**SMALL)
+    else:
+        # the preconditioner is built once per Newton iteration: the first held solve's first
+        # (after the seed run's relaxation)
+        count = Counter(monkeypatch, SteadyProblem, "preconditioner", at=1, limit=10)
+        kw = dict(dx_max=8.0)
+        scene = Scene(kind="drop", W=11.0, Ca=0.3, N=32, tol=1e-4, dx0=6.0)
+    assert job.start(scene, method, **kw)
+    assert count.stopped.wait(120), "the scan never reached its held run"
+    count.stop_at = count.calls
+    job.stop(timeout=10)
+    assert not job.alive and slots.running == 0
+    assert count.after_stop <= 1  # the step, or the iteration, under way when it was asked
+    assert updates == [] or updates[-1].state != ScanState.ERROR
+
+
 def test_page_stop_stops_the_phase_job_too(static):
     page = small_page()
     page.stop()

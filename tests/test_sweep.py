@@ -5,6 +5,10 @@ from __future__ import annotations
 
 import csv
 import json
+import signal
+import subprocess
+import sys
+import time
 
 import pytest
 
@@ -246,3 +250,70 @@ def test_newton_sweep_needs_two_finite_widths(capsys, tmp_path):
 
     assert main(["sweep", "--analysis", "newton", "--W", "6", "--out", str(tmp_path)]) == 2
     assert "needs two or more finite widths, got --W 6" in capsys.readouterr().err
+
+
+def test_sigterm_keeps_the_finished_tasks_and_the_rerun_resumes(tmp_path):
+    """``pairflow sweep`` as ``docker stop`` or ``timeout`` ends it, in a subprocess: SIGTERM
+    once the first of four serial free runs is stored exits 143 (it used to die of the signal,
+    status -15 here, with no word of what was kept), says what was kept and how to go on, keeps
+    the finished tasks, stores no half-done one (the one running stops within a step), writes
+    no table of a partial grid; the same command again computes only the rest."""
+    from pairflow.app.cli import main
+
+    out = tmp_path / "sweep"
+    argv = ["sweep", "--analysis", "free", "--kind", "drop", "--Ca", "0.3", "--W", "6,7,8,9",
+            "--dx0", "5", "--t-end", "15", "--N", "32", "--tol", "1e-3", "--scheduler",
+            "serial", "--quiet", "--out", str(out)]
+    proc = subprocess.Popen([sys.executable, "-m", "pairflow", *argv], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        while not list((out / "tasks").glob("*.json")):
+            assert proc.poll() is None and time.monotonic() < deadline, "no task finished"
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    assert proc.returncode == 143, err
+    kept = len(list((out / "tasks").glob("*.json")))
+    assert 1 <= kept < 4 and "Traceback" not in err
+    assert "interrupted (SIGTERM)" in err and f"{kept} finished tasks are kept" in err
+    assert "run the same command again" in err
+    assert not (out / "sweep.csv").exists()
+    assert main(argv) == 0
+    assert len(read(out / "sweep.csv")) == 4
+    done = [json.loads(p.read_text()) for p in (out / "tasks").glob("*.json")]
+    assert len(done) == 4 and all(d["result"]["t"] == pytest.approx(15) for d in done)
+
+
+def test_a_stop_inside_a_serial_task_stores_it_not_and_runs_nothing_more(tmp_path, monkeypatch):
+    """``should_stop`` given to the sweep (what the signals set): asked True in the second
+    task's run, that run ends at its next step (``Cancelled``: not stored, not failed), no later
+    task starts, the first task stays stored, no table is written; the next sweep reuses the
+    first and computes the other three."""
+    from pairflow.solver.simulation import Simulation
+
+    specs = tiny_specs()
+    runs: list[list] = []  # the steps of each free run, by run
+    real_step = Simulation.step
+
+    def step(self, max_dt=None):
+        if not runs or runs[-1][0] is not self:
+            runs.append([self])
+        runs[-1].append(1)
+        return real_step(self, max_dt)
+
+    monkeypatch.setattr(Simulation, "step", step)
+    stop_after = 3  # steps of the second run
+
+    def should_stop():
+        return len(runs) >= 2 and len(runs[1]) - 1 >= stop_after
+
+    out = sweep.sweep(specs, tmp_path, should_stop=should_stop)
+    assert out["interrupted"] and out["computed"] == 1 and out["kept"] == 1
+    assert not out["failures"] and not (tmp_path / "sweep.csv").exists()
+    assert len(runs) == 2 and len(runs[1]) - 1 == stop_after  # stopped inside the run
+    monkeypatch.setattr(Simulation, "step", real_step)
+    again = sweep.sweep(specs, tmp_path)
+    assert again["computed"] == 3 and not again["interrupted"] and not again["failures"]

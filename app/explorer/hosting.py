@@ -9,6 +9,9 @@ what they check is what a lab runs.
   itself (others get 403). It is on by default, with a key from ``$BOKEH_SECRET_KEY`` or, if that
   is unset, generated at start (sessions then do not outlive a restart, which they never do:
   a session lives in the server's memory). ``--no-sign-sessions`` is refused beyond loopback.
+- **Empty session ids.** ``/?bokeh-session-id=`` is refused with a 403 before Bokeh sees it
+  (:class:`_EmptySessionIdCheck`): unsigned, Bokeh raised on it inside its handler, a 500 with a
+  traceback in the log; signed, it was a 403 saying only "Invalid token".
 - **Message size.** A scene JSON is a few kB; contours make it at most about a MB. The websocket's
   message limit (:data:`MAX_MESSAGE_BYTES`) is above the page's upload limit
   (:data:`MAX_UPLOAD_BYTES`), which the page checks in the browser first, so that a large file
@@ -29,7 +32,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from tornado.web import RequestHandler
+from bokeh.server.auth_provider import AuthProvider
+from tornado.web import HTTPError, RequestHandler
 
 from .limits import MAX_TAB_NODES
 
@@ -121,6 +125,7 @@ class Hosting:
         if self.session_lifetime_ms is not None:
             kw.update(check_unused_sessions_milliseconds=max(self.session_lifetime_ms // 4, 100),
                       unused_session_lifetime_milliseconds=self.session_lifetime_ms)
+        kw["auth_provider"] = _EmptySessionIdCheck()
         if self.sign_sessions:
             kw.update(sign_sessions=True, secret_key=self.secret_key(),
                       generate_session_ids=True)
@@ -130,6 +135,35 @@ class Hosting:
         if self.use_xheaders:
             kw["use_xheaders"] = True
         return kw
+
+
+EMPTY_SESSION_ID = ("empty bokeh-session-id: open the page without one (a new session is made) "
+                    "or with the id of a session this server made")
+"""The 403's reason for ``?bokeh-session-id=``."""
+
+
+class _EmptySessionIdCheck(AuthProvider):
+    """No login (every request is Bokeh's ``"default_user"``, as without a provider); its one job
+    is to refuse an empty ``bokeh-session-id``. Bokeh and Panel ask the provider for the user
+    before they read the id, so this is the one hook that runs before Bokeh's
+    ``create_session_if_needed`` raises on it (``ProtocolError``: a 500 and a traceback when
+    sessions are unsigned). An ``HTTPError`` is answered and logged on one line, as Bokeh's own
+    403 for an id it did not sign is."""
+
+    @property
+    def get_user(self):
+        return _user
+
+    @property
+    def login_url(self) -> str:
+        # never used: get_user always gives a user or refuses; Bokeh requires one with get_user
+        return "/"
+
+
+def _user(handler: RequestHandler) -> str:
+    if handler.get_argument("bokeh-session-id", None) == "":
+        raise HTTPError(403, reason=EMPTY_SESSION_ID)
+    return "default_user"
 
 
 class _Favicon(RequestHandler):

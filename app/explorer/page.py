@@ -17,6 +17,7 @@ from collections.abc import Mapping
 import numpy as np
 import panel as pn
 
+from pairflow.solver.analysis import relaxation_time
 from pairflow.solver.greens import is_unbounded
 from pairflow.solver.paper import paper_reference
 from pairflow.solver.scene import Scene, SceneError, parse_json
@@ -28,7 +29,7 @@ from .hosting import release_memory
 from .links import apply_link, search_of
 from .model import ACCURACY, ExplorerModel
 from .phase import PhaseView
-from .plots import ExplorerPlots, relaxation_time
+from .plots import ExplorerPlots
 from .slots import SLOTS, RunSlots, TabSlot
 from .status import RunStatus
 from .tour import TOUR, figure_path
@@ -197,6 +198,11 @@ class ExplorerPage:
                                     description="Run to 'Pause at t' at full speed: a frame a "
                                     "second, streamlines when it arrives")
         self.fast_button.on_click(lambda e: self.worker.fast_forward())
+        self.steady_button = W.Button(label="▶▶ Run to the steady state", width=200,
+                                      description="Fast-forward, past 'Pause at t', until the "
+                                      "pair is within 0.01 R of the stable stationary ΔX it "
+                                      "approaches (estimated from ΔU against ΔX)")
+        self.steady_button.on_click(lambda e: self.worker.run_to_steady())
         self.csv_download = W.FileDownload(callback=self._csv, filename="pairflow-delta-x.csv",
                                            label="ΔX(t) history (CSV)", color="light")
         self.json_download = W.FileDownload(callback=self._json, filename="pairflow-scene.json",
@@ -260,6 +266,7 @@ class ExplorerPage:
             w["preset"], w["kind"], w["unbounded"], w["W"], w["Ca"], w["dx0"], w["nu"],
             w["n_particles"], w["shape"],
             pn.pane.HTML("<b>Accuracy</b>"), w["accuracy"], w["t_end"], self.fast_button,
+            self.steady_button,
             w["speed"],
             pn.pane.HTML("<b>Units</b>"), w["units"],
             pn.pane.HTML("<b>Export</b>"), self.csv_download, self.json_download,

@@ -366,8 +366,8 @@ class PhaseView:
 
     def stop(self, timeout: float = 0.5) -> None:
         """End a running scan (session destroyed). Called on the server's event loop: it waits
-        briefly, not for the current held-pair run (seconds at N = 64), which the thread
-        finishes on its own, delivering nothing."""
+        briefly; the scan ends within a time step or a Newton iteration (``ScanJob.cancel``),
+        delivering nothing, and frees its slot."""
         self.job.stop(timeout)
 
     def _scan_update(self, u: ScanUpdate) -> None:

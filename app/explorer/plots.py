@@ -56,19 +56,7 @@ class Scales:
         return {k: (np.asarray(v, dtype=float) * f.get(k, 1.0)).tolist() for k, v in data.items()}
 
 
-RELAXATION_SPANS = 3.0
-"""The initial shape relaxation lasts about this many max(τc, τc/Ca) (``relaxation_time``); the
-ΔU(ΔX) plot draws it faded and scales its axis to the pair's own ΔU after it. Measured (draft
-accuracy, tol 1e-3): the default scene (vesicles, W = 15.25, Ca = 10) swings to |ΔU| = 0.75 and
-stays within the pair's 0.024 from t = 3; vesicles at W = 6, Ca = 1 from 0.05 to 0.005 by t = 1
-(the rule: 3); drops at W = 6, Ca = 0.3 from 0.055 to 0.0036 by t = 8 (the rule: 10)."""
 _PHASES = ("du_relax", "du_pair")  # ΔU before and after relaxation_time (NaN in the other)
-
-
-def relaxation_time(Ca: float) -> float:
-    """How long (τc) the initial shapes relax at capillary number ``Ca``: a few τc when the flow
-    deforms them faster than the membrane restores them (Ca ≥ 1), a few τc/Ca otherwise."""
-    return RELAXATION_SPANS * max(1.0, 1.0 / Ca)
 
 
 def _empty_series() -> dict:

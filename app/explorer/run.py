@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from pairflow.solver.analysis import Approach, distance_to_stationary, relaxation_time
 from pairflow.solver.simulation import History, Simulation, SimulationStopped
 
 from .status import RunStatus
@@ -75,6 +76,13 @@ class Rates:
             return float("nan"), float("nan")
         (w0, n0, t0), (w1, n1, t1) = recent[0], recent[-1]
         return (n1 - n0) / (w1 - w0), (t1 - t0) / (w1 - w0)
+
+
+STEADY_TOL = 0.01
+"""R: "Run to the steady state" stops within this of the stable stationary ΔX it approaches
+(the diagram's error bars are 0.005-0.02 R at draft accuracy)."""
+STEADY_MAX_T = 30_000.0
+"""τc: where it gives up (the paper's longest transient, W = 13's long branch, is 25 000 τc)."""
 
 
 class RunState:
@@ -157,6 +165,33 @@ class RunState:
         self.reached_end = True
         self.end_note = f"reached t_end = {self.scene.t_end:g} τc; Run continues past it"
         return True
+
+    def approach(self) -> Approach:
+        """Where the pair is heading (:func:`~solver.analysis.distance_to_stationary`, fitted
+        after the initial shape relaxation)."""
+        assert self.sim is not None
+        h = self.sim.history
+        return distance_to_stationary(h.column("t"), h.column("delta_x"), h.column("delta_u"),
+                                      relaxation_time(self.scene.Ca))
+
+    def steady_check(self) -> tuple[bool, str]:
+        """Whether a run to the steady state is over (within ``STEADY_TOL`` of a stable
+        stationary ΔX, or at ``STEADY_MAX_T``), and what to say of where it is."""
+        assert self.sim is not None
+        a = self.approach()
+        x, t = self.sim.delta_x(), self.sim.state.t
+        if a.settled(STEADY_TOL):
+            return True, (f"steady at t = {t:.5g} τc: ΔX = {x:.5g} R, {abs(a.remaining):.1g} R "
+                          f"from its stationary value {x + a.remaining:.5g} (approached at "
+                          f"{-a.rate:.2g}/τc)")
+        if t >= STEADY_MAX_T:
+            return True, (f"not steady by t = {STEADY_MAX_T:g} τc (ΔX = {x:.5g} R): no stable "
+                          "stationary ΔX within reach; Run continues")
+        if a.credible:
+            return False, (f"heading for ΔX ≈ {x + a.remaining:.4g} R, {abs(a.remaining):.2g} R "
+                           "to go")
+        u = self.sim.history.rows[-1][2]
+        return False, (f"no stationary ΔX in sight yet (ΔX = {x:.4g} R, ΔU = {u:.2g} R/τc)")
 
     def pace_wait(self, speed: float) -> float:
         """Seconds to wait so that the run keeps to ``speed`` τc per wall second (0: step now;

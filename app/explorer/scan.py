@@ -98,13 +98,15 @@ class ScanJob:
         return True
 
     def cancel(self) -> None:
-        """Ask the scan to end after its current held-pair run (scan_width's ``should_stop``)."""
+        """Ask the scan to end: its ``should_stop`` reaches the time steps of a held run and the
+        iterations of a Newton solve (``solver.cancel``), so it ends within one of them, a
+        fraction of a second, with what it has."""
         self._cancel.set()
 
     def stop(self, timeout: float = 10.0) -> None:
         """Cancel, wait up to ``timeout`` s for the thread, and deliver nothing more (the
-        session is gone). A thread still in its last held-pair run ends after it, giving its
-        slot back then."""
+        session is gone). The thread ends within a time step or a Newton iteration; one still
+        in it after ``timeout`` gives its slot back as it ends."""
         with self._lock:
             self._closed = True
         self._box.close()

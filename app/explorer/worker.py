@@ -94,6 +94,7 @@ class Worker:
         self._refresh_field = False
         self._speed = speed
         self._fast = False  # fast-forwarding to the scene's t_end
+        self._steady = False  # ... or, with _fast, to the steady state
         self.state = RunState(scene)
 
     # ---- what the page reads -----------------------------------------------------------------
@@ -133,13 +134,19 @@ class Worker:
         return self
 
     def run(self) -> None:
-        self._command(_want_run=True, _fast=False)
+        self._command(_want_run=True, _fast=False, _steady=False)
 
     def fast_forward(self) -> None:
         """Run to the scene's t_end at full speed, whatever the playback speed: a frame every
         ``FAST_FORWARD_INTERVAL`` without streamlines, then pause there with the fine field.
         Past t_end (or with no end ahead) it is a plain Run."""
-        self._command(_want_run=True, _fast=True)
+        self._command(_want_run=True, _fast=True, _steady=False)
+
+    def run_to_steady(self) -> None:
+        """Fast-forward, as :meth:`fast_forward` but past t_end, until the pair is within
+        ``run.STEADY_TOL`` of the stable stationary ΔX it approaches
+        (:meth:`RunState.steady_check`, checked every frame), or to ``run.STEADY_MAX_T``."""
+        self._command(_want_run=True, _fast=True, _steady=True)
 
     @property
     def fast_forwarding(self) -> bool:
@@ -147,7 +154,7 @@ class Worker:
 
     def pause(self) -> None:
         """Stop stepping; the streamlines are redrawn on the fine grid."""
-        self._command(_want_run=False, _fast=False, _refresh_field=True)
+        self._command(_want_run=False, _fast=False, _steady=False, _refresh_field=True)
 
     def step(self, n: int = 1) -> None:
         """Pause, then take ``n`` steps."""
@@ -161,7 +168,7 @@ class Worker:
     def reset(self, scene) -> None:
         """Start over from ``scene`` (validated :class:`solver.scene.Scene`), keeping run/pause
         (a fast-forward becomes a plain run)."""
-        self._command(_pending_scene=scene, _fast=False)
+        self._command(_pending_scene=scene, _fast=False, _steady=False)
 
     def set_field(self, mode: str | None) -> None:
         """Which streamlines to compute (one of ``streamlines.MODES``), None for none."""
@@ -272,16 +279,29 @@ class Worker:
             if not self._take_slot(""):
                 return
             st.begin_running()
-            if self._fast and st.reached_end:  # nothing ahead to skip to: a plain Run
+            if self._fast and not self._steady and st.reached_end:  # nothing ahead: a Run
                 with self._cond:
                     self._fast = False
             if self._fast:
-                st.set_status(RunStatus.RUNNING, f"fast-forward to t = {st.scene.t_end:g} τc: "
-                              f"a frame every {FAST_FORWARD_INTERVAL:g} s, no streamlines")
+                if self._steady:
+                    st.reached_end = True  # t_end neither bounds nor pauses this run
+                    st.set_status(RunStatus.RUNNING, "to the steady state: "
+                                  f"{st.steady_check()[1]}; a frame every "
+                                  f"{FAST_FORWARD_INTERVAL:g} s, no streamlines")
+                else:
+                    st.set_status(RunStatus.RUNNING, f"fast-forward to t = {st.scene.t_end:g} "
+                                  f"τc: a frame every {FAST_FORWARD_INTERVAL:g} s, no "
+                                  "streamlines")
                 self._run_for(FAST_FORWARD_INTERVAL, max_steps, fast=True)
+                if self._steady and self._want_run and st.sim.stopped is None:
+                    done, note = st.steady_check()
+                    if done:
+                        with self._cond:
+                            self._want_run = False
+                        st.end_note = note
                 if not self._want_run:  # arrived (or paused): the fine field of where it is
                     with self._cond:
-                        self._fast = False
+                        self._fast = self._steady = False
                     st.field_dirty = True
             else:
                 # the event loop draws every session's frames: all running tabs together get
