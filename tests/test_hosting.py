@@ -77,8 +77,10 @@ def test_step_waits_for_the_slot_that_another_tab_holds(browser):
             ctx = browser.new_context(viewport={"width": 1400, "height": 900})
             tabs.append((ctx, ctx.new_page()))
         a, b = tabs[0][1], tabs[1][1]
-        a.goto(f"{base}/")
-        wait_state(a, "s.series > 3", timeout=60_000)  # A runs in the only slot
+        # A runs in the only slot, and far past the default 120 τc: reaching its end would
+        # pause it and free the slot under B's waiting Step (it did on a loaded machine)
+        a.goto(f"{base}/?t_end=100000")
+        wait_state(a, "s.series > 3", timeout=60_000)
         b.goto(f"{base}/")
         b.get_by_text("number 1 in line").first.wait_for(timeout=30_000)  # B's autorun waits
         click(b, "Pause")
