@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 
 from pairflow.solver import fold_line as FL
@@ -76,3 +77,39 @@ def test_bad_input_names_the_value(anchor):
         FL.held_at(anchor, x, math.inf, CA)
     with pytest.raises(ValueError, match=r"Ca = -1"):
         FL.held_at(anchor, x, W, -1.0)
+
+
+def test_the_fold_line_passes_a_turn_in_ca_on_a_synthetic_cusp(monkeypatch):
+    """ΔU = u³ − c·u + (W − 10), u = ΔX − 5, c = ln Ca, has two folds for c > 0,
+    u = ±√(c/3) at W = 10 + 2u³, which meet at a cusp at c = 0: along the fold line
+    c = 3u² turns. Followed from the fold at c = 0.3 towards smaller Ca, the line passes the
+    turn (reported once, where u changes sign), comes back up in Ca on the other fold, and every
+    point is on the exact line. The twin: a fold solve at fixed c = −0.1, the natural
+    continuation in Ca past the cusp, finds none."""
+    from types import SimpleNamespace
+
+    far = [Curve.circle(1.0, 16, center=(x, 0.0)) for x in (10.0, -10.0)]
+    anchor = SimpleNamespace(problem=SimpleNamespace(V=1.0), state=SimpleNamespace(curves=far),
+                             delta_x=5.0, W=10.0, Ca=1.0)
+
+    def cusp(a, delta_x, W, Ca, h=steady.PAIR_DX):
+        u, c = delta_x - 5.0, math.log(Ca)
+        G = [u ** 3 - c * u + (W - 10.0), 3.0 * u * u - c]
+        return FL.Conditions(np.array(G), 6.0 * u, a)
+
+    monkeypatch.setattr(FL, "conditions", cusp)
+    u0 = math.sqrt(0.1)
+    start = FL.FoldLinePoint(math.exp(0.3), 10.0 + 2 * u0 ** 3, 5.0 + u0, 6.0 * u0,
+                             np.zeros(2), [], anchor)
+    line = FL.follow_fold_line(start, -1.0, math.exp(-1.0), math.exp(0.45), W_min=5.0,
+                               W_max=15.0)
+    u = np.array([p.delta_x - 5.0 for p in line.points])
+    c = np.array([math.log(p.Ca) for p in line.points])
+    W = np.array([p.W for p in line.points])
+    assert len(line.turns) == 1 and "left Ca" in line.stopped
+    k = line.turns[0]
+    assert u[k - 1] * u[k + 1] < 0 or abs(u[k]) < 0.05  # the turn where the folds meet
+    assert u[0] > 0 and u[-1] < 0 and c[-1] > 0.4 and c.min() < 0.05  # measured 0.0102
+    assert np.abs(c - 3 * u ** 2).max() < 1e-6 and np.abs(W - 10.0 - 2 * u ** 3).max() < 1e-6
+    with pytest.raises(RuntimeError, match="no fold near"):
+        FL.fold_at(anchor, 5.0, 10.0, math.exp(-0.1))
