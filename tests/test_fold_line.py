@@ -111,5 +111,5 @@ def test_the_fold_line_passes_a_turn_in_ca_on_a_synthetic_cusp(monkeypatch):
     assert u[k - 1] * u[k + 1] < 0 or abs(u[k]) < 0.05  # the turn where the folds meet
     assert u[0] > 0 and u[-1] < 0 and c[-1] > 0.4 and c.min() < 0.05  # measured 0.0102
     assert np.abs(c - 3 * u ** 2).max() < 1e-6 and np.abs(W - 10.0 - 2 * u ** 3).max() < 1e-6
-    with pytest.raises(RuntimeError, match="no fold near"):
-        FL.fold_at(anchor, 5.0, 10.0, math.exp(-0.1))
+    with pytest.raises(RuntimeError, match="no fold near"):  # from u = 0 J is singular
+        FL.fold_at(anchor, 5.3, 10.0, math.exp(-0.1))
