@@ -784,6 +784,26 @@ def test_fast_forward_in_the_page_lands_where_a_headless_run_does(page):
         assert page.errors == []
 
 
+@pytest.mark.e2e
+def test_run_to_the_steady_state_in_the_page(page):
+    """In chromium: a link opens the W = 20 pair from ΔX_init = 4 with 'Pause at t' = 10 τc;
+    "Run to the steady state" goes past it and pauses at the stationary ΔX, 2.50, saying so."""
+    from explorer_browser import pause, serve_explorer, wait_state
+
+    from pairflow.app.explorer.links import search_of
+
+    scene = Scene(kind="vesicle", W=20.0, Ca=10.0, dx0=4.0, N=64, tol=1e-3, t_end=10.0)
+    with serve_explorer() as (base, _):
+        page.goto(f"{base}/{search_of(scene)}")
+        wait_state(page, "s.series > 1", timeout=60_000)
+        pause(page)
+        page.locator("button", has_text="Run to the steady state").first.click()
+        page.get_by_text("steady at t =").first.wait_for(timeout=120_000)
+        t, dx = page.evaluate(NOW_JS)
+        assert t > 30.0 and dx == pytest.approx(2.502, abs=0.015)
+        assert page.errors == []
+
+
 def test_compared_runs_draw_over_the_figures_within_the_cap_and_clear():
     """A preset's runs step in their own workers and stream their ΔX(t) over the page's ΔX(t),
     ΔU(ΔX) and (when it appears) log-time figures, taking turns on the tab's one slot (the tab
