@@ -39,7 +39,7 @@ TOUR: tuple[TourStep, ...] = (
         "At W = 3 the particles nearly fill the channel, and they pair at a larger distance, "
         "about 5 R. The approach is slow: the walls screen the interaction.",
         dict(_PAIR, W=3.0, dx0=3.9, t_end=400.0),
-        figure="du_dx_W18_W3.png", paper="the paper, Figs. 8, 10: ΔX_f ≈ 5"),
+        figure="dx_t_W3.png", paper="the paper, Fig. 8: ΔX_f ≈ 5"),
     TourStep(
         "3. Two stable branches and an unstable one",
         "At W = 13 two starts on either side of the unstable distance (8.03 in our diagram) end "
