@@ -162,11 +162,17 @@ def test_closed_connections_log_nothing_and_other_errors_still_do(caplog):
             caplog.at_level(logging.WARNING, logger="tornado.application"):
         logging.getLogger("bokeh.server.views.ws").warning(
             "Failed sending message as connection was closed")
+        logging.getLogger("panel.io.document").warning(
+            "Failed sending message as connection was closed")
+        logging.getLogger("panel.io.document").warning(
+            "Failed sending message due to following error: a real one")
         handler_log.error("error handling message", exc_info=bokeh_race)
         handler_log.error("error handling message", exc_info=other)
         logging.getLogger("tornado.application").error("Uncaught exception GET /ws",
                                                        exc_info=bokeh_race)
         logging.getLogger("bokeh.server.views.ws").warning("something else")
     messages = [(r.name, r.getMessage(), bool(r.exc_info)) for r in caplog.records]
-    assert messages == [("bokeh.server.protocol_handler", "error handling message", True),
+    assert messages == [("panel.io.document",
+                         "Failed sending message due to following error: a real one", False),
+                        ("bokeh.server.protocol_handler", "error handling message", True),
                         ("bokeh.server.views.ws", "something else", False)]

@@ -217,7 +217,10 @@ def quiet_closed_connections(asyncio_loop) -> None:
     received from it after it closed). Tornado's unawaited write of a closed socket ends as
     "Task exception was never retrieved" with two tracebacks; every other exception goes to the
     loop's default handler as before."""
-    logging.getLogger("bokeh.server.views.ws").addFilter(_ClosedConnectionFilter())
+    # Bokeh's websocket handler, and Panel's (from 1.9.5 it awaits its own writes and logs each
+    # that fails: 25 442 lines in a 5-minute, 30-tab load run with Panel 1.9.6)
+    for name in ("bokeh.server.views.ws", "panel.io.document"):
+        logging.getLogger(name).addFilter(_ClosedConnectionFilter())
     for name in ("bokeh.server.protocol_handler", "tornado.application"):  # message, close
         logging.getLogger(name).addFilter(_DetachedConnectionFilter())
 
