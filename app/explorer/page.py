@@ -22,7 +22,6 @@ from pairflow.solver.greens import is_unbounded
 from pairflow.solver.paper import paper_reference
 from pairflow.solver.scene import Scene, SceneError, parse_json
 
-from .building import BUILDS
 from .compare import COMPARE_PRESETS, Comparison
 from .connection import session_connected, watch_connection
 from .frames import Frame
@@ -115,13 +114,13 @@ class ExplorerPage:
         if self.doc is None or not self._parts:
             self._start_worker()
             return
-        BUILDS.add(self.doc, lambda: self._add_part(0))
+        self._add_part(0)
 
     def _add_part(self, i: int) -> None:
-        """Add the main column's part ``i``, then queue the next (:data:`.building.BUILDS`: one
-        part at a time for the whole server), and start the worker after the last: one callback
-        that built the whole page stalled the loop (``/liveness``, other tabs' frames) for
-        0.6-0.9 s per new tab under load; each part is about a tenth of it."""
+        """Add the main column's part ``i``, then the next in a later tick of the event loop,
+        and start the worker after the last: one callback that built the whole page stalled
+        the loop (``/liveness``, other tabs' frames) for 0.6-0.9 s per new tab under load; each
+        part is about a tenth of it."""
         from panel.io.state import set_curdoc
 
         doc = self.doc
@@ -130,7 +129,7 @@ class ExplorerPage:
         with set_curdoc(doc), pn.io.hold(doc):
             self._main.append(self._parts[i])
         if i + 1 < len(self._parts):
-            BUILDS.add(doc, lambda: self._add_part(i + 1))
+            doc.add_next_tick_callback(lambda: self._add_part(i + 1))
         else:
             self._start_worker()
 
@@ -157,8 +156,6 @@ class ExplorerPage:
         gone), and have the session's memory given back to the system."""
         if self.periodic is not None:
             self.periodic.stop()
-        if self.doc is not None:
-            BUILDS.discard(self.doc)
         self.worker.stop()
         self.compare.clear()
         self.phase.stop()
