@@ -761,7 +761,7 @@ def test_run_to_the_steady_state_stops_at_the_stationary_distance_past_t_end():
 def test_fast_forward_in_the_page_lands_where_a_headless_run_does(page):
     """A link opens the W = 6 pair with 'Pause at t' = 300 τc; Fast-forward lands there (the
     page's ΔX equal to a headless run's to 1e-6) and then draws the streamlines."""
-    from explorer_browser import STATE_JS, pause, serve_explorer, wait_state
+    from explorer_browser import STATE_JS, serve_explorer, wait_state
 
     from pairflow.app.explorer.links import search_of
     from pairflow.app.explorer.model import ACCURACY, presets
@@ -771,12 +771,8 @@ def test_fast_forward_in_the_page_lands_where_a_headless_run_does(page):
     sim = Simulation(scene)
     assert sim.advance(300.0)
     with serve_explorer() as (base, _):
-        page.goto(f"{base}/{search_of(scene)}")
-        wait_state(page, "s.series > 1", timeout=60_000)
-        pause(page)
-        page.locator("button", has_text="Fast-forward").first.click()
-        page.get_by_text("reached t_end = 300 τc").first.wait_for(timeout=180_000)
-        t, dx = page.evaluate(NOW_JS)
+        t, dx = open_paused_then(page, f"{base}/{search_of(scene)}", "Fast-forward",
+                                 "reached t_end = 300 τc", 180_000)
         assert t == pytest.approx(300.0, abs=1e-9)
         assert dx == pytest.approx(sim.delta_x(), abs=1e-6)
         wait_state(page, "s.lines > 10", timeout=60_000)  # the field of where it arrived
@@ -784,22 +780,31 @@ def test_fast_forward_in_the_page_lands_where_a_headless_run_does(page):
         assert page.errors == []
 
 
+def open_paused_then(page, url: str, button: str, arrived: str, timeout: int):
+    """Open ``url``, pause its run once it has points, click ``button`` and wait for the status
+    text ``arrived``; -> the page's (t, ΔX) then."""
+    from explorer_browser import pause, wait_state
+
+    page.goto(url)
+    wait_state(page, "s.series > 1", timeout=60_000)
+    pause(page)
+    page.locator("button", has_text=button).first.click()
+    page.get_by_text(arrived).first.wait_for(timeout=timeout)
+    return page.evaluate(NOW_JS)
+
+
 @pytest.mark.e2e
 def test_run_to_the_steady_state_in_the_page(page):
     """In chromium: a link opens the W = 20 pair from ΔX_init = 4 with 'Pause at t' = 10 τc;
     "Run to the steady state" goes past it and pauses at the stationary ΔX, 2.50, saying so."""
-    from explorer_browser import pause, serve_explorer, wait_state
+    from explorer_browser import serve_explorer
 
     from pairflow.app.explorer.links import search_of
 
     scene = Scene(kind="vesicle", W=20.0, Ca=10.0, dx0=4.0, N=64, tol=1e-3, t_end=10.0)
     with serve_explorer() as (base, _):
-        page.goto(f"{base}/{search_of(scene)}")
-        wait_state(page, "s.series > 1", timeout=60_000)
-        pause(page)
-        page.locator("button", has_text="Run to the steady state").first.click()
-        page.get_by_text("steady at t =").first.wait_for(timeout=120_000)
-        t, dx = page.evaluate(NOW_JS)
+        t, dx = open_paused_then(page, f"{base}/{search_of(scene)}", "Run to the steady state",
+                                 "steady at t =", 120_000)
         assert t > 30.0 and dx == pytest.approx(2.502, abs=0.015)
         assert page.errors == []
 
