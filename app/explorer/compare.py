@@ -13,6 +13,7 @@ W = 20 (Fig. 3), and ellipses against parachutes at W = 15.25 and 3 (Figs. 15 (b
 """
 from __future__ import annotations
 
+import functools
 import html
 import json
 from collections.abc import Callable
@@ -36,12 +37,17 @@ COLOURS = ("#e07b00", "#2a9d3a", "#b03a2e")
 _PAIR = dict(kind="vesicle", Ca=10.0, nu=0.65, N=64, tol=1e-3)
 
 
-def _parachute(W: float) -> dict:
-    """Scene fields that start a pair at ``W`` from the lone vesicle's steady shape (shipped in
-    ``static/parachutes.json`` by ``benchmarks/parachutes.py``: Ca = 10, ν = 0.65, N = 64)."""
+@functools.cache
+def _parachutes() -> dict[float, list]:
+    """The shipped lone-vesicle steady contours by W (``static/parachutes.json``, written by
+    ``benchmarks/parachutes.py``: Ca = 10, ν = 0.65, N = 64)."""
     shapes = json.loads((STATIC_DIR / "parachutes.json").read_text())["shapes"]
-    shape = next(s for s in shapes if s["W"] == W)
-    return dict(shape="contour", contours=[shape["contour"]], label="parachutes")
+    return {s["W"]: s["contour"] for s in shapes}
+
+
+def _parachute(W: float) -> dict:
+    """Scene fields that start a pair at ``W`` from the lone vesicle's steady shape."""
+    return dict(shape="contour", contours=[_parachutes()[W]], label="parachutes")
 
 
 COMPARE_PRESETS: dict[str, list[dict]] = {

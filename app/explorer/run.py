@@ -80,7 +80,7 @@ class Rates:
 
 STEADY_TOL = 0.01
 """R: "Run to the steady state" stops within this of the stable stationary ΔX it approaches
-(the diagram's error bars are 0.005-0.02 R at draft accuracy)."""
+(the shipped Ca = 10 diagram's error bars: 0.005 R at W = 20 to 0.095 R at W = 3)."""
 STEADY_MAX_T = 30_000.0
 """τc: where it gives up (the paper's longest transient, W = 13's long branch, is 25 000 τc)."""
 
@@ -170,8 +170,11 @@ class RunState:
         """Where the pair is heading (:func:`~solver.analysis.distance_to_stationary`, fitted
         after the initial shape relaxation)."""
         assert self.sim is not None
-        h = self.sim.history
-        return distance_to_stationary(h.column("t"), h.column("delta_x"), h.column("delta_u"),
+        cols = History.COLUMNS
+        # one conversion of up to HISTORY_CAP rows, not one per column: this runs every frame
+        rows = np.array(self.sim.history.rows, dtype=float)
+        return distance_to_stationary(*(rows[:, cols.index(k)] for k in ("t", "delta_x",
+                                                                         "delta_u")),
                                       relaxation_time(self.scene.Ca))
 
     def steady_check(self) -> tuple[bool, str]:

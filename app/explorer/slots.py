@@ -151,10 +151,6 @@ class TabSlot:
         if self._holder is None and not self._turns:
             self.host.release(self)
 
-    def position(self, owner) -> int | None:
-        """Where the tab is in the host's line (None once it holds its slot)."""
-        return self.host.position(self)
-
     def between_turns(self, owner) -> bool:
         """True while ``owner`` waits for its turn and the tab holds its host slot: the tab's
         runs are running, in turns, not queued."""
@@ -165,16 +161,9 @@ class TabSlot:
         return self.host.queue_message(self)
 
     @property
-    def limit(self) -> int:
-        return self.host.limit
-
-    @property
     def running(self) -> int:
+        """Runs holding a host slot (the worker's frame interval grows with it)."""
         return self.host.running
-
-    @property
-    def waiting(self) -> int:
-        return self.host.waiting
 
 
 Slots = RunSlots | TabSlot

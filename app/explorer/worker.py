@@ -95,6 +95,7 @@ class Worker:
         self._speed = speed
         self._fast = False  # fast-forwarding to the scene's t_end
         self._steady = False  # ... or, with _fast, to the steady state
+        self._steady_note = "starting"  # where it is heading, as the last check said
         self.state = RunState(scene)
 
     # ---- what the page reads -----------------------------------------------------------------
@@ -146,7 +147,7 @@ class Worker:
         """Fast-forward, as :meth:`fast_forward` but past t_end, until the pair is within
         ``run.STEADY_TOL`` of the stable stationary ΔX it approaches
         (:meth:`RunState.steady_check`, checked every frame), or to ``run.STEADY_MAX_T``."""
-        self._command(_want_run=True, _fast=True, _steady=True)
+        self._command(_want_run=True, _fast=True, _steady=True, _steady_note="starting")
 
     @property
     def fast_forwarding(self) -> bool:
@@ -286,7 +287,7 @@ class Worker:
                 if self._steady:
                     st.reached_end = True  # t_end neither bounds nor pauses this run
                     st.set_status(RunStatus.RUNNING, "to the steady state: "
-                                  f"{st.steady_check()[1]}; a frame every "
+                                  f"{self._steady_note}; a frame every "
                                   f"{FAST_FORWARD_INTERVAL:g} s, no streamlines")
                 else:
                     st.set_status(RunStatus.RUNNING, f"fast-forward to t = {st.scene.t_end:g} "
@@ -294,11 +295,11 @@ class Worker:
                                   "streamlines")
                 self._run_for(FAST_FORWARD_INTERVAL, max_steps, fast=True)
                 if self._steady and self._want_run and st.sim.stopped is None:
-                    done, note = st.steady_check()
+                    done, self._steady_note = st.steady_check()  # once per slice
                     if done:
                         with self._cond:
                             self._want_run = False
-                        st.end_note = note
+                        st.end_note = self._steady_note
                 if not self._want_run:  # arrived (or paused): the fine field of where it is
                     with self._cond:
                         self._fast = self._steady = False
