@@ -548,9 +548,10 @@ def test_two_sessions_run_independently_and_closing_one_frees_its_worker(explore
     pause(pages[0][1])
     n0 = series_after_pause(pages[0][1])
     n1 = pages[1][1].evaluate(STATE_JS)["series"]
-    time.sleep(1.5)
+    # the running page's next frame may wait behind the event loop on a loaded machine: wait for
+    # it (a fixed 1.5 s failed once in CI), then check the paused page got nothing meanwhile
+    wait_state(pages[1][1], f"s.series > {n1}", timeout=30_000)
     assert pages[0][1].evaluate(STATE_JS)["series"] == n0
-    assert pages[1][1].evaluate(STATE_JS)["series"] > n1
     pages[1][0].close()
     deadline = time.monotonic() + 20
     while time.monotonic() < deadline and len(live_workers()) > before + 1:
