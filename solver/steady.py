@@ -54,6 +54,7 @@ import numpy as np
 import scipy.linalg
 
 from . import membrane, potentials
+from .blas import one_blas_thread
 from .cancel import ShouldStop, check
 from .curve import Curve, differentiation_matrix
 from .flow import poiseuille
@@ -486,17 +487,13 @@ class SteadyProblem:
         return out
 
     def _jv(self, y: np.ndarray, F: np.ndarray, P: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """``J v``: central differences along v's positions, ``P`` (exact there) for the
-        rest."""
+        """``J v``: central differences along v's positions (``directional``), ``P`` (exact
+        there) for the rest."""
         e = self._shape_columns()
         ve = np.zeros_like(v)
         ve[e] = v[e]
         out = P @ (v - ve)
-        ne = float(np.abs(ve).max())
-        if ne > 0.0:
-            h = FD_STEP / ne
-            out += (self.residual(y + h * ve) - self.residual(y - h * ve)) / (2.0 * h)
-        return out
+        return out + directional(self.residual, y, ve) if ve.any() else out
 
     def _state(self, y, history, converged, its) -> SteadyState:
         L = self.layout
@@ -508,6 +505,14 @@ class SteadyProblem:
                            np.array([y[L.pi(p)] for p in range(L.n)]),
                            np.array([y[L.mu(p)] for p in range(L.n) if L.mu(p) is not None]),
                            its, self.evaluations)
+
+
+def directional(residual, y: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """The derivative of ``residual`` at ``y`` along ``d`` (≠ 0) by central differences, the
+    step ``FD_STEP`` over ``d``'s largest component. (One-sided differences, one residual
+    instead of two, made the continuation's correctors fail: docs/steady.md, "Newton–Krylov".)"""
+    h = FD_STEP / float(np.abs(d).max())
+    return (residual(y + h * d) - residual(y - h * d)) / (2.0 * h)
 
 
 def newton(system, y: np.ndarray, tol: float, max_iter: int, jacobian: str = "krylov",
@@ -522,6 +527,14 @@ def newton(system, y: np.ndarray, tol: float, max_iter: int, jacobian: str = "kr
     ``solver.cancel.Cancelled``): a solve takes seconds, an iteration a fraction of one."""
     if jacobian not in ("krylov", "dense"):
         raise ValueError(f"jacobian={jacobian!r}: expected 'krylov' or 'dense'")
+    # one BLAS thread, as the time step has (solver/blas.py): a diagram's two solver processes
+    # on 2 cores with two OpenBLAS threads each made a held solve's LU of 390 unknowns 30×
+    # slower (60 ms against 2 ms) and the whole solve 4.6× slower
+    with one_blas_thread():
+        return _newton(system, y, tol, max_iter, jacobian, should_stop)
+
+
+def _newton(system, y, tol, max_iter, jacobian, should_stop):
     F, parts = system.residual(y, with_parts=True)
     history = [float(np.abs(F).max())]
     its: list[int] = []
@@ -542,12 +555,16 @@ def newton(system, y: np.ndarray, tol: float, max_iter: int, jacobian: str = "kr
         step = 1.0
         for _ in range(12):
             y_new = y + step * dy
-            try:
-                F_new, parts_new = system.residual(y_new, with_parts=True)
-            except (ValueError, RuntimeError):  # no longer a simple curve, or not redistributable
-                step *= 0.5
-                continue
-            if np.linalg.norm(F_new) < (1.0 - 1e-4 * step) * np.linalg.norm(F):
+            # a wild step (GMRES on a near-singular system) can overflow: its residual is not
+            # finite, so not smaller, and the step is halved like any other that fails
+            with np.errstate(over="ignore", invalid="ignore"):
+                try:
+                    F_new, parts_new = system.residual(y_new, with_parts=True)
+                except (ValueError, RuntimeError):  # no longer a simple curve, or not
+                    step *= 0.5                     # redistributable
+                    continue
+                better = np.linalg.norm(F_new) < (1.0 - 1e-4 * step) * np.linalg.norm(F)
+            if better:
                 break
             step *= 0.5
         else:
@@ -766,7 +783,8 @@ def shape_spectrum(problem: SteadyProblem, state: SteadyState) -> tuple[np.ndarr
         if q is not None:
             Bp = Bp - np.outer(q, q @ Bp)
         B[rows, L.x(p)] = Bp
-    lam, vec = scipy.linalg.eig(J, B)
+    with one_blas_thread():  # as ``newton``: a diagram's solver processes share 2 cores
+        lam, vec = scipy.linalg.eig(J, B)
     finite = np.isfinite(lam) & (np.abs(lam) < 1e8)
     lam, vec = lam[finite], vec[:, finite]
     order = np.argsort(-lam.real)
@@ -793,12 +811,24 @@ def pair_rate(problem: SteadyProblem, state: SteadyState, h: float = PAIR_DX,
     return (du[0] - du[1]) / (2.0 * h)
 
 
+GRID_WEIGHT = 0.5
+"""An eigenvector with more than this fraction of its weight above ``RESOLVED_MODES``·N is a
+grid mode of the discretisation, not a shape mode (``_grid_weight``)."""
+
+
+def shape_modes(problem: SteadyProblem, state: SteadyState,
+                count: int = 6) -> tuple[np.ndarray, np.ndarray]:
+    """The ``count`` leading resolved shape eigenvalues of ``shape_spectrum`` and those of the
+    grid modes left out (both largest real part first)."""
+    lam, weight = shape_spectrum(problem, state)
+    grid = weight > GRID_WEIGHT
+    return lam[~grid][:count], lam[grid]
+
+
 def eigenvalues(problem: SteadyProblem, state: SteadyState, count: int = 6) -> Spectrum:
     """The stability of the stationary ``state`` (``Spectrum``): the resolved shape modes of
-    ``shape_spectrum`` and, for a pair, the pair mode's rate from two held solves at
+    ``shape_modes`` and, for a pair, the pair mode's rate from two held solves at
     ΔX ± ``PAIR_DX``."""
-    lam, weight = shape_spectrum(problem, state)
-    grid = weight > 0.5
+    shapes, grid = shape_modes(problem, state, count)
     rate = pair_rate(problem, state) if problem.layout.n == 2 else math.nan
-    return Spectrum(lam[~grid][:count], rate, int(grid.sum()),
-                    float(lam[grid].real.max()) if grid.any() else -math.inf)
+    return Spectrum(shapes, rate, len(grid), float(grid.real.max()) if len(grid) else -math.inf)

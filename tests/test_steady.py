@@ -174,3 +174,45 @@ def test_a_vesicle_in_weak_flow_relaxes_and_its_rates_converge_in_N():
         rates.append(decaying[:2])
     assert np.allclose(rates[0], rates[1], atol=1e-4)
     assert rates[0][0] < -1.0  # it does relax, on ~τc
+
+
+class _Linear:
+    """A linear system for ``steady.newton`` that records the BLAS threads each residual sees."""
+
+    def __init__(self):
+        self.A = np.diag([2.0, 3.0, 4.0]) + 0.1
+        self.b = np.ones(3)
+        self.threads: list[set[int]] = []
+
+    def residual(self, y, with_parts=False):
+        from pairflow.solver import blas
+
+        self.threads.append({c.get_num_threads() for c in blas.blas_controller().lib_controllers
+                             if c.user_api == "blas"})
+        F = self.A @ y - self.b
+        return (F, None) if with_parts else F
+
+    def jacobian(self, y, F, parts):
+        return self.A
+
+
+def test_newton_solves_on_one_blas_thread():
+    """As the time step does (solver/blas.py): a diagram's two solver processes on 2 cores, with
+    two OpenBLAS threads each, made every held solve's LU ~30× slower. Every residual of a
+    Newton solve sees one BLAS thread, with two set outside it; the twin, the same residual
+    called outside the solve, sees the two."""
+    from pairflow.solver import blas
+
+    system = _Linear()
+    blas._release_blas_control()
+    limiter = blas.blas_controller().limit(limits=2, user_api="blas")
+    try:
+        y, history, converged, _ = steady.newton(system, np.zeros(3), 1e-12, 5, "dense")
+        system.residual(y)
+    finally:
+        blas._release_blas_control()
+        limiter.restore_original_limits()
+    assert converged and np.allclose(system.A @ y, system.b)
+    inside, outside = system.threads[:-1], system.threads[-1]
+    assert inside and all(t == {1} for t in inside)
+    assert outside == {2}
