@@ -137,18 +137,14 @@ class ArclengthSystem:
         return B
 
     def _jv(self, z: np.ndarray, G: np.ndarray, P: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """Central differences along v's position and W parts (as ``SteadyProblem._jv``),
-        ``P`` (exact there) for the rest."""
+        """Central differences along v's position and W parts (``steady.directional``, as
+        ``SteadyProblem._jv``), ``P`` (exact there) for the rest."""
         nl = np.zeros_like(v)
         e = self.base._shape_columns()
         nl[e] = v[e]
         nl[-1] = v[-1]
         out = P @ (v - nl)
-        scale = float(np.abs(nl).max())
-        if scale > 0.0:
-            h = steady.FD_STEP / scale
-            out += (self.residual(z + h * nl) - self.residual(z - h * nl)) / (2.0 * h)
-        return out
+        return out + steady.directional(self.residual, z, nl) if nl.any() else out
 
     def jacobian(self, z, F, parts):  # pragma: no cover - the corrector is Krylov only
         raise NotImplementedError("the arclength corrector uses the Krylov solver")
@@ -186,24 +182,30 @@ def _correct(point: BranchPoint, tangent, ds: float):
 
 def solve_at_width(point: BranchPoint, tangent, W: float, tol: float = 1e-8,
                    max_tries: int = 6) -> BranchPoint | None:
-    """The branch's point at exactly width ``W``: correctors from ``point`` along ``tangent``
-    with the step length found by the secant method until the corrected width is ``W`` to
-    ``tol`` (the correctors' residual of 1e-9 leaves W uncertain at ~1e-9). (A solve at fixed
-    W instead, ΔX free, crawled: the pair mode is soft.)"""
-    ds = (W - point.W) / tangent[0]
-    tries = []
+    """The branch's point at exactly width ``W``: a corrector from ``point`` along ``tangent``
+    with the step that reaches ``W`` on the tangent, then, until the corrected width is ``W`` to
+    ``tol`` (the correctors' residual of 1e-9 leaves W uncertain at ~1e-9), correctors from the
+    last try along the secant through the last two. The first misses ``W`` by the branch's bend
+    over the step; each next one starts that much closer, along a direction closer to the local
+    tangent. (Tries all from ``point``, with the step found by the secant method, each took a
+    whole corrector; the secant from ``point`` to the last try, 5.4 correctors a width in the
+    W = 6 seed's part, converged only linearly. A corrector on the
+    hyperplane W = const, ΔX free, crawled: the pair mode is soft, the system near-singular,
+    and GMRES took hundreds of iterations: docs/steady.md, "Continuation".)"""
+    base, t = point, tangent
     for _ in range(max_tries):
-        new, _ = _correct(point, tangent, ds)
+        if abs(t[0]) < 1e-12:
+            return None
+        new, _ = _correct(base, t, (W - base.W) / t[0])
         if new is None:
             return None
         if abs(new.W - W) <= tol:
             return new
-        tries.append((ds, new.W))
-        if len(tries) >= 2:
-            (d0, w0), (d1, w1) = tries[-2], tries[-1]
-            ds = d1 + (W - w1) * (d1 - d0) / (w1 - w0)
-        else:
-            ds += (W - new.W) / tangent[0]
+        d = (new.W - base.W, new.delta_x - base.delta_x)
+        n = math.hypot(*d)
+        if n > 1e-7:  # two tries closer than that: their secant is round-off; keep the last
+            t = (d[0] / n, d[1] / n)
+        base = new
     return None
 
 
@@ -336,9 +338,12 @@ class FoldPoint:
     delta_x_error: float = math.nan
 
 
-def _pass(start: BranchPoint, tangent, step: float, past: int, max_steps: int):
+def _pass(start: BranchPoint, tangent, step: float, past: int, max_steps: int, sign: float):
     """Correctors from ``start`` with arclength steps ``step`` until ``past`` points beyond the
-    extreme of W (or ``max_steps``): the points, and whether W turned."""
+    extreme of ``sign``·W (or ``max_steps``): the points, and whether W turned. The sign names
+    the turn sought: in an S-shaped wiggle a maximum and a minimum of W lie a few steps apart,
+    and the farthest |W − W_start| of a pass can be either; a pass that first goes over the
+    other turn goes on to this one."""
     pts, p = [start], start
     for _ in range(max_steps):
         new, _ = _correct(p, tangent, step)
@@ -349,38 +354,29 @@ def _pass(start: BranchPoint, tangent, step: float, past: int, max_steps: int):
         tangent = (t[0] / n, t[1] / n)
         pts.append(new)
         p = new
-        far = np.abs(np.array([q.W for q in pts]) - pts[0].W)
-        if len(pts) - 1 - int(np.argmax(far)) >= past:
+        far = sign * (np.array([q.W for q in pts]) - pts[0].W)
+        k = int(np.argmax(far))
+        if k > 0 and len(pts) - 1 - k >= past:  # k = 0: W went the other way first
             return pts, True
     return pts, False
 
 
-def refine_fold(branch: FollowedBranch, fold: int, step: float = FOLD_STEP) -> FoldPoint | None:
-    """The turning point of ``branch`` near its point ``fold`` (an index of ``branch.folds``):
-    a pass with an eighth of the coarse step brackets the extreme of W, a second one through it
-    with arclength steps of ``step``, and W(ΔX) is fitted by least squares on the 13 points
-    around it (the quadratic's vertex; W_error its difference from the cubic's turning point).
-    None if W does not turn (a wiggle of the coarse steps, not a fold)."""
-    a, b = branch.points[fold - 1], branch.points[fold]
-    dW, dX = b.W - a.W, b.delta_x - a.delta_x
-    norm = math.hypot(dW, dX)
-    coarse, turned = _pass(a, (dW / norm, dX / norm), norm / 8.0, 3, 24)
-    if not turned:
-        return None
-    k = int(np.argmax(np.abs(np.array([q.W for q in coarse]) - coarse[0].W)))
-    s0 = coarse[max(0, k - 2)]
-    s1 = coarse[max(0, k - 2) + 1]
-    t = (s1.W - s0.W, s1.delta_x - s0.delta_x)
-    n = math.hypot(*t)
-    pts, turned = _pass(s0, (t[0] / n, t[1] / n), step, 6, 200)
-    if not turned:
-        return None
+COARSE_FOLD_ERROR = 1e-5
+"""``refine_fold`` keeps the fit of its coarse pass, without the dense one, when the quadratic's
+and the cubic's turning points there agree to this in W (ten times below issue 14's |ΔW| ≤ 1e-4);
+the dense pass near contact cost ~1 s a corrector and 97 s of the Ca = 10 diagram."""
+
+
+def _fit_turn(pts: list[BranchPoint], half: int, sign: float) -> FoldPoint | None:
+    """W(ΔX) fitted by least squares on the ≤ 2·``half`` + 1 points of ``pts`` around its
+    extreme of ``sign``·W: the quadratic's vertex, with the change to the cubic's turning point
+    as the error; None with fewer than 5 points there or the extreme within 2 of the start."""
     Ws = np.array([q.W for q in pts])
     Xs = np.array([q.delta_x for q in pts])
-    k = int(np.argmax(np.abs(Ws - Ws[0])))
-    if k < 3:
+    k = int(np.argmax(sign * (Ws - Ws[0])))
+    sel = slice(max(0, k - half), k + half + 1)
+    if k < 2 or len(Ws[sel]) < 5:
         return None
-    sel = slice(max(0, k - 6), k + 7)
     x0 = Xs[k]
     c2 = np.polyfit(Xs[sel] - x0, Ws[sel], 2)
     c3 = np.polyfit(Xs[sel] - x0, Ws[sel], 3)
@@ -392,3 +388,30 @@ def refine_fold(branch: FollowedBranch, fold: int, step: float = FOLD_STEP) -> F
     x3 = float(roots[np.argmin(np.abs(roots - xv))]) if len(roots) else xv
     W3 = float(np.polyval(c3, x3))
     return FoldPoint(Wv, float(x0 + xv), abs(W3 - Wv), pts, abs(x3 - xv))
+
+
+def refine_fold(branch: FollowedBranch, fold: int, step: float = FOLD_STEP) -> FoldPoint | None:
+    """The turning point of ``branch`` near its point ``fold`` (an index of ``branch.folds``):
+    a pass with an eighth of the coarse step brackets the extreme of W; unless its points fit
+    to ``COARSE_FOLD_ERROR`` (``_fit_turn``), a second one through it with arclength steps of
+    ``step``, and the fit on the 13 points around the extreme. None if W does not turn (a wiggle
+    of the coarse steps, not a fold)."""
+    a, b = branch.points[fold - 1], branch.points[fold]
+    dW, dX = b.W - a.W, b.delta_x - a.delta_x
+    norm = math.hypot(dW, dX)
+    sign = 1.0 if dW > 0 else -1.0  # the turn after a rise in W is a maximum
+    coarse, turned = _pass(a, (dW / norm, dX / norm), norm / 8.0, 3, 24, sign)
+    if not turned:
+        return None
+    rough = _fit_turn(coarse, 3, sign)
+    if rough is not None and rough.W_error <= COARSE_FOLD_ERROR:
+        return rough
+    k = int(np.argmax(sign * (np.array([q.W for q in coarse]) - coarse[0].W)))
+    s0 = coarse[max(0, k - 2)]
+    s1 = coarse[max(0, k - 2) + 1]
+    t = (s1.W - s0.W, s1.delta_x - s0.delta_x)
+    n = math.hypot(*t)
+    pts, turned = _pass(s0, (t[0] / n, t[1] / n), step, 6, 200, sign)
+    if not turned:
+        return None
+    return _fit_turn(pts, 6, sign)

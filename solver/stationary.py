@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -17,7 +18,14 @@ from .cancel import Cancelled, check
 from .intersections import curves_cross
 from .scene import Scene
 from .simulation import Simulation
-from .steady import RESIDUAL_TOL, SteadyProblem, SteadyState, problem_about, stationary_point
+from .steady import (
+    RESIDUAL_TOL,
+    SteadyProblem,
+    SteadyState,
+    problem_about,
+    shape_modes,
+    stationary_point,
+)
 from .steady import pair_rate as steady_pair_rate
 
 SEED_RELAX = 5.0
@@ -298,6 +306,10 @@ def _pack(q: C.BranchPoint) -> dict:
             "perimeter": list(q.problem.perimeter0)}
 
 
+SAME_FOLD_W = 1e-4
+SAME_FOLD_DX = 0.05
+"""Two refined turns of one branch within these (R) of each other are one fold: the two turns
+of the S-shaped wiggle near W = 3.6 at Ca = 10 (0.006 apart in W) both refined to the first."""
 DOUBLE_ZERO_STEP = 0.3
 """Largest Newton step (R) of the double-zero fallback for a fold ``refine_fold`` missed."""
 
@@ -324,7 +336,8 @@ def _double_zero(point: C.BranchPoint) -> C.FoldPoint | None:
 def seeded_branches(kind: str, W: float, Ca: float, N: int, widths, *, dx_min: float,
                     dx_max: float, dx_start: float | None = None, directions=(-1.0, 1.0),
                     scene: dict | None = None, keep_states: bool = False,
-                    label: str | None = None, should_stop=None) -> dict:
+                    label: str | None = None, spectra: bool = True,
+                    should_stop=None) -> dict:
     """The stationary pairs at width ``W`` (``seed_width``), each branch through them followed
     in every direction of ``directions`` across [min(widths), max(widths)] (``follow_seeds``),
     its exact point at each of ``widths`` with the pair rate dΔU/dΔX (``pair_rate``) and every
@@ -332,7 +345,9 @@ def seeded_branches(kind: str, W: float, Ca: float, N: int, widths, *, dx_min: f
     per branch, each with ``order``, its index along the branch), ``folds`` (with ``after``,
     the order of the last point before the turn), ``branches`` (paths and why each stopped),
     the seed scan and the wall time; ``keep_states`` keeps each point's contours and tensions
-    (``state``). A pair rate that fails is recorded as NaN (the point stays, unlabelled).
+    (``state``); ``spectra``: each point also gets its leading resolved shape eigenvalues
+    (``shape``: ``[re, im]`` pairs, ``steady.shape_modes``) and how many grid modes were left
+    out. A pair rate that fails is recorded as NaN (the point stays, unlabelled).
     ``should_stop()`` reaches the seed scan (``seed_width``); True raises
     ``solver.cancel.Cancelled`` after it (the continuation is not interrupted)."""
     import resource
@@ -350,7 +365,9 @@ def seeded_branches(kind: str, W: float, Ca: float, N: int, widths, *, dx_min: f
     for d in directions:
         found, _ = follow_seeds(seeds, [d] * len(seeds), widths, widths[0], widths[-1])
         branches += found
-    points, folds, notes = [], [], []
+    points: list[dict] = []
+    folds: list[dict[str, Any]] = []
+    notes: list[str] = []
     for b, br in enumerate(branches):
         for k, (_, w, q) in enumerate(br.crossings):
             try:
@@ -362,6 +379,13 @@ def seeded_branches(kind: str, W: float, Ca: float, N: int, widths, *, dx_min: f
                  "stable": stability(rate), "residual": q.state.residual,
                  "resolution": resolution(q.problem, rate),
                  "branch": f"{name}:{b}", "order": k}
+            if spectra:
+                try:
+                    shapes, grid = shape_modes(q.problem, q.state)
+                    p["shape"] = [[float(z.real), float(z.imag)] for z in shapes]
+                    p["shape_unresolved"] = len(grid)
+                except (RuntimeError, ValueError, np.linalg.LinAlgError) as e:
+                    notes.append(f"shape modes at W = {w:g}, ΔX = {q.delta_x:.4f}: {e}")
             if keep_states:
                 p["state"] = _pack(q)
             points.append(p)
@@ -376,6 +400,15 @@ def seeded_branches(kind: str, W: float, Ca: float, N: int, widths, *, dx_min: f
                     continue
                 notes.append(f"{name}:{b}: the turn at W = {br.points[k].W:.4f} was not "
                              "bracketed by refine_fold's passes; solved as a double zero of ΔU")
+            same = next((g for g in folds if g["branch"] == f"{name}:{b}"
+                         and abs(g["W"] - f.W) < SAME_FOLD_W
+                         and abs(g["delta_x"] - f.delta_x) < SAME_FOLD_DX), None)
+            if same is not None:
+                notes.append(f"{name}:{b}: the turn at W = {br.points[k].W:.4f} refined to the "
+                             f"fold already found at W = {same['W']:.5f}, ΔX = "
+                             f"{same['delta_x']:.4f}: kept once (a second turn of an S-shaped "
+                             "wiggle there is not resolved)")
+                continue
             after = max((j for j, (i, _, _) in enumerate(br.crossings) if i < k), default=-1)
             folds.append({"W": f.W, "W_error": f.W_error, "delta_x": f.delta_x,
                           "delta_x_error": f.delta_x_error, "branch": f"{name}:{b}",
@@ -436,7 +469,8 @@ def diagram(parts: list[dict], kind: str, Ca: float, wall_time_s: float = 0.0,
                 zeros.setdefault(p["W"], []).append(
                     Zero(p["delta_x"], err, p["stable"], p["pair_rate"]))
                 rates.append({"W": p["W"], "delta_x": p["delta_x"], "pair_rate": p["pair_rate"],
-                              "branch": current.id})
+                              "branch": current.id,
+                              **({"shape": p["shape"]} if "shape" in p else {})})
     for b in branches:
         b.points.sort()
     folds: list[Fold] = []

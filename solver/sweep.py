@@ -128,7 +128,9 @@ def newton_specs(base: dict, kinds, Cas, Ws, dx_max: float | None = None) -> lis
     followed up in W), the widest (followed down) and, with more than two widths, the one
     nearest their geometric mean (followed both ways: a branch that exists only inside the range
     at one end, as the W ≥ 4 branch at Ca = 10, is seeded there). Each seed scans ΔX from
-    ``branches.SCAN_DX_MIN`` to ``dx_max`` (default max(10, 2.4 W))."""
+    ``branches.SCAN_DX_MIN`` to ``dx_max`` (default max(10, 2.4 W)); every point gets its
+    shape eigenvalues (``spectra``: in the task's key, so a stored task without them is not
+    reused)."""
     from .branches import SCAN_DX_MIN
     from .scene import Scene
 
@@ -149,7 +151,7 @@ def newton_specs(base: dict, kinds, Cas, Ws, dx_max: float | None = None) -> lis
                 scene = Scene.from_dict({**base, "kind": kind, "Ca": Ca, "W": W, "dx0": start})
                 specs.append({"task": "steady", "scene": scene.to_dict(), "widths": Ws,
                               "seed": {"dx_min": SCAN_DX_MIN, "dx_max": top, "dx_start": start,
-                                       "directions": list(directions)}})
+                                       "directions": list(directions), "spectra": True}})
     return specs
 
 

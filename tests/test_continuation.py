@@ -106,3 +106,34 @@ def test_a_growing_antisymmetric_mode_grows_in_the_unconstrained_stepper():
     grown = max(abs(c.centroid[1]) for c in run.state.curves)
     assert grown > 1e-4  # from 1e-6
     assert 2.0 < math.log(grown / 1e-6) / 2.0 < 6.0
+
+
+def test_the_fold_passes_take_the_turn_they_are_asked_for_on_an_s_shaped_wiggle(monkeypatch):
+    """Near W = 3.6 at Ca = 10 the followed branch wiggles: a maximum of W and a minimum just
+    below it, a few coarse steps apart, each a fold of its own. Here the branch is
+    W(ΔX) = x³/3 − x²/2 (a maximum at x = 0, W = 0; a minimum at x = 1, W = −1/6), its
+    correctors stand-ins stepping x by 0.1 from x = −0.3. A pass asked for the minimum (the turn
+    after a fall in W) runs past the maximum to 3 points beyond the minimum and fits it; the
+    twin, asked for the maximum, stops 3 points after the maximum. (With the farthest
+    |W − W_start| as the extreme, the rule before, a pass from there stopped after the maximum
+    whichever turn it was for, and the diagram refined both folds of the wiggle to the
+    maximum.)"""
+    from types import SimpleNamespace
+
+    def point(x):
+        return SimpleNamespace(W=x**3 / 3 - x**2 / 2, delta_x=x)
+
+    monkeypatch.setattr(C, "_correct", lambda p, t, ds: (point(round(p.delta_x + 0.1, 10)), 2))
+    start = point(-0.3)
+    down, turned_down = C._pass(start, (0.0, 1.0), 0.1, 3, 40, -1.0)
+    up, turned_up = C._pass(start, (0.0, 1.0), 0.1, 3, 40, +1.0)
+    assert turned_down and turned_up
+    assert down[-1].delta_x == pytest.approx(1.3) and up[-1].delta_x == pytest.approx(0.3)
+    bottom, top = C._fit_turn(down, 3, -1.0), C._fit_turn(up, 3, +1.0)
+    assert bottom is not None and top is not None
+    print(f"minimum {bottom.W:.5f} at {bottom.delta_x:.3f} (± {bottom.W_error:.1e}); "
+          f"maximum {top.W:.5f} at {top.delta_x:.3f} (± {top.W_error:.1e})")
+    # a quadratic fitted to a cubic: within its own error estimate of the true turns
+    assert abs(bottom.W + 1.0 / 6.0) <= 2 * bottom.W_error + 1e-9
+    assert abs(bottom.delta_x - 1.0) < 0.05
+    assert abs(top.W) <= 2 * top.W_error + 1e-9 and abs(top.delta_x) < 0.05

@@ -10,6 +10,7 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
 
 from pairflow.solver import sweep
@@ -232,6 +233,14 @@ def test_newton_sweep_solves_the_diagram_directly(capsys, tmp_path):
     assert dg.eigenvalues
     for e in dg.eigenvalues:
         assert (e["pair_rate"] < 0) == dg.branches[e["branch"]].stable
+        # the shape modes at fixed ΔX, resolved ones found: complex ones in conjugate pairs (a
+        # real linearisation), and decaying ones among them. (Not all decay: at W = 11 the
+        # close pair's leading one, +0.014 ± 0.020i /τc at N = 32 and 64, is a lateral
+        # oscillation of the centred pair; docs/steady.md, "Stability")
+        lam = np.array([complex(re, im) for re, im in e["shape"]])
+        assert len(lam) >= 3 and (lam.real < 0).any(), e
+        for z in lam[:-1]:  # the last may be half of a pair cut off by the count
+            assert abs(z.imag) < 1e-12 or np.abs(lam - z.conjugate()).min() < 1e-8, e
     rows = read(tmp_path / "sweep.csv")
     assert any(r["row"] == "fold" and abs(float(r["W"]) - f.W) < 1e-9 for r in rows)
     # both seeds whose branches pass the fold give it (from W = 11, refine_fold's passes do not
