@@ -11,8 +11,10 @@ Parts, all timed:
   fold refined; ``wall_time_s`` is this part's wall time;
 - ``relaxation``: the held-relaxation diagram of the same widths on the same 2 cores
   (``phase_diagram.run_part``), ``relaxation_wall_time_s``, and the two compared point by point;
-- ``convergence``: the points at W = 3, 13 and 20 again at N = 96 (the error bar of ΔX*);
-- ``spectra``: the resolved shape eigenvalues at those points.
+- ``convergence``: the points at W = 3, 13 and 20 again at N = 96 (the error bar of ΔX*),
+  ``checks_wall_s``;
+- ``spectra``: the resolved shape eigenvalues at every point (``steady.shape_modes``),
+  ``spectra_wall_s``.
 
 Writes ``benchmarks/results/steady.json``.
 """
@@ -55,7 +57,9 @@ def _end(name: str) -> dict:
     every fold refined (``stationary.seeded_branches``, run in its own process)."""
     spec = dict(ENDS[name])
     W = spec.pop("W")
-    part = SD.seeded_branches(KIND, W, CA, N, WIDTHS, keep_states=True, label=name, **spec)
+    # the shape spectra are their own timed part here (``spectra_wall_s``), not the diagram's
+    part = SD.seeded_branches(KIND, W, CA, N, WIDTHS, keep_states=True, label=name,
+                              spectra=False, **spec)
     for b in part["branches"]:
         print(f"{b['id']}: {len(b['path'])} points, folds {b['folds']}, {b['stopped']}",
               flush=True)
@@ -85,11 +89,10 @@ def _spectrum(p: dict) -> dict:
     t0 = time.perf_counter()
     pr = _held_problem(p, N)
     st = pr.solve()
-    lam, weight = steady.shape_spectrum(pr, st)
-    resolved = lam[weight <= 0.5]
+    shapes, grid = steady.shape_modes(pr, st)
     return {"W": p["W"], "delta_x": p["delta_x"],
-            "eigenvalues": [[float(z.real), float(z.imag)] for z in resolved[:6]],
-            "unresolved": int((weight > 0.5).sum()), "wall_s": time.perf_counter() - t0}
+            "eigenvalues": [[float(z.real), float(z.imag)] for z in shapes],
+            "unresolved": len(grid), "wall_s": time.perf_counter() - t0}
 
 
 FOLD_LINES = {
@@ -439,10 +442,12 @@ def main(argv=None):
     t1 = time.perf_counter()
     with mp.get_context("fork").Pool(args.workers) as pool:
         conv = pool.map(_convergence, checks)
-        spectra = pool.map(_spectrum, checks)
+        out["checks_wall_s"] = time.perf_counter() - t1
+        t1 = time.perf_counter()
+        spectra = pool.map(_spectrum, points)
     out["convergence"] = conv
     out["spectra"] = spectra
-    out["checks_wall_s"] = time.perf_counter() - t1
+    out["spectra_wall_s"] = time.perf_counter() - t1
     errs = {(c["W"], round(c["N64"], 6)): abs(c["difference"]) for c in conv}
     for p in out["points"]:
         p["error"] = errs.get((p["W"], round(p["delta_x"], 6)))

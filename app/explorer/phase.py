@@ -55,8 +55,8 @@ FOLD_COLOUR = "#f2b705"
 CURRENT_COLOUR = "#e7298a"
 TOOLS = "pan,wheel_zoom,box_zoom,reset,save"
 RECOMPUTE_METHOD = "newton"
-""""Recompute this W" solves the steady equations at the width (``scan.SCANS``): seconds, where
-relaxing held pairs takes minutes."""
+""""Recompute this W" solves the steady equations at the width (``scan.SCANS``): 10–15 s at
+Ca = 10, N = 64 (README), where relaxing held pairs takes ~40 s of one core per width."""
 
 
 def _minutes(seconds: float) -> str:
