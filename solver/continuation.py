@@ -364,7 +364,8 @@ def _pass(start: BranchPoint, tangent, step: float, past: int, max_steps: int, s
 COARSE_FOLD_ERROR = 1e-5
 """``refine_fold`` keeps the fit of its coarse pass, without the dense one, when the quadratic's
 and the cubic's turning points there agree to this in W (ten times below issue 14's |ΔW| ≤ 1e-4);
-the dense pass near contact cost ~1 s a corrector and 97 s of the Ca = 10 diagram."""
+near contact a corrector costs ~1 s, and the dense passes took 97 s of the W = 2 seed's part of
+the Ca = 10 diagram (profiled)."""
 
 
 def _fit_turn(pts: list[BranchPoint], half: int, sign: float) -> FoldPoint | None:

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
@@ -306,10 +305,6 @@ def _pack(q: C.BranchPoint) -> dict:
             "perimeter": list(q.problem.perimeter0)}
 
 
-SAME_FOLD_W = 1e-4
-SAME_FOLD_DX = 0.05
-"""Two refined turns of one branch within these (R) of each other are one fold: the two turns
-of the S-shaped wiggle near W = 3.6 at Ca = 10 (0.006 apart in W) both refined to the first."""
 DOUBLE_ZERO_STEP = 0.3
 """Largest Newton step (R) of the double-zero fallback for a fold ``refine_fold`` missed."""
 
@@ -366,7 +361,7 @@ def seeded_branches(kind: str, W: float, Ca: float, N: int, widths, *, dx_min: f
         found, _ = follow_seeds(seeds, [d] * len(seeds), widths, widths[0], widths[-1])
         branches += found
     points: list[dict] = []
-    folds: list[dict[str, Any]] = []
+    folds: list[dict] = []
     notes: list[str] = []
     for b, br in enumerate(branches):
         for k, (_, w, q) in enumerate(br.crossings):
@@ -400,15 +395,6 @@ def seeded_branches(kind: str, W: float, Ca: float, N: int, widths, *, dx_min: f
                     continue
                 notes.append(f"{name}:{b}: the turn at W = {br.points[k].W:.4f} was not "
                              "bracketed by refine_fold's passes; solved as a double zero of ΔU")
-            same = next((g for g in folds if g["branch"] == f"{name}:{b}"
-                         and abs(g["W"] - f.W) < SAME_FOLD_W
-                         and abs(g["delta_x"] - f.delta_x) < SAME_FOLD_DX), None)
-            if same is not None:
-                notes.append(f"{name}:{b}: the turn at W = {br.points[k].W:.4f} refined to the "
-                             f"fold already found at W = {same['W']:.5f}, ΔX = "
-                             f"{same['delta_x']:.4f}: kept once (a second turn of an S-shaped "
-                             "wiggle there is not resolved)")
-                continue
             after = max((j for j, (i, _, _) in enumerate(br.crossings) if i < k), default=-1)
             folds.append({"W": f.W, "W_error": f.W_error, "delta_x": f.delta_x,
                           "delta_x_error": f.delta_x_error, "branch": f"{name}:{b}",
