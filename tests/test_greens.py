@@ -330,3 +330,28 @@ def test_blocks_that_fill_the_channel_and_the_switch_off():
             pairs = np.zeros_like(fast)
             kernels.channel_matrix(tx, sx, W, *ck.args, regular, pairs)
             assert np.abs(fast - pairs).max() < bound * max(1.0, np.abs(pairs).max())
+
+
+def test_each_kernel_compiles_one_signature_whatever_the_arrays_it_is_given():
+    """Python calls of the kernels pass writable C-contiguous arrays and every default
+    (``kernels._one_signature``): a step of a pair between walls (read-only Curve nodes, scratch
+    arrays, omitted defaults) and calls with read-only and strided points compile one signature
+    per kernel. The twin: the jitted original given a read-only array compiles a second."""
+    from pairflow.solver.greens import kernels
+    from pairflow.solver.scene import Scene
+    from pairflow.solver.simulation import Simulation
+
+    sim = Simulation(Scene(W=6.0, N=32, dx0=5.0, tol=1e-3))
+    assert sim.step()
+    pts = np.random.default_rng(3).uniform(-1.0, 1.0, (20, 2))
+    frozen = pts.copy()
+    frozen.flags.writeable = False
+    strided = np.repeat(pts, 2, axis=0)[::2]
+    for t, s in [(pts, pts), (frozen, frozen), (strided, frozen), (pts, strided)]:
+        out = np.empty(len(t))
+        kernels.min_distance(t, s, out)
+    for name in kernels._PUBLIC:
+        assert len(getattr(kernels, name)._jit.signatures) <= 1, name
+    assert len(kernels.min_distance._jit.signatures) == 1
+    kernels.min_distance._jit(frozen, frozen, np.empty(len(frozen)))
+    assert len(kernels.min_distance._jit.signatures) == 2

@@ -863,3 +863,48 @@ def channel_matrix_fast(tx, sx, W, xa, xb, values, x0, y0, hx, hy, p, regular_on
         _matrix_fast(tx, sx, W, xa, xb, values, x0, y0, hx, hy, 8, regular_only, out)
     else:
         _matrix_fast(tx, sx, W, xa, xb, values, x0, y0, hx, hy, p, regular_only, out)
+
+
+# ---- one compiled signature per kernel -----------------------------------------------------------
+# Numba compiles a kernel once per argument signature, and an array's write flag is part of it:
+# a Curve's nodes are read-only, a scratch array is not, and an omitted default is a type of its
+# own. Called with every mix, the kernels compiled 50 signatures in the test suite where 23 do,
+# each of the large ones seconds of compile time on first use (in the explorer too). Python calls
+# therefore go through ``_one_signature``; jitted code calls the private ``_jit`` originals.
+
+_PUBLIC = ("free_pairs", "channel_pairs", "free_sum", "channel_sum", "free_matrix",
+           "channel_matrix", "channel_matrix_fast", "free_self_matrix", "min_distance",
+           "smooth_sum_grid")
+
+
+def _one_signature(kernel):
+    """``kernel`` called with every array argument C-contiguous and writable (a read-only or
+    strided one is copied: O(N) against the kernel's O(MN) work) and every default passed, so
+    that each call has the same Numba signature. The jitted original stays as ``_jit``."""
+    import functools
+    import inspect
+
+    params = list(inspect.signature(kernel.py_func).parameters.values())
+    names = [p.name for p in params]
+    defaults = tuple(p.default for p in params)
+
+    def canonical(a):
+        if type(a) is np.ndarray and not (a.flags.writeable and a.flags.c_contiguous):
+            return np.array(a, order="C")
+        return a
+
+    @functools.wraps(kernel.py_func)
+    def call(*args, **kwargs):
+        full = list(args) + list(defaults[len(args):])
+        for name, value in kwargs.items():
+            full[names.index(name)] = value
+        if len(full) > len(names) or any(a is inspect.Parameter.empty for a in full):
+            inspect.signature(kernel.py_func).bind(*args, **kwargs)  # raises the TypeError
+        return kernel(*[canonical(a) for a in full])
+
+    call._jit = kernel  # type: ignore[attr-defined]
+    return call
+
+
+for _name in _PUBLIC:
+    globals()[_name] = _one_signature(globals()[_name])
