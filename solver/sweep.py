@@ -5,9 +5,11 @@ A sweep is a grid kind × Ca × W (× ΔX_init for free runs) turned into *tasks
 
 - ``scan`` (``--analysis held``, the default): :func:`solver.branches.scan_width` at one
   (kind, Ca, W): the held-pair ΔU(ΔX) samples and the stationary points of that width;
-- ``fold``: once every width of a (kind, Ca) is scanned, the branches are continued through them
-  (:func:`solver.branches.link_branches`) and every fold bracket is narrowed by bisection in W
-  (:func:`solver.folds.locate_fold`);
+- ``fold``: as soon as two neighbouring widths of a (kind, Ca) are scanned, every fold bracket
+  between them (:func:`solver.folds.fold_brackets`) is narrowed by bisection in W
+  (:func:`solver.folds.locate_fold`), ahead of the scans still queued; once every width is in,
+  the branches are continued through them (:func:`solver.branches.link_branches`) and each fold
+  is given the ids of the two branches it joins;
 - ``steady`` (``--analysis newton``): :func:`solver.stationary.seeded_branches` at a seed width
   of one (kind, Ca): the stationary pairs found by held Newton solves there, their branches
   followed by pseudo-arclength continuation across every width of the grid, the folds refined
@@ -209,8 +211,8 @@ def run_task(spec: dict, should_stop: ShouldStop = None) -> dict:
         # the bracket's pair of zeros at W_pair (two: unpacking checks it)
         z0, z1 = (branches.Zero(**{**z, "slope": branches._nan(z.get("slope"))})
                   for z in spec["zeros"])
-        bracket = folds.FoldBracket(spec["W_pair"], spec["W_none"], (z0, z1),
-                                    spec["stable_branch"], spec["unstable_branch"])
+        # branch ids are the sweep's to give (``_with_branch_ids``): -1 until then
+        bracket = folds.FoldBracket(spec["W_pair"], spec["W_none"], (z0, z1), -1, -1)
         result = folds.locate_fold(scene, bracket, **spec.get("scan", {})).to_dict()
     elif spec["task"] == "steady":
         from . import stationary
@@ -241,19 +243,74 @@ def _free_run(scene, should_stop: ShouldStop = None) -> dict:
 # --- the fold tasks -------------------------------------------------------------------------------
 
 def fold_specs(scan_results: list[tuple[dict, dict]], scan_kw: dict) -> list[dict]:
-    """The ``fold`` tasks of one (kind, Ca): brackets of the branches through its scans."""
+    """The ``fold`` tasks of one (kind, Ca): brackets of the branches through its scans. A
+    bracket lies between two neighbouring widths and depends on those two scans alone, so the
+    specs name no branch (the ids depend on every narrower width): :func:`_with_branch_ids`
+    gives the folds their branches once all scans are in."""
     from . import branches, folds
 
     scans = [branches.WidthScan.from_dict(r["result"]) for _, r in scan_results]
     links = branches.link_branches(scans)
     base = scan_results[0][0]["scene"]
-    specs = []
     kw = {k: v for k, v in scan_kw.items() if k != "xs"}
-    for b in folds.fold_brackets(scans, links):
-        specs.append({"task": "fold", "scene": base, "W_pair": b.W_pair, "W_none": b.W_none,
-                      "zeros": [z.to_dict() for z in b.zeros], "stable_branch": b.stable_branch,
-                      "unstable_branch": b.unstable_branch, "scan": kw})
-    return specs
+    return [{"task": "fold", "scene": base, "W_pair": b.W_pair, "W_none": b.W_none,
+             "zeros": [z.to_dict() for z in b.zeros], "scan": kw}
+            for b in folds.fold_brackets(scans, links)]
+
+
+class _FoldFollower:
+    """``TaskRunner.run``'s ``follow`` for a sweep: as each scan arrives, the fold tasks between
+    it and a neighbouring width already done (:func:`fold_specs` of the two), so that a fold is
+    located while the remaining scans run instead of after the last. ``added`` holds the specs
+    given, in order."""
+
+    def __init__(self, specs: list[dict], scan_kw: dict):
+        self.scan_kw = scan_kw
+        self.widths: dict[tuple, list[float]] = {}
+        for s in specs:
+            W = _width(s["scene"]["W"]) if s["task"] == "scan" else None
+            if W is not None:
+                self.widths.setdefault(_group(s), []).append(W)
+        for ws in self.widths.values():
+            ws.sort()
+        self.got: dict[tuple, dict[float, tuple[dict, dict]]] = {}
+        self.added: list[dict] = []
+
+    def __call__(self, spec: dict, done: dict) -> list[dict]:
+        W = _width(spec["scene"]["W"]) if spec["task"] == "scan" else None
+        if W is None:
+            return []
+        g = _group(spec)
+        got = self.got.setdefault(g, {})
+        got[W] = (spec, done)
+        ws = self.widths[g]
+        k = ws.index(W)
+        new = []
+        for a, b in ((k - 1, k), (k, k + 1)):
+            if 0 <= a and b < len(ws) and ws[a] in got and ws[b] in got:
+                new += fold_specs([got[ws[a]], got[ws[b]]], self.scan_kw)
+        self.added += new
+        return new
+
+
+def _with_branch_ids(fold_done: list[tuple[dict, dict]], groups: dict) -> list[tuple[dict, dict]]:
+    """The fold results with the ids of the branches they join in their group's diagram (the
+    brackets of :func:`folds.fold_brackets` over all its scans, matched by widths and zeros)."""
+    from . import branches, folds
+
+    ids = {}
+    for g, group in groups.items():
+        scans = [branches.WidthScan.from_dict(d["result"]) for _, d in group]
+        for b in folds.fold_brackets(scans, branches.link_branches(scans)):
+            key = (g, b.W_pair, b.W_none, tuple(sorted(z.delta_x for z in b.zeros)))
+            ids[key] = (b.stable_branch, b.unstable_branch)
+    out = []
+    for s, d in fold_done:
+        key = (_group(s), s["W_pair"], s["W_none"], tuple(sorted(z["delta_x"] for z in s["zeros"])))
+        st, un = ids.get(key, (-1, -1))
+        out.append((s, {**d, "result": {**d["result"], "stable_branch": st,
+                                        "unstable_branch": un}}))
+    return out
 
 
 def diagram_name(kind: str, Ca: float) -> str:
@@ -356,7 +413,8 @@ def write_table(path: Path, rows: list[dict]) -> None:
 def sweep(specs: list[dict], out: str | os.PathLike, client=None,
           progress: ProgressCallback | None = None, folds: bool = True,
           scan_kw: dict | None = None, should_stop: ShouldStop = None) -> dict:
-    """Run ``specs`` (and, for scans, the fold tasks they lead to) serially or on the Dask
+    """Run ``specs`` (and, for scans, the fold tasks they lead to, each as soon as the two scans
+    it needs are done) serially or on the Dask
     ``client``, write the table and the diagrams; returns a summary (paths, counts, failures,
     wall time, ``interrupted``). ``progress(finished, total, failed)`` is called as tasks
     finish; ``should_stop()`` True ends the sweep early (the module's docstring)."""
@@ -372,25 +430,24 @@ def sweep(specs: list[dict], out: str | os.PathLike, client=None,
     compute = run_task if client is not None or should_stop is None else partial(
         run_task, should_stop=should_stop)
     runner = TaskRunner(TaskStore(out), compute, client, progress, should_stop)
-    done = runner.run(specs)
+    follow = _FoldFollower(specs, scan_kw or {}) if folds else None
+    done = runner.run(specs, follow, priority=1)
+    every = specs + (follow.added if follow is not None else [])
     if runner.interrupted:
-        return _interrupted(out, specs, runner, time.perf_counter() - t0)
-    results = [(s, d) for s, d in zip(specs, done, strict=True) if d is not None]
+        return _interrupted(out, every, runner, time.perf_counter() - t0)
+    results = [(s, d) for s, d in zip(every, done, strict=True) if d is not None]
     groups: dict[tuple, list] = {}
     solved: dict[tuple, list] = {}
+    fold_done: list = []
     for s, d in results:
         if s["task"] == "scan":
             groups.setdefault(_group(s), []).append((s, d))
         elif s["task"] == "steady":
             solved.setdefault(_group(s), []).append((s, d))
-    fold_done: list = []
-    fspecs: list = []
-    if folds and groups:
-        fspecs = [f for g in groups.values() for f in fold_specs(g, scan_kw or {})]
-        fold_done = [(s, d) for s, d in zip(fspecs, runner.run(fspecs), strict=True)
-                     if d is not None]
-        if runner.interrupted:
-            return _interrupted(out, specs + fspecs, runner, time.perf_counter() - t0)
+        elif s["task"] == "fold":
+            fold_done.append((s, d))
+    fold_done = _with_branch_ids(fold_done, groups)
+    results = [r for r in results if r[0]["task"] != "fold"]
     wall = time.perf_counter() - t0
     diagrams = []
     for (kind, Ca), group in groups.items():
@@ -413,7 +470,7 @@ def sweep(specs: list[dict], out: str | os.PathLike, client=None,
     write_table(out / "sweep.csv", rows)
     return {"out": str(out), "table": str(out / "sweep.csv"),
             "diagrams": [str(out / diagram_name(d.kind, d.Ca)) for d in diagrams],
-            "tasks": len(specs) + len(fspecs), "computed": runner.computed,
+            "tasks": len(every), "computed": runner.computed,
             "failures": runner.failures, "wall_time_s": wall, "rows": len(rows),
             "diagram_objects": diagrams, "interrupted": False}
 

@@ -59,6 +59,10 @@ ProgressCallback = Callable[[int, int, int], None]
 the tasks given so far, and how many of them failed."""
 
 
+Follow = Callable[[dict, dict], list[dict]]
+"""``follow(spec, result) -> further specs`` (:meth:`TaskRunner.run`)."""
+
+
 POLL_S = 0.5
 """How often (s) a runner on Dask asks ``should_stop`` while it waits for its tasks."""
 
@@ -92,34 +96,67 @@ class TaskRunner:
         if self.on_progress is not None:
             self.on_progress(self.finished, self.total, len(self.failures))
 
-    def run(self, specs: list[dict]) -> list[dict | None]:
+    def run(self, specs: list[dict], follow: Follow | None = None,
+            priority: int = 0) -> list[dict | None]:
         """The stored or computed result of every spec, in order (None for a failed task, and
-        for those not computed when interrupted)."""
-        out: list[dict | None] = [None] * len(specs)
-        todo = []
-        for i, spec in enumerate(specs):
-            done = self.store.load(spec)
-            if done is not None:
-                out[i] = done
-            else:
-                todo.append(i)
-        self.total += len(specs)
-        self.finished += len(specs) - len(todo)
+        for those not computed when interrupted).
+
+        ``follow(spec, result)``, if given, is called as each task's result arrives (stored ones
+        first) and returns further specs, which run in the same call, submitted at once with
+        ``priority`` above the tasks still queued (a sweep's fold tasks start as soon as the two
+        scans they need are done, not after the last scan); their results follow ``specs``'s in
+        the list returned, in the order they were added."""
+        every: list[dict] = []
+        out: list[dict | None] = []
+        todo: list[int] = []
+
+        def add(new: list[dict], prio: int) -> None:
+            stored: list[int] = []
+            for spec in new:
+                i = len(every)
+                every.append(spec)
+                out.append(self.store.load(spec))
+                prios.append(prio)
+                (todo if out[i] is None else stored).append(i)
+            self.total += len(new)
+            self.finished += len(stored)
+            for i in stored:
+                followed(i)
+
+        def followed(i: int) -> None:
+            result = out[i]
+            if follow is not None and result is not None:
+                add(list(follow(every[i], result)), priority)
+
+        prios: list[int] = []
+        add(list(specs), 0)
         self._report()
         if self._stopping():
             return out
         if self.client is None:
-            for i in todo:
-                out[i] = self._finish(specs[i], lambda i=i: self.compute(specs[i]))
+            while todo:
+                i = max(todo, key=lambda j: (prios[j], -j))  # first come within a priority
+                todo.remove(i)
+                spec = every[i]
+                out[i] = self._finish(spec, lambda spec=spec: self.compute(spec))
                 if self._stopping():
                     break
+                followed(i)
             return out
         from distributed import wait
 
-        futures = {self.client.submit(self.compute, specs[i],
-                                      key=f"pairflow-{task_key(specs[i])}", pure=False): i
-                   for i in todo}
-        pending = set(futures)
+        futures: dict = {}
+
+        def submit() -> None:
+            while todo:
+                i = todo.pop(0)
+                fut = self.client.submit(self.compute, every[i], pure=False, priority=prios[i],
+                                         key=f"pairflow-{task_key(every[i])}")
+                futures[fut] = i
+                pending.add(fut)
+
+        pending: set = set()
+        submit()
         while pending:
             if self._stopping():
                 self.client.cancel(list(pending))
@@ -130,7 +167,9 @@ class TaskRunner:
                 continue
             for fut in sorted(done, key=futures.__getitem__):
                 i = futures[fut]
-                out[i] = self._finish(specs[i], fut.result)
+                out[i] = self._finish(every[i], fut.result)
+                followed(i)
+            submit()
         return out
 
     def _finish(self, spec: dict, get) -> dict | None:

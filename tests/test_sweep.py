@@ -136,6 +136,37 @@ def test_held_sweep_continues_branches_and_locates_the_fold(tmp_path, monkeypatc
     assert len(calls) == n  # resumed: nothing evaluated again
 
 
+def test_a_fold_runs_as_soon_as_its_two_widths_are_scanned_and_gets_its_branch_ids(
+        tmp_path, monkeypatch):
+    """The fold between W = 12 and 13 is computed right after the scan at 13, before the scan
+    at 14 (not after every scan: on a cluster it runs beside the scans still queued); its
+    spec names no branch, and the diagram gives it the ids of the stable and unstable branches
+    that end at W = 13."""
+    from test_branches import synthetic
+
+    from pairflow.solver import branches
+
+    curve, _ = synthetic()
+    monkeypatch.setattr(branches, "HeldCurve", curve)
+    order = []
+    real = sweep.run_task
+
+    def recorded(spec, should_stop=None):
+        order.append((spec["task"], spec["scene"]["W"]))
+        assert "stable_branch" not in spec
+        return real(spec)
+
+    monkeypatch.setattr(sweep, "run_task", recorded)
+    specs = sweep.scan_specs(BASE, ["vesicle"], [10.0], [11.0, 12.0, 13.0, 14.0], {})
+    sweep.sweep(specs, tmp_path)
+    assert [task for task, _ in order] == ["scan", "scan", "scan", "fold", "scan"]
+    dg = json.loads((tmp_path / sweep.diagram_name("vesicle", 10.0)).read_text())
+    (f,) = dg["folds"]
+    ends = {b["id"]: b["stable"] for b in dg["branches"]
+            if [p["W"] for p in b["points"]] == [13.0, 14.0]}
+    assert ends == {f["stable_branch"]: True, f["unstable_branch"]: False}
+
+
 def test_a_failing_fold_task_is_counted_once(tmp_path, monkeypatch):
     """tasks = computed + reused + failed also when a fold task fails (it was left out of
     ``tasks``, and the summary printed "-1 reused")."""
