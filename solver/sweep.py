@@ -500,11 +500,23 @@ def make_client(scheduler: str | None, workers: int | None):
 
     if scheduler:
         return Client(scheduler), None
+    import dask
+
     n = workers or os.cpu_count() or 1
-    # the dashboard on a free port (":0"): a second sweep on the host must not fail on 8787
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                           dashboard_address=":0")
+    # the dashboard on a free port (":0"): a second sweep on the host must not fail on 8787.
+    # WORKER_SATURATION: a worker holds only the task it runs, none queued behind it, so that a
+    # fold task submitted ahead of the queued scans (``_FoldFollower``) starts at the next free
+    # slot (with the default 1.1 it waited behind a scan already sent: 43 s in the Ca = 10 run)
+    with dask.config.set({"distributed.scheduler.worker-saturation": WORKER_SATURATION}):
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                               dashboard_address=":0")
     return Client(cluster), cluster
+
+
+WORKER_SATURATION = 1.0
+"""Tasks a sweep's LocalCluster sends each worker thread at a time (Dask's default 1.1 rounds
+up to 2 for one thread): 1, since a task takes seconds to minutes and the scheduler's round trip
+for the next one is milliseconds."""
 
 
 def run_sweep(specs: list[dict], out: str | os.PathLike, scheduler: str | None = None,

@@ -106,6 +106,24 @@ def test_dask_path_gives_the_serial_table(tmp_path):
     assert numbers(a) == numbers(b)
 
 
+def test_the_sweeps_cluster_sends_each_worker_one_task_at_a_time():
+    """``make_client``'s LocalCluster keeps no task queued on a worker behind the one it runs
+    (``WORKER_SATURATION``), so that a fold task submitted ahead of the queued scans starts at
+    the next free slot. The process's own Dask setting (default 1.1: two tasks for one thread) is
+    left as it was."""
+    import dask
+    pytest.importorskip("distributed")
+
+    client, cluster = sweep.make_client(None, 1)
+    try:
+        assert client.run_on_scheduler(lambda dask_scheduler: dask_scheduler.WORKER_SATURATION) \
+            == sweep.WORKER_SATURATION == 1.0
+    finally:
+        client.close()
+        cluster.close()
+    assert dask.config.get("distributed.scheduler.worker-saturation") != 1.0  # not left set
+
+
 def test_held_sweep_continues_branches_and_locates_the_fold(tmp_path, monkeypatch):
     """The held path of ``pairflow sweep`` end to end — scans per width, zeros into the table with
     their branch ids, the fold task, the diagram file — on the synthetic ΔU(ΔX; W) of
