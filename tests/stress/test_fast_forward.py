@@ -1,7 +1,7 @@
 """Fast-forward reaches the paper's W = 6 value in the page (issue 16), marked ``stress``: the
 7000 τc of the paper's Fig. 15 (c) took 157 s here (draft accuracy).
 
-    python -m pytest -m stress tests/stress/test_fast_forward.py
+    python -m pytest -m stress -n 0 tests/stress/test_fast_forward.py
 """
 from __future__ import annotations
 

@@ -1,6 +1,6 @@
 """The explorer under many browser sessions at once (issue 15, item 7), marked ``stress``:
 
-    python -m pytest -m stress tests/stress/test_load.py
+    python -m pytest -m stress -n 0 tests/stress/test_load.py
 
 A shorter run of ``benchmarks/load.py`` (12 sessions for 2 minutes against ``pairflow serve
 --max-running 2``; the benchmark's default is 30 sessions for 5 minutes), asserting what its

@@ -6,7 +6,7 @@ hung, crashed, or finished with errors outside tolerance without saying so). The
 and the classifier are in ``outcomes.py`` (shared with ``benchmarks/stress.py``).
 
 - the fast subset (``outcomes.quick_cases()`` and a few random scenes) runs by default (CI);
-- the full set is marked ``stress``: ``python -m pytest -m stress tests/stress``.
+- the full set is marked ``stress``: ``python -m pytest -m stress -n 0 tests/stress``.
 """
 from __future__ import annotations
 
