@@ -59,6 +59,16 @@ BAD_FILES = {
     "not-json.json": "W = 8",
     "too-many-nodes.json": '{"N": 4096, "n_particles": 32}',
 }
+REFUSALS = {
+    "unknown-key.json": "nonsense",
+    "digits.json": "cannot be read",
+    "deep.json": "nested too deeply",
+    "not-json.json": "does not parse",
+    "too-many-nodes.json": "beyond this server",
+}
+"""What the page's "Not applied — …" message says for each bad file: a user waits for the
+message of the file just chosen, not any message (the last upload's stays on the page). A user
+never picks the same file twice in a row, whose message would be the one already shown."""
 ERROR_LINE = re.compile(r"\bERROR\b|Traceback \(most recent call last\)")
 
 
@@ -103,6 +113,7 @@ async def user(browser, url: str, deadline: float, rng: random.Random, files: di
             await page.wait_for_function(FIRST_FRAME_JS, timeout=120_000)
             log["first_frame_s"].append(time.perf_counter() - t0)
             log["opened"] += 1
+            last = ""  # a fresh page shows no refusal yet
             while time.monotonic() < deadline:
                 action = rng.choice(["reload", "upload", "idle", "idle", "close"])
                 log["actions"][action] = log["actions"].get(action, 0) + 1
@@ -111,10 +122,13 @@ async def user(browser, url: str, deadline: float, rng: random.Random, files: di
                     await page.reload(timeout=120_000)
                     await page.wait_for_function(FIRST_FRAME_JS, timeout=120_000)
                     log["first_frame_s"].append(time.perf_counter() - t0)
+                    last = ""
                 elif action == "upload":
-                    name = rng.choice(sorted(files))
+                    name = rng.choice(sorted(set(files) - {last}))
+                    last = name
                     await page.locator("input[type=file]").set_input_files(str(files[name]))
-                    await page.get_by_text("Not applied").first.wait_for(timeout=60_000)
+                    await page.get_by_text("Not applied").filter(
+                        has_text=REFUSALS[name]).first.wait_for(timeout=60_000)
                 elif action == "idle":
                     await asyncio.sleep(rng.uniform(2.0, 10.0))
                 else:

@@ -12,7 +12,11 @@ How fast ``/liveness`` answers is a speed, which this project measures in benchm
 asserts in a test: ``load.json``'s ``liveness_max_s`` and ``liveness_s`` (the README's "Under
 load").
 
-It fails today: at 12 sessions a user's wait for an upload's refusal timed out (60 s).
+It fails today (2026-12-23): at 12 sessions three users' uploads timed out, the first of them
+waiting 30 s for the page's file input to be there at all (pages under load add their parts late;
+the first frames came after a median 60 s). Since that day a user waits for the refusal of the
+file just chosen (``load.REFUSALS``): before, any "Not applied" message on the page, the last
+upload's included, passed the wait.
 """
 from __future__ import annotations
 
