@@ -8,8 +8,9 @@ The held run (``analysis.hold_pair``'s loop: the pair moved back to ΔX* after e
 scene's default scheme and tolerance, mirror symmetry on) records the particles' height (largest
 |x2| of their nodes) and the per-step drift. Over t ≥ 10 τc a damped sinusoid
 ``a·e^{−σt}·cos(ωt + φ) + b + c·t`` is fitted to the height; σ and ω are compared with the
-least-damped oscillatory shape eigenvalue (mirror-symmetric: the held run cannot excite the
-others) that ``benchmarks/steady.py`` stored for this point. Writes
+least-damped decaying oscillatory shape eigenvalue that ``benchmarks/steady.py`` stored for this
+point. The held run keeps the mirror symmetry; the growing shape modes listed there (+4.9 /τc)
+do not show in it. Writes
 ``benchmarks/results/held_oscillation.json``.
 """
 from __future__ import annotations
@@ -34,10 +35,11 @@ FIT_FROM = 10.0
 
 
 def newton_point() -> dict:
-    """The W = 3.5 stable point of ``steady.json`` and its least-damped oscillatory decaying
-    shape eigenvalue."""
+    """The farther of the two stable W = 3.5 points of ``steady.json`` (ΔX* ≈ 6.02, on the
+    branch through W = 2; the other is at 5.69) and its least-damped decaying oscillatory shape
+    eigenvalue."""
     d = json.loads((ROOT / "benchmarks" / "results" / "steady.json").read_text())
-    p = next(q for q in d["points"] if q["W"] == W and q["stable"])
+    p = max((q for q in d["points"] if q["W"] == W and q["stable"]), key=lambda q: q["delta_x"])
     osc = [(re, im) for re, im in p["eigenvalues"] if im != 0.0 and re < 0.0]
     re, im = max(osc, key=lambda e: e[0])
     return {"delta_x": p["delta_x"], "sigma": -re, "omega": abs(im),
@@ -51,7 +53,8 @@ def held_run(delta_x: float, t_end: float) -> dict:
     with one_blas_thread():
         while sim.state.t < t_end:
             t0 = sim.state.t
-            assert sim.step(max_dt=t_end - t0), sim.stopped
+            if not sim.step(max_dt=t_end - t0):
+                raise RuntimeError(f"the held run stopped: {sim.stopped}")
             d = sim.delta_x() - delta_x
             a, b = sim.state.curves
             sim.state.curves = [a.translated((-0.5 * d, 0.0)), b.translated((0.5 * d, 0.0))]

@@ -251,9 +251,11 @@ def fold_specs(scan_results: list[tuple[dict, dict]], scan_kw: dict) -> list[dic
 
     scans = [branches.WidthScan.from_dict(r["result"]) for _, r in scan_results]
     links = branches.link_branches(scans)
-    base = scan_results[0][0]["scene"]
+    # the scene of the bracket's width with the pair: the same spec whether the bracket was
+    # found from its two scans or from all of them (the task store then knows it as one task)
+    scene_at = {_width(s["scene"]["W"]): s["scene"] for s, _ in scan_results}
     kw = {k: v for k, v in scan_kw.items() if k != "xs"}
-    return [{"task": "fold", "scene": base, "W_pair": b.W_pair, "W_none": b.W_none,
+    return [{"task": "fold", "scene": scene_at[b.W_pair], "W_pair": b.W_pair, "W_none": b.W_none,
              "zeros": [z.to_dict() for z in b.zeros], "scan": kw}
             for b in folds.fold_brackets(scans, links)]
 
@@ -262,7 +264,8 @@ class _FoldFollower:
     """``TaskRunner.run``'s ``follow`` for a sweep: as each scan arrives, the fold tasks between
     it and a neighbouring width already done (:func:`fold_specs` of the two), so that a fold is
     located while the remaining scans run instead of after the last. ``added`` holds the specs
-    given, in order."""
+    given, in order. Widths whose scan failed leave their neighbours unpaired here: ``sweep``
+    brackets across them once every scan is in, as :func:`fold_specs` of all the scans."""
 
     def __init__(self, specs: list[dict], scan_kw: dict):
         self.scan_kw = scan_kw
@@ -271,8 +274,7 @@ class _FoldFollower:
             W = _width(s["scene"]["W"]) if s["task"] == "scan" else None
             if W is not None:
                 self.widths.setdefault(_group(s), []).append(W)
-        for ws in self.widths.values():
-            ws.sort()
+        self.widths = {g: sorted(set(ws)) for g, ws in self.widths.items()}
         self.got: dict[tuple, dict[float, tuple[dict, dict]]] = {}
         self.added: list[dict] = []
 
@@ -433,6 +435,18 @@ def sweep(specs: list[dict], out: str | os.PathLike, client=None,
     follow = _FoldFollower(specs, scan_kw or {}) if folds else None
     done = runner.run(specs, follow, priority=1)
     every = specs + (follow.added if follow is not None else [])
+    if follow is not None and not runner.interrupted:
+        # brackets across a width whose scan failed: found from all the scans that are in
+        scans_in = [(s, d) for s, d in zip(every, done, strict=True)
+                    if d is not None and s["task"] == "scan"]
+        by_group: dict[tuple, list] = {}
+        for s, d in scans_in:
+            by_group.setdefault(_group(s), []).append((s, d))
+        late = [f for g in by_group.values() for f in fold_specs(g, scan_kw or {})
+                if f not in follow.added]
+        if late:
+            done = done + runner.run(late)
+            every = every + late
     if runner.interrupted:
         return _interrupted(out, every, runner, time.perf_counter() - t0)
     results = [(s, d) for s, d in zip(every, done, strict=True) if d is not None]
@@ -446,7 +460,9 @@ def sweep(specs: list[dict], out: str | os.PathLike, client=None,
             solved.setdefault(_group(s), []).append((s, d))
         elif s["task"] == "fold":
             fold_done.append((s, d))
-    fold_done = _with_branch_ids(fold_done, groups)
+    # in width order, whatever order they finished in
+    fold_done = sorted(_with_branch_ids(fold_done, groups),
+                       key=lambda sd: (_group(sd[0]), min(sd[0]["W_pair"], sd[0]["W_none"])))
     results = [r for r in results if r[0]["task"] != "fold"]
     wall = time.perf_counter() - t0
     diagrams = []

@@ -120,6 +120,8 @@ class TaskRunner:
                 (todo if out[i] is None else stored).append(i)
             self.total += len(new)
             self.finished += len(stored)
+            if new and len(every) > len(new):  # follow-up tasks: the total grew, say so
+                self._report()
             for i in stored:
                 followed(i)
 

@@ -353,5 +353,15 @@ def test_each_kernel_compiles_one_signature_whatever_the_arrays_it_is_given():
     for name in kernels._PUBLIC:
         assert len(getattr(kernels, name)._jit.signatures) <= 1, name
     assert len(kernels.min_distance._jit.signatures) == 1
+    # the output is written in place: a strided or read-only one is refused, not copied away
+    for out in (np.empty(2 * len(pts))[::2], frozen[:, 0].copy()):
+        if out.flags.c_contiguous:
+            out.flags.writeable = False
+        with pytest.raises(ValueError, match="out must be a writable C-contiguous array"):
+            kernels.min_distance(pts, pts, out)
+    with pytest.raises(TypeError, match="unexpected keyword"):
+        kernels.min_distance(pts, pts, np.empty(len(pts)), bogus=1)
+    with pytest.raises(TypeError, match="multiple values"):
+        kernels.min_distance(pts, pts, np.empty(len(pts)), out=np.empty(len(pts)))
     kernels.min_distance._jit(frozen, frozen, np.empty(len(frozen)))
     assert len(kernels.min_distance._jit.signatures) == 2

@@ -106,6 +106,36 @@ def test_dask_path_gives_the_serial_table(tmp_path):
     assert numbers(a) == numbers(b)
 
 
+def test_a_failed_scan_between_two_widths_still_leaves_their_fold(tmp_path, monkeypatch):
+    """A fold bracket across a width whose scan failed (12.5 here) is found once every scan is
+    in, from the scans on both sides, as before folds started early; the twin without the
+    failing width gives the same fold."""
+    from test_branches import W_FOLD, synthetic
+
+    from pairflow.solver import branches
+
+    curve, _ = synthetic()
+    monkeypatch.setattr(branches, "HeldCurve", curve)
+    real = sweep.run_task
+
+    def failing(spec, should_stop=None):
+        if spec["task"] == "scan" and spec["scene"]["W"] == 12.5:
+            raise RuntimeError("worker lost")
+        return real(spec)
+
+    monkeypatch.setattr(sweep, "run_task", failing)
+    folds = {}
+    for name, widths in (("gap", [11.0, 12.0, 12.5, 13.0, 14.0]),
+                         ("twin", [11.0, 12.0, 13.0, 14.0])):
+        specs = sweep.scan_specs(BASE, ["vesicle"], [10.0], widths, {})
+        out = sweep.sweep(specs, tmp_path / name)
+        assert len(out["failures"]) == (name == "gap")
+        dg = json.loads((tmp_path / name / sweep.diagram_name("vesicle", 10.0)).read_text())
+        (folds[name],) = dg["folds"]
+    assert folds["gap"] == folds["twin"]
+    assert abs(folds["gap"]["W"] - W_FOLD) <= folds["gap"]["W_error"]
+
+
 def test_the_sweeps_cluster_sends_each_worker_one_task_at_a_time():
     """``make_client``'s LocalCluster keeps no task queued on a worker behind the one it runs
     (``WORKER_SATURATION``), so that a fold task submitted ahead of the queued scans starts at

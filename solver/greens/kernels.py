@@ -878,15 +878,18 @@ _PUBLIC = ("free_pairs", "channel_pairs", "free_sum", "channel_sum", "free_matri
 
 
 def _one_signature(kernel):
-    """``kernel`` called with every array argument C-contiguous and writable (a read-only or
+    """``kernel`` called with every input array C-contiguous and writable (a read-only or
     strided one is copied: O(N) against the kernel's O(MN) work) and every default passed, so
-    that each call has the same Numba signature. The jitted original stays as ``_jit``."""
+    that each call has the same Numba signature. The output ``out`` is written in place, so it
+    must already be so: anything else is refused rather than copied (the copy would take the
+    results away). The jitted original stays as ``_jit``."""
     import functools
     import inspect
 
-    params = list(inspect.signature(kernel.py_func).parameters.values())
-    names = [p.name for p in params]
-    defaults = tuple(p.default for p in params)
+    sig = inspect.signature(kernel.py_func)
+    names = list(sig.parameters)
+    defaults = tuple(p.default for p in sig.parameters.values())
+    out_at = names.index("out")
 
     def canonical(a):
         if type(a) is np.ndarray and not (a.flags.writeable and a.flags.c_contiguous):
@@ -895,12 +898,23 @@ def _one_signature(kernel):
 
     @functools.wraps(kernel.py_func)
     def call(*args, **kwargs):
-        full = list(args) + list(defaults[len(args):])
-        for name, value in kwargs.items():
-            full[names.index(name)] = value
-        if len(full) > len(names) or any(a is inspect.Parameter.empty for a in full):
-            inspect.signature(kernel.py_func).bind(*args, **kwargs)  # raises the TypeError
-        return kernel(*[canonical(a) for a in full])
+        if kwargs:
+            bound = sig.bind(*args, **kwargs)  # a TypeError names a bad or repeated keyword
+            bound.apply_defaults()
+            full = list(bound.args)
+        else:
+            full = list(args) + list(defaults[len(args):])
+            if len(full) > len(names) or any(a is inspect.Parameter.empty for a in full):
+                sig.bind(*args)  # raises the TypeError
+        out = full[out_at]
+        if not (type(out) is np.ndarray and out.flags.writeable and out.flags.c_contiguous):
+            raise ValueError(f"{kernel.__name__}: out must be a writable C-contiguous array "
+                             "(its results are written in place), got "
+                             f"{type(out).__name__}" + (
+                                 f" with flags writeable={out.flags.writeable}, "
+                                 f"c_contiguous={out.flags.c_contiguous}"
+                                 if isinstance(out, np.ndarray) else ""))
+        return kernel(*[a if i == out_at else canonical(a) for i, a in enumerate(full)])
 
     call._jit = kernel  # type: ignore[attr-defined]
     return call
