@@ -242,22 +242,28 @@ def _free_run(scene, should_stop: ShouldStop = None) -> dict:
 
 # --- the fold tasks -------------------------------------------------------------------------------
 
-def fold_specs(scan_results: list[tuple[dict, dict]], scan_kw: dict) -> list[dict]:
-    """The ``fold`` tasks of one (kind, Ca): brackets of the branches through its scans. A
-    bracket lies between two neighbouring widths and depends on those two scans alone, so the
-    specs name no branch (the ids depend on every narrower width): :func:`_with_branch_ids`
-    gives the folds their branches once all scans are in."""
-    from . import branches, folds
-
-    scans = [branches.WidthScan.from_dict(r["result"]) for _, r in scan_results]
-    links = branches.link_branches(scans)
+def fold_specs(scan_results: list[tuple[dict, dict]], scan_kw: dict,
+               brackets: list | None = None) -> list[dict]:
+    """The ``fold`` tasks of one (kind, Ca): brackets of the branches through its scans
+    (``brackets``, if the caller has them: :func:`_brackets` of the same scans). A bracket lies
+    between two neighbouring widths and depends on those two scans alone, so the specs name no
+    branch (the ids depend on every narrower width): :func:`_with_branch_ids` gives the folds
+    their branches once all scans are in."""
     # the scene of the bracket's width with the pair: the same spec whether the bracket was
     # found from its two scans or from all of them (the task store then knows it as one task)
     scene_at = {_width(s["scene"]["W"]): s["scene"] for s, _ in scan_results}
     kw = {k: v for k, v in scan_kw.items() if k != "xs"}
     return [{"task": "fold", "scene": scene_at[b.W_pair], "W_pair": b.W_pair, "W_none": b.W_none,
              "zeros": [z.to_dict() for z in b.zeros], "scan": kw}
-            for b in folds.fold_brackets(scans, links)]
+            for b in (_brackets(scan_results) if brackets is None else brackets)]
+
+
+def _brackets(scan_results: list[tuple[dict, dict]]) -> list:
+    """``folds.fold_brackets`` of the scans of one (kind, Ca), through their branches."""
+    from . import branches, folds
+
+    scans = [branches.WidthScan.from_dict(r["result"]) for _, r in scan_results]
+    return folds.fold_brackets(scans, branches.link_branches(scans))
 
 
 class _FoldFollower:
@@ -295,24 +301,20 @@ class _FoldFollower:
         return new
 
 
-def _with_branch_ids(fold_done: list[tuple[dict, dict]], groups: dict) -> list[tuple[dict, dict]]:
-    """The fold results with the ids of the branches they join in their group's diagram (the
-    brackets of :func:`folds.fold_brackets` over all its scans, matched by widths and zeros)."""
-    from . import branches, folds
-
-    ids = {}
-    for g, group in groups.items():
-        scans = [branches.WidthScan.from_dict(d["result"]) for _, d in group]
-        for b in folds.fold_brackets(scans, branches.link_branches(scans)):
-            key = (g, b.W_pair, b.W_none, tuple(sorted(z.delta_x for z in b.zeros)))
-            ids[key] = (b.stable_branch, b.unstable_branch)
+def _with_branch_ids(fold_done: list[tuple[dict, dict]],
+                     brackets: dict[tuple, list]) -> list[tuple[dict, dict]]:
+    """The fold results with the ids of the branches they join in their group's diagram
+    (``brackets``: :func:`_brackets` of each (kind, Ca)'s scans, matched by widths and zeros),
+    in width order whatever order they finished in."""
+    ids = {(g, b.W_pair, b.W_none, tuple(sorted(z.delta_x for z in b.zeros))):
+           (b.stable_branch, b.unstable_branch) for g, bs in brackets.items() for b in bs}
     out = []
     for s, d in fold_done:
         key = (_group(s), s["W_pair"], s["W_none"], tuple(sorted(z["delta_x"] for z in s["zeros"])))
         st, un = ids.get(key, (-1, -1))
         out.append((s, {**d, "result": {**d["result"], "stable_branch": st,
                                         "unstable_branch": un}}))
-    return out
+    return sorted(out, key=lambda sd: (_group(sd[0]), min(sd[0]["W_pair"], sd[0]["W_none"])))
 
 
 def diagram_name(kind: str, Ca: float) -> str:
@@ -435,35 +437,31 @@ def sweep(specs: list[dict], out: str | os.PathLike, client=None,
     follow = _FoldFollower(specs, scan_kw or {}) if folds else None
     done = runner.run(specs, follow, priority=1)
     every = specs + (follow.added if follow is not None else [])
-    if follow is not None and not runner.interrupted:
-        # brackets across a width whose scan failed: found from all the scans that are in
-        scans_in = [(s, d) for s, d in zip(every, done, strict=True)
-                    if d is not None and s["task"] == "scan"]
-        by_group: dict[tuple, list] = {}
-        for s, d in scans_in:
-            by_group.setdefault(_group(s), []).append((s, d))
-        late = [f for g in by_group.values() for f in fold_specs(g, scan_kw or {})
-                if f not in follow.added]
+    if runner.interrupted:
+        return _interrupted(out, every, runner, time.perf_counter() - t0)
+    groups: dict[tuple, list] = {}
+    for s, d in zip(every, done, strict=True):
+        if d is not None and s["task"] == "scan":
+            groups.setdefault(_group(s), []).append((s, d))
+    brackets = {g: _brackets(group) for g, group in groups.items()} if folds else {}
+    if follow is not None:
+        # the folds are those of all the scans that are in: the early ones, and any across a
+        # width whose scan failed (the follower pairs only neighbours of the grid)
+        late = [f for g, group in groups.items()
+                for f in fold_specs(group, scan_kw or {}, brackets[g]) if f not in follow.added]
         if late:
             done = done + runner.run(late)
             every = every + late
     if runner.interrupted:
         return _interrupted(out, every, runner, time.perf_counter() - t0)
-    results = [(s, d) for s, d in zip(every, done, strict=True) if d is not None]
-    groups: dict[tuple, list] = {}
+    results = [(s, d) for s, d in zip(every, done, strict=True)
+               if d is not None and s["task"] != "fold"]
     solved: dict[tuple, list] = {}
-    fold_done: list = []
     for s, d in results:
-        if s["task"] == "scan":
-            groups.setdefault(_group(s), []).append((s, d))
-        elif s["task"] == "steady":
+        if s["task"] == "steady":
             solved.setdefault(_group(s), []).append((s, d))
-        elif s["task"] == "fold":
-            fold_done.append((s, d))
-    # in width order, whatever order they finished in
-    fold_done = sorted(_with_branch_ids(fold_done, groups),
-                       key=lambda sd: (_group(sd[0]), min(sd[0]["W_pair"], sd[0]["W_none"])))
-    results = [r for r in results if r[0]["task"] != "fold"]
+    fold_done = _with_branch_ids([(s, d) for s, d in zip(every, done, strict=True)
+                                  if d is not None and s["task"] == "fold"], brackets)
     wall = time.perf_counter() - t0
     diagrams = []
     for (kind, Ca), group in groups.items():

@@ -108,6 +108,7 @@ class TaskRunner:
         the list returned, in the order they were added."""
         every: list[dict] = []
         out: list[dict | None] = []
+        prios: list[int] = []
         todo: list[int] = []
 
         def add(new: list[dict], prio: int) -> None:
@@ -130,7 +131,6 @@ class TaskRunner:
             if follow is not None and result is not None:
                 add(list(follow(every[i], result)), priority)
 
-        prios: list[int] = []
         add(list(specs), 0)
         self._report()
         if self._stopping():

@@ -33,7 +33,10 @@ from pairflow.solver.scene import Scene, SceneError
 OUTCOMES = ("finished", "stopped", "failed")
 FULL_CAP_S = 60.0
 """Per-case wall-time cap of the full set (a run still short of t_end past it has hung)."""
-QUICK_CAP_S = 30.0
+QUICK_CAP_S = 300.0
+"""Cap of the quick subset, which runs in the default suite: a hang detector, not a speed check,
+so far above the slowest case (29 s on a fresh Numba cache, compile included, one process; 0.7 s
+under the 30 s this cap was, a near-miss on a loaded CI machine)."""
 LONG_CAP_S = 600.0
 """Cap of the 10⁴ τc run."""
 
