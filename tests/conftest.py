@@ -116,6 +116,26 @@ def serve_app() -> Iterator[Callable[[Callable], str]]:
     pn.state.kill_all_servers()
 
 
+BROWSER_GROUP = "browser"
+"""The xdist group of every test that drives chromium: they run one after another in one
+process. Two browsers, two servers and their workers at once on a 2-core CI machine starved each
+other until pages missed their 15-30 s waits (5 failures in one CI run)."""
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """For ``--dist loadgroup`` (addopts): browser tests in :data:`BROWSER_GROUP`, every other
+    test in its file's group (so that a module fixture is built in one process); the browser
+    tests first, file by file, so that the longest group starts at once and a module's fixtures
+    are built once."""
+    def in_browser(item: pytest.Item) -> bool:
+        return "browser" in getattr(item, "fixturenames", ())
+
+    for item in items:
+        item.add_marker(pytest.mark.xdist_group(
+            BROWSER_GROUP if in_browser(item) else item.nodeid.split("::")[0]))
+    items.sort(key=lambda item: not in_browser(item))  # stable: file order kept in each part
+
+
 @pytest.fixture(scope="session")
 def chromium_executable() -> str:
     """Debian's chromium; a missing one fails the test: it is part of the setup, not optional."""

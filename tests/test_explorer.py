@@ -490,6 +490,7 @@ def explorer_url():
 def test_explorer_runs_pauses_resets_and_refuses_invalid_input(explorer_url, page):
     failed = []
     page.on("requestfailed", lambda r: failed.append(r.url))
+    before = set(live_workers())
     page.goto(explorer_url)
     s0 = wait_state(page, "s.series > 3 && s.lines > 0 && s.particles === 2")  # autorun
     s1 = wait_state(page, f"s.series > {s0['series']}")
@@ -498,6 +499,13 @@ def test_explorer_runs_pauses_resets_and_refuses_invalid_input(explorer_url, pag
     a = series_after_pause(page)
     time.sleep(1.0)
     assert page.evaluate(STATE_JS)["series"] == a
+    # the tab echoed the frames it applied (pacing.py): every one, once it is paused
+    (worker,) = set(live_workers()) - before
+    deadline = time.monotonic() + 15  # the paused run's fine field may still be on its way
+    while (counts := worker._pacing.pacer.counts)[1] < counts[0]:
+        assert time.monotonic() < deadline, f"frames sent, applied by the tab: {counts}"
+        time.sleep(0.1)
+    assert counts[1] == counts[0] > 3, counts
     click(page, "Reset")
     wait_state(page, "s.series === 0")
     # W and Ca typed in, Run: the new scene runs

@@ -25,6 +25,7 @@ from pairflow.solver.scene import Scene, SceneError
 
 from .diagrams import STATIC_DIR
 from .frames import Frame
+from .pacing import FramePacer
 from .plots import ChannelStrip, Scales
 from .slots import SLOTS, Slots
 from .worker import Worker
@@ -89,7 +90,8 @@ class ComparedRun:
     def __init__(self, scene: Scene, colour: str, scales: Callable[[], Scales],
                  schedule: Callable[[Callable[[], None]], None] | None, slots: Slots,
                  connected: Callable[[], bool] | None,
-                 on_frame: Callable[[], None] | None = None, label: str | None = None):
+                 on_frame: Callable[[], None] | None = None, label: str | None = None,
+                 pacer: FramePacer | None = None):
         self.scene = scene
         self.colour = colour
         self.label = (f"W = {scene.W:g}, ΔX_init = {scene.dx0:g}" if scene.W else
@@ -101,7 +103,7 @@ class ComparedRun:
         self.last: Frame | None = None
         self._after = on_frame
         self.worker = Worker(scene, self._on_frame, schedule=schedule, slots=slots,
-                             field_mode=None, connected=connected)
+                             field_mode=None, connected=connected, pacer=pacer)
 
     def _on_frame(self, frame: Frame) -> None:
         """Runs on the document's thread: stream the new points."""
@@ -145,8 +147,10 @@ class Comparison:
                  scales: Callable[[], Scales],
                  schedule: Callable[[Callable[[], None]], None] | None = None,
                  slots: Slots = SLOTS, connected: Callable[[], bool] | None = None,
-                 on_frame: Callable[[], None] | None = None):
+                 on_frame: Callable[[], None] | None = None,
+                 pacer: FramePacer | None = None):
         self._figures = figures
+        self._pacer = pacer  # the page's: compared runs' frames are paced by the tab too
         self._scales = scales
         self._schedule = schedule  # None: synchronous workers (no thread), as the page's
         self._slots = slots
@@ -164,7 +168,7 @@ class Comparison:
                              "others")
         colour = COLOURS[len(self.runs) % len(COLOURS)]
         run = ComparedRun(scene, colour, self._scales, self._schedule, self._slots,
-                          self._connected, self._on_frame, label)
+                          self._connected, self._on_frame, label, self._pacer)
         self.runs.append(run)
         for fig, x, y in self._figures():
             self._draw(fig, x, y, run)

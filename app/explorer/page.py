@@ -28,6 +28,7 @@ from .frames import Frame
 from .hosting import release_memory
 from .links import apply_link, search_of
 from .model import ACCURACY, ExplorerModel
+from .pacing import FramePacer
 from .phase import PhaseView
 from .plots import ExplorerPlots
 from .slots import SLOTS, RunSlots, TabSlot
@@ -80,10 +81,13 @@ class ExplorerPage:
         schedule = doc.add_next_tick_callback if doc is not None else None
         # the page's run and its compared runs take turns on one slot of the host's cap
         self.tab_slot = TabSlot(slots)
+        # served, a worker's next frame waits until the tab has applied its last (pacing.py)
+        self.pacer = FramePacer(self.plots.series) if doc is not None else None
         self.worker = Worker(self._scene, self._on_frame, schedule=schedule, slots=self.tab_slot,
                              field_mode=self.model.field_mode, speed=self.model.speed_value,
                              connected=(lambda: session_connected(doc)) if doc is not None
-                             else None, on_disconnect=lambda: self.phase.stop())
+                             else None, on_disconnect=lambda: self.phase.stop(),
+                             pacer=self.pacer)
         self.plots.set_reference(paper_reference(self._scene))
         self.plots.set_relaxation(relaxation_time(self._scene.Ca))
         self._describe(self._scene)
@@ -92,7 +96,7 @@ class ExplorerPage:
             schedule=self._compare_schedule() if doc is not None else None,
             slots=self.tab_slot,
             connected=(lambda: session_connected(doc)) if doc is not None else None,
-            on_frame=self._compared_frame)
+            on_frame=self._compared_frame, pacer=self.pacer)
         self._rows_drawn = 0.0
         self.phase = PhaseView(self.model, doc=doc, slots=slots)
         self.phase.shapes = self._current_shapes

@@ -5,9 +5,10 @@ Bokeh models may only be touched on their session's thread, so the worker never 
 a :class:`~app.explorer.frames.Frame` (plain arrays), puts it in a
 :class:`~app.explorer.mailbox.Mailbox` and asks ``schedule`` to run :meth:`Worker._deliver_latest`
 on the document's thread (in a session, ``doc.add_next_tick_callback`` on a ``doc`` captured in
-session code). At most one frame waits: while the document has not taken the last one the
-worker keeps stepping and the new ΔX(t) points pile up for the next frame, so nothing is lost and
-a slow browser only lowers the frame rate. ``schedule=None`` delivers at once on the calling
+session code). At most one frame waits: while the document has not taken the last one, or
+the tab has not yet applied it (``pacer``, :mod:`.pacing`), the worker keeps stepping and the new
+ΔX(t) points pile up for the next frame, so nothing is lost and a slow browser only lowers the
+frame rate. ``schedule=None`` delivers at once on the calling
 thread: unit tests drive :meth:`Worker.process` synchronously, without a thread or a document.
 
 The solver's compiled kernels release the GIL (``nogil=True``), so stepping in a thread leaves
@@ -31,6 +32,7 @@ from pairflow.solver.simulation import Simulation
 from . import streamlines
 from .frames import Frame, build_frame
 from .mailbox import Mailbox
+from .pacing import FramePacer, Pacing
 from .run import RunState
 from .slots import SLOTS, Slots
 from .status import RunStatus
@@ -69,7 +71,8 @@ class Worker:
                  schedule: Callable[[Callable[[], None]], None] | None = None,
                  slots: Slots = SLOTS, field_mode: str | None = "induced",
                  speed: float = math.inf, connected: Callable[[], bool] | None = None,
-                 on_disconnect: Callable[[], None] | None = None):
+                 on_disconnect: Callable[[], None] | None = None,
+                 pacer: FramePacer | None = None):
         self._deliver = deliver
         self._schedule = schedule
         # ``connected()``: whether the session's browser tab still has its websocket. Once it
@@ -83,6 +86,10 @@ class Worker:
         self._cond = threading.Condition()
         self._thread: threading.Thread | None = None
         self._box: Mailbox[Frame] = Mailbox()
+        # the next frame waits until the tab has applied the last one (pacing.py)
+        self._pacing = Pacing(pacer)
+        if pacer is not None:
+            pacer.listen(self)
         self._seq = 0
         self.frames_delivered = 0
         # commands, guarded by _cond
@@ -189,6 +196,11 @@ class Worker:
         with _REGISTRY_LOCK:
             _REGISTRY.discard(self)
 
+    def wake(self) -> None:
+        """The tab applied a frame (:class:`~app.explorer.pacing.FramePacer`): look for work."""
+        with self._cond:
+            self._cond.notify_all()
+
     def _command(self, **changes) -> None:
         with self._cond:
             for k, v in changes.items():
@@ -201,7 +213,8 @@ class Worker:
     def _has_work(self) -> bool:
         return (self._stop or self._pending_scene is not None or self._want_run
                 or self._steps > 0 or self._refresh_field
-                or (self.state.wants_frame(self._field_mode) and not self._box.full))
+                or (self.state.wants_frame(self._field_mode) and not self._box.full
+                    and self._pacing.ready()))
 
     def _loop(self) -> None:
         while True:
@@ -384,7 +397,7 @@ class Worker:
                 return
             # no streamlines on the way: they cost more than the steps between two frames
             field_mode = None if self._fast and self._want_run else self._field_mode
-        if self._box.full or not self.state.wants_frame(field_mode):
+        if self._box.full or not self._pacing.ready() or not self.state.wants_frame(field_mode):
             return
         self._seq += 1
         # threaded, the loop sends a deferred fine field next; synchronous callers get it now
@@ -407,6 +420,7 @@ class Worker:
             if frame is not None:
                 self._deliver(frame)
                 self.frames_delivered += 1
+                self._pacing.delivered()
         finally:
             with self._cond:
                 self._cond.notify_all()
