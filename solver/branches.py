@@ -266,10 +266,25 @@ def _area_err(h) -> float:
 
 
 def _zero_with_settling(p: StationaryPoint, f: HeldCurve, slope: float) -> Zero:
-    """The refined zero with the settling error of its two closest samples as a ΔX error."""
-    near = sorted(f.runs.values(), key=lambda h: abs(h.delta_x - p.delta_x))[:2]
-    settle = max(h.error for h in near) / slope if slope > 0 else math.inf
+    """The refined zero with the settling error of its two closest samples as a ΔX error, and
+    their difference quotient as its slope dΔU/dΔX.
+
+    The two closest may lie on one side of the zero. Where their ΔU differ by no more than their
+    settling errors, or their quotient's sign contradicts the zero's stability, the slope is not
+    resolved by them, and the nearest sample below and the nearest above the zero (which bracket
+    it) are used instead. Held at Ca = 100, W = 13, two unsettled samples 0.009 R apart on the
+    low side of an unstable zero had given dΔU/dΔX = −0.101/τc (the bracketing pair: +0.21)."""
+    runs = list(f.runs.values())
+    near = sorted(runs, key=lambda h: abs(h.delta_x - p.delta_x))[:2]
     a, b = near
+    below = [h for h in runs if h.delta_x <= p.delta_x]
+    above = [h for h in runs if h.delta_x > p.delta_x]
+    same_side = (a.delta_x <= p.delta_x) == (b.delta_x <= p.delta_x)
+    if same_side and below and above and b.delta_x != a.delta_x:
+        quotient = (b.delta_u - a.delta_u) / (b.delta_x - a.delta_x)
+        if abs(b.delta_u - a.delta_u) <= a.error + b.error or (quotient < 0) != p.stable:
+            a, b = max(below, key=lambda h: h.delta_x), min(above, key=lambda h: h.delta_x)
+    settle = max(a.error, b.error) / slope if slope > 0 else math.inf
     local = (b.delta_u - a.delta_u) / (b.delta_x - a.delta_x) if b.delta_x != a.delta_x else -0.0
     return Zero(p.delta_x, float(max(p.error, settle)), p.stable, float(local))
 

@@ -170,3 +170,44 @@ def test_real_scan_finds_the_bistable_pair_at_W13():
     du = {round(x.delta_x, 6): x.delta_u for x in s.samples}
     assert du[2.8] > 0 > du[3.6] and du[10.0] > 0
     assert all(x.settled for x in s.samples)
+
+
+# The held samples about the unstable zero at ΔX ≈ 10.03 of the Ca = 100, W = 13 scan in
+# static/phase_diagram_vesicle_Ca100.json (ΔX, ΔU, settling error): unsettled, and the two
+# nearest the zero lie on its low side, 0.009 R apart, their ΔU closer than their errors.
+CA100_W13 = [(9.939, -8.740e-03, 8.1e-03), (10.017, -3.158e-04, 7.6e-04),
+             (10.026, -1.229e-03, 7.3e-04), (10.038, 1.258e-03, 7.0e-04),
+             (10.072, 3.038e-03, 7.0e-04)]
+
+
+def _zero_of(samples, x0):
+    from types import SimpleNamespace
+
+    from pairflow.solver.analysis import StationaryPoint
+    held = SimpleNamespace(runs={x: SimpleNamespace(delta_x=x, delta_u=u, error=e)
+                                 for x, u, e in samples})
+    a, b = 10.026, 10.038
+    slope = (1.258e-03 + 1.229e-03) / (b - a)
+    return branches._zero_with_settling(StationaryPoint(x0, 1e-4, False, []), held, slope)
+
+
+def test_a_zeros_slope_comes_from_the_samples_that_bracket_it():
+    z = _zero_of(CA100_W13, 10.02645)  # the zero the scan found
+    assert not z.stable and z.slope > 0  # unstable: ΔU grows through the zero
+    assert z.slope == pytest.approx((1.258e-03 + 1.229e-03) / (10.038 - 10.026))
+    assert z.error == pytest.approx(7.3e-04 / z.slope)
+
+
+def test_must_fail_twin_the_two_nearest_samples_give_the_wrong_sign():
+    near = sorted(CA100_W13, key=lambda s: abs(s[0] - 10.02645))[:2]
+    (xa, ua, _), (xb, ub, _) = sorted(near)
+    assert xb < 10.02645 and (ub - ua) / (xb - xa) < 0  # what the slope was before
+
+
+def test_settled_samples_on_one_side_keep_the_nearer_pair():
+    # ΔU = 0.2 d + 5 d², d = ΔX − 10.03, settled: the two nearest (both below) give 0.185, the
+    # wider bracketing pair 0.345 against the true 0.2: the nearer pair is kept
+    samples = [(x, 0.2 * (x - 10.03) + 5.0 * (x - 10.03) ** 2, 1e-9)
+               for x in (9.9, 10.028, 10.029, 10.06)]
+    z = _zero_of(samples, 10.03)
+    assert z.slope == pytest.approx(0.185)

@@ -574,3 +574,53 @@ def test_phase_diagram_renders_follows_the_run_and_a_click_loads_a_point(phase_u
     page.get_by_text("done, W = 12 R: 2 stationary point(s)").first.wait_for(timeout=30_000)
     wait_phase(page, "s.zeros === 2 && s.samples > 10")
     assert page.errors == [], failed
+
+
+def test_each_point_carries_its_pair_rate_and_leading_shape_mode(static):
+    """The hover's stability numbers: a held diagram's zero slopes (at W = 4, where a stable and
+    an unstable zero share ΔX = 6.0 in this made-up scan, each gets its own), a Newton diagram's
+    eigenvalues, and a plain "not in this diagram" for a point with neither."""
+    from pairflow.solver.branches import Sample, WidthScan, Zero
+
+    d = synthetic()
+    d.scans = [WidthScan("vesicle", 10.0, 4.0, [Sample(3.0, 0.1, 0.0, 5.0, True)],
+                         [Zero(3.5, 0.01, True, -0.02), Zero(6.0, 0.1, True, -0.5),
+                          Zero(6.0, 0.1, False, 0.01)], 1.0)]
+    d.eigenvalues = [{"W": 6.0, "delta_x": 3.6, "pair_rate": -0.05, "branch": 0,
+                      "shape": [[-1.2, 4.5], [-0.3, 0.0], [-1.2, -4.5]]}]
+    write(static, d)
+    page = new_page()
+    data = page.phase.points.data
+    keys = list(zip(data["W"], data["delta_x"], strict=True))
+    rate = dict(zip(keys, data["rate"], strict=True))
+    text = dict(zip(keys, data["rate_text"], strict=True))
+    shape = dict(zip(keys, data["shape_text"], strict=True))
+    assert rate[(4.0, 3.5)] == -0.02 and "relaxes in ~50 τc" in text[(4.0, 3.5)]
+    assert rate[(4.0, 6.0)] == 0.01 and "departs" in text[(4.0, 6.0)]  # the unstable one's
+    assert rate[(6.0, 3.6)] == -0.05 and shape[(6.0, 3.6)] == "-0.3 /τc (decays)"
+    assert shape[(4.0, 3.5)] == "not computed for this diagram"
+    assert math.isnan(rate[(8.0, 3.8)]) and text[(8.0, 3.8)] == "not in this diagram"
+    assert "contradicts" not in " ".join(data["rate_text"])
+    hover = [t for t in page.phase.figure.tools if type(t).__name__ == "HoverTool"
+             and t.renderers[0].data_source is page.phase.points]
+    assert ("pair rate dΔU/dΔX", "@rate_text") in hover[0].tooltips
+
+
+def test_the_published_diagrams_rates_agree_in_sign_with_their_stability():
+    """Every point of the vesicle Ca = 10 and drop Ca = 0.3 diagrams in static/ has a measured
+    pair rate, negative exactly where it is stable. (Ca = 100 has two unstable points whose
+    stored slopes came from two unsettled samples on one side of the zero; the tooltip says
+    so: see ``branches._zero_with_settling``.)"""
+    files, bad = available(ROOT / "static")
+    assert not bad
+    for f in files:
+        data = diagrams.branch_points(f.diagram)
+        rate, stable = np.asarray(data["rate"]), np.asarray(data["stable"])
+        wrong = [(w, x) for w, x, r, s in zip(data["W"], data["delta_x"], rate, stable,
+                                               strict=True) if (r < 0) != s]
+        assert np.isfinite(rate).all(), f.path.name
+        if f.diagram.Ca == 100.0:
+            assert all("contradicts" in data["rate_text"][i] for i in range(len(rate))
+                       if (rate[i] < 0) != stable[i])
+        else:
+            assert wrong == [], (f.path.name, wrong)

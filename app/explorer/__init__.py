@@ -6,6 +6,7 @@ streams particle contours, streamlines and ΔX(t) to Bokeh plots.
 - :mod:`.frames` — the :class:`~.frames.Frame` of plain arrays built from a run for the page;
 - :mod:`.worker` — the per-session simulation thread and its commands;
 - :mod:`.mailbox` — the single-slot "latest wins" hand-over from a thread to the document;
+- :mod:`.pacing` — the tab's echo of each frame it applied: a slow tab gets fewer frames;
 - :mod:`.status` — the run's and the scan's states (string enums);
 - :mod:`.slots` — the host-wide cap on running simulations (``--max-running``);
 - :mod:`.hosting` — ``pairflow serve``'s options as ``pn.serve`` keywords (signed sessions,

@@ -100,10 +100,67 @@ def _err_text(e: float) -> str:
     return f"{e:.2g}" if math.isfinite(e) else "? (not estimated)"
 
 
+def _same(a: float, b: float) -> bool:
+    """The same W or ΔX of one stationary point, written in two lists of a diagram file."""
+    return abs(a - b) <= 1e-9 * max(1.0, abs(a))
+
+
+def point_rates(d: PhaseDiagram, W: float, delta_x: float,
+                stable: bool) -> tuple[float, list | None]:
+    """The stability numbers of the diagram's stationary point (W, ΔX): its pair rate dΔU/dΔX
+    (1/τc; the eigenvalue of the pair mode) and its leading resolved shape eigenvalue
+    ``[re, im]`` (1/τc), each NaN / None where the diagram has none. The rate is the one of the
+    point's entry in ``eigenvalues`` (diagrams solved by Newton), else the slope of ΔU at the
+    scan's zero of that stability (held-relaxation diagrams measure it from their samples; at
+    a double zero two zeros of opposite stability share one ΔX); shape eigenvalues come only
+    from Newton diagrams computed with spectra."""
+    rate, shape = math.nan, None
+    for e in d.eigenvalues:
+        if _same(float(e.get("W", math.nan)), W) and _same(float(e.get("delta_x", math.nan)),
+                                                          delta_x):
+            r = e.get("pair_rate")
+            rate = float(r) if r is not None else math.nan
+            modes = e.get("shape") or []
+            shape = max(modes, key=lambda m: m[0]) if modes else None
+            break
+    if math.isnan(rate):
+        for scan in d.scans:
+            if scan.W is not None and _same(scan.W, W):
+                for z in scan.zeros:
+                    if _same(z.delta_x, delta_x) and bool(z.stable) == bool(stable):
+                        rate = z.slope
+    return rate, shape
+
+
+def rate_text(rate: float, stable: bool | None = None) -> str:
+    """A pair rate for a tooltip, with the time a pair takes to relax back (stable) or away;
+    a rate whose sign contradicts the point's stability (``stable``) says so."""
+    if not math.isfinite(rate):
+        return "not in this diagram"
+    if rate == 0.0:
+        return "0 /τc"
+    text = (f"{rate:.2e} /τc ({'relaxes' if rate < 0 else 'departs'} in ~{1 / abs(rate):.3g} "
+            "τc)")
+    if stable is not None and (rate < 0) != bool(stable):
+        text += (f"; its sign contradicts the stability found ({'stable' if stable else 'unstable'}"
+                 ", from ΔU's sign change)")
+    return text
+
+
+def shape_text(mode: list | None) -> str:
+    if mode is None:
+        return "not computed for this diagram"
+    re, im = float(mode[0]), float(mode[1])
+    return (f"{re:.3g} {'±' if im else ''}{f'{abs(im):.3g}i ' if im else ''}/τc"
+            f" ({'decays' if re < 0 else 'grows'})")
+
+
 def branch_points(d: PhaseDiagram | None) -> dict:
-    """One row per point of every W-branch; an error never estimated (inf) draws no whisker."""
+    """One row per point of every W-branch; an error never estimated (inf) draws no whisker;
+    each point's pair rate and leading shape eigenvalue (:func:`point_rates`) as text."""
     rows = [] if d is None else [(b, w, x, e) for b in d.branches if b.along == "W"
                                  for w, x, e in b.points]
+    rates = [point_rates(d, w, x, b.stable) for b, w, x, _ in rows] if d is not None else []
     err = np.array([e for _, _, _, e in rows], dtype=float)
     dx = np.array([x for _, _, x, _ in rows], dtype=float)
     finite = np.isfinite(err)
@@ -118,6 +175,10 @@ def branch_points(d: PhaseDiagram | None) -> dict:
         "state": ["stable" if b.stable else "unstable" for b, _, _, _ in rows],
         "branch": [int(b.id) for b, _, _, _ in rows],
         "color": [STABLE_COLOUR if b.stable else UNSTABLE_COLOUR for b, _, _, _ in rows],
+        "rate": np.array([r for r, _ in rates], dtype=float),
+        "rate_text": [rate_text(r, b.stable) for (r, _), (b, _, _, _) in zip(rates, rows,
+                                                                            strict=True)],
+        "shape_text": [shape_text(m) for _, m in rates],
     }
 
 
@@ -173,6 +234,7 @@ def zero_points(scan: WidthScan | None) -> dict:
         "stable": [bool(z.stable) for z in zeros],
         "state": ["stable" if z.stable else "unstable" for z in zeros],
         "fill": [SCAN_COLOUR if z.stable else "white" for z in zeros],
+        "rate_text": [rate_text(z.slope, z.stable) for z in zeros],
     }
 
 

@@ -164,13 +164,14 @@ class PhaseView:
             TapTool(renderers=[pts]),
             HoverTool(renderers=[pts], tooltips=[
                 ("W", "@W{0.00} R"), ("ΔX", "@delta_x{0.000} ± @err_text R"),
-                ("", "@state"), ("branch", "@branch"), ("", "click: run this scene")]),
+                ("", "@state"), ("branch", "@branch"), ("pair rate dΔU/dΔX", "@rate_text"),
+                ("leading shape mode", "@shape_text"), ("", "click: run this scene")]),
             HoverTool(renderers=[folds], tooltips=[
                 ("fold", "saddle-node"), ("W", "@W_text R"), ("ΔX", "@dx_text R"),
                 ("branches", "@branches")]),
             HoverTool(renderers=[zeros], tooltips=[
                 ("recomputed", "@state"), ("W", "@W{0.00} R"),
-                ("ΔX", "@delta_x{0.000} ± @err_text R")]),
+                ("ΔX", "@delta_x{0.000} ± @err_text R"), ("pair rate dΔU/dΔX", "@rate_text")]),
             HoverTool(renderers=[now], tooltips=[("this run", ""), ("W", "@W{0.00} R"),
                                                  ("ΔX", "@delta_x{0.000} R")]))
         p.legend.location = "top_left"
