@@ -16,7 +16,9 @@ tab. Server errors are the server log's ERROR lines and tracebacks. Writes the J
 
 The browser runs on the same 2 cores as the server, at a lower priority (``--browser-nice 15``):
 a lab's users have their browsers on their own machines. The first-frame times still include
-the rendering of the page in a browser that shares the server's cores, an upper bound.
+the rendering of the page in a browser that shares the server's cores, an upper bound; so do
+``file_input_s``, the waits of the uploading users for the page's file input (a JavaScript
+component rendered after the figures).
 """
 from __future__ import annotations
 
@@ -126,7 +128,14 @@ async def user(browser, url: str, deadline: float, rng: random.Random, files: di
                 elif action == "upload":
                     name = rng.choice(sorted(set(files) - {last}))
                     last = name
-                    await page.locator("input[type=file]").set_input_files(str(files[name]))
+                    # the file input is a JavaScript component that a browser starved on the
+                    # server's cores renders well after the figures (0.3 s after them on an
+                    # idle machine): it gets the first frame's wait, and the wait is recorded
+                    t0 = time.perf_counter()
+                    box = page.locator("input[type=file]")
+                    await box.wait_for(state="attached", timeout=120_000)
+                    log["file_input_s"].append(time.perf_counter() - t0)
+                    await box.set_input_files(str(files[name]), timeout=120_000)
                     await page.get_by_text("Not applied").filter(
                         has_text=REFUSALS[name]).first.wait_for(timeout=60_000)
                 elif action == "idle":
@@ -247,7 +256,8 @@ def main(argv=None) -> int:
         time.sleep(2.0)
         rss0, threads0 = proc_status(proc.pid)
         log: dict = {"baseline": {"threads": threads0, "rss_mb": round(rss0, 1)},
-                     "first_frame_s": [], "opened": 0, "actions": {}, "user_failures": [],
+                     "first_frame_s": [], "file_input_s": [], "opened": 0, "actions": {},
+                     "user_failures": [],
                      "page_errors": [], "rss_mb": [], "threads": [], "liveness_s": []}
         chromium = niced_chromium(work, args.browser_nice) if args.browser_nice else CHROMIUM
         asyncio.run(drive(args, f"{base}/", f"{base}/liveness", proc.pid, files, log, chromium))
@@ -278,6 +288,10 @@ def main(argv=None) -> int:
         "liveness_median_s": percentile(liveness, 0.5),
         "first_frame_s": {"median": percentile(ff, 0.5), "p95": percentile(ff, 0.95),
                           "max": max(ff) if ff else None, "count": len(ff)},
+        "file_input_s": {"median": percentile(log["file_input_s"], 0.5),
+                         "p95": percentile(log["file_input_s"], 0.95),
+                         "max": max(log["file_input_s"], default=None),
+                         "count": len(log["file_input_s"])},
         "rss_mb": log["rss_mb"],
         "threads": log["threads"],
         "liveness_s": log["liveness_s"],

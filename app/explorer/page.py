@@ -78,7 +78,8 @@ class ExplorerPage:
         self._scene = self._initial_scene()
         if link_error is not None:
             self._show_error(link_error)
-        schedule = doc.add_next_tick_callback if doc is not None else None
+        # a frame and the pacer's counter of it go to the tab in one message (one hold)
+        schedule = self._doc_schedule() if doc is not None else None
         # the page's run and its compared runs take turns on one slot of the host's cap
         self.tab_slot = TabSlot(slots)
         # served, a worker's next frame waits until the tab has applied its last (pacing.py)
@@ -93,7 +94,7 @@ class ExplorerPage:
         self._describe(self._scene)
         self.compare = Comparison(
             self._compared_figures, lambda: self.plots.scales,
-            schedule=self._compare_schedule() if doc is not None else None,
+            schedule=schedule,
             slots=self.tab_slot,
             connected=(lambda: session_connected(doc)) if doc is not None else None,
             on_frame=self._compared_frame, pacer=self.pacer)
@@ -382,8 +383,9 @@ class ExplorerPage:
             figs.append((self.plots.dx_log, "t", "delta_x"))
         return figs
 
-    def _compare_schedule(self):
-        """Compared runs' frames drawn on the document's thread, as the page's own."""
+    def _doc_schedule(self):
+        """Workers' deliveries (the page's run and the compared ones) on the document's thread,
+        in the session's context, their changes held into one message."""
         doc = self.doc
 
         def in_doc(fn) -> None:
@@ -437,16 +439,7 @@ class ExplorerPage:
 
     # ---- frames (document thread) ------------------------------------------------------------
     def _on_frame(self, frame: Frame) -> None:
-        if self.doc is None:
-            self._draw(frame)
-            return
-        if not session_connected(self.doc):
-            return  # a frame scheduled before the tab's websocket closed: nothing to send to
-        from panel.io.state import set_curdoc
-        with set_curdoc(self.doc), pn.io.hold(self.doc):
-            self._draw(frame)
-
-    def _draw(self, frame: Frame) -> None:
+        """Draw ``frame`` (served: inside :meth:`_doc_schedule`'s hold, the tab connected)."""
         self.plots.apply(frame)
         self.phase.show_frame(frame)
         colour = _STATUS_COLOURS.get(frame.status, "#555555")

@@ -12,11 +12,14 @@ How fast ``/liveness`` answers is a speed, which this project measures in benchm
 asserts in a test: ``load.json``'s ``liveness_max_s`` and ``liveness_s`` (the README's "Under
 load").
 
-It fails today (2026-12-23): at 12 sessions three users' uploads timed out, the first of them
-waiting 30 s for the page's file input to be there at all (pages under load add their parts late;
-the first frames came after a median 60 s). Since that day a user waits for the refusal of the
-file just chosen (``load.REFUSALS``): before, any "Not applied" message on the page, the last
-upload's included, passed the wait.
+It failed on 2026-12-23 at 12 sessions: three or four users' uploads timed out, waiting 30 s for
+the page's file input to be there at all. That input is a JavaScript component which browsers
+starved on the server's cores render long after the figures (0.3 s after them on an idle
+machine; a median 59 s in the 30-session benchmark): the users now give it the first frame's
+120 s and the benchmark records the wait (``file_input_s``). With that, and the frames paced by
+the tab (``app/explorer/pacing.py``), it passed (239 s, 2026-12-24). Since 2026-12-23 a user
+waits for the refusal of the file just chosen (``load.REFUSALS``): before, any "Not applied"
+message on the page, the last upload's included, passed the wait.
 """
 from __future__ import annotations
 
