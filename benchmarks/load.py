@@ -133,8 +133,10 @@ async def user(browser, url: str, deadline: float, rng: random.Random, files: di
                     # idle machine): it gets the first frame's wait, and the wait is recorded
                     t0 = time.perf_counter()
                     box = page.locator("input[type=file]")
-                    await box.wait_for(state="attached", timeout=120_000)
-                    log["file_input_s"].append(time.perf_counter() - t0)
+                    try:
+                        await box.wait_for(state="attached", timeout=120_000)
+                    finally:  # a wait that timed out is counted too, at its length
+                        log["file_input_s"].append(time.perf_counter() - t0)
                     await box.set_input_files(str(files[name]), timeout=120_000)
                     await page.get_by_text("Not applied").filter(
                         has_text=REFUSALS[name]).first.wait_for(timeout=60_000)

@@ -266,14 +266,15 @@ def _area_err(h) -> float:
 
 
 def _zero_with_settling(p: StationaryPoint, f: HeldCurve, slope: float) -> Zero:
-    """The refined zero with the settling error of its two closest samples as a ΔX error, and
-    their difference quotient as its slope dΔU/dΔX.
+    """The refined zero with the settling error of two samples beside it as a ΔX error, and
+    their difference quotient as its slope dΔU/dΔX: the two closest samples, as a rule.
 
     The two closest may lie on one side of the zero. Where their ΔU differ by no more than their
     settling errors, or their quotient's sign contradicts the zero's stability, the slope is not
     resolved by them, and the nearest sample below and the nearest above the zero (which bracket
-    it) are used instead. Held at Ca = 100, W = 13, two unsettled samples 0.009 R apart on the
-    low side of an unstable zero had given dΔU/dΔX = −0.101/τc (the bracketing pair: +0.21)."""
+    it) are used instead, for the error as for the slope. Held at Ca = 100, W = 13, two
+    unsettled samples 0.009 R apart on the low side of an unstable zero had given
+    dΔU/dΔX = −0.101/τc (the bracketing pair: +0.21)."""
     runs = list(f.runs.values())
     near = sorted(runs, key=lambda h: abs(h.delta_x - p.delta_x))[:2]
     a, b = near

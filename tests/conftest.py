@@ -128,7 +128,8 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     tests first, file by file, so that the longest group starts at once and a module's fixtures
     are built once."""
     def in_browser(item: pytest.Item) -> bool:
-        return "browser" in getattr(item, "fixturenames", ())
+        names = getattr(item, "fixturenames", ())
+        return "browser" in names or "chromium_executable" in names
 
     for item in items:
         item.add_marker(pytest.mark.xdist_group(

@@ -198,10 +198,11 @@ def test_a_zeros_slope_comes_from_the_samples_that_bracket_it():
     assert z.error == pytest.approx(7.3e-04 / z.slope)
 
 
-def test_must_fail_twin_the_two_nearest_samples_give_the_wrong_sign():
-    near = sorted(CA100_W13, key=lambda s: abs(s[0] - 10.02645))[:2]
-    (xa, ua, _), (xb, ub, _) = sorted(near)
-    assert xb < 10.02645 and (ub - ua) / (xb - xa) < 0  # what the slope was before
+def test_must_fail_twin_without_a_sample_above_the_two_nearest_give_the_wrong_sign():
+    """The same samples but the ones above the zero: nothing brackets it, the two nearest are
+    used, and their slope contradicts the stability, as every slope did before the mend."""
+    z = _zero_of([s for s in CA100_W13 if s[0] < 10.02645], 10.02645)
+    assert not z.stable and z.slope < 0
 
 
 def test_settled_samples_on_one_side_keep_the_nearer_pair():

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from bokeh.models import ColumnDataSource
 from explorer_pages import SMALL
 
 from pairflow.app.explorer.pacing import ACK_TIMEOUT, IN_FLIGHT, FramePacer, Pacing
@@ -34,7 +33,7 @@ def run_rounds(pacer: FramePacer | None, rounds: int, echo_after: int | None = N
 
 
 def test_a_tab_that_applies_nothing_gets_at_most_in_flight_frames_and_then_all_points():
-    pacer = FramePacer(ColumnDataSource())
+    pacer = FramePacer()
     worker, frames = run_rounds(pacer, rounds=12)
     assert len(frames) <= IN_FLIGHT
     assert pacer.counts == (len(frames), 0)
@@ -54,14 +53,14 @@ def test_must_fail_twin_without_a_pacer_every_round_sends_a_frame():
 
 
 def test_a_tab_that_applies_every_frame_gets_one_a_round():
-    pacer = FramePacer(ColumnDataSource())
+    pacer = FramePacer()
     _, frames = run_rounds(pacer, rounds=12, echo_after=0)
     assert len(frames) >= 12 and pacer.counts[1] >= 11
 
 
 def test_an_echo_that_never_comes_delays_the_next_frame_by_the_timeout_only():
     now = [0.0]
-    pacer = FramePacer(ColumnDataSource())
+    pacer = FramePacer()
     pacing = Pacing(pacer, clock=lambda: now[0])
     for _ in range(IN_FLIGHT):
         assert pacing.ready()
@@ -71,11 +70,38 @@ def test_an_echo_that_never_comes_delays_the_next_frame_by_the_timeout_only():
     assert not pacing.ready()
     now[0] = ACK_TIMEOUT * 1.1
     assert pacing.ready()
+    # one frame per timeout, not IN_FLIGHT at once: the next waits a full timeout again
+    pacing.published()
+    pacing.delivered()
+    assert not pacing.ready()
+    now[0] = ACK_TIMEOUT * 2.0
+    assert not pacing.ready()
+    now[0] = ACK_TIMEOUT * 2.2
+    assert pacing.ready()
+
+
+def test_a_frame_on_its_way_to_the_document_counts_as_unapplied():
+    """The worker thread may look again between the document's take of a frame and its
+    drawing: the frame handed over counts from then on."""
+    pacer = FramePacer()
+    pacing = Pacing(pacer)
+    for _ in range(IN_FLIGHT - 1):
+        pacing.published()
+        pacing.delivered()
+    pacing.published()  # handed over, not drawn yet
+    assert not pacing.ready()
+    pacing.delivered()
+    assert not pacing.ready()
+    tab_applies(pacer)  # the tab applies everything so far
+    assert pacing.ready()
+    pacing.published()
+    pacing.dropped()  # the session went before the document drew it
+    assert pacing.ready()
 
 
 @pytest.mark.parametrize("echo", [["x"], [], [10 ** 6], None])
 def test_an_echo_the_server_never_sent_is_ignored(echo):
-    pacer = FramePacer(ColumnDataSource())
+    pacer = FramePacer()
     pacer.sent()
     pacer._on_echo("tags", [0], echo)
     assert pacer.counts == (1, 0)

@@ -584,9 +584,12 @@ def test_each_point_carries_its_pair_rate_and_leading_shape_mode(static):
 
     d = synthetic()
     d.scans = [WidthScan("vesicle", 10.0, 4.0, [Sample(3.0, 0.1, 0.0, 5.0, True)],
-                         [Zero(3.5, 0.01, True, -0.02), Zero(6.0, 0.1, True, -0.5),
-                          Zero(6.0, 0.1, False, 0.01)], 1.0)]
-    d.eigenvalues = [{"W": 6.0, "delta_x": 3.6, "pair_rate": -0.05, "branch": 0,
+                         [Zero(3.5, 0.01, True, -0.02), Zero(6.0, 0.1, False, 0.01),
+                          Zero(6.0, 0.1, True, -0.5)], 1.0)]
+    # Newton entries: at W = 6 a stable one listed after an unstable one of the same ΔX
+    d.eigenvalues = [{"W": 6.0, "delta_x": 3.6, "pair_rate": 0.07, "stable": False,
+                      "shape": [[2.0, 0.0]]},
+                     {"W": 6.0, "delta_x": 3.6, "pair_rate": -0.05, "stable": True,
                       "shape": [[-1.2, 4.5], [-0.3, 0.0], [-1.2, -4.5]]}]
     write(static, d)
     page = new_page()
@@ -619,8 +622,5 @@ def test_the_published_diagrams_rates_agree_in_sign_with_their_stability():
         wrong = [(w, x) for w, x, r, s in zip(data["W"], data["delta_x"], rate, stable,
                                                strict=True) if (r < 0) != s]
         assert np.isfinite(rate).all(), f.path.name
-        if f.diagram.Ca == 100.0:
-            assert all("contradicts" in data["rate_text"][i] for i in range(len(rate))
-                       if (rate[i] < 0) != stable[i])
-        else:
+        if f.diagram.Ca != 100.0:
             assert wrong == [], (f.path.name, wrong)

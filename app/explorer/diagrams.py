@@ -115,14 +115,16 @@ def point_rates(d: PhaseDiagram, W: float, delta_x: float,
     a double zero two zeros of opposite stability share one ΔX); shape eigenvalues come only
     from Newton diagrams computed with spectra."""
     rate, shape = math.nan, None
-    for e in d.eigenvalues:
-        if _same(float(e.get("W", math.nan)), W) and _same(float(e.get("delta_x", math.nan)),
-                                                          delta_x):
-            r = e.get("pair_rate")
-            rate = float(r) if r is not None else math.nan
-            modes = e.get("shape") or []
-            shape = max(modes, key=lambda m: m[0]) if modes else None
-            break
+    here = [e for e in d.eigenvalues
+            if _same(float(e.get("W", math.nan)), W)
+            and _same(float(e.get("delta_x", math.nan)), delta_x)]
+    # at a double zero two entries share (W, ΔX): the one of the point's stability
+    here.sort(key=lambda e: e.get("stable", (e.get("pair_rate") or 0.0) < 0) != stable)
+    if here:
+        r = here[0].get("pair_rate")
+        rate = float(r) if r is not None else math.nan
+        modes = here[0].get("shape") or []
+        shape = max(modes, key=lambda m: m[0]) if modes else None
     if math.isnan(rate):
         for scan in d.scans:
             if scan.W is not None and _same(scan.W, W):

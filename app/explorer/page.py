@@ -83,7 +83,9 @@ class ExplorerPage:
         # the page's run and its compared runs take turns on one slot of the host's cap
         self.tab_slot = TabSlot(slots)
         # served, a worker's next frame waits until the tab has applied its last (pacing.py)
-        self.pacer = FramePacer(self.plots.series) if doc is not None else None
+        self.pacer = FramePacer() if doc is not None else None
+        if self.pacer is not None:
+            self.pacer.attach(self.plots.series)
         self.worker = Worker(self._scene, self._on_frame, schedule=schedule, slots=self.tab_slot,
                              field_mode=self.model.field_mode, speed=self.model.speed_value,
                              connected=(lambda: session_connected(doc)) if doc is not None

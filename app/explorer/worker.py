@@ -5,11 +5,12 @@ Bokeh models may only be touched on their session's thread, so the worker never 
 a :class:`~app.explorer.frames.Frame` (plain arrays), puts it in a
 :class:`~app.explorer.mailbox.Mailbox` and asks ``schedule`` to run :meth:`Worker._deliver_latest`
 on the document's thread (in a session, ``doc.add_next_tick_callback`` on a ``doc`` captured in
-session code). At most one frame waits: while the document has not taken the last one, or
-the tab has not yet applied it (``pacer``, :mod:`.pacing`), the worker keeps stepping and the new
-ΔX(t) points pile up for the next frame, so nothing is lost and a slow browser only lowers the
-frame rate. ``schedule=None`` delivers at once on the calling
-thread: unit tests drive :meth:`Worker.process` synchronously, without a thread or a document.
+session code, wrapped by the page to hold a frame's changes into one message). At most one frame
+waits: while the document has not taken the last one, or the tab has not yet applied the last
+two (``pacer``, :mod:`.pacing`), the worker keeps stepping and the new ΔX(t) points pile up for
+the next frame, so nothing is lost and a slow browser only lowers the frame rate.
+``schedule=None`` delivers at once on the calling thread: unit tests drive
+:meth:`Worker.process` synchronously, without a thread or a document.
 
 The solver's compiled kernels release the GIL (``nogil=True``), so stepping in a thread leaves
 the server's event loop free; ``Simulation.step`` keeps BLAS to one thread while it solves.
@@ -403,7 +404,9 @@ class Worker:
         # threaded, the loop sends a deferred fine field next; synchronous callers get it now
         frame = build_frame(self.state, self._seq, field_mode,
                             defer_fine=self._thread is not None)
+        self._pacing.published()  # before the hand-over: the document may draw it at once
         if not self._box.put(frame):
+            self._pacing.dropped()
             return  # closed: the session is gone
         if self._schedule is None:
             self._deliver_latest()
@@ -412,6 +415,7 @@ class Worker:
             self._schedule(self._deliver_latest)
         except Exception:  # the session is gone; on_session_destroyed stops us shortly
             self._box.take()
+            self._pacing.dropped()
 
     def _deliver_latest(self) -> None:
         """Runs on the document's thread: draw the newest frame, then let the worker send more."""
