@@ -197,19 +197,20 @@ class ExplorerPage:
         self.pause_button = W.Button(label="❚❚ Pause", color="primary", width=80, **tight)
         self.step_button = W.Button(label="Step", width=56, **tight)
         self.reset_button = W.Button(label="⟲ Reset", color="warning", width=72, **tight)
-        self.run_button.on_click(lambda e: self.run())
-        self.pause_button.on_click(lambda e: self.worker.pause())
-        self.step_button.on_click(lambda e: self.worker.step(1))
-        self.reset_button.on_click(lambda e: self.reset())
+        held = self._held
+        self.run_button.on_click(held(self.run))
+        self.pause_button.on_click(held(lambda: self.worker.pause()))
+        self.step_button.on_click(held(lambda: self.worker.step(1)))
+        self.reset_button.on_click(held(self.reset))
         self.fast_button = W.Button(label="▶▶ Fast-forward to this t", width=200,
                                     description="Run to 'Pause at t' at full speed: a frame a "
                                     "second, streamlines when it arrives")
-        self.fast_button.on_click(lambda e: self.worker.fast_forward())
+        self.fast_button.on_click(held(lambda: self.worker.fast_forward()))
         self.steady_button = W.Button(label="▶▶ Run to the steady state", width=200,
                                       description="Fast-forward, past 'Pause at t', until the "
                                       "pair is within 0.01 R of the stable stationary ΔX it "
                                       "approaches (estimated from ΔU against ΔX)")
-        self.steady_button.on_click(lambda e: self.worker.run_to_steady())
+        self.steady_button.on_click(held(lambda: self.worker.run_to_steady()))
         self.csv_download = W.FileDownload(callback=self._csv, filename="pairflow-delta-x.csv",
                                            label="ΔX(t) history (CSV)", color="light")
         self.json_download = W.FileDownload(callback=self._json, filename="pairflow-scene.json",
@@ -221,11 +222,11 @@ class ExplorerPage:
         self.compare_preset_button = W.Button(label="Compare these", width=130)
         self.compare_add_button = W.Button(label="Add the controls' scene", width=180)
         self.compare_clear_button = W.Button(label="Clear", width=70)
-        self.compare_preset_button.on_click(
-            lambda e: self._compare(lambda: self.compare.add_preset(self.compare_preset.value)))
-        self.compare_add_button.on_click(
-            lambda e: self._compare(lambda: self.compare.add(self.model.scene())))
-        self.compare_clear_button.on_click(lambda e: self._compare(self.compare.clear))
+        self.compare_preset_button.on_click(held(
+            lambda: self._compare(lambda: self.compare.add_preset(self.compare_preset.value))))
+        self.compare_add_button.on_click(held(
+            lambda: self._compare(lambda: self.compare.add(self.model.scene()))))
+        self.compare_clear_button.on_click(held(lambda: self._compare(self.compare.clear)))
         self.compare_rows = pn.pane.HTML("<i>No run compared yet.</i>",
                                          sizing_mode="stretch_width")
         # the compared runs' channels, stacked under the page's own in the channel card
@@ -233,7 +234,7 @@ class ExplorerPage:
         self.tour_step = W.Select(label="Step", options={s.title: i for i, s in enumerate(TOUR)},
                                   width=300)
         self.tour_button = W.Button(label="Show this step", color="primary", width=130)
-        self.tour_button.on_click(lambda e: self.show_tour_step(self.tour_step.value))
+        self.tour_button.on_click(held(lambda: self.show_tour_step(self.tour_step.value)))
         self.tour_text = pn.pane.HTML("", sizing_mode="stretch_width")
         self.tour_figure = pn.pane.PNG(None, width=620, visible=False)
         self.upload = SceneUpload()
@@ -385,19 +386,31 @@ class ExplorerPage:
             figs.append((self.plots.dx_log, "t", "delta_x"))
         return figs
 
+    def _in_doc(self, fn) -> None:
+        """Run ``fn`` in the session's context with the document held: its changes go to the
+        tab in one message, and are safe without the document lock. Panel runs a button's
+        ``on_click`` without that lock (``async_execute``); a handler that set a Bokeh property
+        there raised "_pending_writes should be non-None" unless a frame's hold happened to be
+        open (the tour's test, 1 run in 3 on a loaded machine)."""
+        doc = self.doc
+        if doc is None:
+            fn()
+            return
+        if not session_connected(doc):
+            return  # the tab has gone: a patch would only fail to send
+        from panel.io.state import set_curdoc
+        with set_curdoc(doc), pn.io.hold(doc):
+            fn()
+
+    def _held(self, fn):
+        """An ``on_click`` callback that runs ``fn()`` through :meth:`_in_doc`."""
+        return lambda event: self._in_doc(fn)
+
     def _doc_schedule(self):
         """Workers' deliveries (the page's run and the compared ones) on the document's thread,
-        in the session's context, their changes held into one message."""
+        through :meth:`_in_doc`."""
         doc = self.doc
-
-        def in_doc(fn) -> None:
-            if not session_connected(doc):
-                return
-            from panel.io.state import set_curdoc
-            with set_curdoc(doc), pn.io.hold(doc):
-                fn()
-
-        return lambda fn: doc.add_next_tick_callback(lambda: in_doc(fn))
+        return lambda fn: doc.add_next_tick_callback(lambda: self._in_doc(fn))
 
     def _compare(self, action) -> None:
         """A button of the comparison: its refusal in the page's alert, the rows redrawn."""

@@ -96,9 +96,10 @@ class PhaseView:
         self.cancel_button = pn.widgets.Button(label="Cancel", width=80, disabled=True)
         self.stationary_button = pn.widgets.Button(label="Go to the stationary state",
                                                    color="primary", width=190)
-        self.recompute_button.on_click(lambda e: self.recompute())
-        self.stationary_button.on_click(lambda e: self.go_stationary())
-        self.cancel_button.on_click(lambda e: self.job.cancel())
+        # run in the document's hold: Panel runs on_click without the document lock (page.py)
+        self.recompute_button.on_click(lambda e: self._in_document(self.recompute))
+        self.stationary_button.on_click(lambda e: self._in_document(self.go_stationary))
+        self.cancel_button.on_click(lambda e: self._in_document(self.job.cancel))
         self.job = ScanJob(self._scan_update, self._schedule, slots, threaded=doc is not None)
         self.shown: DiagramFile | None = None
         self.last_scan: WidthScan | None = None
