@@ -131,10 +131,11 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
         names = getattr(item, "fixturenames", ())
         return "browser" in names or "chromium_executable" in names
 
+    browser = {item.nodeid for item in items if in_browser(item)}
     for item in items:
         item.add_marker(pytest.mark.xdist_group(
-            BROWSER_GROUP if in_browser(item) else item.nodeid.split("::")[0]))
-    items.sort(key=lambda item: not in_browser(item))  # stable: file order kept in each part
+            BROWSER_GROUP if item.nodeid in browser else item.nodeid.split("::")[0]))
+    items.sort(key=lambda item: item.nodeid not in browser)  # stable: file order kept
 
 
 @pytest.fixture(scope="session")

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from bokeh.models import CustomJS
 
-__all__ = ["session_connected", "watch_connection", "LOST_TEXT"]
+__all__ = ["session_connected", "watch_connection", "in_document", "LOST_TEXT"]
 
 LOST_TEXT = "Connection to the pairflow server lost — reload the page to start again."
 
@@ -63,3 +63,22 @@ def watch_connection(doc) -> None:
     """Show :data:`LOST_TEXT` over the page when its websocket closes (Bokeh's
     ``connection_lost`` document event, raised in the browser)."""
     doc.js_on_event("connection_lost", CustomJS(args={"text": LOST_TEXT}, code=_BANNER_JS))
+
+
+def in_document(doc, fn) -> None:
+    """Run ``fn`` in ``doc``'s session context with the document held (``None``: just run it),
+    or not at all once its tab has gone (a patch would only fail to send). Held, its changes go
+    to the tab in one message and are safe without the document lock: Panel runs a button's
+    ``on_click`` without that lock (``async_execute``), and a handler that set a Bokeh property
+    there raised "_pending_writes should be non-None" unless a frame's hold happened to be open
+    (the tour's browser test, 1 run in 3 on a loaded machine). Workers' frames come through it
+    too (the page's and the phase view's ``_schedule``)."""
+    if doc is None:
+        fn()
+        return
+    if not session_connected(doc):
+        return
+    import panel as pn
+    from panel.io.state import set_curdoc
+    with set_curdoc(doc), pn.io.hold(doc):
+        fn()

@@ -23,7 +23,7 @@ from pairflow.solver.paper import paper_reference
 from pairflow.solver.scene import Scene, SceneError, parse_json
 
 from .compare import COMPARE_PRESETS, Comparison
-from .connection import session_connected, watch_connection
+from .connection import in_document, session_connected, watch_connection
 from .frames import Frame
 from .hosting import release_memory
 from .links import apply_link, search_of
@@ -128,13 +128,10 @@ class ExplorerPage:
         and start the worker after the last: one callback that built the whole page stalled
         the loop (``/liveness``, other tabs' frames) for 0.6-0.9 s per new tab under load; each
         part is about a tenth of it."""
-        from panel.io.state import set_curdoc
-
         doc = self.doc
         if not session_connected(doc):
             return
-        with set_curdoc(doc), pn.io.hold(doc):
-            self._main.append(self._parts[i])
+        in_document(doc, lambda: self._main.append(self._parts[i]))
         if i + 1 < len(self._parts):
             doc.add_next_tick_callback(lambda: self._add_part(i + 1))
         else:
@@ -386,31 +383,16 @@ class ExplorerPage:
             figs.append((self.plots.dx_log, "t", "delta_x"))
         return figs
 
-    def _in_doc(self, fn) -> None:
-        """Run ``fn`` in the session's context with the document held: its changes go to the
-        tab in one message, and are safe without the document lock. Panel runs a button's
-        ``on_click`` without that lock (``async_execute``); a handler that set a Bokeh property
-        there raised "_pending_writes should be non-None" unless a frame's hold happened to be
-        open (the tour's test, 1 run in 3 on a loaded machine)."""
-        doc = self.doc
-        if doc is None:
-            fn()
-            return
-        if not session_connected(doc):
-            return  # the tab has gone: a patch would only fail to send
-        from panel.io.state import set_curdoc
-        with set_curdoc(doc), pn.io.hold(doc):
-            fn()
-
     def _held(self, fn):
-        """An ``on_click`` callback that runs ``fn()`` through :meth:`_in_doc`."""
-        return lambda event: self._in_doc(fn)
+        """An ``on_click`` callback that runs ``fn()`` in the document's hold
+        (:func:`~app.explorer.connection.in_document`)."""
+        return lambda event: in_document(self.doc, fn)
 
     def _doc_schedule(self):
         """Workers' deliveries (the page's run and the compared ones) on the document's thread,
-        through :meth:`_in_doc`."""
+        in the document's hold (:func:`~app.explorer.connection.in_document`)."""
         doc = self.doc
-        return lambda fn: doc.add_next_tick_callback(lambda: self._in_doc(fn))
+        return lambda fn: doc.add_next_tick_callback(lambda: in_document(doc, fn))
 
     def _compare(self, action) -> None:
         """A button of the comparison: its refusal in the page's alert, the rows redrawn."""

@@ -28,7 +28,7 @@ from bokeh.plotting import figure
 from pairflow.solver.branches import WidthScan
 from pairflow.solver.greens import is_unbounded
 
-from .connection import session_connected
+from .connection import in_document
 from .diagrams import (
     PATTERN,
     SCAN_COLOUR,
@@ -415,17 +415,8 @@ class PhaseView:
 
     # ---- scheduling --------------------------------------------------------------------------
     def _in_document(self, fn: Callable[[], None]) -> None:
-        """Run ``fn`` now in the session's context (Panel's current document, changes batched
-        into one message), as the page draws frames."""
-        doc = self.doc
-        if doc is None:
-            fn()
-            return
-        if not session_connected(doc):
-            return  # the tab has gone: a patch would only fail to send
-        from panel.io.state import set_curdoc
-        with set_curdoc(doc), pn.io.hold(doc):
-            fn()
+        """Run ``fn`` now in the session's context, held (:func:`.connection.in_document`)."""
+        in_document(self.doc, fn)
 
     def _schedule(self, fn: Callable[[], None]) -> None:
         """Run ``fn`` on the document's thread (now, without a document)."""
