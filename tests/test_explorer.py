@@ -532,8 +532,10 @@ def test_two_sessions_run_independently_and_closing_one_frees_its_worker(explore
     for _ in range(2):
         ctx = browser.new_context(viewport={"width": 1400, "height": 900})
         pages.append((ctx, ctx.new_page()))
+    # the default scene pauses itself at t = 120 τc, which a run reaches in 15-40 s: on CI the
+    # running page had got there, and its series stopped growing, before the check below
     for _, p in pages:
-        p.goto(explorer_url)
+        p.goto(f"{explorer_url}?t_end=1e6")
     for _, p in pages:
         wait_state(p, "s.series > 3", timeout=60_000)
     assert len(live_workers()) == before + 2
