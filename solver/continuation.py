@@ -29,6 +29,12 @@ STEP_MAX = 1.0
 """Largest arclength step (R): the predictor is linear, and a branch bends over ~1 R."""
 STEP_MIN = 1e-3
 """Smallest arclength step before the continuation stops and says why."""
+FOLD_DW_MIN = 1e-6
+"""Smallest change of W (R) between two branch points that says which way W moves: a fold is
+a turn against the last such change. On a branch left unresolved (the W = 20 far branch near
+ΔX = 45, where ΔU stays below 1e-7 over several R) W wanders by ~1e-8 from point to point, and
+those flips were taken for a fold at W = 19.99999999; the closest real turns of the Ca = 10
+diagram (the S-shaped wiggle near W = 3.6) move W by ≥ 1e-4 a step."""
 CORRECTOR_ITERATIONS = 8
 """Newton iterations a corrector may take before the step is halved."""
 CONTACT_GAP = 0.2
@@ -137,11 +143,10 @@ class ArclengthSystem:
         return B
 
     def _jv(self, z: np.ndarray, G: np.ndarray, P: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """Central differences along v's position and W parts (``steady.directional``, as
-        ``SteadyProblem._jv``), ``P`` (exact there) for the rest."""
+        """Central differences along v's W part and ``SteadyProblem.nonlinear_part`` of the
+        rest (``steady.directional``, as ``SteadyProblem._jv``), ``P`` for the rest."""
         nl = np.zeros_like(v)
-        e = self.base._shape_columns()
-        nl[e] = v[e]
+        nl[:-1] = self.base.nonlinear_part(v[:-1])
         nl[-1] = v[-1]
         out = P @ (v - nl)
         return out + steady.directional(self.residual, z, nl) if nl.any() else out
@@ -282,6 +287,8 @@ def follow_branch(start: BranchPoint, direction: float, W_min: float, W_max: flo
         return out
     out.points.append(first)
     targets = sorted(float(w) for w in widths)
+    heading = math.copysign(1.0, first.W - start.W) if abs(first.W - start.W) > FOLD_DW_MIN \
+        else 0.0  # which way W last moved by more than FOLD_DW_MIN (0: not yet)
     while len(out.points) < max_points:
         a, b = out.points[-2], out.points[-1]
         dW, dX = b.W - a.W, b.delta_x - a.delta_x
@@ -295,8 +302,10 @@ def follow_branch(start: BranchPoint, direction: float, W_min: float, W_max: flo
                                f"with steps down to {STEP_MIN:g}")
                 break
             continue
-        if (new.W - b.W) * dW < 0:
-            out.folds.append(len(out.points) - 1)
+        if abs(new.W - b.W) > FOLD_DW_MIN:
+            if heading and (new.W - b.W) * heading < 0:
+                out.folds.append(len(out.points) - 1)
+            heading = math.copysign(1.0, new.W - b.W)
         for w in targets:
             if min(b.W, new.W) < w <= max(b.W, new.W):
                 p = _at_width_between(b, new, tangent, w)

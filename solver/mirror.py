@@ -17,7 +17,8 @@ from functools import lru_cache
 
 import numpy as np
 
-from .potentials import reciprocal_matrix
+from .curve import Curve
+from .potentials import NEAR_TOL, GreensFunction, interaction_matrix, self_matrix
 
 
 @dataclass(frozen=True)
@@ -101,18 +102,114 @@ def reciprocal_block(K: np.ndarray, N_target: int, N_source: int) -> np.ndarray:
     if K.shape != (2 * na, 2 * N_target):
         raise ValueError(f"K must be (2·{na}, 2·{N_target}) for curves of {N_source} and "
                          f"{N_target} nodes, got {K.shape}")
-    nb = n_rows(N_target)
-    # T[i, a, j, b] = G(b_i, a_j)_{ab}, for j ≤ N_A/2: reciprocity alone
-    T = reciprocal_matrix(K).reshape(N_target, 2, na, 2)
-    out = np.empty((nb, 2, N_source, 2))
-    out[:, :, :na, :] = T[:nb]
-    # j > N_A/2: a_j = M a_{N_A−j}, so G(b_i, a_j) = M G(M b_i, a_{N_A−j}) M
-    i_mirror = (N_target - np.arange(nb)) % N_target
-    j_mirror = N_source - np.arange(na, N_source)
-    sign = np.array([1.0, -1.0])
-    out[:, :, na:, :] = (T[i_mirror][:, :, j_mirror, :] * sign[None, :, None, None]
-                         * sign[None, None, None, :])
-    return out.reshape(2 * nb, 2 * N_source)
+    index, sign = _reciprocal_gather(N_target, N_source)
+    return K.ravel()[index] * sign
+
+
+@lru_cache(maxsize=32)
+def _reciprocal_gather(N_target: int, N_source: int) -> tuple[np.ndarray, np.ndarray]:
+    """``reciprocal_block`` as one gather from ``K``: the flat index and the sign of each entry
+    (its transposes and fancy-indexed copies took 0.08 ms a block)."""
+    _check_even(N_target)
+    _check_even(N_source)
+    na, nb = n_rows(N_source), n_rows(N_target)
+    i = np.arange(nb)  # B's kept rows
+    j = np.arange(N_source)  # all of A's nodes
+    flip = j >= na
+    # entry (i, a, j, b) = G(b_i, a_j)_{ab} = K[(j, b), (i, a)] for j ≤ N_A/2, and
+    # M G(b_{N_B−i}, a_{N_A−j}) M = sign · K[(N_A − j, b), (N_B − i mod N_B, a)] beyond
+    ks = np.where(flip, N_source - j, j)  # K's row node
+    kc = np.where(flip[None, :], ((N_target - i) % N_target)[:, None], i[:, None])  # (nb, NA)
+    c = np.arange(2)
+    index = ((ks[None, None, :, None] * 2 + c[None, None, None, :]) * (2 * N_target)
+             + kc[:, None, :, None] * 2 + c[None, :, None, None])
+    s = np.array([1.0, -1.0])
+    sign = np.where(flip[None, None, :, None], s[None, :, None, None] * s[None, None, None, :],
+                    1.0) * np.ones((nb, 1, 1, 1))
+    return index.reshape(2 * nb, 2 * N_source), sign.reshape(2 * nb, 2 * N_source)
+
+
+def expand_rows(H: np.ndarray, N_target: int, N_source: int) -> np.ndarray:
+    """The full ``(2 N_target, 2 N_source)`` block of a velocity operator between two
+    mirror-symmetric curves (free space, or between the walls) from ``H``, its rows of the target
+    nodes 0 … N_target/2: with ``x_{N−k} = M x_k`` and ``G(Mx, My) = M G(x, y) M`` (``M =
+    diag(1, −1)``; the quadrature weights, Kress's and the near correction's too, are as
+    symmetric as the nodes), row node ``k > N/2`` is row node ``N − k`` with the sources mirrored
+    (``j → N − j``) and both components' signs."""
+    _check_even(N_target)
+    _check_even(N_source)
+    nt = n_rows(N_target)
+    if H.shape != (2 * nt, 2 * N_source):
+        raise ValueError(f"H must be (2·{nt}, 2·{N_source}), got {H.shape}")
+    index, sign = _row_expansion(N_target, N_source)
+    return H.ravel()[index] * sign
+
+
+@lru_cache(maxsize=32)
+def _row_expansion(N_target: int, N_source: int) -> tuple[np.ndarray, np.ndarray]:
+    """``expand_rows`` as one gather: the flat index into ``H`` and the sign of every entry of
+    the full block (a fancy-indexed copy per block took 0.13 ms, as long as a free-space block's
+    kernel)."""
+    _check_even(N_target)
+    _check_even(N_source)
+    nt = n_rows(N_target)
+    k = np.arange(N_target)
+    row = np.minimum(k, N_target - k)  # the kept node each row node comes from
+    flip = k > N_target // 2
+    j = np.arange(N_source)
+    col = np.where(flip[:, None], (-j[None, :]) % N_source, j[None, :])  # (Nt, Ns)
+    a = np.arange(2)
+    # entry (k, a, j, b) of the full block is H[(row k, a), (col k j, b)]
+    index = ((row[:, None, None, None] * 2 + a[None, :, None, None]) * (2 * N_source)
+             + col[:, None, :, None] * 2 + a[None, None, None, :])
+    s = np.array([1.0, -1.0])
+    sign = np.where(flip[:, None, None, None], s[None, :, None, None] * s[None, None, None, :],
+                    1.0) * np.ones((1, 1, N_source, 1))
+    assert index.max() < 2 * nt * 2 * N_source
+    return index.reshape(2 * N_target, 2 * N_source), sign.reshape(2 * N_target, 2 * N_source)
+
+
+def single_layer_matrix(curves: list[Curve], greens: GreensFunction,
+                        tol: float = NEAR_TOL) -> np.ndarray:
+    """``potentials.single_layer_matrix`` of mirror-symmetric curves (``asymmetry`` 0, N even)
+    for a little over a quarter of its kernel evaluations: each block's rows of nodes 0 … N/2
+    (``expand_rows`` gives the rest), and of a pair's two coupling blocks only the first
+    (``reciprocal_block`` gives the second's kernel; its weights and near correction are its
+    own). The steady solves' residual is this matrix times the forces, twice per Krylov
+    iteration (``solver.steady``)."""
+    sizes = [2 * c.N for c in curves]
+    off = np.concatenate([[0], np.cumsum(sizes)])
+    A = np.zeros((off[-1], off[-1]))
+    kernels: dict = {}
+    for i, ci in enumerate(curves):
+        nt = n_rows(ci.N)
+        for j, cj in enumerate(curves):
+            if i == j:
+                H = self_matrix(ci, greens, nt)
+            elif greens.separated(ci, cj):  # far blocks of a train stay zero
+                continue
+            else:
+                if (j, i) in kernels:
+                    K = reciprocal_block(kernels[j, i], ci.N, cj.N)
+                else:
+                    K = kernels[i, j] = greens.matrix(np.ascontiguousarray(ci.nodes[:nt]),
+                                                      cj.nodes)
+                H = interaction_matrix(ci.nodes[:nt], cj, greens, tol, kernel=K)
+            A[off[i]:off[i + 1], off[j]:off[j + 1]] = expand_rows(H, ci.N, cj.N)
+    return A
+
+
+def symmetrised(c: Curve) -> Curve:
+    """``c`` averaged with its mirror image about x2 = 0 (node k ↔ node N − k: node 0 sits on
+    the axis, as the Scene's symmetric shapes start and redistribution keeps it)."""
+    x = c.nodes
+    return Curve(0.5 * (x + x[(-np.arange(c.N)) % c.N] * [1.0, -1.0]))
+
+
+def asymmetry(c: Curve) -> float:
+    """Largest distance between a contour's node k and the mirror image of its node N − k."""
+    x = c.nodes
+    return float(np.abs(x - x[(-np.arange(c.N)) % c.N] * [1.0, -1.0]).max())
 
 
 def n_rows(N: int) -> int:

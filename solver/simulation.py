@@ -18,9 +18,9 @@ import numpy as np
 from . import paper_scheme, stepper
 from .blas import one_blas_thread
 from .cancel import ShouldStop, check
-from .curve import Curve
 from .greens import is_unbounded
 from .intersections import curves_cross, self_intersects
+from .mirror import asymmetry, symmetrised
 from .particles import make_kind
 from .potentials import GreensFunction
 from .scene import SceneError
@@ -147,7 +147,7 @@ class Simulation:
         if self.symmetric:
             # node k must mirror node N − k (solver.mirror): node 0 on the axis. 'auto' then
             # runs without the symmetry; an explicit symmetric=True cannot be honoured
-            worst = max(mirror_asymmetry(c) for c in curves)
+            worst = max(asymmetry(c) for c in curves)
             if worst > 1e-6 and scene.symmetric == "auto":
                 self.symmetric = False
             elif worst > 1e-6:
@@ -321,7 +321,7 @@ class Simulation:
         Eq. (20) as the step's mean dΔX/dt)."""
         if self.symmetric:
             # the reduced solve is symmetric by construction; the paper's scheme is not
-            new.curves = [_mirror_symmetrise(c) for c in new.curves]
+            new.curves = [symmetrised(c) for c in new.curves]
         old_dx = self.delta_x()
         # re-centre the moving frame on the particles (exact: the dynamics is x1-invariant)
         shift = float(np.mean([c.centroid[0] for c in new.curves]))
@@ -359,16 +359,3 @@ class Simulation:
         """Contours in lab coordinates."""
         return [c.nodes + [self.state.offset, 0.0] for c in self.state.curves]
 
-
-def _mirror_symmetrise(c: Curve) -> Curve:
-    """Average a contour with its mirror image about x2 = 0 (node k ↔ node N − k: node 0 sits on
-    the axis, as the Scene's symmetric shapes start and redistribution keeps it)."""
-    x = c.nodes
-    mirror = x[(-np.arange(c.N)) % c.N] * [1.0, -1.0]
-    return Curve(0.5 * (x + mirror))
-
-
-def mirror_asymmetry(c: Curve) -> float:
-    """Largest distance between a contour's node k and the mirror image of its node N − k."""
-    x = c.nodes
-    return float(np.abs(x - x[(-np.arange(c.N)) % c.N] * [1.0, -1.0]).max())

@@ -53,7 +53,7 @@ from functools import partial
 import numpy as np
 import scipy.linalg
 
-from . import membrane, potentials
+from . import membrane, mirror, potentials
 from .blas import one_blas_thread
 from .cancel import ShouldStop, check
 from .curve import Curve, differentiation_matrix
@@ -79,6 +79,10 @@ SPACING_START = 1e-6
 redistributes it to equal arclength."""
 GMRES_RESTART = 60
 """Krylov vectors kept per GMRES cycle (the preconditioned system needs ~5–30)."""
+MIRROR_TOL = 1e-10
+"""Largest ``mirror.asymmetry`` of a starting contour (relative to its extent) for which a
+channel problem solves in the mirror-symmetric subspace by default (``SteadyProblem``'s
+``mirror``): contours that a symmetric run or solve produced are symmetric to round-off."""
 
 
 @dataclass(frozen=True)
@@ -180,11 +184,21 @@ class SteadyProblem:
     are held; their areas and perimeters unless ``area``/``perimeter`` are given); ``sigmas``:
     the starting tensions (vesicles); ``held``: ΔX held (each particle's x1 centroid fixed, one
     frame velocity each) instead of free with ΔU = 0 imposed.
+
+    ``mirror``: solve for a state symmetric about the channel's centre line (x2 → −x2, node k ↔
+    node N − k, ``solver.mirror``). The residual is then that of the unknowns' symmetric part,
+    and its single-layer matrix is built from the rows of nodes 0 … N/2 and one coupling block
+    (``mirror.single_layer_matrix``: 1.6× faster at W = 6, 2.6× at W = 2, N = 64). The
+    default (None) takes it in a channel when every starting contour is symmetric
+    (``MIRROR_TOL``) with N even; in free space the blocks are cheap and it gains nothing.
+    ``True`` with asymmetric contours raises ``ValueError``. ``jacobian`` (and so the shape
+    spectra, whose modes need not be symmetric) always uses the full equations.
     """
 
     def __init__(self, kind, curves: list[Curve], W, Ca: float, *, held: bool = False,
                  sigmas: list[np.ndarray] | None = None, kernel_tol: float | None = None,
-                 area: list[float] | None = None, perimeter: list[float] | None = None):
+                 area: list[float] | None = None, perimeter: list[float] | None = None,
+                 mirror: bool | None = None):
         self.kind = make_kind(kind)
         self.W = None if W is None or (isinstance(W, float) and math.isinf(W)) else float(W)
         self.Ca = float(Ca)
@@ -199,6 +213,7 @@ class SteadyProblem:
                      else c.redistribute() for c in curves]
         m = tuple(self.kind.multiplier_size(c.N) for c in self.refs)
         self.layout = Layout(tuple(c.N for c in self.refs), m, bool(held))
+        self.mirror = self._mirror_choice(mirror)
         self.area0 = np.array(area if area is not None else [c.area for c in self.refs])
         self.perimeter0 = np.array(perimeter if perimeter is not None
                                    else [c.perimeter for c in self.refs])
@@ -222,6 +237,42 @@ class SteadyProblem:
                 self.scale[L.mu(p)] = self.V
             self.scale[L.frame(p)] = self.V
         self.evaluations = 0
+
+    def _mirror_choice(self, wanted: bool | None) -> bool:
+        worst = max(mirror.asymmetry(c) / (1.0 + float(np.abs(c.nodes).max()))
+                    for c in self.refs)
+        even = all(c.N % 2 == 0 for c in self.refs)
+        if wanted is None:
+            return self.W is not None and even and worst <= MIRROR_TOL
+        if wanted and not (even and worst <= MIRROR_TOL):
+            raise ValueError(
+                f"mirror=True needs contours symmetric about x2 = 0 with node k mirroring node "
+                f"N − k and N even; these have N = {[c.N for c in self.refs]} and an asymmetry "
+                f"of {worst:.2e} (at most {MIRROR_TOL:g}): pass mirror=False or None")
+        return bool(wanted)
+
+    def _symmetric(self, y: np.ndarray) -> np.ndarray:
+        """The part of ``y`` symmetric under the mirror (positions and tensions averaged with
+        their mirror images; the scalars are symmetric already)."""
+        L = self.layout
+        y = y.copy()
+        for p in range(L.n):
+            N = L.N[p]
+            k = (-np.arange(N)) % N
+            X = y[L.x(p)].reshape(N, 2)
+            y[L.x(p)] = (0.5 * (X + X[k] * [1.0, -1.0])).ravel()
+            if L.m[p]:
+                sig = y[L.sigma(p)]
+                y[L.sigma(p)] = 0.5 * (sig + sig[k])
+        return y
+
+    def _full(self) -> SteadyProblem:
+        """This problem without the mirror: the full equations."""
+        if not self.mirror:
+            return self
+        out = copy.copy(self)
+        out.mirror = False
+        return out
 
     def _tension_for(self, curves: list[Curve]) -> list[np.ndarray]:
         """The tensions that make the starting contours' velocity inextensible (the residual is
@@ -295,7 +346,8 @@ class SteadyProblem:
     def _velocities(self, curves: list[Curve], sigmas: list[np.ndarray]):
         """Membrane velocities (paper Eq. (12) with u∞ of Eq. (6)) at every node, and the
         single-layer matrix they came from."""
-        S = potentials.single_layer_matrix(curves, self.greens)
+        S = (mirror.single_layer_matrix(curves, self.greens) if self.mirror
+             else potentials.single_layer_matrix(curves, self.greens))
         f = np.concatenate([(self.kind.force(c, s) if s.size else self.kind.force(c)).ravel()
                             for c, s in zip(curves, sigmas, strict=True)])
         u = S @ f
@@ -307,9 +359,12 @@ class SteadyProblem:
 
     def residual(self, y: np.ndarray, with_parts: bool = False):
         """The scaled residual ``F(y)`` (module docstring); with ``with_parts`` also the curves,
-        tensions, velocities and single-layer matrix (for the preconditioner)."""
+        tensions, velocities and single-layer matrix (for the preconditioner); with
+        ``mirror``, of ``y``'s symmetric part."""
         self.evaluations += 1
         L = self.layout
+        if self.mirror:
+            y = self._symmetric(y)
         curves = self.curves_of(y)
         sigmas = self.sigmas_of(y)
         u, S = self._velocities(curves, sigmas)
@@ -436,7 +491,9 @@ class SteadyProblem:
         ``FD_STEP_SHAPE/(1 + k²)`` (a mode's curvature grows as k², so its quadratic term stays
         ~FD_STEP_SHAPE² of its linear one), mapped back to the nodes; the columns of the
         unknowns the residual is linear in (σ, π, μ, U) from ``preconditioner``, which has
-        them exactly."""
+        them exactly. Always of the full equations (``mirror`` or not)."""
+        if self.mirror:
+            return self._full().jacobian(self._symmetric(y))
         if F is None or parts is None:
             F, parts = self.residual(y, with_parts=True)
         J = self.preconditioner(y, parts)
@@ -486,17 +543,32 @@ class SteadyProblem:
         out.greens = dataclasses.replace(self.greens, W=out.W)
         return out
 
-    def _jv(self, y: np.ndarray, F: np.ndarray, P: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """``J v``: central differences along v's positions (``directional``), ``P`` (exact
-        there) for the rest."""
-        e = self._shape_columns()
+    def nonlinear_part(self, v: np.ndarray) -> np.ndarray:
+        """The part of a direction ``v`` that ``_jv`` takes by finite differences: its positions,
+        the only unknowns the residual is nonlinear in; with ``mirror`` their symmetric part
+        only. The rest goes through the preconditioner, exact for σ, π, μ and U. (The
+        asymmetric positions, which the mirror's residual does not see, went by differences
+        too at first: they came out as zero, the preconditioned operator had a null space, and
+        GMRES took 4.7× as many iterations.)"""
         ve = np.zeros_like(v)
+        e = self._shape_columns()
         ve[e] = v[e]
+        if self.mirror:
+            ve = self._symmetric(ve)
+            ve[np.setdiff1d(np.arange(len(v)), e)] = 0.0
+        return ve
+
+    def _jv(self, y: np.ndarray, F: np.ndarray, P: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """``J v``: central differences along ``nonlinear_part(v)`` (``directional``), ``P``
+        for the rest."""
+        ve = self.nonlinear_part(v)
         out = P @ (v - ve)
         return out + directional(self.residual, y, ve) if ve.any() else out
 
     def _state(self, y, history, converged, its) -> SteadyState:
         L = self.layout
+        if self.mirror:
+            y = self._symmetric(y)
         curves = self.curves_of(y)
         U = np.array([y[L.frame(p)] for p in range(L.n)])
         dx = float(curves[0].centroid[0] - curves[1].centroid[0]) if L.n > 1 else math.nan
@@ -662,14 +734,16 @@ SECANT_MAX = 25
 def problem_about(problem: SteadyProblem, state: SteadyState, held: bool,
                   shift: float = 0.0, W=..., Ca: float | None = None) -> SteadyProblem:
     """A problem about ``state``'s contours (particle 1 moved by ``shift`` along x1), with the
-    areas and perimeters of ``problem``, at its width and Ca unless ``W`` / ``Ca`` are given."""
+    areas and perimeters of ``problem``, at its width and Ca unless ``W`` / ``Ca`` are given;
+    in the mirror-symmetric subspace if ``problem`` is, never if ``problem`` is not."""
     curves = list(state.curves)
     if shift:
         curves[1] = curves[1].translated((shift, 0.0))
     return SteadyProblem(problem.kind, curves, problem.W if W is ... else W,
                          problem.Ca if Ca is None else Ca, held=held,
                          sigmas=state.sigmas, kernel_tol=problem.greens.tol,
-                         area=list(problem.area0), perimeter=list(problem.perimeter0))
+                         area=list(problem.area0), perimeter=list(problem.perimeter0),
+                         mirror=None if problem.mirror else False)
 
 
 def stationary_point(problem: SteadyProblem, *, tol: float = RESIDUAL_TOL,

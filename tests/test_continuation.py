@@ -137,3 +137,30 @@ def test_the_fold_passes_take_the_turn_they_are_asked_for_on_an_s_shaped_wiggle(
     assert abs(bottom.W + 1.0 / 6.0) <= 2 * bottom.W_error + 1e-9
     assert abs(bottom.delta_x - 1.0) < 0.05
     assert abs(top.W) <= 2 * top.W_error + 1e-9 and abs(top.delta_x) < 0.05
+
+
+def _stand_in_branch(monkeypatch, W_of_x, step=0.1):
+    """``follow_branch`` on a branch W(ΔX) given by ``W_of_x``, its correctors stand-ins that
+    step ΔX by ``step``."""
+    from types import SimpleNamespace
+
+    def point(x):
+        return SimpleNamespace(W=W_of_x(x), delta_x=x, state=SimpleNamespace(curves=[]))
+
+    monkeypatch.setattr(C, "du_gradient", lambda p: (0.0, 1.0))  # tangent along ΔX
+    monkeypatch.setattr(C, "contour_gap", lambda curves: 1.0)  # never in contact
+    monkeypatch.setattr(C, "_correct", lambda p, t, ds: (point(round(p.delta_x + step, 10)), 2))
+    return point
+
+
+def test_a_branch_that_wanders_in_w_below_its_resolution_has_no_fold(monkeypatch):
+    """The far branch at W = 20 (ΔU below 1e-7 there) moved W by ~1e-8 from point to point, and
+    the flips were taken for a fold at W = 19.99999999: W wandering by 1e-8 has none, while a
+    true S-shaped wiggle (the twin, with the same wandering on top) has its two."""
+    noise = lambda x: 1e-8 * (-1) ** round(10 * x)  # noqa: E731
+    point = _stand_in_branch(monkeypatch, lambda x: 20.0 + noise(x))
+    flat = C.follow_branch(point(0.0), +1.0, 19.0, 21.0, max_points=30)
+    assert len(flat.points) == 30 and flat.folds == []
+    point = _stand_in_branch(monkeypatch, lambda x: 20.0 + x**3 / 3 - x**2 / 2 + noise(x))
+    wiggle = C.follow_branch(point(-0.5), +1.0, 19.0, 21.0, max_points=30)
+    assert [round(wiggle.points[k].delta_x, 6) for k in wiggle.folds] == [0.0, 1.0]

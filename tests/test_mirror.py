@@ -5,9 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from pairflow.solver import mirror
 from pairflow.solver.curve import Curve
 from pairflow.solver.mirror import n_rows, position_map, reciprocal_block
-from pairflow.solver.potentials import GreensFunction
+from pairflow.solver.potentials import GreensFunction, single_layer_matrix
 
 
 def pair(NA, NB):
@@ -76,3 +77,41 @@ def test_reciprocal_matrix_of_an_asymmetric_pair(W):
         assert np.abs(plain - direct).max() < 1e-13 * scale
     else:  # between walls G12(x, y) ≠ G21(x, y): they matter
         assert np.abs(plain - direct).max() > 1e-3 * scale
+
+
+@pytest.mark.parametrize("W", [None, 6.0, 2.0])
+def test_the_mirror_single_layer_matrix_is_the_full_one(W):
+    """Half the rows and one coupling block, expanded by the mirror: the full operator of a
+    symmetric pair, to the kernel's accuracy (the low-rank blocks interpolate over the half's
+    box); a curve moved off the axis makes them differ by far more (the twin: the expansion
+    holds only for symmetric curves)."""
+    a, b = pair(64, 48)
+    if W == 2.0:  # the pair must fit the channel
+        a = Curve.ellipse(0.8, 0.5, 64).translated((-1.0, 0.0))
+        b = Curve.circle(0.6, 48).translated((1.0, 0.0))
+    greens = GreensFunction(W)
+    full = single_layer_matrix([a, b], greens)
+    derived = mirror.single_layer_matrix([a, b], greens)
+    assert derived.shape == full.shape
+    assert np.abs(derived - full).max() < 1e-9 * np.abs(full).max()
+    off = b.translated((0.0, 0.2))
+    assert mirror.asymmetry(off) > 0.3
+    wrong = mirror.single_layer_matrix([a, off], greens)
+    assert np.abs(wrong - single_layer_matrix([a, off], greens)).max() > 1e-3 * np.abs(full).max()
+
+
+def test_expand_rows_is_the_mirror_of_the_kept_rows():
+    rng = np.random.default_rng(3)
+    H = rng.standard_normal((2 * n_rows(8), 2 * 6))
+    full = mirror.expand_rows(H, 8, 6).reshape(8, 2, 6, 2)
+    assert np.array_equal(full[:5].reshape(10, 12), H)
+    # row node 6 = mirror of row node 2: sources j -> 6 - j, both components' signs
+    for j in range(6):
+        for a in range(2):
+            for b in range(2):
+                sign = (1, -1)[a] * (1, -1)[b]
+                assert full[6, a, j, b] == sign * H.reshape(5, 2, 6, 2)[2, a, (-j) % 6, b]
+    with pytest.raises(ValueError, match="even"):
+        mirror.expand_rows(H, 9, 6)
+    with pytest.raises(ValueError, match="must be"):
+        mirror.expand_rows(H, 10, 6)

@@ -11,6 +11,7 @@ import pytest
 from pairflow.solver import blas
 from pairflow.solver import simulation as S
 from pairflow.solver.curve import Curve
+from pairflow.solver.mirror import asymmetry
 from pairflow.solver.scene import Scene
 
 
@@ -121,7 +122,7 @@ def test_the_mirror_reduced_step_equals_the_full_step(kind):
     half = S.stepper.solve_step(st, fz, 0.02)
     for a, b in zip(full.curves, half.curves, strict=True):
         assert np.abs(a.nodes - b.nodes).max() < 1e-12
-        assert S.mirror_asymmetry(b) == 0.0
+        assert asymmetry(b) == 0.0
     for a, b in zip(full.multipliers, half.multipliers, strict=True):
         assert a.shape == b.shape
         assert np.abs(a - b).max(initial=0.0) <= 1e-9 * max(1.0, np.abs(a).max(initial=0.0))
@@ -143,7 +144,7 @@ def test_centred_mirror_symmetric_scene_stays_symmetric(symmetric):
     sim = S.Simulation(small_scene(kind="vesicle", N=32, symmetric=symmetric, Ca=2.0))
     for _ in range(6):
         assert sim.step()
-    drift = max(S.mirror_asymmetry(c) for c in sim.state.curves)
+    drift = max(asymmetry(c) for c in sim.state.curves)
     if symmetric:
         assert drift < 1e-15
     else:

@@ -216,3 +216,45 @@ def test_newton_solves_on_one_blas_thread():
     inside, outside = system.threads[:-1], system.threads[-1]
     assert inside and all(t == {1} for t in inside)
     assert outside == {2}
+
+
+def _held_pair(W=6.0, **kw):
+    """A vesicle pair relaxed for 3 τc into parachutes (mirror-symmetric, as the stepper keeps
+    it), held."""
+    sim = Simulation(Scene(kind="vesicle", W=W, Ca=10.0, N=32, dx0=6.0, scheme="bdf2", tol=1e-5,
+                           dt_max=1.0))
+    assert sim.advance(3.0)
+    st = sim.state
+    return SteadyProblem("vesicle", st.curves, W, 10.0, held=True, sigmas=st.multipliers,
+                         area=list(sim.area0), perimeter=list(sim.perimeter0), **kw)
+
+
+def test_the_mirror_subspace_solve_is_the_full_solve():
+    """A symmetric pair in a channel solves in the mirror-symmetric subspace by default; its
+    state is the full solve's, and the full equations' residual at it is within tolerance."""
+    sym, full = _held_pair(), _held_pair(mirror=False)
+    assert sym.mirror and not full.mirror
+    a, b = sym.solve(), full.solve()
+    assert a.converged and b.converged
+    assert a.delta_u == pytest.approx(b.delta_u, abs=1e-9)  # 7e-11 apart, measured
+    for ca, cb in zip(a.curves, b.curves, strict=True):
+        assert np.abs(ca.nodes - cb.nodes).max() < 1e-7
+    about_full, about_sym = (steady.problem_about(p, a, True) for p in (full, sym))
+    assert about_sym.mirror and not about_full.mirror
+    y = about_full.unknowns_at(a)
+    F = about_full.residual(y)
+    assert np.abs(F).max() <= steady.RESIDUAL_TOL
+    # the same residual at a symmetric point, for fewer kernel evaluations, to the kernel's
+    # accuracy: the low-rank blocks of half the rows interpolate over a smaller box (6.5e-10
+    # apart, measured; the mirror solve's own residual there is 1e-13)
+    assert np.abs(about_sym.residual(y) - F).max() < 1e-9
+
+
+def test_the_mirror_is_refused_for_asymmetric_contours_and_off_by_default_there():
+    pr = _held_pair()
+    curves = [pr.refs[0], pr.refs[1].translated((0.0, 0.3))]
+    assert not SteadyProblem("vesicle", curves, 6.0, 10.0, held=True).mirror
+    with pytest.raises(ValueError, match=r"asymmetry of \d\.\d\de-01 \(at most 1e-10\)"):
+        SteadyProblem("vesicle", curves, 6.0, 10.0, held=True, mirror=True)
+    # free space: the blocks are cheap, the default keeps the full matrix
+    assert not SteadyProblem("vesicle", list(pr.refs), None, 10.0, held=True).mirror
