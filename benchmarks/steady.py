@@ -49,6 +49,10 @@ ENDS = {"low": dict(W=2.0, dx_min=3.5, dx_max=12.0, dx_start=6.0, directions=(+1
 """Seed widths: the two ends, each followed inwards, and W = 6, followed both ways (the
 stable branch seeded at W = 2 turns down to contact near W = 3.6, and the one through W = 6
 reaches W = 2 separately: docs/steady.md, "The diagram")."""
+SCHEDULE = ("mid", "low", "high")
+"""The parts in the order the two processes take them, longest first: "mid" took 94 s, "low"
+60 and "high" 39 (this stop). In ``ENDS``'s order the W = 6 part went last, after "high" in the
+same process, and the diagram took 132 s instead of the ~100 of the longest part."""
 CHECK_W = (3.0, 13.0, 20.0)
 
 
@@ -423,7 +427,7 @@ def main(argv=None):
         return
     t0 = time.perf_counter()
     with mp.get_context("fork").Pool(args.workers) as pool:
-        ends = pool.map(_end, list(ENDS))
+        ends = pool.map(_end, SCHEDULE)
     wall = time.perf_counter() - t0
     points = [p for e in ends for p in e["points"]]
     folds = [f for e in ends for f in e["folds"]]

@@ -34,7 +34,8 @@ FOLD_DW_MIN = 1e-6
 a turn against the last such change. On a branch left unresolved (the W = 20 far branch near
 ΔX = 45, where ΔU stays below 1e-7 over several R) W wanders by ~1e-8 from point to point, and
 those flips were taken for a fold at W = 19.99999999; the closest real turns of the Ca = 10
-diagram (the S-shaped wiggle near W = 3.6) move W by ≥ 1e-4 a step."""
+diagram (the S-shaped wiggle near W = 3.6) move W by ≥ 1e-4 a step. Such steps do not cross a
+width either: the far branch, wandering about W = 20, gave the same point at W = 20 twice."""
 CORRECTOR_ITERATIONS = 8
 """Newton iterations a corrector may take before the step is halved."""
 CONTACT_GAP = 0.2
@@ -306,8 +307,8 @@ def follow_branch(start: BranchPoint, direction: float, W_min: float, W_max: flo
             if heading and (new.W - b.W) * heading < 0:
                 out.folds.append(len(out.points) - 1)
             heading = math.copysign(1.0, new.W - b.W)
-        for w in targets:
-            if min(b.W, new.W) < w <= max(b.W, new.W):
+        for w in targets:  # a crossing needs W to move resolvably too (``FOLD_DW_MIN``)
+            if abs(new.W - b.W) > FOLD_DW_MIN and min(b.W, new.W) < w <= max(b.W, new.W):
                 p = _at_width_between(b, new, tangent, w)
                 if p is not None:
                     out.at_widths.setdefault(w, []).append(p)

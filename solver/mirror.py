@@ -172,7 +172,7 @@ def _row_expansion(N_target: int, N_source: int) -> tuple[np.ndarray, np.ndarray
 def single_layer_matrix(curves: list[Curve], greens: GreensFunction,
                         tol: float = NEAR_TOL) -> np.ndarray:
     """``potentials.single_layer_matrix`` of mirror-symmetric curves (``asymmetry`` 0, N even)
-    for a little over a quarter of its kernel evaluations: each block's rows of nodes 0 … N/2
+    for three eighths of a pair's kernel evaluations: each block's rows of nodes 0 … N/2
     (``expand_rows`` gives the rest), and of a pair's two coupling blocks only the first
     (``reciprocal_block`` gives the second's kernel; its weights and near correction are its
     own). The steady solves' residual is this matrix times the forces, twice per Krylov

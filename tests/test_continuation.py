@@ -155,12 +155,14 @@ def _stand_in_branch(monkeypatch, W_of_x, step=0.1):
 
 def test_a_branch_that_wanders_in_w_below_its_resolution_has_no_fold(monkeypatch):
     """The far branch at W = 20 (ΔU below 1e-7 there) moved W by ~1e-8 from point to point, and
-    the flips were taken for a fold at W = 19.99999999: W wandering by 1e-8 has none, while a
+    the flips were taken for a fold at W = 19.99999999 and for crossings of W = 20: W wandering
+    by 1e-8 has neither, while a
     true S-shaped wiggle (the twin, with the same wandering on top) has its two."""
     noise = lambda x: 1e-8 * (-1) ** round(10 * x)  # noqa: E731
     point = _stand_in_branch(monkeypatch, lambda x: 20.0 + noise(x))
-    flat = C.follow_branch(point(0.0), +1.0, 19.0, 21.0, max_points=30)
+    flat = C.follow_branch(point(0.0), +1.0, 19.0, 21.0, widths=[20.0], max_points=30)
     assert len(flat.points) == 30 and flat.folds == []
+    assert flat.at_widths.get(20.0, []) == []  # nor does it cross W = 20 back and forth
     point = _stand_in_branch(monkeypatch, lambda x: 20.0 + x**3 / 3 - x**2 / 2 + noise(x))
     wiggle = C.follow_branch(point(-0.5), +1.0, 19.0, 21.0, max_points=30)
     assert [round(wiggle.points[k].delta_x, 6) for k in wiggle.folds] == [0.0, 1.0]
