@@ -235,6 +235,51 @@ def best_fold_lines(out: dict) -> dict:
     return lines
 
 
+STATIC_PARTS = ("ca10", "drops", "ca100")
+"""The precomputed diagrams of ``static/`` (``phase_diagram.PARTS``' kinds, Ca, widths and N),
+computed by ``--static`` with ``pairflow sweep --analysis newton``: the exact stationary points,
+their pair rates and shape spectra, branches and folds by continuation."""
+
+
+def static_diagrams(parts, workers: int) -> dict:
+    """``pairflow sweep --analysis newton`` for each of ``parts`` (``phase_diagram.PARTS``),
+    each diagram copied to ``static/`` (the fold lines of ``--out`` attached after, by the
+    caller): per part its wall time, points, folds and what failed."""
+    import shutil
+
+    import phase_diagram as PD
+
+    from pairflow.app import sweep_cli
+    from pairflow.app.cli import build_parser
+    from pairflow.solver import sweep
+
+    out = {}
+    for name in parts:
+        spec = PD.PARTS[name]
+        work = ROOT / "runs" / "static_newton" / name
+        shutil.rmtree(work, ignore_errors=True)  # a timing, and every task of this code
+        argv = ["sweep", "--analysis", "newton", "--kind", spec["kind"], "--Ca", spec["Ca"],
+                "--W", spec["W"], "--out", str(work), "--workers", str(workers)]
+        if "N" in spec:
+            argv += ["--N", str(spec["N"])]
+        print("pairflow " + " ".join(argv), flush=True)
+        ns = build_parser().parse_args(argv)
+        t0 = time.perf_counter()
+        summary = sweep_cli.run_sweep(sweep.specs_from_args(ns), ns.out, None, workers, True,
+                                      True)
+        wall = time.perf_counter() - t0
+        sweep_cli.print_summary(summary)
+        failures = [f"{s['task']} W={s['scene']['W']}: {e}" for s, e in summary["failures"]]
+        row = {"wall_s": wall, "failures": failures, "diagrams": []}
+        for path, d in zip(summary["diagrams"], summary["diagram_objects"], strict=True):
+            row["diagrams"].append({"file": Path(path).name, "points": len(d.points()),
+                                    "folds": [f.to_dict() for f in d.folds]})
+            if not failures:
+                shutil.copy(path, ROOT / "static" / Path(path).name)
+        out[name] = row
+    return out
+
+
 def attach_static(out: dict) -> list[str]:
     """Write each kind's fold line (``best_fold_lines``) into the precomputed diagrams of that
     kind in ``static/`` (their ``fold_line``, which the explorer draws); returns the files."""
@@ -374,6 +419,10 @@ def main(argv=None):
     ap.add_argument("--attach-static", action="store_true",
                     help="write the fold lines of an existing --out into static/'s diagrams "
                          "and plot them again")
+    ap.add_argument("--static", action="store_true",
+                    help="compute static/'s diagrams by `pairflow sweep --analysis newton` "
+                         "(STATIC_PARTS), copy them there and attach the fold lines of --out")
+    ap.add_argument("--static-parts", default=",".join(STATIC_PARTS))
     ap.add_argument("--reprocess", action="store_true",
                     help="recompute the comparison and the fold choice of an existing --out "
                          "(no solves)")
@@ -406,6 +455,14 @@ def main(argv=None):
         print(json.dumps({k: v for k, v in out["fold_line_fine"].items() if k != "points"},
                          indent=1))
         print("fold lines written into", attach_static(out))
+        return
+    if args.static:
+        out = json.loads(args.out.read_text())
+        parts = [p.strip() for p in args.static_parts.split(",") if p.strip()]
+        out.setdefault("static", {}).update(static_diagrams(parts, args.workers))
+        args.out.write_text(json.dumps(out, indent=1, default=float))
+        print("fold lines written into", attach_static(out))
+        print(json.dumps(out["static"], indent=1, default=float))
         return
     if args.attach_static:
         out = json.loads(args.out.read_text())

@@ -112,7 +112,8 @@ def seed_width(kind: str, W: float, Ca: float, N: int, dx_min: float, dx_max: fl
         _, st, pr = samples[a] if abs(ua) < abs(ub) else samples[b]
         try:
             stat, free, secant = stationary_point(problem_about(pr, st, True),
-                                                  should_stop=should_stop)
+                                                  should_stop=should_stop,
+                                                  bracket=((a, ua), (b, ub)))
         except Cancelled:
             break  # the seeds found so far
         if not stat.converged or not (a - 1e-6 <= stat.delta_x <= b + 1e-6):

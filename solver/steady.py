@@ -747,7 +747,8 @@ def problem_about(problem: SteadyProblem, state: SteadyState, held: bool,
 
 
 def stationary_point(problem: SteadyProblem, *, tol: float = RESIDUAL_TOL,
-                     dx_step: float = SECANT_DX, should_stop: ShouldStop = None
+                     dx_step: float = SECANT_DX, should_stop: ShouldStop = None,
+                     bracket: tuple[tuple[float, float], tuple[float, float]] | None = None
                      ) -> tuple[SteadyState, SteadyProblem, list]:
     """The stationary pair nearest (along the secant) to ``problem``'s configuration: ΔU(ΔX) by
     held Newton solves (to ``tol``/2), each warm-started from the last with particle 1 moved
@@ -757,6 +758,12 @@ def stationary_point(problem: SteadyProblem, *, tol: float = RESIDUAL_TOL,
     the free problem about it (for ``eigenvalues`` and continuation) and the held samples
     ``(ΔX, ΔU)``. (A free Newton solve from the secant's neighbourhood instead crawled: the pair
     mode is soft, ~1e-3/τc, and the damped steps along it were short.)
+
+    ``bracket``: two samples ``(ΔX, ΔU)`` of opposite sign around the point (a scan's). The
+    secant then stays inside it: a step that would leave it goes to the bracket's regula falsi
+    point instead, and each new sample narrows it. Unguarded, a secant from W = 2's bracket
+    [4.9, 5.4] met ΔU's minimum near 5.38, stepped out and settled on the far zero at 7.33, and
+    the W = 2 seed of ``pairflow sweep --analysis newton`` lost the stable point 5.049.
 
     Raises ``RuntimeError`` (saying where it stopped) when a held solve does not converge or the
     secant does not settle in ``SECANT_MAX`` solves; ``Cancelled`` once ``should_stop()`` is
@@ -779,15 +786,21 @@ def stationary_point(problem: SteadyProblem, *, tol: float = RESIDUAL_TOL,
     st = solve_held(prob)
     # ΔU > 0: the pair separates, so the zero is at larger ΔX if the point is stable there
     step = dx_step * (1.0 if st.delta_u > 0 else -1.0)
+    ends = sorted(bracket) if bracket is not None else None
     for _ in range(SECANT_MAX):
         if abs(st.delta_u) <= 0.5 * tol * prob.V:
             break
+        if ends is not None:
+            _narrow(ends, st.delta_x, st.delta_u)
         if len(samples) >= 2:
             (x0, u0), (x1, u1) = samples[-2], samples[-1]
             if u1 == u0:
                 raise RuntimeError(f"ΔU is flat at ΔX = {x1:.4f}: no secant step")
             step = -u1 * (x1 - x0) / (u1 - u0)
             step = max(-1.0, min(1.0, step))  # ΔU(ΔX) bends; do not jump past a branch
+        if ends is not None and not ends[0][0] < st.delta_x + step < ends[1][0]:
+            (xa, ua), (xb, ub) = ends
+            step = xa - ua * (xb - xa) / (ub - ua) - st.delta_x
         prob = problem_about(prob, st, True, shift=-step)  # ΔX = c0 − c1: moving particle 1 back
         st = solve_held(prob)
     else:
@@ -799,6 +812,14 @@ def stationary_point(problem: SteadyProblem, *, tol: float = RESIDUAL_TOL,
     res = float(np.abs(F).max())
     history = st.history + [res]
     return free._state(y, history, res <= tol, st.gmres_iterations), free, samples
+
+
+def _narrow(ends: list, x: float, u: float) -> None:
+    """Replace the end of the bracket ``ends`` (``[(ΔX, ΔU), (ΔX, ΔU)]``, opposite signs) whose
+    ΔU has the sign of ``u`` by ``(x, u)``, if ``x`` lies inside."""
+    (xa, ua), (xb, ub) = ends
+    if xa < x < xb:
+        ends[0 if (u > 0) == (ua > 0) else 1] = (x, u)
 
 
 @dataclass

@@ -166,3 +166,26 @@ def test_a_branch_that_wanders_in_w_below_its_resolution_has_no_fold(monkeypatch
     point = _stand_in_branch(monkeypatch, lambda x: 20.0 + x**3 / 3 - x**2 / 2 + noise(x))
     wiggle = C.follow_branch(point(-0.5), +1.0, 19.0, 21.0, max_points=30)
     assert [round(wiggle.points[k].delta_x, 6) for k in wiggle.folds] == [0.0, 1.0]
+
+
+@pytest.mark.parametrize("guarded", [True, False])
+def test_the_seed_scans_secant_stays_in_its_bracket(guarded, monkeypatch):
+    """At W = 2, Ca = 10 the held scan brackets the stable pair 5.049 between ΔX = 4.9 and 5.4,
+    but ΔU has a minimum near 5.38: the secant from 5.4 steps the wrong way. Kept inside the
+    bracket it settles on 5.0494 (the diagram's point); the twin, unguarded as it was, leaves the
+    bracket and the seed is lost (``pairflow sweep --analysis newton`` lost it so)."""
+    if not guarded:
+        unguarded = steady.stationary_point
+
+        def without_bracket(problem, bracket=None, **kw):
+            return unguarded(problem, **kw)
+
+        monkeypatch.setattr(SD, "stationary_point", without_bracket)
+    seeds, scan = SD.seed_width("vesicle", 2.0, 10.0, 64, 4.4, 5.9, dx_start=5.0)
+    xs = [x for x, _ in scan]
+    assert 4.9 in xs and 5.4 in xs
+    found = [s.point.delta_x for s in seeds]
+    if guarded:
+        assert len(found) == 1 and found[0] == pytest.approx(5.0494, abs=1e-3)
+    else:
+        assert found == []
