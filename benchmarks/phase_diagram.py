@@ -18,8 +18,8 @@ that run, which the JSON says under ``computed`` / ``reused``):
 Writes ``benchmarks/results/phase_diagram.json`` (every stationary point under ``branches`` as
 ``{kind, Ca, W, delta_x, stable, error, branch}``, ``folds``, the Ca = 10 diagram's wall time under
 ``wall_time_s``, the comparison with the paper's numbers (solver.paper, each with its source), the
-convergence and the Ca path) and copies the diagrams to ``static/phase_diagram_<kind>_Ca<Ca>.json``
-for the explorer.
+convergence and the Ca path) and copies the diagrams of ``STATIC_HELD`` to
+``static/phase_diagram_<kind>_Ca<Ca>.json`` for the explorer.
 """
 from __future__ import annotations
 
@@ -51,6 +51,10 @@ QUICK = {
     "ca_path": dict(kind="vesicle", Ca="10,25", W="13"),
     "convergence": dict(kind="vesicle", Ca="10", W="13", N=96),
 }
+
+STATIC_HELD = ("ca100", "drops")
+"""The parts whose held-relaxation diagrams ``static/`` ships. The Ca = 10 one is the Newton
+diagram (``python benchmarks/steady.py --static``): exact points, pair rates, shape spectra."""
 
 # the paper's numbers (solver.paper) and where on our diagram to look for each: the stationary
 # point of that width and stability nearest to ``near``
@@ -139,7 +143,7 @@ def main(argv=None):
         out["parts"][name] = part
         if r["reused"] == 0 and not r["failures"]:  # measured again in full: no longer stale
             out.get("stale_parts", {}).pop(name, None)
-        if name in ("ca10", "ca100", "drops") and not args.no_static and not args.quick:
+        if name in STATIC_HELD and not args.no_static and not args.quick:
             for path in r["summary"]["diagrams"]:
                 shutil.copy(path, ROOT / "static" / Path(path).name)
         args.out.write_text(json.dumps(out, indent=1, allow_nan=False))

@@ -421,7 +421,8 @@ def diagram(parts: list[dict], kind: str, Ca: float, wall_time_s: float = 0.0,
     ``WidthScan`` of its stationary pairs (the seed widths with their held Newton scans as
     samples), branches of one stability each (the followed branches cut where the pair rate
     changes sign: at their folds), the folds, and every point's pair rate in ``eigenvalues``.
-    A point another part found already (same width, ΔX within ``DUPLICATE_DX``) is left out."""
+    A point another part (or branch) found already (same width, ΔX within ``DUPLICATE_DX``) is
+    left out, and the branch goes on in the segment that holds it."""
     from .branches import Branch, Sample, WidthScan, Zero, width_order
     from .folds import Fold
     from .phase_diagram import PhaseDiagram
@@ -444,7 +445,10 @@ def diagram(parts: list[dict], kind: str, Ca: float, wall_time_s: float = 0.0,
                               if w == p["W"] and abs(x - p["delta_x"]) < DUPLICATE_DX), None)
                 if known is not None:  # its fold may still be this part's to refine
                     segment_of[(bid, p["order"])] = known
-                    current = None
+                    # the branch goes on in that segment: from the W = 6 seed, the branch
+                    # followed up in W started a segment of its own after the seed's point, and
+                    # the diagram's longest branch had a gap between W = 6 and 7
+                    current = branches[known] if branches[known].stable == p["stable"] else None
                     continue
                 err = p["resolution"] if p["resolution"] is not None else math.inf
                 if current is None or current.stable != p["stable"]:

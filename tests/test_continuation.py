@@ -189,3 +189,23 @@ def test_the_seed_scans_secant_stays_in_its_bracket(guarded, monkeypatch):
         assert len(found) == 1 and found[0] == pytest.approx(5.0494, abs=1e-3)
     else:
         assert found == []
+
+
+def test_a_branch_that_reaches_a_known_point_goes_on_in_its_segment():
+    """``stationary.diagram``: the W = 6 seed's branch followed down (W = 6, 5) and the same
+    branch followed up (from the seed's point at W = 6: a duplicate; then 7, 8) make one
+    segment, not two with a gap between W = 6 and 7; a point of the other stability starts a
+    segment of its own."""
+    def pt(branch, order, W, x, stable):
+        return {"branch": branch, "order": order, "W": W, "delta_x": x, "stable": stable,
+                "resolution": 1e-6, "pair_rate": -0.1 if stable else 0.1}
+
+    part = {"W": 6.0, "scan": [], "folds": [], "points": [
+        pt("W6:0", 0, 6.0, 8.6, True), pt("W6:0", 1, 5.0, 7.3, True),
+        pt("W6:1", 0, 6.0, 8.6, True), pt("W6:1", 1, 7.0, 10.0, True),
+        pt("W6:1", 2, 8.0, 11.5, True), pt("W6:1", 3, 9.0, 13.0, False)]}
+    d = SD.diagram([part], "vesicle", 10.0)
+    stable = [b for b in d.branches if b.stable]
+    assert len(stable) == 1
+    assert [w for w, _, _ in stable[0].points] == [5.0, 6.0, 7.0, 8.0]
+    assert [[w for w, _, _ in b.points] for b in d.branches if not b.stable] == [[9.0]]
