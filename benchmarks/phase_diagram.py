@@ -52,9 +52,10 @@ QUICK = {
     "convergence": dict(kind="vesicle", Ca="10", W="13", N=96),
 }
 
-STATIC_HELD = ("ca100", "drops")
-"""The parts whose held-relaxation diagrams ``static/`` ships. The Ca = 10 one is the Newton
-diagram (``python benchmarks/steady.py --static``): exact points, pair rates, shape spectra."""
+STATIC_HELD = ("ca100",)
+"""The parts whose held-relaxation diagrams ``static/`` ships. Those of Ca = 10 and of drops are
+Newton diagrams (``python benchmarks/steady.py --static``): exact points, pair rates, shape
+spectra."""
 
 # the paper's numbers (solver.paper) and where on our diagram to look for each: the stationary
 # point of that width and stability nearest to ``near``

@@ -235,10 +235,11 @@ def best_fold_lines(out: dict) -> dict:
     return lines
 
 
-STATIC_PARTS = ("ca10", "drops", "ca100")
-"""The precomputed diagrams of ``static/`` (``phase_diagram.PARTS``' kinds, Ca, widths and N),
-computed by ``--static`` with ``pairflow sweep --analysis newton``: the exact stationary points,
-their pair rates and shape spectra, branches and folds by continuation."""
+STATIC_PARTS = ("ca10", "drops")
+"""The precomputed diagrams of ``static/`` (``phase_diagram.PARTS``' kinds, Ca, widths and N)
+that ``--static`` computes with ``pairflow sweep --analysis newton``: the exact stationary
+points, their pair rates and shape spectra, branches and folds by continuation. ``ca100``
+(N = 96) is accepted by ``--static-parts`` but not shipped yet: static/README.md."""
 
 
 def static_diagrams(parts, workers: int) -> dict:
