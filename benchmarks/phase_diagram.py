@@ -18,8 +18,8 @@ that run, which the JSON says under ``computed`` / ``reused``):
 Writes ``benchmarks/results/phase_diagram.json`` (every stationary point under ``branches`` as
 ``{kind, Ca, W, delta_x, stable, error, branch}``, ``folds``, the Ca = 10 diagram's wall time under
 ``wall_time_s``, the comparison with the paper's numbers (solver.paper, each with its source), the
-convergence and the Ca path) and copies the diagrams of ``STATIC_HELD`` to
-``static/phase_diagram_<kind>_Ca<Ca>.json`` for the explorer.
+convergence and the Ca path). The explorer's diagrams in ``static/`` are Newton diagrams, made
+by ``python benchmarks/steady.py --static``; this benchmark is their held-relaxation check.
 """
 from __future__ import annotations
 
@@ -27,7 +27,6 @@ import argparse
 import json
 import math
 import resource
-import shutil
 import time
 from pathlib import Path
 
@@ -51,11 +50,6 @@ QUICK = {
     "ca_path": dict(kind="vesicle", Ca="10,25", W="13"),
     "convergence": dict(kind="vesicle", Ca="10", W="13", N=96),
 }
-
-STATIC_HELD = ("ca100",)
-"""The parts whose held-relaxation diagrams ``static/`` ships. Those of Ca = 10 and of drops are
-Newton diagrams (``python benchmarks/steady.py --static``): exact points, pair rates, shape
-spectra."""
 
 # the paper's numbers (solver.paper) and where on our diagram to look for each: the stationary
 # point of that width and stability nearest to ``near``
@@ -119,7 +113,6 @@ def main(argv=None):
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" /
                     "phase_diagram.json")
-    ap.add_argument("--no-static", action="store_true", help="do not copy to static/")
     args = ap.parse_args(argv)
     table = QUICK if args.quick else PARTS
     parts = [p.strip() for p in args.parts.split(",") if p.strip()]
@@ -144,9 +137,6 @@ def main(argv=None):
         out["parts"][name] = part
         if r["reused"] == 0 and not r["failures"]:  # measured again in full: no longer stale
             out.get("stale_parts", {}).pop(name, None)
-        if name in STATIC_HELD and not args.no_static and not args.quick:
-            for path in r["summary"]["diagrams"]:
-                shutil.copy(path, ROOT / "static" / Path(path).name)
         args.out.write_text(json.dumps(out, indent=1, allow_nan=False))
     # the flat list the issue asks for, the headline wall time, the comparison
     flat = [p for name in ("ca10", "ca100", "drops") if name in out["parts"]

@@ -235,11 +235,11 @@ def best_fold_lines(out: dict) -> dict:
     return lines
 
 
-STATIC_PARTS = ("ca10", "drops")
+STATIC_PARTS = ("ca10", "drops", "ca100")
 """The precomputed diagrams of ``static/`` (``phase_diagram.PARTS``' kinds, Ca, widths and N)
 that ``--static`` computes with ``pairflow sweep --analysis newton``: the exact stationary
-points, their pair rates and shape spectra, branches and folds by continuation. ``ca100``
-(N = 96) is accepted by ``--static-parts`` but not shipped yet: static/README.md."""
+points, their pair rates and shape spectra, branches and folds by continuation (6.0, 4.1 and
+7.8 min on 2 cores)."""
 
 
 def static_diagrams(parts, workers: int) -> dict:

@@ -172,8 +172,9 @@ def test_real_scan_finds_the_bistable_pair_at_W13():
     assert all(x.settled for x in s.samples)
 
 
-# The held samples about the unstable zero at ΔX ≈ 10.03 of the Ca = 100, W = 13 scan in
-# static/phase_diagram_vesicle_Ca100.json (ΔX, ΔU, settling error): unsettled, and the two
+# The held samples about the unstable zero at ΔX ≈ 10.03 of the Ca = 100, W = 13 scan in the
+# held-relaxation static/phase_diagram_vesicle_Ca100.json (git 8d1eb71; static/ ships the Newton
+# diagram since) (ΔX, ΔU, settling error): unsettled, and the two
 # nearest the zero lie on its low side, 0.009 R apart, their ΔU closer than their errors.
 CA100_W13 = [(9.939, -8.740e-03, 8.1e-03), (10.017, -3.158e-04, 7.6e-04),
              (10.026, -1.229e-03, 7.3e-04), (10.038, 1.258e-03, 7.0e-04),
