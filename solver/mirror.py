@@ -9,6 +9,11 @@ nodes ``0 … N/2`` are independent: the reduced system keeps those rows (``x1``
 ``x2`` at nodes 1…N/2−1, ``σ`` at nodes 0…N/2) and folds each mirrored column pair into one. That is
 ``N + N/2 + 1`` unknowns for ``3N``: an LU 8× cheaper, and the operators are needed on the first
 ``N/2 + 1`` nodes' rows only.
+
+The steady solves (``solver.steady``, ``SteadyProblem(mirror=…)``) keep their full unknowns and
+take from here the full single-layer matrix of a symmetric configuration built from those rows
+(``single_layer_matrix``, ``expand_rows``); ``symmetrised`` and ``asymmetry`` are the time
+stepper's and the steady solves' projection and test.
 """
 from __future__ import annotations
 
