@@ -524,9 +524,9 @@ def main(argv=None):
     out["peak_rss_MB"] = max(e["peak_rss_MB"] for e in ends)
     if "comparison" in out:
         _summarise(out)
-    if args.out.exists():  # the fold lines are their own runs (--fold-line…): kept
+    if args.out.exists():  # the fold lines and static/'s diagrams are their own runs: kept
         old = json.loads(args.out.read_text())
-        out.update({k: v for k, v in old.items() if k.startswith("fold_line")})
+        out.update({k: v for k, v in old.items() if k.startswith("fold_line") or k == "static"})
     args.out.write_text(json.dumps(out, indent=1, default=float))
     print(json.dumps({k: out.get(k) for k in ("wall_time_s", "relaxation_wall_time_s", "fold",
                                                "speedup_vs_relaxation")}, indent=1))
