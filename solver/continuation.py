@@ -303,12 +303,13 @@ def follow_branch(start: BranchPoint, direction: float, W_min: float, W_max: flo
                                f"with steps down to {STEP_MIN:g}")
                 break
             continue
-        if abs(new.W - b.W) > FOLD_DW_MIN:
+        moved = abs(new.W - b.W) > FOLD_DW_MIN  # else the step says nothing about W
+        if moved:
             if heading and (new.W - b.W) * heading < 0:
                 out.folds.append(len(out.points) - 1)
             heading = math.copysign(1.0, new.W - b.W)
-        for w in targets:  # a crossing needs W to move resolvably too (``FOLD_DW_MIN``)
-            if abs(new.W - b.W) > FOLD_DW_MIN and min(b.W, new.W) < w <= max(b.W, new.W):
+        for w in targets:
+            if moved and min(b.W, new.W) < w <= max(b.W, new.W):
                 p = _at_width_between(b, new, tangent, w)
                 if p is not None:
                     out.at_widths.setdefault(w, []).append(p)

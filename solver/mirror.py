@@ -23,7 +23,13 @@ from functools import lru_cache
 import numpy as np
 
 from .curve import Curve
-from .potentials import NEAR_TOL, GreensFunction, interaction_matrix, self_matrix
+from .potentials import (
+    NEAR_TOL,
+    GreensFunction,
+    interaction_matrix,
+    reciprocal_matrix,
+    self_matrix,
+)
 
 
 @dataclass(frozen=True)
@@ -157,7 +163,6 @@ def _row_expansion(N_target: int, N_source: int) -> tuple[np.ndarray, np.ndarray
     kernel)."""
     _check_even(N_target)
     _check_even(N_source)
-    nt = n_rows(N_target)
     k = np.arange(N_target)
     row = np.minimum(k, N_target - k)  # the kept node each row node comes from
     flip = k > N_target // 2
@@ -170,8 +175,24 @@ def _row_expansion(N_target: int, N_source: int) -> tuple[np.ndarray, np.ndarray
     s = np.array([1.0, -1.0])
     sign = np.where(flip[:, None, None, None], s[None, :, None, None] * s[None, None, None, :],
                     1.0) * np.ones((1, 1, N_source, 1))
-    assert index.max() < 2 * nt * 2 * N_source
     return index.reshape(2 * N_target, 2 * N_source), sign.reshape(2 * N_target, 2 * N_source)
+
+
+def coupling_block(kernels: dict, i: int, j: int, ci: Curve, cj: Curve,
+                   greens: GreensFunction, mirror: bool, tol: float = NEAR_TOL) -> np.ndarray:
+    """The velocity block of particle ``i``'s rows (those of nodes 0 … N/2 with ``mirror``)
+    from a density on particle ``j``. Its kernel is computed and kept in ``kernels`` unless its
+    partner's ``(j, i)`` is there: then reciprocity (``reciprocal_matrix``, with the mirror
+    ``reciprocal_block``) gives it for no kernel evaluations. The weights and the near
+    correction are the block's own. The time step's ``freeze`` and ``single_layer_matrix``
+    build their coupling blocks with it."""
+    nt = n_rows(ci.N) if mirror else ci.N
+    if (j, i) in kernels:
+        K = (reciprocal_block(kernels[j, i], ci.N, cj.N) if mirror
+             else reciprocal_matrix(kernels[j, i]))
+    else:
+        K = kernels[i, j] = greens.matrix(np.ascontiguousarray(ci.nodes[:nt]), cj.nodes)
+    return interaction_matrix(ci.nodes[:nt], cj, greens, tol, kernel=K)
 
 
 def single_layer_matrix(curves: list[Curve], greens: GreensFunction,
@@ -179,42 +200,39 @@ def single_layer_matrix(curves: list[Curve], greens: GreensFunction,
     """``potentials.single_layer_matrix`` of mirror-symmetric curves (``asymmetry`` 0, N even)
     for three eighths of a pair's kernel evaluations: each block's rows of nodes 0 … N/2
     (``expand_rows`` gives the rest), and of a pair's two coupling blocks only the first
-    (``reciprocal_block`` gives the second's kernel; its weights and near correction are its
-    own). The steady solves' residual is this matrix times the forces, twice per Krylov
-    iteration (``solver.steady``)."""
+    (``coupling_block``). The steady solves' residual is this matrix times the forces, twice
+    per Krylov iteration (``solver.steady``)."""
     sizes = [2 * c.N for c in curves]
     off = np.concatenate([[0], np.cumsum(sizes)])
     A = np.zeros((off[-1], off[-1]))
     kernels: dict = {}
     for i, ci in enumerate(curves):
-        nt = n_rows(ci.N)
         for j, cj in enumerate(curves):
             if i == j:
-                H = self_matrix(ci, greens, nt)
+                H = self_matrix(ci, greens, n_rows(ci.N))
             elif greens.separated(ci, cj):  # far blocks of a train stay zero
                 continue
             else:
-                if (j, i) in kernels:
-                    K = reciprocal_block(kernels[j, i], ci.N, cj.N)
-                else:
-                    K = kernels[i, j] = greens.matrix(np.ascontiguousarray(ci.nodes[:nt]),
-                                                      cj.nodes)
-                H = interaction_matrix(ci.nodes[:nt], cj, greens, tol, kernel=K)
+                H = coupling_block(kernels, i, j, ci, cj, greens, True, tol)
             A[off[i]:off[i + 1], off[j]:off[j + 1]] = expand_rows(H, ci.N, cj.N)
     return A
+
+
+def mirror_image(x: np.ndarray) -> np.ndarray:
+    """The (N, 2) node array ``x`` reflected about x2 = 0 and relabelled (node k ↔ N − k): for
+    a symmetric curve, ``x`` itself."""
+    return x[(-np.arange(len(x))) % len(x)] * [1.0, -1.0]
 
 
 def symmetrised(c: Curve) -> Curve:
     """``c`` averaged with its mirror image about x2 = 0 (node k ↔ node N − k: node 0 sits on
     the axis, as the Scene's symmetric shapes start and redistribution keeps it)."""
-    x = c.nodes
-    return Curve(0.5 * (x + x[(-np.arange(c.N)) % c.N] * [1.0, -1.0]))
+    return Curve(0.5 * (c.nodes + mirror_image(c.nodes)))
 
 
 def asymmetry(c: Curve) -> float:
     """Largest distance between a contour's node k and the mirror image of its node N − k."""
-    x = c.nodes
-    return float(np.abs(x - x[(-np.arange(c.N)) % c.N] * [1.0, -1.0]).max())
+    return float(np.abs(c.nodes - mirror_image(c.nodes)).max())
 
 
 def n_rows(N: int) -> int:

@@ -257,13 +257,11 @@ class SteadyProblem:
         L = self.layout
         y = y.copy()
         for p in range(L.n):
-            N = L.N[p]
-            k = (-np.arange(N)) % N
-            X = y[L.x(p)].reshape(N, 2)
-            y[L.x(p)] = (0.5 * (X + X[k] * [1.0, -1.0])).ravel()
+            X = y[L.x(p)].reshape(-1, 2)
+            y[L.x(p)] = (0.5 * (X + mirror.mirror_image(X))).ravel()
             if L.m[p]:
                 sig = y[L.sigma(p)]
-                y[L.sigma(p)] = 0.5 * (sig + sig[k])
+                y[L.sigma(p)] = 0.5 * (sig + sig[(-np.arange(len(sig))) % len(sig)])
         return y
 
     def _full(self) -> SteadyProblem:

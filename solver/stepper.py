@@ -27,7 +27,7 @@ import scipy.linalg
 from . import membrane, potentials
 from .curve import Curve, nodes_resampled_at
 from .flow import poiseuille
-from .mirror import n_rows, position_map, reciprocal_block, scalar_map
+from .mirror import coupling_block, n_rows, position_map, scalar_map
 
 
 @dataclass
@@ -145,14 +145,8 @@ def freeze(state: State, kind, greens: potentials.GreensFunction, Ca: float, W,
             if i == j:
                 S = potentials.self_matrix(ci, greens, nt)
             elif coupled and not greens.separated(ci, cj):
-                if (j, i) in kernels:
-                    # reciprocity (and the mirror) give this block from its partner's kernel
-                    K = (reciprocal_block(kernels[j, i], ci.N, cj.N) if mirror
-                         else potentials.reciprocal_matrix(kernels[j, i]))
-                else:
-                    K = kernels[i, j] = greens.matrix(np.ascontiguousarray(ci.nodes[:nt]),
-                                                      cj.nodes)
-                S = potentials.interaction_matrix(ci.nodes[:nt], cj, greens, kernel=K)
+                # reciprocity (and the mirror) give a pair's second block from the first's kernel
+                S = coupling_block(kernels, i, j, ci, cj, greens, mirror)
             else:
                 continue
             fz.SL[i, j] = membrane.times_per_component(S, Ls[j])
