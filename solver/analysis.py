@@ -131,6 +131,7 @@ def hold_pair(scene, delta_x: float | None = None, *, t_min: float = SETTLE_MIN_
         _warm_start(sim, start.simulation, target)
     else:
         sim = Simulation(scene.replace(dx0=target, t_end=max(scene.t_end, t_max)))
+    sim.state.hold = True
     ts, drifts = [], []
     settled = False
     mean, err = math.nan, math.inf
@@ -145,7 +146,7 @@ def hold_pair(scene, delta_x: float | None = None, *, t_min: float = SETTLE_MIN_
         a, b = sim.state.curves
         sim.state.curves = [a.translated((-0.5 * delta, 0.0)), b.translated((0.5 * delta, 0.0))]
         ts.append(sim.state.t)
-        drifts.append(delta / dt)
+        drifts.append(delta / dt + sim.state.drift)
         t = sim.state.t
         if t >= t_min:
             mean, err = _settling(np.asarray(ts), np.asarray(drifts), t)

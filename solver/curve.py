@@ -394,6 +394,14 @@ class Curve:
         my = -0.5 * np.sum(y * y * self.d1[:, 0]) * self.dtheta
         return _frozen(np.array([mx, my]) / self.area)
 
+    def centroid_x1_gradient(self) -> np.ndarray:
+        """The first variation of the centroid's x1 as a row over the interleaved (2N,) nodes:
+        ``δC₁ = (1/A) ∮ (x1 − C₁) (δX·n) ds`` (moving the boundary normally by δX·n adds or
+        removes area at x1; tangential moves change nothing). What a held pair's step keeps
+        fixed (``stepper.solve_step``)."""
+        g = (self.nodes[:, 0] - self.centroid[0]) * self.ds / self.area
+        return (g[:, None] * self.normal).ravel()
+
     @cached_property
     def contour_centroid(self) -> np.ndarray:
         """Arclength-weighted mean of the boundary, ∮ X ds / perimeter."""

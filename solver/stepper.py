@@ -39,9 +39,14 @@ class State:
     reference_speeds: list[np.ndarray]
     t: float = 0.0
     offset: float = 0.0
+    hold: bool = False
+    """A pair held at its ΔX inside the step (``solve_step``; ``analysis.hold_pair``)."""
+    drift: float = 0.0
+    """With ``hold``: the relative velocity the hold removed over the step that made this state
+    (R/τc; the held pair's ΔU), 0 otherwise."""
 
-    def copy_with(self, curves, multipliers, t):
-        return State(curves, multipliers, self.reference_speeds, t, self.offset)
+    def copy_with(self, curves, multipliers, t, drift: float = 0.0):
+        return State(curves, multipliers, self.reference_speeds, t, self.offset, self.hold, drift)
 
 
 def uniform_reference(curve: Curve) -> np.ndarray:
@@ -235,6 +240,14 @@ def solve_step(state: State, fz: Frozen, dt: float, base: list | None = None,
     groups = [tuple(range(n))] if coupled else [(i,) for i in range(n)]
     curves: list = [None] * n
     mults: list = [None] * n
+    # the held pair: each particle's velocity shifted by ∓c/2 along x1, the relative velocity c
+    # an unknown fixed by ΔX staying as it is, to first order in the step's normal displacement
+    # (``Curve.centroid_x1_gradient``; a bordered system, solved as two right-hand sides): the
+    # step then follows the held dynamics itself, with no splitting error between a free step
+    # and a shift back. Not the nodes' mean: it moves with their tangential motion, which the
+    # step's error control leaves free, and c would carry it
+    hold = state.hold and n == 2
+    shifted: list = [None] * n
     frac = min(1.0, dt / RESTORE_TIME) if restore is None else restore
     for group in groups:
         A0, B, off, folds = _system(state, fz, group)
@@ -249,17 +262,37 @@ def solve_step(state: State, fz: Frozen, dt: float, base: list | None = None,
             rhs[r0:r0 + nx] = (start.ravel() + dt * fz.u_explicit[i].ravel())[rx]
             now = fz.D_now[i]
             rhs[r0 + nx:off[a + 1]] = now + frac * (fz.d[i] - now)
+        if hold:
+            v = np.zeros(off[-1])
+            for a, i in enumerate(group):
+                rx = folds[i][0]
+                v[off[a]:off[a] + len(rx)] = (0.5 * dt if i == 0 else -0.5 * dt) * (rx % 2 == 0)
+            rhs = np.column_stack([rhs, v])
         sol = scipy.linalg.solve(A, rhs, check_finite=False, overwrite_a=True)
         for a, i in enumerate(group):
             rx, _, px, ps = folds[i]
             nx = len(rx)
-            x, lam = sol[off[a]:off[a] + nx], sol[off[a] + nx:off[a + 1]]
-            if fz.mirror:
-                x = px.expand(x)
-                lam = ps.expand(lam) if ps is not None else lam
-            curves[i] = Curve(x.reshape(-1, 2))
-            mults[i] = lam
-    return state.copy_with(curves, mults, state.t + dt)
+            for col in range(2 if hold else 1):
+                part = sol[:, col] if hold else sol
+                x, lam = part[off[a]:off[a] + nx], part[off[a] + nx:off[a + 1]]
+                if fz.mirror:
+                    x = px.expand(x)
+                    lam = ps.expand(lam) if ps is not None else lam
+                if col:
+                    shifted[i] = (x.reshape(-1, 2), lam)
+                else:
+                    curves[i], mults[i] = x.reshape(-1, 2), lam
+    du = 0.0
+    if hold:
+        rows = [cv.centroid_x1_gradient() for cv in state.curves]
+
+        def gap(pts):  # the change of ΔX is linear in it: c solves one scalar equation
+            return float(rows[0] @ pts[0].ravel() - rows[1] @ pts[1].ravel())
+        du = (gap(curves) - gap([cv.nodes for cv in state.curves])) / gap([z for z, _ in shifted])
+        for i in range(n):
+            curves[i] = curves[i] - du * shifted[i][0]
+            mults[i] = mults[i] - du * shifted[i][1]
+    return state.copy_with([Curve(x) for x in curves], mults, state.t + dt, du)
 
 
 def euler_step(state: State, kind, greens: potentials.GreensFunction, Ca: float, W, dt: float,
@@ -349,8 +382,8 @@ def doubled_step(state: State, kind, greens, Ca, W, dt: float, tol: float,
     Richardson combination (the BDF2 memory relabels itself by what ``after_step`` does next)."""
     fz = freeze(state, kind, greens, Ca, W, mirror)
     full = solve_step(state, fz, dt)
-    half = solve_step(state, fz, 0.5 * dt)
-    half = solve_step(half, freeze(half, kind, greens, Ca, W, mirror), 0.5 * dt)
+    first = solve_step(state, fz, 0.5 * dt)
+    half = solve_step(first, freeze(first, kind, greens, Ca, W, mirror), 0.5 * dt)
     err = step_error(state, full, half, W, Ca)
     factor = 0.9 * math.sqrt(tol / err) if err > 0 else 2.0
     dt_next = dt * min(2.0, max(0.2, factor))
@@ -359,7 +392,10 @@ def doubled_step(state: State, kind, greens, Ca, W, dt: float, tol: float,
     curves = [Curve(2.0 * h.nodes - f.nodes)
               for h, f in zip(half.curves, full.curves, strict=True)]
     mults = [2.0 * mh - mf for mh, mf in zip(half.multipliers, full.multipliers, strict=True)]
-    return state.copy_with(curves, mults, state.t + dt), StepStats(dt, err), dt_next
+    # the held drift over the step, Richardson-combined like the nodes: ΔU·Δt = 2·(half-step
+    # shifts) − (full-step shift)
+    drift = first.drift + half.drift - full.drift
+    return state.copy_with(curves, mults, state.t + dt, drift), StepStats(dt, err), dt_next
 
 
 # ---- one operator build per step: the semi-implicit BDF2 (SBDF2) -----------------------------

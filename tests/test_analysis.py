@@ -156,3 +156,63 @@ def test_a_far_zero_of_the_fitted_line_is_not_credible():
     close = distance_to_stationary(t, 5.0 + 2.0 * np.exp(-0.01 * t),
                                    -0.02 * np.exp(-0.01 * t), t_from=5.0)
     assert close.credible
+
+
+def _held_state(W=6.0, dx0=4.5, N=32):
+    sim = Simulation(Scene(kind="vesicle", W=W, Ca=10.0, N=N, dx0=dx0))
+    assert sim.advance(1.0)
+    return sim
+
+
+@pytest.mark.parametrize("hold", [True, False], ids=["held", "must-fail twin: free"])
+def test_the_held_step_keeps_the_distance_and_removes_the_free_relative_velocity(hold):
+    """``State.hold`` (``stepper.solve_step``): ΔX (of the area centroids, paper Eq. (19)) is
+    kept to first order in the step, and the relative velocity the hold removed is that of the
+    free step from the same state (to O(Δt)). The twin, the same step unheld, moves the pair by
+    that velocity."""
+    from pairflow.solver import stepper
+
+    sim = _held_state()
+    st = sim.state
+
+    def gap(s):
+        return float(s.curves[0].centroid[0] - s.curves[1].centroid[0])
+
+    dt = 1e-3
+    fz = stepper.freeze(st, sim.kind, sim.greens, 10.0, 6.0, sim.symmetric)
+    free = stepper.solve_step(st, fz, dt)
+    u_free = (gap(free) - gap(st)) / dt
+    assert abs(u_free) > 1e-2  # the pair at ΔX = 4.5 separates: a drift to remove
+    st.hold = hold
+    new = stepper.solve_step(st, stepper.freeze(st, sim.kind, sim.greens, 10.0, 6.0,
+                                                sim.symmetric), dt)
+    moved = gap(new) - gap(st)
+    if hold:
+        assert abs(moved) < 1e-3 * abs(u_free) * dt  # what is left is second order
+        assert new.drift == pytest.approx(u_free, rel=1e-2)
+        assert new.hold
+    else:
+        assert moved == pytest.approx(u_free * dt, rel=1e-12)
+        assert new.drift == 0.0
+
+
+def test_a_held_close_pair_takes_steps_its_free_motion_would_not_allow():
+    """The held pair's step follows the held dynamics, not a free step and a shift back: at a
+    settled close pair (W = 6, ΔX = 3.6) the step-doubling error of Δt = 0.05 is the shapes'
+    (steady, so small), while the free step's carries the shape change of the gap closing at
+    ΔU·Δt (measured: 3.3e-4 against tol 1e-4 at N = 64; the scan's close samples took 150–377
+    steps of ~0.007 τc, now 29–86). Must-fail twin: the same step unheld."""
+    from pairflow.solver import stepper
+
+    scene = Scene(kind="vesicle", W=6.0, Ca=10.0, N=32, dx0=4.5)
+    h = hold_pair(scene, 4.5, t_min=5.0, t_max=40.0, tol=1e-8)
+    h = hold_pair(scene, 3.6, start=h, t_min=5.0, t_max=40.0, tol=1e-8)
+    assert h.settled
+    sim = h.simulation
+    errs = {}
+    for hold in (True, False):
+        sim.state.hold = hold
+        _, stats, _ = stepper.adaptive_step(sim.state, sim.kind, sim.greens, 10.0, 6.0, 0.05,
+                                            math.inf, sim.symmetric)
+        errs[hold] = stats.error
+    assert errs[True] < 0.2 * errs[False], errs
