@@ -52,7 +52,7 @@ CASES = {
 HELD = dict(scene=dict(kind="vesicle", W=6.0, Ca=10.0, dx0=4.5, N=48),
             runs=[("implicit", 1e-4), ("implicit", 1e-5),
                   ("bdf2", 1e-4), ("bdf2", 1e-5), ("bdf2", 1e-6)],
-            reference=("implicit", 1e-6), targets=(3e-3, 1e-3, 3e-4))
+            reference=("implicit", 1e-6), targets=(1.5e-4, 1e-4, 7e-5))
 """The held pair (``analysis.hold_pair``, its default settling): the error of its settled ΔU, the
 other quantity the diagrams are made of. N = 48 keeps the tol 1e-6 reference affordable."""
 QUICK = {
