@@ -232,6 +232,8 @@ def solve_step(state: State, fz: Frozen, dt: float, base: list | None = None,
     ``min(1, Δt/RESTORE_TIME)`` of ``d_i − D_i X_iⁿ``. ``base`` (one (N, 2) array per particle)
     replaces ``X_iⁿ`` on the right-hand side, and ``restore`` that fraction: the multistep
     scheme's combination of past states and its own discretisation of the restoring.
+    With ``state.hold`` (a pair) the pair's ΔX is held inside the step (below), and the result's
+    ``drift`` is the relative velocity the hold removed (``analysis.hold_pair``'s ΔU).
 
     It solves paper Eq. (16) for the velocities, with the forces of Eq. (17) taken implicitly.
     """
