@@ -252,7 +252,7 @@ def static_diagrams(parts, workers: int) -> dict:
 
     from pairflow.app import sweep_cli
     from pairflow.app.cli import build_parser
-    from pairflow.solver import sweep
+    from pairflow.solver import diagram_states, sweep
 
     out = {}
     for name in parts:
@@ -277,6 +277,9 @@ def static_diagrams(parts, workers: int) -> dict:
                                     "folds": [f.to_dict() for f in d.folds]})
             if not failures:
                 shutil.copy(path, ROOT / "static" / Path(path).name)
+                states = diagram_states.states_path(path)
+                if states.exists():
+                    shutil.copy(states, ROOT / "static" / states.name)
         out[name] = row
     return out
 

@@ -215,7 +215,7 @@ def solve_at_width(point: BranchPoint, tangent, W: float, tol: float = 1e-8,
     return None
 
 
-def _at_width_between(b: BranchPoint, new: BranchPoint, tangent, W: float, depth: int = 3):
+def at_width_between(b: BranchPoint, new: BranchPoint, tangent, W: float, depth: int = 3):
     """``solve_at_width`` for a width between two consecutive branch points: from ``b``, else
     from ``new`` looking back, else from a point corrected halfway (``depth`` times)."""
     p = solve_at_width(b, tangent, W)
@@ -233,8 +233,8 @@ def _at_width_between(b: BranchPoint, new: BranchPoint, tangent, W: float, depth
     nt = math.hypot(*t)
     t = (t[0] / nt, t[1] / nt)
     if min(b.W, mid.W) < W <= max(b.W, mid.W):
-        return _at_width_between(b, mid, t, W, depth - 1)
-    return _at_width_between(mid, new, t, W, depth - 1)
+        return at_width_between(b, mid, t, W, depth - 1)
+    return at_width_between(mid, new, t, W, depth - 1)
 
 
 GRADIENT_STEP = 0.01
@@ -259,15 +259,21 @@ def du_gradient(point: BranchPoint, h: float = GRADIENT_STEP) -> tuple[float, fl
             held_du(point, point.W, point.delta_x + h) / h)
 
 
-def start_point(problem: SteadyProblem, state: SteadyState) -> BranchPoint:
-    """A branch's first point: ``state`` (a converged free stationary pair of ``problem``),
-    re-based on its own contours and converged again there."""
-    pr, y = rebased(problem, state)
-    y, history, ok, _ = steady.newton(pr, y, steady.RESIDUAL_TOL, steady.MAX_NEWTON)
+def converged_point(problem: SteadyProblem, y: np.ndarray, should_stop=None) -> BranchPoint:
+    """The free stationary pair of ``problem`` (built about its own contours) from unknowns
+    ``y`` near it, as a branch point; ``RuntimeError`` if Newton does not converge."""
+    y, history, ok, _ = steady.newton(problem, y, steady.RESIDUAL_TOL, steady.MAX_NEWTON,
+                                      should_stop=should_stop)
     if not ok:
         raise RuntimeError(f"the stationary pair at W = {problem.W:g} did not converge again "
                            f"about its own contours (residual {history[-1]:.2e})")
-    return _point(pr, y, history)
+    return _point(problem, y, history)
+
+
+def start_point(problem: SteadyProblem, state: SteadyState) -> BranchPoint:
+    """A branch's first point: ``state`` (a converged free stationary pair of ``problem``),
+    re-based on its own contours and converged again there."""
+    return converged_point(*rebased(problem, state))
 
 
 def follow_branch(start: BranchPoint, direction: float, W_min: float, W_max: float, *,
@@ -310,7 +316,7 @@ def follow_branch(start: BranchPoint, direction: float, W_min: float, W_max: flo
             heading = math.copysign(1.0, new.W - b.W)
         for w in targets:
             if moved and min(b.W, new.W) < w <= max(b.W, new.W):
-                p = _at_width_between(b, new, tangent, w)
+                p = at_width_between(b, new, tangent, w)
                 if p is not None:
                     out.at_widths.setdefault(w, []).append(p)
                     out.crossings.append((len(out.points) - 1, w, p))

@@ -204,6 +204,169 @@ def width_scan(scene, dx_min: float | None = None, dx_max: float | None = None,
                      time.perf_counter() - t0, stopped, scene.to_dict())
 
 
+def _branch_ends(diagram, branch: int) -> list[tuple[float, float]]:
+    """(W, ΔX) of the folds that end diagram branch ``branch``."""
+    if diagram is None:
+        return []
+    return [(f.W, f.delta_x) for f in diagram.folds
+            if branch in (f.stable_branch, f.unstable_branch)]
+
+
+def _continuation_start(ws: np.ndarray, W: float, grid: np.ndarray, folds: list):
+    """Which stored point of a branch (widths ``ws``, ascending) a continuation to ``W`` starts
+    from, which gives its secant, and the fold it lies before: ``(start, other, fold)``,
+    indices into ``ws`` (``other`` None: a one-point branch) and a fold's (W, ΔX) or None; or
+    None if the branch has no point at ``W``. Inside its width range the nearer of the two
+    bracketing points starts. Beyond an end, where the diagram's next width (``grid``) has no
+    point of it, it exists only up to a fold that ends it there (``folds``, (W, ΔX) each): a
+    branch that stopped otherwise (contact, range) is not guessed at."""
+    if ws[0] <= W <= ws[-1]:
+        hi = int(np.searchsorted(ws, W))
+        lo = max(hi - 1, 0)
+        if ws[hi] == W:
+            return hi, None if len(ws) == 1 else (hi - 1 if hi > 0 else hi + 1), None
+        near, far = (lo, hi) if W - ws[lo] <= ws[hi] - W else (hi, lo)
+        return near, far, None
+    end = 0 if W < ws[0] else len(ws) - 1
+    step = -1 if end == 0 else 1
+    beyond = grid[grid < ws[0]] if end == 0 else grid[grid > ws[-1]]
+    nxt = (beyond.max() if end == 0 else beyond.min()) if beyond.size else math.inf * step
+    if not min(ws[end], nxt) < W < max(ws[end], nxt):
+        return None
+    fold = next((f for f in folds if min(ws[end], f[0]) < W <= max(ws[end], f[0])), None)
+    if fold is None:
+        return None
+    return end, (end - step if len(ws) > 1 else None), fold
+
+
+def _stored_problem(states, i: int, held: bool = False, W: float | None = None,
+                    delta_x: float | None = None) -> SteadyProblem:
+    """The steady problem about stored point ``i``'s contours and tensions (its reference areas
+    and perimeters), at width ``W`` (default its own), particle 1 moved rigidly to ``delta_x``
+    (ΔX = c0 − c1; default its own)."""
+    curves = states.contours(i)
+    if delta_x is not None:
+        curves[1] = curves[1].translated((-(float(delta_x) - float(states.delta_x[i])), 0.0))
+    return SteadyProblem(states.kind, curves, float(states.W[i]) if W is None else float(W),
+                         states.Ca, held=held, sigmas=list(states.sigmas[i]),
+                         area=list(states.area[i]), perimeter=list(states.perimeter[i]))
+
+
+def _branch_point_at(states, i: int, j: int | None, W: float, stable: bool | None,
+                     fold: tuple[float, float] | None = None,
+                     should_stop=None) -> tuple[C.BranchPoint, float] | None:
+    """A branch's stationary pair at width ``W`` and its pair rate, from its stored points
+    ``i`` (the nearer) and ``j`` (the other, or None): the held secant at ``W``
+    (``steady.stationary_point``) from ``i``'s shapes moved to the ΔX the two points' line
+    predicts at ``W`` (between ``i`` and the ``fold`` that ends the branch, the fold's
+    square-root shape ΔX − ΔX_c ∝ √(W − W_c) through both); where that fails or lands on a
+    pair of the other stability (near a fold,
+    where the fixed-W problem turns singular and the two branches close in), the
+    pseudo-arclength corrector from the stored points (``continuation.at_width_between``)."""
+    Wi, Xi = float(states.W[i]), float(states.delta_x[i])
+    if Wi == W:
+        pr = _stored_problem(states, i)
+        q = C.converged_point(pr, pr.initial_guess(), should_stop)
+        return q, pair_rate(q, should_stop)
+    if j is not None or fold is not None:
+        if fold is not None:
+            Wc, Xc = fold
+            predicted = Xc + (Xi - Xc) * math.sqrt((W - Wc) / (Wi - Wc))
+        else:
+            Wj, Xj = float(states.W[j]), float(states.delta_x[j])
+            predicted = Xi + (Xj - Xi) * (W - Wi) / (Wj - Wi)
+        try:
+            stat, free, _ = stationary_point(_stored_problem(states, i, True, W, predicted),
+                                             should_stop=should_stop)
+            if stat.converged:
+                q = C.start_point(free, stat)
+                rate = pair_rate(q, should_stop)
+                if stable is None or stability(rate) == stable:
+                    return q, rate
+        except RuntimeError:
+            pass
+    pr = _stored_problem(states, i)
+    near = C.converged_point(pr, pr.initial_guess(), should_stop)
+    if j is None:
+        gW, gX = C.du_gradient(near)
+        t = (gX, -gW)
+        far = None
+    else:
+        pj = _stored_problem(states, j)
+        far = C.converged_point(pj, pj.initial_guess(), should_stop)
+        t = (far.W - near.W, far.delta_x - near.delta_x)
+    n = math.hypot(*t)
+    sign = 1.0 if t[0] * (W - near.W) > 0 else -1.0
+    t = (sign * t[0] / n, sign * t[1] / n)
+    if far is not None and min(near.W, far.W) < W < max(near.W, far.W):
+        found = C.at_width_between(near, far, t, W)
+    else:
+        found = C.solve_at_width(near, t, W)
+    return None if found is None else (found, pair_rate(found, should_stop))
+
+
+def continued_width(scene, states, diagram=None, should_stop=None, on_sample=None):
+    """The stationary pairs of ``scene`` at its W continued from a diagram's stored states
+    (``solver.diagram_states``; ``diagram``, the diagram itself, for its folds and branch
+    stabilities): for each branch with a pair at W (``_continuation_start``), the pair from its
+    nearest stored points (``_branch_point_at``: a held secant at W from the predicted ΔX, else
+    the arclength corrector) and its pair rate. A ``branches.WidthScan`` with no samples;
+    ``stopped`` names the branches not brought to W. ``ValueError`` if the states are for
+    another kind, Ca, N or ν, or W lies outside their widths: only ``width_scan`` can compute
+    that width. ``should_stop()`` is asked between branches and in every Newton iteration of
+    the held solves; ``on_sample(n)`` is told after each pair."""
+    import time
+
+    from .branches import WidthScan, Zero
+
+    t0 = time.perf_counter()
+    why = states.mismatch(scene)
+    if why is not None:
+        raise ValueError(f"no continuation from the diagram's states: {why}")
+    W = float(scene.W)
+    grid = np.unique(states.W)
+    if not grid[0] <= W <= grid[-1]:
+        raise ValueError(f"W = {W:g} lies outside the diagram's widths {grid[0]:g} … "
+                         f"{grid[-1]:g}: only a scan of the width can find its pairs")
+    stable_of = {b.id: b.stable for b in diagram.branches} if diagram is not None else {}
+    zeros, missed = [], []
+    cancelled = False
+    for b in np.unique(states.branch):
+        idx = np.flatnonzero(states.branch == b)
+        idx = idx[np.argsort(states.W[idx], kind="stable")]
+        pick = _continuation_start(states.W[idx], W, grid, _branch_ends(diagram, int(b)))
+        if pick is None:
+            continue
+        i, j = int(idx[pick[0]]), (int(idx[pick[1]]) if pick[1] is not None else None)
+        try:
+            check(should_stop, "the continuation")
+            got = _branch_point_at(states, i, j, W, stable_of.get(int(b)), pick[2],
+                                   should_stop)
+            if got is None:
+                missed.append(f"branch {int(b)} from W = {states.W[i]:g}, "
+                              f"ΔX = {states.delta_x[i]:.4f}")
+                continue
+            q, rate = got
+        except Cancelled:
+            cancelled = True
+            break
+        except RuntimeError as e:
+            missed.append(f"branch {int(b)}: {e}")
+            continue
+        stable = stability(rate)
+        if stable is None:
+            missed.append(f"branch {int(b)}: the pair rate at ΔX = {q.delta_x:.4f} is not "
+                          "resolved")
+            continue
+        zeros.append(Zero(q.delta_x, resolution(q.problem, rate) or math.inf, stable, rate))
+        if on_sample is not None:
+            on_sample(len(zeros))
+    stopped = ("cancelled" if cancelled else
+               ("not reached: " + "; ".join(missed)) if missed else None)
+    return WidthScan(scene.kind, float(scene.Ca), W, [], sorted(zeros, key=lambda z: z.delta_x),
+                     time.perf_counter() - t0, stopped, scene.to_dict())
+
+
 MARCH_STEP = 0.25
 """First ΔX step (R) of ``_march``; each next one 1.5× longer, at most ``MARCH_MAX_STEP``."""
 MARCH_MAX_STEP = 2.0

@@ -44,6 +44,7 @@ import time
 from functools import partial
 from pathlib import Path
 
+from . import diagram_states
 from .cancel import ShouldStop
 from .greens import is_unbounded
 from .taskstore import TASK_VERSION, ProgressCallback, TaskRunner, TaskStore, task_key
@@ -132,7 +133,8 @@ def newton_specs(base: dict, kinds, Cas, Ws, dx_max: float | None = None) -> lis
     at one end, as the W ≥ 4 branch at Ca = 10, is seeded there). Each seed scans ΔX from
     ``branches.SCAN_DX_MIN`` to ``dx_max`` (default max(10, 2.4 W)); every point gets its
     shape eigenvalues (``spectra``: in the task's key, so a stored task without them is not
-    reused)."""
+    reused) and keeps its contours (``keep_states``: the diagram's ``.states.npz``, from which
+    the explorer's "Recompute this W" continues)."""
     from .branches import SCAN_DX_MIN
     from .scene import Scene
 
@@ -153,7 +155,8 @@ def newton_specs(base: dict, kinds, Cas, Ws, dx_max: float | None = None) -> lis
                 scene = Scene.from_dict({**base, "kind": kind, "Ca": Ca, "W": W, "dx0": start})
                 specs.append({"task": "steady", "scene": scene.to_dict(), "widths": Ws,
                               "seed": {"dx_min": SCAN_DX_MIN, "dx_max": top, "dx_start": start,
-                                       "directions": list(directions), "spectra": True}})
+                                       "directions": list(directions), "spectra": True,
+                                       "keep_states": True}})
     return specs
 
 
@@ -474,12 +477,14 @@ def sweep(specs: list[dict], out: str | os.PathLike, client=None,
         text = json.dumps({**dg.to_dict(), "task_time_s": task_s}, allow_nan=False)
         (out / diagram_name(kind, Ca)).write_text(text)
     for (kind, Ca), group in solved.items():
-        dg = stationary.diagram([d["result"] for _, d in group], kind, Ca, wall_time_s=wall,
-                                scene=group[0][0]["scene"])
+        parts = [d["result"] for _, d in group]
+        dg = stationary.diagram(parts, kind, Ca, wall_time_s=wall, scene=group[0][0]["scene"])
         diagrams.append(dg)
         text = json.dumps({**dg.to_dict(), "task_time_s": sum(d["wall_s"] for _, d in group)},
                           allow_nan=False)
         (out / diagram_name(kind, Ca)).write_text(text)
+        # the points' contours, from which "Recompute this W" continues (solver.diagram_states)
+        diagram_states.save(diagram_states.states_path(out / diagram_name(kind, Ca)), parts, dg)
     rows = table_rows(results + fold_done, diagrams)
     write_table(out / "sweep.csv", rows)
     return {"out": str(out), "table": str(out / "sweep.csv"),

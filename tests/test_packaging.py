@@ -162,8 +162,12 @@ def test_wheel_holds_one_namespace_and_the_entry_point(wheel):
                  "solver/flow.py", "solver/sweep.py", "app/__init__.py", "app/cli.py",
                  "app/explorer/page.py", "static/__init__.py", "static/README.md"):
         assert f"pairflow/{path}" in names, f"pairflow/{path} is not in the wheel"
-    # the precomputed phase diagrams the explorer shows ship with it
-    for path in (ROOT / "static").glob("phase_diagram_*.json"):
+    # the precomputed phase diagrams the explorer shows ship with it, and the stationary states
+    # "Recompute this W" continues from
+    shipped = [*(ROOT / "static").glob("phase_diagram_*.json"),
+               *(ROOT / "static").glob("phase_diagram_*.states.npz")]
+    assert any(p.suffix == ".npz" for p in shipped)
+    for path in shipped:
         assert f"pairflow/static/{path.name}" in names, path.name
     # nothing but pairflow (and its metadata) at the top of site-packages: no `solver`, no `app`
     top = {n.split("/")[0] for n in names if not n.split("/")[0].endswith(".dist-info")}

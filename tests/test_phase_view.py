@@ -8,6 +8,7 @@ is monkeypatched for the in-process page, the ``PAIRFLOW_STATIC_DIR`` variable f
 from __future__ import annotations
 
 import math
+import shutil
 import threading
 import time
 from pathlib import Path
@@ -19,7 +20,7 @@ from bokeh.models import Line
 from explorer_browser import pause, series_after_pause, wait_state
 from test_explorer import SMALL, new_page, small_page
 
-from pairflow.app.explorer import diagrams, phase
+from pairflow.app.explorer import diagrams, phase, scan
 from pairflow.app.explorer.diagrams import available, nearest
 from pairflow.app.explorer.page import create_app
 from pairflow.app.explorer.scan import ScanJob
@@ -327,6 +328,37 @@ def test_recompute_solves_the_width_by_newton_by_default(static):
     assert "done, W = 11 R: 2 stationary point(s)" in v.status.object
     with pytest.raises(ValueError, match="scan method 'bisection'"):
         v.job.start(page.model.scene(), "bisection")
+
+
+def test_recompute_continues_from_the_diagrams_states_where_they_fit(static, monkeypatch):
+    """With the shipped Ca = 10 diagram and its states in the directory, "Recompute this W"
+    continues from them for a scene they fit (W within their widths, same N); for N = 48, or
+    W = 25 beyond their widths, it scans the width; the status says which. (The computations
+    are stand-ins that record their call: tests/test_recompute.py checks the real ones.)"""
+    for name in ("phase_diagram_vesicle_Ca10.json", "phase_diagram_vesicle_Ca10.states.npz"):
+        shutil.copy(ROOT / "static" / name, static / name)
+    calls = []
+
+    def stand_in(method):
+        def run(scene, should_stop=None, on_sample=None, **kw):
+            calls.append((method, scene.W, scene.N, sorted(kw)))
+            return branches.WidthScan(scene.kind, scene.Ca, scene.W, [], [], 0.0, None,
+                                      scene.to_dict())
+        return run
+
+    monkeypatch.setitem(scan.SCANS, "continuation", stand_in("continuation"))
+    monkeypatch.setitem(scan.SCANS, "newton", stand_in("newton"))
+    page = new_page()
+    v = page.phase
+    statuses = []
+    for W, N in ((12.25, 64), (12.25, 48), (25.0, 64)):
+        page.load_scene_json(Scene(kind="vesicle", W=W, Ca=10.0, N=N, dx0=4.0).to_json())
+        v.recompute_button.clicks += 1
+        statuses.append(v.status.object)
+    assert calls == [("continuation", 12.25, 64, ["diagram", "states"]),
+                     ("newton", 12.25, 48, []), ("newton", 25.0, 64, [])]
+    assert "by continuation from the diagram's neighbouring points" in statuses[0]
+    assert "from 0 samples" in statuses[1] and "continuation" not in statuses[1]
 
 
 def test_go_to_the_stationary_state_from_the_running_pair(static):

@@ -328,6 +328,18 @@ def test_newton_sweep_solves_the_diagram_directly(capsys, tmp_path):
     fold_rows = [float(r["W"]) for r in rows if r["row"] == "fold"]
     assert len(fold_rows) >= 2 and max(fold_rows) - min(fold_rows) <= 1e-4
     assert sum(abs(g.W - f.W) < 1e-3 for g in dg.folds) == 1
+    # beside the diagram, every point's stationary state ("Recompute this W" continues from
+    # them): the same points, under the same branches, contours of N = 32 nodes ΔX apart
+    from pairflow.solver import diagram_states
+
+    states = diagram_states.load(diagram_states.states_path(
+        tmp_path / sweep.diagram_name("drop", 0.3)))
+    assert sorted(zip(states.W, states.delta_x, states.branch, strict=True)) == sorted(
+        (p["W"], p["delta_x"], p["branch"]) for p in dg.points())
+    assert states.N == 32 and states.sigmas.shape[2] == 0  # drops carry no tension
+    for i in range(len(states)):
+        c0, c1 = states.contours(i)
+        assert c0.centroid[0] - c1.centroid[0] == pytest.approx(states.delta_x[i], abs=1e-9)
     assert sum(r["row"] == "zero" for r in rows) >= len(dg.eigenvalues)
     assert main(argv) == 0
     assert "0 tasks computed, 3 reused" in capsys.readouterr()[0]

@@ -24,6 +24,8 @@ from pathlib import Path
 import numpy as np
 
 from pairflow.solver.branches import WidthScan
+from pairflow.solver.diagram_states import DiagramStates, states_path
+from pairflow.solver.diagram_states import load as load_states
 from pairflow.solver.greens import is_unbounded
 from pairflow.solver.phase_diagram import PhaseDiagram
 
@@ -85,6 +87,23 @@ def _read(path: str, mtime_ns: int, size: int) -> PhaseDiagram:
     """Parse once per process and file version (the key holds the mtime): every session and
     every change of Ca would otherwise re-read megabytes of JSON. Never mutated after."""
     return PhaseDiagram.from_json(Path(path).read_text(encoding="utf-8"))
+
+
+def states_of(f: DiagramFile) -> DiagramStates | None:
+    """The stationary states stored beside a Newton diagram (``solver.diagram_states``), from
+    which "Recompute this W" continues; None if the diagram has none or they cannot be read
+    (the scan of the width then computes it instead)."""
+    path = states_path(f.path)
+    try:
+        st = path.stat()
+        return _read_states(str(path), st.st_mtime_ns, st.st_size)
+    except (OSError, ValueError, KeyError):
+        return None
+
+
+@functools.lru_cache(maxsize=8)
+def _read_states(path: str, mtime_ns: int, size: int) -> DiagramStates:
+    return load_states(path)
 
 
 def nearest(files: list[DiagramFile], kind: str, Ca: float) -> DiagramFile | None:

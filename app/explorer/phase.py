@@ -42,6 +42,7 @@ from .diagrams import (
     fold_points,
     nearest,
     sample_points,
+    states_of,
     static_dir,
     zero_points,
 )
@@ -55,8 +56,10 @@ FOLD_COLOUR = "#f2b705"
 CURRENT_COLOUR = "#e7298a"
 TOOLS = "pan,wheel_zoom,box_zoom,reset,save"
 RECOMPUTE_METHOD = "newton"
-""""Recompute this W" solves the steady equations at the width (``scan.SCANS``): 10–15 s at
-Ca = 10, N = 64 (README), where relaxing held pairs takes ~40 s of one core per width."""
+""""Recompute this W" solves the steady equations at the width (``scan.SCANS``): by
+continuation from the shown diagram's stored states where they fit the scene (same kind, Ca, N,
+ν; W within their widths), else by the held Newton scan of the width (10–15 s at Ca = 10,
+N = 64, README), where relaxing held pairs takes ~40 s of one core per width."""
 
 
 def _minutes(seconds: float) -> str:
@@ -348,9 +351,18 @@ class PhaseView:
             self.recompute_button.disabled = self.stationary_button.disabled = self.job.busy
 
     def recompute(self) -> None:
-        """Start a scan of the current scene at its W (nothing if one runs already)."""
+        """Start a scan of the current scene at its W (nothing if one runs already): by
+        continuation from the shown diagram's states where they fit (``RECOMPUTE_METHOD``)."""
         scene = self._pair_scene()
-        if scene is not None:
+        if scene is None:
+            return
+        states = (states_of(self.shown) if self.scan_method == "newton"
+                  and self.shown is not None else None)
+        if states is not None and states.mismatch(scene) is None and \
+                float(states.W.min()) <= float(scene.W) <= float(states.W.max()):
+            self._start(scene, "continuation", "continuation from the diagram's points",
+                        states=states, diagram=self.shown.diagram)
+        else:
             self._start(scene, self.scan_method, "the scan", **self.scan_kw)
 
     def go_stationary(self) -> None:
@@ -381,15 +393,18 @@ class PhaseView:
             text = (f"{W}: waiting for a run slot ({s.running} of {s.limit} simulations allowed "
                     "on this host are running)")
         elif u.state == ScanState.COMPUTING:
-            text = (f"computing {W} ({u.samples} samples, {u.elapsed:.0f} s) … "
-                    "Cancel ends it after the current sample")
+            done = (f"{u.samples} branch point(s)" if u.method == "continuation"
+                    else f"{u.samples} samples")
+            text = (f"computing {W} ({done}, {u.elapsed:.0f} s) … "
+                    "Cancel ends it after the current solve")
         elif u.state == ScanState.ERROR:
             text = f"<span style='color:#b03a2e'>{W}: {html.escape(u.message)}</span>"
         else:
             zeros = len(u.scan.zeros) if u.scan is not None else 0
             head = u.state.value  # done or cancelled
-            text = (f"{head}, {W}: {zeros} stationary point(s) from {u.samples} samples in "
-                    f"{u.elapsed:.0f} s")
+            how = ("by continuation from the diagram's neighbouring points"
+                   if u.method == "continuation" else f"from {u.samples} samples")
+            text = f"{head}, {W}: {zeros} stationary point(s) {how} in {u.elapsed:.1f} s"
             if u.scan is not None and u.scan.zeros:
                 text += ": " + ", ".join(
                     f"ΔX = {z.delta_x:.4g} R ({'stable' if z.stable else 'unstable'}, "

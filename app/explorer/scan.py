@@ -25,11 +25,14 @@ from .status import ScanState
 __all__ = ["SCANS", "ScanJob", "ScanUpdate"]
 
 SCANS: dict[str, Callable] = {"newton": stationary.width_scan,
+                              "continuation": stationary.continued_width,
                               "relaxation": branches.scan_width,
                               "stationary": stationary.stationary_from}
 """What a job computes at one width: all its stationary pairs by the steady equations solved
-directly (``newton``) or by held pairs relaxed in time (``relaxation``, the independent check),
-or the one nearest the running pair's shapes (``stationary``: "Go to the stationary state")."""
+directly (``newton``: a held scan of the width; ``continuation``: from a diagram's stored
+states, its ``states`` and ``diagram`` as keywords) or by held pairs relaxed in time
+(``relaxation``, the independent check), or the one nearest the running pair's shapes
+(``stationary``: "Go to the stationary state")."""
 
 
 @dataclass
@@ -43,6 +46,7 @@ class ScanUpdate:
     elapsed: float
     scan: WidthScan | None = None
     message: str = ""
+    method: str = ""
 
     @property
     def busy(self) -> bool:
@@ -90,9 +94,9 @@ class ScanJob:
             self._busy = True
             self._cancel.clear()
         if not self.threaded:
-            self._run(scene, SCANS[method], scan_kw)
+            self._run(scene, method, scan_kw)
             return True
-        self._thread = threading.Thread(target=self._run, args=(scene, SCANS[method], scan_kw),
+        self._thread = threading.Thread(target=self._run, args=(scene, method, scan_kw),
                                         name="pairflow-scan", daemon=True)
         self._thread.start()
         return True
@@ -117,13 +121,15 @@ class ScanJob:
         if not self.alive:
             self.slots.release(self)
 
-    def _run(self, scene, scan: Callable, scan_kw: dict) -> None:
+    def _run(self, scene, method: str, scan_kw: dict) -> None:
         t0 = time.perf_counter()
         W = scene.W
+        scan = SCANS[method]
 
-        def update(state: ScanState, samples: int = 0, scan: WidthScan | None = None,
+        def update(state: ScanState, samples: int = 0, result: WidthScan | None = None,
                    message: str = "") -> ScanUpdate:
-            return ScanUpdate(state, W, samples, time.perf_counter() - t0, scan, message)
+            return ScanUpdate(state, W, samples, time.perf_counter() - t0, result, message,
+                              method)
 
         last = update(ScanState.ERROR, message="the scan ended without a result")
         try:
