@@ -359,6 +359,12 @@ def test_recompute_continues_from_the_diagrams_states_where_they_fit(static, mon
                      ("newton", 12.25, 48, []), ("newton", 25.0, 64, [])]
     assert "by continuation from the diagram's neighbouring points" in statuses[0]
     assert "from 0 samples" in statuses[1] and "continuation" not in statuses[1]
+    # a states file that cannot be read is no states: the width is scanned, nothing breaks
+    (static / "phase_diagram_vesicle_Ca10.states.npz").write_bytes(b"not a zip file")
+    assert diagrams.states_of(v.shown) is None
+    page.load_scene_json(Scene(kind="vesicle", W=12.25, Ca=10.0, N=64, dx0=4.0).to_json())
+    v.recompute_button.clicks += 1
+    assert calls[-1] == ("newton", 12.25, 64, [])
 
 
 def test_go_to_the_stationary_state_from_the_running_pair(static):

@@ -18,6 +18,7 @@ from __future__ import annotations
 import functools
 import math
 import os
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -97,7 +98,7 @@ def states_of(f: DiagramFile) -> DiagramStates | None:
     try:
         st = path.stat()
         return _read_states(str(path), st.st_mtime_ns, st.st_size)
-    except (OSError, ValueError, KeyError):
+    except (OSError, ValueError, KeyError, zipfile.BadZipFile):
         return None
 
 
