@@ -252,48 +252,58 @@ def _stored_problem(states, i: int, held: bool = False, W: float | None = None,
                          area=list(states.area[i]), perimeter=list(states.perimeter[i]))
 
 
+def _point_from_held(held: SteadyProblem, should_stop=None) -> C.BranchPoint | None:
+    """The free stationary pair the held secant from ``held`` reaches
+    (``steady.stationary_point``), as a branch point; None if it does not converge. A free
+    Newton solve from stored contours alone (the frame velocity estimated, the multipliers
+    zero) stalled at a residual of 2.2e-8 at the stored W = 3.5, Ca = 10 point; the held
+    problem is regular there."""
+    stat, free, _ = stationary_point(held, should_stop=should_stop)
+    return C.start_point(free, stat) if stat.converged else None
+
+
 def _branch_point_at(states, i: int, j: int | None, W: float, stable: bool | None,
                      fold: tuple[float, float] | None = None,
                      should_stop=None) -> tuple[C.BranchPoint, float] | None:
     """A branch's stationary pair at width ``W`` and its pair rate, from its stored points
     ``i`` (the nearer) and ``j`` (the other, or None): the held secant at ``W``
-    (``steady.stationary_point``) from ``i``'s shapes moved to the ΔX the two points' line
-    predicts at ``W`` (between ``i`` and the ``fold`` that ends the branch, the fold's
-    square-root shape ΔX − ΔX_c ∝ √(W − W_c) through both); where that fails or lands on a
-    pair of the other stability (near a fold,
-    where the fixed-W problem turns singular and the two branches close in), the
-    pseudo-arclength corrector from the stored points (``continuation.at_width_between``)."""
+    (``_point_from_held``) from ``i``'s shapes moved to the ΔX the two points' line predicts
+    at ``W`` (between ``i`` and the ``fold`` that ends the branch, the fold's square-root shape
+    ΔX − ΔX_c ∝ √(W − W_c) through both; at ``i``'s own width, its own ΔX); where that fails or
+    lands on a pair of the other stability (near a fold, where the fixed-W problem turns
+    singular and the two branches close in), the pseudo-arclength corrector from the stored
+    points (``continuation.at_width_between``)."""
     Wi, Xi = float(states.W[i]), float(states.delta_x[i])
     if Wi == W:
-        pr = _stored_problem(states, i)
-        q = C.converged_point(pr, pr.initial_guess(), should_stop)
-        return q, pair_rate(q, should_stop)
-    if j is not None or fold is not None:
-        if fold is not None:
-            Wc, Xc = fold
-            predicted = Xc + (Xi - Xc) * math.sqrt((W - Wc) / (Wi - Wc))
-        else:
-            Wj, Xj = float(states.W[j]), float(states.delta_x[j])
-            predicted = Xi + (Xj - Xi) * (W - Wi) / (Wj - Wi)
+        predicted = Xi
+    elif fold is not None:
+        Wc, Xc = fold
+        predicted = Xc + (Xi - Xc) * math.sqrt((W - Wc) / (Wi - Wc))
+    elif j is not None:
+        Wj, Xj = float(states.W[j]), float(states.delta_x[j])
+        predicted = Xi + (Xj - Xi) * (W - Wi) / (Wj - Wi)
+    else:
+        predicted = math.nan  # a one-point branch away from its width: the corrector only
+    if math.isfinite(predicted):
         try:
-            stat, free, _ = stationary_point(_stored_problem(states, i, True, W, predicted),
-                                             should_stop=should_stop)
-            if stat.converged:
-                q = C.start_point(free, stat)
+            q = _point_from_held(_stored_problem(states, i, True, W, predicted), should_stop)
+            if q is not None:
                 rate = pair_rate(q, should_stop)
                 if stable is None or stability(rate) == stable:
                     return q, rate
         except RuntimeError:
             pass
-    pr = _stored_problem(states, i)
-    near = C.converged_point(pr, pr.initial_guess(), should_stop)
-    if j is None:
+    if Wi == W:
+        return None
+    near = _point_from_held(_stored_problem(states, i, True), should_stop)
+    far = (_point_from_held(_stored_problem(states, j, True), should_stop)
+           if j is not None else None)
+    if near is None or (j is not None and far is None):
+        return None
+    if far is None:
         gW, gX = C.du_gradient(near)
         t = (gX, -gW)
-        far = None
     else:
-        pj = _stored_problem(states, j)
-        far = C.converged_point(pj, pj.initial_guess(), should_stop)
         t = (far.W - near.W, far.delta_x - near.delta_x)
     n = math.hypot(*t)
     sign = 1.0 if t[0] * (W - near.W) > 0 else -1.0

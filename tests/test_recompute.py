@@ -113,3 +113,16 @@ def test_below_the_fold_the_fold_branches_are_not_there_must_fail_twin(ca10):
     t /= np.linalg.norm(t)
     q = C.solve_at_width(point, (float(t[0]), float(t[1])), 12.05)
     assert q is None
+
+
+def test_at_a_width_of_the_diagram_its_own_points_come_back(ca10):
+    """At W = 3.5, one of the diagram's widths, the continuation returns the diagram's two
+    stable pairs and their pair rates. (A free Newton solve from the stored contours alone
+    stalled there at a residual of 2.2e-8; the held secant from them converges.)"""
+    d, st = ca10
+    cont = SD.continued_width(_scene(3.5), st, d)
+    here = sorted((e["delta_x"], e["pair_rate"]) for e in d.eigenvalues if e["W"] == 3.5)
+    assert cont.stopped is None and len(cont.zeros) == len(here) == 2
+    for z, (x, rate) in zip(cont.zeros, here, strict=True):
+        assert z.stable and z.delta_x == pytest.approx(x, abs=1e-6)
+        assert z.slope == pytest.approx(rate, rel=1e-3)
