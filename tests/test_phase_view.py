@@ -614,6 +614,37 @@ def test_phase_diagram_renders_follows_the_run_and_a_click_loads_a_point(phase_u
     assert page.errors == [], failed
 
 
+@pytest.fixture
+def shipped_url(monkeypatch, serve_app):
+    """The explorer served in this process with the installed package's own diagrams and
+    states (``PAIRFLOW_STATIC_DIR`` unset); workers left running are stopped after."""
+    monkeypatch.delenv(diagrams.STATIC_ENV, raising=False)
+    warm_up()
+    existing = set(live_workers())
+    yield serve_app(create_app)
+    for w in set(live_workers()) - existing:
+        w.stop()
+
+
+@pytest.mark.e2e
+def test_recompute_in_the_browser_continues_from_the_shipped_diagram(shipped_url, page):
+    """The served default scene (W = 15.25, Ca = 10, N = 64) with the installed diagrams:
+    "Recompute this W" continues from the shipped Ca = 10 states (their file found in the
+    installed data package, in the server's scan thread) and shows the width's three
+    stationary pairs, the short stable, the unstable and the long stable one, on the
+    diagram."""
+    page.goto(shipped_url)
+    wait_state(page, "s.series > 3")
+    pause(page)  # the scan takes the tab's run slot
+    page.get_by_text("Phase diagram", exact=True).first.click()
+    wait_phase(page, "s.points > 40")
+    page.locator("button", has_text="Recompute this W").first.click()
+    page.get_by_text("3 stationary point(s) by continuation from the diagram's neighbouring "
+                     "points").first.wait_for(timeout=90_000)
+    wait_phase(page, "s.zeros === 3")
+    assert page.errors == []
+
+
 def test_each_point_carries_its_pair_rate_and_leading_shape_mode(static):
     """The hover's stability numbers: a held diagram's zero slopes (at W = 4, where a stable and
     an unstable zero share ΔX = 6.0 in this made-up scan, each gets its own), a Newton diagram's
