@@ -42,14 +42,15 @@ def one_width(d: PhaseDiagram, states, W: float) -> dict:
     t_scan = time.perf_counter() - t0
     pairs = [(a, min(scan.zeros, key=lambda z: abs(z.delta_x - a.delta_x)))
              for a in cont.zeros if scan.zeros]
-    shared = [(a, b) for a, b in pairs if a.stable == b.stable and abs(a.delta_x - b.delta_x) < 0.1]
+    matched = [(a, b) for a, b in pairs
+               if a.stable == b.stable and abs(a.delta_x - b.delta_x) < 0.1]
     return {"W": W, "continuation_s": t_cont, "width_scan_s": t_scan,
             "speedup_continuation_over_scan": t_scan / t_cont,
             "continuation": _zeros(cont), "width_scan": _zeros(scan),
-            "continuation_stopped": cont.stopped, "shared": len(shared),
-            "max_delta_x_difference": max((abs(a.delta_x - b.delta_x) for a, b in shared),
+            "continuation_stopped": cont.stopped, "matched": len(matched),
+            "max_delta_x_difference": max((abs(a.delta_x - b.delta_x) for a, b in matched),
                                           default=None),
-            "max_rate_relative_difference": max((abs(a.slope / b.slope - 1) for a, b in shared),
+            "max_rate_relative_difference": max((abs(a.slope / b.slope - 1) for a, b in matched),
                                                 default=None)}
 
 
@@ -68,7 +69,7 @@ def main(argv=None) -> int:
         print(f"W = {w:g}: continuation {r['continuation_s']:.1f} s "
               f"({len(r['continuation'])} pairs), width scan {r['width_scan_s']:.1f} s "
               f"({len(r['width_scan'])} pairs): {r['speedup_continuation_over_scan']:.1f}x; "
-              f"{r['shared']} shared, max |dΔX| {r['max_delta_x_difference']}", flush=True)
+              f"{r['matched']} matched, max |dΔX| {r['max_delta_x_difference']}", flush=True)
     out = {"diagram": args.diagram.name, "kind": d.kind, "Ca": d.Ca, "N": states.N,
            "widths": rows,
            "peak_rss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,

@@ -132,9 +132,7 @@ class ArclengthSystem:
         L = pr.layout
         grad = np.zeros(len(y))
         for p, sign in ((0, 1.0), (1, -1.0)):
-            c = inner[0][p]
-            w = (c.nodes[:, 0] - c.centroid[0]) * c.ds / c.area
-            grad[L.x(p)] = sign * (w[:, None] * c.normal).ravel()
+            grad[L.x(p)] = sign * inner[0][p].centroid_x1_gradient()
         n = len(y)
         B = np.zeros((n + 1, n + 1))
         B[:n, :n] = P
@@ -259,21 +257,15 @@ def du_gradient(point: BranchPoint, h: float = GRADIENT_STEP) -> tuple[float, fl
             held_du(point, point.W, point.delta_x + h) / h)
 
 
-def converged_point(problem: SteadyProblem, y: np.ndarray, should_stop=None) -> BranchPoint:
-    """The free stationary pair of ``problem`` (built about its own contours) from unknowns
-    ``y`` near it, as a branch point; ``RuntimeError`` if Newton does not converge."""
-    y, history, ok, _ = steady.newton(problem, y, steady.RESIDUAL_TOL, steady.MAX_NEWTON,
-                                      should_stop=should_stop)
-    if not ok:
-        raise RuntimeError(f"the stationary pair at W = {problem.W:g} did not converge again "
-                           f"about its own contours (residual {history[-1]:.2e})")
-    return _point(problem, y, history)
-
-
 def start_point(problem: SteadyProblem, state: SteadyState) -> BranchPoint:
     """A branch's first point: ``state`` (a converged free stationary pair of ``problem``),
     re-based on its own contours and converged again there."""
-    return converged_point(*rebased(problem, state))
+    pr, y = rebased(problem, state)
+    y, history, ok, _ = steady.newton(pr, y, steady.RESIDUAL_TOL, steady.MAX_NEWTON)
+    if not ok:
+        raise RuntimeError(f"the stationary pair at W = {problem.W:g} did not converge again "
+                           f"about its own contours (residual {history[-1]:.2e})")
+    return _point(pr, y, history)
 
 
 def follow_branch(start: BranchPoint, direction: float, W_min: float, W_max: float, *,

@@ -60,7 +60,8 @@ class DiagramStates:
 
     def mismatch(self, scene) -> str | None:
         """Why these states cannot start a continuation for ``scene`` (a ``Scene``), or None.
-        A stationary pair belongs to its kind, Ca, N and reduced area."""
+        A stationary pair belongs to its kind, Ca, N and reduced area, and a continuation
+        stays within the widths the states span."""
         if scene.kind != self.kind:
             return f"the states are for {self.kind}s, the scene has {scene.kind}s"
         if not math.isclose(float(scene.Ca), self.Ca, rel_tol=1e-9):
@@ -74,6 +75,10 @@ class DiagramStates:
         if int(scene.n_particles) != self.curves.shape[1]:
             return (f"the states are for {self.curves.shape[1]} particles, the scene has "
                     f"{scene.n_particles}")
+        lo, hi = float(self.W.min()), float(self.W.max())
+        if scene.W is None or not lo <= float(scene.W) <= hi:
+            return (f"W = {scene.W:g} lies outside the states' widths {lo:g} … {hi:g}: only a "
+                    "scan of the width can find its pairs")
         return None
 
 

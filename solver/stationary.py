@@ -321,10 +321,11 @@ def continued_width(scene, states, diagram=None, should_stop=None, on_sample=Non
     stabilities): for each branch with a pair at W (``_continuation_start``), the pair from its
     nearest stored points (``_branch_point_at``: a held secant at W from the predicted ΔX, else
     the arclength corrector) and its pair rate. A ``branches.WidthScan`` with no samples;
-    ``stopped`` names the branches not brought to W. ``ValueError`` if the states are for
-    another kind, Ca, N or ν, or W lies outside their widths: only ``width_scan`` can compute
-    that width. ``should_stop()`` is asked between branches and in every Newton iteration of
-    the held solves; ``on_sample(n)`` is told after each pair."""
+    ``stopped`` names the branches not brought to W. ``ValueError`` with the reason if the
+    states do not fit the scene (``DiagramStates.mismatch``: another kind, Ca, N or ν, or W
+    outside their widths): only ``width_scan`` can compute that width. ``should_stop()`` is
+    asked between branches and in every Newton iteration of the held solves; ``on_sample(n)``
+    is told after each pair."""
     import time
 
     from .branches import WidthScan, Zero
@@ -335,9 +336,6 @@ def continued_width(scene, states, diagram=None, should_stop=None, on_sample=Non
         raise ValueError(f"no continuation from the diagram's states: {why}")
     W = float(scene.W)
     grid = np.unique(states.W)
-    if not grid[0] <= W <= grid[-1]:
-        raise ValueError(f"W = {W:g} lies outside the diagram's widths {grid[0]:g} … "
-                         f"{grid[-1]:g}: only a scan of the width can find its pairs")
     stable_of = {b.id: b.stable for b in diagram.branches} if diagram is not None else {}
     zeros, missed = [], []
     cancelled = False

@@ -18,7 +18,6 @@ from pairflow.solver import diagram_states as DS
 from pairflow.solver import stationary as SD
 from pairflow.solver.phase_diagram import PhaseDiagram
 from pairflow.solver.scene import Scene
-from pairflow.solver.steady import SteadyProblem
 
 STATIC = Path(__file__).resolve().parent.parent / "static"
 CA10 = STATIC / "phase_diagram_vesicle_Ca10.json"
@@ -52,10 +51,11 @@ def test_the_shipped_states_are_the_diagrams_points(ca10):
 def test_states_of_another_scene_are_refused_with_the_reason(ca10):
     _, st = ca10
     assert st.mismatch(_scene(12.25)) is None
+    assert "outside the states' widths" in st.mismatch(_scene(21.0))
     assert "N = 64" in st.mismatch(_scene(12.25, N=96))
     assert "Ca = 10" in st.mismatch(_scene(12.25, Ca=20.0))
     assert "ν = 0.65" in st.mismatch(_scene(12.25, nu=0.7))
-    with pytest.raises(ValueError, match="outside the diagram's widths 2 … 20"):
+    with pytest.raises(ValueError, match="outside the states' widths 2 … 20"):
         SD.continued_width(_scene(21.0), st)
     with pytest.raises(ValueError, match="the scene has Ca = 20"):
         SD.continued_width(_scene(12.25, Ca=20.0), st)
@@ -106,9 +106,8 @@ def test_below_the_fold_the_fold_branches_are_not_there_must_fail_twin(ca10):
     assert cont.zeros[0].delta_x > 10.0
     i = int(np.flatnonzero((st.branch == 1) & (st.W == 12.5))[0])
     j = int(np.flatnonzero((st.branch == 1) & (st.W == 13.0))[0])
-    pr = SteadyProblem("vesicle", st.contours(i), 12.5, 10.0, sigmas=list(st.sigmas[i]),
-                       area=list(st.area[i]), perimeter=list(st.perimeter[i]))
-    point = C.converged_point(pr, pr.initial_guess())
+    point = SD._point_from_held(SD._stored_problem(st, i, True))
+    assert point is not None and point.W == 12.5
     t = np.array([st.W[i] - st.W[j], st.delta_x[i] - st.delta_x[j]])
     t /= np.linalg.norm(t)
     q = C.solve_at_width(point, (float(t[0]), float(t[1])), 12.05)

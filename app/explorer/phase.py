@@ -358,8 +358,7 @@ class PhaseView:
             return
         states = (states_of(self.shown) if self.scan_method == "newton"
                   and self.shown is not None else None)
-        if states is not None and states.mismatch(scene) is None and \
-                float(states.W.min()) <= float(scene.W) <= float(states.W.max()):
+        if states is not None and states.mismatch(scene) is None:
             self._start(scene, "continuation", "continuation from the diagram's points",
                         states=states, diagram=self.shown.diagram)
         else:
