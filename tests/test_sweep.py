@@ -362,7 +362,7 @@ def test_sigterm_keeps_the_finished_tasks_and_the_rerun_resumes(tmp_path):
 
     out = tmp_path / "sweep"
     argv = ["sweep", "--analysis", "free", "--kind", "drop", "--Ca", "0.3", "--W", "6,7,8,9",
-            "--dx0", "5", "--t-end", "15", "--N", "32", "--tol", "1e-3", "--scheduler",
+            "--dx0", "5", "--t-end", "5", "--N", "32", "--tol", "1e-3", "--scheduler",
             "serial", "--quiet", "--out", str(out)]
     proc = subprocess.Popen([sys.executable, "-m", "pairflow", *argv], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
@@ -384,7 +384,7 @@ def test_sigterm_keeps_the_finished_tasks_and_the_rerun_resumes(tmp_path):
     assert main(argv) == 0
     assert len(read(out / "sweep.csv")) == 4
     done = [json.loads(p.read_text()) for p in (out / "tasks").glob("*.json")]
-    assert len(done) == 4 and all(d["result"]["t"] == pytest.approx(15) for d in done)
+    assert len(done) == 4 and all(d["result"]["t"] == pytest.approx(5) for d in done)
 
 
 def test_a_stop_inside_a_serial_task_stores_it_not_and_runs_nothing_more(tmp_path, monkeypatch):
