@@ -186,3 +186,40 @@ def test_under_a_path_prefix_behind_a_reverse_proxy(page):
             wait_state(page, "s.series > 3", timeout=60_000)
             assert page.errors == []
 
+
+
+def test_the_page_is_built_off_the_event_loop_while_liveness_answers(page, monkeypatch):
+    """Issue 15, item 4: the GET of a new tab builds no page (its document holds only the note
+    "Building the explorer…"); the page's objects are built in a thread once the tab has loaded,
+    and ``/liveness`` answers while that build is still going on (here the build waits until it
+    has). Before, the whole page was built inside the GET, on the server's event loop."""
+    import threading
+
+    from pairflow.app.explorer import page as page_module
+
+    answered = threading.Event()
+    builders: list[str] = []
+    original = page_module.ExplorerPage.__init__
+
+    def waiting_init(self, *args, **kwargs):
+        if kwargs.get("doc") is not None:  # the served page, not a compared run's
+            builders.append(threading.current_thread().name)
+            answered.wait(30)
+        original(self, *args, **kwargs)
+
+    monkeypatch.setattr(page_module.ExplorerPage, "__init__", waiting_init)
+    with serve_explorer() as (base, _):
+        with urllib.request.urlopen(f"{base}/", timeout=30) as r:  # no browser: never loads
+            assert r.status == 200
+        assert builders == []  # the GET built no page
+        page.goto(f"{base}/")
+        deadline = time.monotonic() + 30
+        while not builders:
+            assert time.monotonic() < deadline, "the page's build never started"
+            time.sleep(0.05)
+        assert not answered.is_set() and status_code(f"{base}/liveness") == 200
+        answered.set()
+        wait_state(page, "s.series > 1", timeout=60_000)
+        assert page.get_by_text("Load a scene").count() == 1
+    assert builders == ["pairflow-page-build"]
+    assert page.errors == []

@@ -10,7 +10,9 @@ from __future__ import annotations
 
 import html
 import io
+import logging
 import math
+import threading
 import time
 from collections.abc import Mapping
 
@@ -36,6 +38,12 @@ from .status import RunStatus
 from .tour import TOUR, figure_path
 from .upload import SceneUpload
 from .worker import Worker
+
+log = logging.getLogger(__name__)
+
+SIDEBAR_PIECE = 7
+"""Controls of the sidebar put in the document per tick of the event loop, served: seven take
+about as long as one card of figures (``ExplorerPage.start``)."""
 
 _SCENE_PARAMS = ("kind", "unbounded", "W", "Ca", "dx0", "nu", "n_particles", "shape",
                  "accuracy", "t_end")
@@ -114,26 +122,29 @@ class ExplorerPage:
         self._autorun = autorun
 
     def start(self) -> None:
-        """Start the worker (and the default run, with ``autorun``). Served, this waits for the
-        page to load (``pn.state.onload``): a frame drawn before the server has rendered the page
-        would build models before the document knows where its CSS is served from, and they
-        then ask the CDN for it (a page that breaks offline)."""
-        if self.doc is None or not self._parts:
+        """Start the worker (and the default run, with ``autorun``). Served, this runs once the
+        page is in the document (:class:`_ServedPage`, after ``pn.state.onload``): a frame drawn
+        before the server has rendered the page would build models before the document knows
+        where its CSS is served from, and they then ask the CDN for it (a page that breaks
+        offline)."""
+        if self.doc is None or not self._queued:
             self._start_worker()
             return
-        self._add_part(0)
+        self._add_queued(0)
 
-    def _add_part(self, i: int) -> None:
-        """Add the main column's part ``i``, then the next in a later tick of the event loop,
-        and start the worker after the last: one callback that built the whole page stalled
-        the loop (``/liveness``, other tabs' frames) for 0.6-0.9 s per new tab under load; each
-        part is about a tenth of it."""
+    def _add_queued(self, i: int) -> None:
+        """Put the page's ``i``-th queued piece (a few sidebar controls, or one card of the main
+        column) in, then the next in a later tick of the event loop, and start the worker after
+        the last: one callback that built the whole page stalled the loop (``/liveness``, other
+        tabs' frames) for 0.6-0.9 s per new tab; a piece costs 20-160 ms (their Bokeh models
+        and the patch that sends them)."""
         doc = self.doc
         if not session_connected(doc):
             return
-        in_document(doc, lambda: self._main.append(self._parts[i]))
-        if i + 1 < len(self._parts):
-            doc.add_next_tick_callback(lambda: self._add_part(i + 1))
+        container, objects = self._queued[i]
+        in_document(doc, lambda: container.extend(objects))
+        if i + 1 < len(self._queued):
+            doc.add_next_tick_callback(lambda: self._add_queued(i + 1))
         else:
             self._start_worker()
 
@@ -263,10 +274,7 @@ class ExplorerPage:
             pn.Row(self.compare_preset, self.compare_preset_button),
             pn.Row(self.compare_add_button, self.compare_clear_button),
             self.compare_rows, sizing_mode="stretch_width"))
-        sidebar = pn.Column(
-            pn.pane.HTML("<h2 style='margin:4px 0'>pairflow</h2>"
-                         "<div>Soft particles pairing in Poiseuille flow between two walls "
-                         "(Aouane et al., Phys. Rev. Fluids 2017)</div>"),
+        controls = [
             pn.Row(self.run_button, self.pause_button, self.step_button, self.reset_button),
             w["preset"], w["kind"], w["unbounded"], w["W"], w["Ca"], w["dx0"], w["nu"],
             w["n_particles"], w["shape"],
@@ -277,17 +285,28 @@ class ExplorerPage:
             pn.pane.HTML("<b>Export</b>"), self.csv_download, self.json_download,
             self.npz_download,
             pn.pane.HTML("<b>Load a scene</b> (JSON)"), self.upload,
+        ]
+        sidebar = pn.Column(
+            pn.pane.HTML("<h2 style='margin:4px 0'>pairflow</h2>"
+                         "<div>Soft particles pairing in Poiseuille flow between two walls "
+                         "(Aouane et al., Phys. Rev. Fluids 2017)</div>"),
             width=320,
         )
         main = pn.Column(self.status, self.alert, self.scene_note, sizing_mode="stretch_width")
-        self._main = main
         self.tour_card = _lazy_card("The paper in six steps", lambda: pn.Column(
             pn.Row(self.tour_step, self.tour_button), self.tour_text, self.tour_figure,
             sizing_mode="stretch_width"))
-        self._parts = [self.channel_card, dynamics, self.tour_card, self.compare_card,
-                       self.phase_card, self.diagnostics_card]
-        if self.doc is None:  # served, start() adds them one by one
-            main.extend(self._parts)
+        parts = [self.channel_card, dynamics, self.tour_card, self.compare_card,
+                 self.phase_card, self.diagnostics_card]
+        # served, start() puts these in one per tick; a page without a server has them at once
+        self._queued: list[tuple[pn.Column, list]] = [
+            (sidebar, controls[k:k + SIDEBAR_PIECE]) for k in range(0, len(controls),
+                                                                     SIDEBAR_PIECE)]
+        self._queued += [(main, [part]) for part in parts]
+        if self.doc is None:
+            for container, objects in self._queued:
+                container.extend(objects)
+            self._queued = []
         return pn.Row(sidebar, main, sizing_mode="stretch_width")
 
     # ---- actions -----------------------------------------------------------------------------
@@ -547,17 +566,73 @@ def _lazy_card(title: str, build) -> pn.Card:
     return card
 
 
+class _ServedPage:
+    """A served session's :class:`ExplorerPage`, built in a thread of its own once the tab has
+    loaded: a Bokeh server builds a session's document on its event loop, and the page's Python
+    objects (controls, figures, the phase view) took 0.35-0.5 s there per new tab, during which
+    ``/liveness`` and every other tab's frames waited (longer with the workers' threads holding
+    the GIL: up to 2.1 s in benchmarks/load.py). A thread is preempted every few milliseconds;
+    a loop callback is not. The document gets the page when it is built, in pieces
+    (:meth:`ExplorerPage.start`)."""
+
+    def __init__(self, shell: pn.Column, doc, build):
+        self.shell, self.doc, self._build = shell, doc, build
+        self.page: ExplorerPage | None = None
+        self._lock = threading.Lock()
+        self._gone = False
+
+    def start(self) -> None:
+        threading.Thread(target=self._run, name="pairflow-page-build", daemon=True).start()
+
+    def _run(self) -> None:
+        try:
+            page = self._build()
+        except Exception as exc:  # a bug: say so in the tab, not only in the log
+            log.exception("pairflow: building a page failed")
+            text = html.escape(f"The page could not be built: {type(exc).__name__}: {exc}")
+            self.doc.add_next_tick_callback(lambda: in_document(
+                self.doc, lambda: setattr(self.shell[0], "object", f"<b>{text}</b>")))
+            return
+        with self._lock:
+            gone, self.page = self._gone, page
+        if gone:  # the tab closed while its page was built
+            page.stop()
+            return
+        self.doc.add_next_tick_callback(lambda: self._attach(page))
+
+    def _attach(self, page: ExplorerPage) -> None:
+        if not session_connected(self.doc):
+            return
+        in_document(self.doc, lambda: setattr(self.shell, "objects", [page.layout]))
+        page.start()
+
+    def stop(self) -> None:
+        with self._lock:
+            self._gone, page = True, self.page
+        if page is not None:
+            page.stop()
+
+
 def create_app(model: ExplorerModel | None = None, autorun: bool | None = None):
     """The explorer for one session (``pn.serve({"/": create_app})``). Served, the default scene
-    starts running at once; without a server (tests) nothing runs until asked."""
+    starts running at once; without a server (tests) nothing runs until asked.
+
+    Served, the session's document first holds only a note ("Building the explorer…"); the page
+    is built in a thread when the tab has loaded (:class:`_ServedPage`)."""
     doc = pn.state.curdoc
     served = doc is not None and doc.session_context is not None
-    page = ExplorerPage(model, doc=doc if served else None,
-                        autorun=served if autorun is None else autorun,
-                        link=dict(pn.state.session_args) if served else None,
-                        location=pn.state.location if served else None)
-    if served:
-        watch_connection(doc)
-        pn.state.onload(page.start)
-        pn.state.on_session_destroyed(lambda ctx: page.stop())
-    return page.layout
+    if not served:
+        return ExplorerPage(model, autorun=bool(autorun)).layout
+    link = dict(pn.state.session_args)
+    location = pn.state.location
+
+    def build() -> ExplorerPage:
+        return ExplorerPage(model, doc=doc, autorun=True if autorun is None else autorun,
+                            link=link, location=location)
+
+    shell = pn.Column(pn.pane.HTML("<i>Building the explorer…</i>"), sizing_mode="stretch_width")
+    served_page = _ServedPage(shell, doc, build)
+    watch_connection(doc)
+    pn.state.onload(served_page.start)
+    pn.state.on_session_destroyed(lambda ctx: served_page.stop())
+    return shell
