@@ -136,8 +136,10 @@ class ExplorerPage:
         """Put the page's ``i``-th queued piece (a few sidebar controls, or one card of the main
         column) in, then the next in a later tick of the event loop, and start the worker after
         the last: one callback that built the whole page stalled the loop (``/liveness``, other
-        tabs' frames) for 0.6-0.9 s per new tab; a piece costs 20-160 ms (their Bokeh models
-        and the patch that sends them)."""
+        tabs' frames) for 0.6-0.9 s per new tab. A piece costs 60-250 ms of the loop on an idle
+        core: its Bokeh models, the patch that sends them, and a walk of Bokeh's over the whole
+        document's models (``Document.models.recompute``, up to 150 ms by itself once most of
+        the page is in), so fewer, larger pieces would not cost less in all."""
         doc = self.doc
         if not session_connected(doc):
             return
@@ -259,10 +261,9 @@ class ExplorerPage:
         self.channel_card.param.watch(self._field_changed, ["collapsed"])
         # one pane, two figures: Bokeh cannot switch an axis between linear and log in place
         self.dx_pane = pn.pane.Bokeh(p.dx_log if self.model.log_time else p.dx_linear)
-        dynamics = pn.Card(
-            w["log_time"],
-            pn.Row(self.dx_pane, pn.pane.Bokeh(p.du)),
-            title="Pair dynamics", sizing_mode="stretch_width")
+        pair_figures = pn.Row(self.dx_pane)  # served, ΔU(ΔX) goes in one tick later
+        dynamics = pn.Card(w["log_time"], pair_figures, title="Pair dynamics",
+                           sizing_mode="stretch_width")
         self.diagnostics_card = _lazy_card(
             "Diagnostics",
             lambda: pn.Row(pn.pane.Bokeh(p.errors), pn.pane.Bokeh(p.steps), self.stats))
@@ -299,10 +300,13 @@ class ExplorerPage:
         parts = [self.channel_card, dynamics, self.tour_card, self.compare_card,
                  self.phase_card, self.diagnostics_card]
         # served, start() puts these in one per tick; a page without a server has them at once
-        self._queued: list[tuple[pn.Column, list]] = [
+        self._queued: list[tuple[pn.layout.ListPanel, list]] = [
             (sidebar, controls[k:k + SIDEBAR_PIECE]) for k in range(0, len(controls),
                                                                      SIDEBAR_PIECE)]
         self._queued += [(main, [part]) for part in parts]
+        # the pair dynamics' two figures in two ticks: their patch to the tab is the largest
+        self._queued.insert(self._queued.index((main, [dynamics])) + 1,
+                            (pair_figures, [pn.pane.Bokeh(p.du)]))
         if self.doc is None:
             for container, objects in self._queued:
                 container.extend(objects)
