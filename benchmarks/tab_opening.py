@@ -21,6 +21,7 @@ import argparse
 import asyncio
 import json
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -143,8 +144,8 @@ def main(argv=None) -> int:
         mine = [r for r in rounds if r["label"] == label]
         summary[label] = {"liveness_max_s": max(r["liveness_max_s"] for r in mine),
                           "liveness_p95_s": max(r["liveness_p95_s"] for r in mine),
-                          "first_frame_median_s": percentile(
-                              [s for r in mine for s in r["first_frame_s"]], 0.5)}
+                          "first_frame_median_s": statistics.median(
+                              [s for r in mine for s in r["first_frame_s"]])}
     out = {"command": "python benchmarks/tab_opening.py " + " ".join(argv or sys.argv[1:]),
            "running": args.running, "opening": args.opening, "rounds": rounds,
            "summary": summary, "machine": {"cpus": os.cpu_count(),
