@@ -95,6 +95,31 @@ def liveness_seconds(url: str) -> float:
     return time.perf_counter() - t0
 
 
+def start_server(port: int, max_running: int, log_path: Path,
+                 pythonpath: str | None = None) -> subprocess.Popen:
+    """``python -m pairflow serve`` on ``port`` (loopback) with ``--max-running``, its output
+    in ``log_path``; ``pythonpath`` serves the pairflow found there instead of the installed
+    one."""
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    if pythonpath:
+        env["PYTHONPATH"] = pythonpath
+    with open(log_path, "w") as fh:
+        return subprocess.Popen([sys.executable, "-m", "pairflow", "serve", "--port", str(port),
+                                 "--address", "127.0.0.1", "--max-running", str(max_running)],
+                                stdout=fh, stderr=subprocess.STDOUT, env=env)
+
+
+def wait_until_serving(proc: subprocess.Popen, base: str, log_path: Path,
+                       timeout: float = 300.0) -> None:
+    """Until ``base``'s ``/liveness`` answers; exits with the log's end if the server dies or
+    ``timeout`` passes (a first start compiles Numba's kernels)."""
+    t0 = time.monotonic()
+    while liveness_seconds(f"{base}/liveness") == float("inf"):
+        if proc.poll() is not None or time.monotonic() - t0 > timeout:
+            raise SystemExit(f"the server did not start: {log_path.read_text()[-2000:]}")
+        time.sleep(0.5)
+
+
 def percentile(values: list[float], q: float) -> float | None:
     if not values:
         return None
@@ -242,19 +267,10 @@ def main(argv=None) -> int:
         files[name] = work / name
         files[name].write_text(text)
     server_log = work / "server.log"
-    env = dict(os.environ, PYTHONUNBUFFERED="1")
-    with open(server_log, "w") as fh:
-        proc = subprocess.Popen([sys.executable, "-m", "pairflow", "serve", "--port", str(port),
-                                 "--address", "127.0.0.1", "--max-running",
-                                 str(args.max_running)], stdout=fh, stderr=subprocess.STDOUT,
-                                env=env)
+    proc = start_server(port, args.max_running, server_log)
     base = f"http://127.0.0.1:{port}"
     try:
-        t0 = time.monotonic()
-        while liveness_seconds(f"{base}/liveness") == float("inf"):
-            if proc.poll() is not None or time.monotonic() - t0 > 180:
-                raise SystemExit(f"the server did not start: {server_log.read_text()[-2000:]}")
-            time.sleep(0.5)
+        wait_until_serving(proc, base, server_log)
         time.sleep(2.0)
         rss0, threads0 = proc_status(proc.pid)
         log: dict = {"baseline": {"threads": threads0, "rss_mb": round(rss0, 1)},

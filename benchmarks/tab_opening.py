@@ -22,7 +22,6 @@ import asyncio
 import json
 import os
 import statistics
-import subprocess
 import sys
 import tempfile
 import threading
@@ -39,6 +38,8 @@ from load import (  # noqa: E402
     niced_chromium,
     percentile,
     proc_status,
+    start_server,
+    wait_until_serving,
 )
 
 POLL_S = 0.25
@@ -64,21 +65,11 @@ async def one_round(args, label: str, pythonpath: str | None, work: Path) -> dic
     from playwright.async_api import async_playwright
 
     port = free_port()
-    env = dict(os.environ, PYTHONUNBUFFERED="1")
-    if pythonpath:
-        env["PYTHONPATH"] = pythonpath
     log_path = work / f"server-{label}.log"
-    with open(log_path, "w") as fh:
-        proc = subprocess.Popen([sys.executable, "-m", "pairflow", "serve", "--port", str(port),
-                                 "--address", "127.0.0.1", "--max-running", str(args.running)],
-                                stdout=fh, stderr=subprocess.STDOUT, env=env)
+    proc = start_server(port, args.running, log_path, pythonpath)
     base = f"http://127.0.0.1:{port}"
     try:
-        t0 = time.monotonic()
-        while liveness_seconds(f"{base}/liveness") == float("inf"):
-            if proc.poll() is not None or time.monotonic() - t0 > 300:
-                raise SystemExit(f"the server did not start: {log_path.read_text()[-2000:]}")
-            time.sleep(0.5)
+        wait_until_serving(proc, base, log_path)
         async with async_playwright() as pw:
             browser = await pw.chromium.launch(executable_path=niced_chromium(work, 15),
                                                args=CHROMIUM_ARGS)
