@@ -202,7 +202,7 @@ def test_the_page_is_built_off_the_event_loop_while_liveness_answers(page, monke
     original = page_module.ExplorerPage.__init__
 
     def waiting_init(self, *args, **kwargs):
-        if kwargs.get("doc") is not None:  # the served page, not a compared run's
+        if kwargs.get("doc") is not None:  # a served tab's page (not one built without a server)
             builders.append(threading.current_thread().name)
             answered.wait(30)
         original(self, *args, **kwargs)
@@ -217,7 +217,7 @@ def test_the_page_is_built_off_the_event_loop_while_liveness_answers(page, monke
         while not builders:
             assert time.monotonic() < deadline, "the page's build never started"
             time.sleep(0.05)
-        assert not answered.is_set() and status_code(f"{base}/liveness") == 200
+        assert status_code(f"{base}/liveness") == 200  # while the build waits for it
         answered.set()
         wait_state(page, "s.series > 1", timeout=60_000)
         assert page.get_by_text("Load a scene").count() == 1

@@ -53,10 +53,6 @@ class KernelRounds:
             loop = None
         self._task = loop.create_task(self._repeat()) if loop is not None else None
 
-    @property
-    def running(self) -> bool:
-        return self._task is not None and not self._task.done()
-
     async def _repeat(self) -> None:
         while True:
             start = time.monotonic()

@@ -42,8 +42,9 @@ from .worker import Worker
 log = logging.getLogger(__name__)
 
 SIDEBAR_PIECE = 7
-"""Controls of the sidebar put in the document per tick of the event loop, served: seven take
-about as long as one card of figures (``ExplorerPage.start``)."""
+"""Controls of the sidebar put in the document per tick of the event loop, served
+(``ExplorerPage.start``): seven cost 55-110 ms of the loop on an idle core, the first piece (with
+the page's frame) up to 250 ms, against 190-290 ms for a card of figures."""
 
 _SCENE_PARAMS = ("kind", "unbounded", "W", "Ca", "dx0", "nu", "n_particles", "shape",
                  "accuracy", "t_end")
@@ -297,16 +298,15 @@ class ExplorerPage:
         self.tour_card = _lazy_card("The paper in six steps", lambda: pn.Column(
             pn.Row(self.tour_step, self.tour_button), self.tour_text, self.tour_figure,
             sizing_mode="stretch_width"))
-        parts = [self.channel_card, dynamics, self.tour_card, self.compare_card,
-                 self.phase_card, self.diagnostics_card]
-        # served, start() puts these in one per tick; a page without a server has them at once
+        # served, start() puts these in one per tick; a page without a server has them at once.
+        # The pair dynamics' two figures go in on two ticks: their patch to the tab is the largest
         self._queued: list[tuple[pn.layout.ListPanel, list]] = [
-            (sidebar, controls[k:k + SIDEBAR_PIECE]) for k in range(0, len(controls),
-                                                                     SIDEBAR_PIECE)]
-        self._queued += [(main, [part]) for part in parts]
-        # the pair dynamics' two figures in two ticks: their patch to the tab is the largest
-        self._queued.insert(self._queued.index((main, [dynamics])) + 1,
-                            (pair_figures, [pn.pane.Bokeh(p.du)]))
+            (sidebar, controls[k:k + SIDEBAR_PIECE])
+            for k in range(0, len(controls), SIDEBAR_PIECE)]
+        self._queued += [(main, [self.channel_card]), (main, [dynamics]),
+                         (pair_figures, [pn.pane.Bokeh(p.du)])]
+        self._queued += [(main, [card]) for card in (self.tour_card, self.compare_card,
+                                                     self.phase_card, self.diagnostics_card)]
         if self.doc is None:
             for container, objects in self._queued:
                 container.extend(objects)
@@ -605,7 +605,7 @@ class _ServedPage:
         self.doc.add_next_tick_callback(lambda: self._attach(page))
 
     def _attach(self, page: ExplorerPage) -> None:
-        if not session_connected(self.doc):
+        if self._gone or not session_connected(self.doc):  # stop() has the page (or will)
             return
         in_document(self.doc, lambda: setattr(self.shell, "objects", [page.layout]))
         page.start()
