@@ -18,12 +18,14 @@ from collections.abc import Mapping
 
 import numpy as np
 import panel as pn
+from panel.io.state import set_curdoc
 
 from pairflow.solver.analysis import relaxation_time
 from pairflow.solver.greens import is_unbounded
 from pairflow.solver.paper import paper_reference
 from pairflow.solver.scene import Scene, SceneError, parse_json
 
+from . import pieces
 from .compare import COMPARE_PRESETS, Comparison
 from .connection import in_document, session_connected, watch_connection
 from .frames import Frame
@@ -131,11 +133,12 @@ class ExplorerPage:
         if self.doc is None or not self._queued:
             self._start_worker()
             return
-        self._add_queued(0)
+        pieces.submit(self.doc, self.doc.add_next_tick_callback, lambda: self._add_queued(0))
 
     def _add_queued(self, i: int) -> None:
         """Put the page's ``i``-th queued piece (a few sidebar controls, or one card of the main
-        column) in, then the next in a later tick of the event loop, and start the worker after
+        column) in, then queue the next in the server's line of pieces (:mod:`.pieces`: one
+        piece at a time for all tabs, the loop free between two), and start the worker after
         the last: one callback that built the whole page stalled the loop (``/liveness``, other
         tabs' frames) for 0.6-0.9 s per new tab. A piece costs 60-250 ms of the loop on an idle
         core: its Bokeh models, the patch that sends them, and a walk of Bokeh's over the whole
@@ -147,7 +150,7 @@ class ExplorerPage:
         container, objects = self._queued[i]
         in_document(doc, lambda: container.extend(objects))
         if i + 1 < len(self._queued):
-            doc.add_next_tick_callback(lambda: self._add_queued(i + 1))
+            pieces.submit(doc, doc.add_next_tick_callback, lambda: self._add_queued(i + 1))
         else:
             self._start_worker()
 
@@ -298,8 +301,9 @@ class ExplorerPage:
         self.tour_card = _lazy_card("The paper in six steps", lambda: pn.Column(
             pn.Row(self.tour_step, self.tour_button), self.tour_text, self.tour_figure,
             sizing_mode="stretch_width"))
-        # served, start() puts these in one per tick; a page without a server has them at once.
-        # The pair dynamics' two figures go in on two ticks: their patch to the tab is the largest
+        # served, start() puts these in one at a time (the server's line of pieces, .pieces); a page
+        # without a server has them at once.
+        # The pair dynamics' two figures go in as two pieces: their patch to the tab is the largest
         self._queued: list[tuple[pn.layout.ListPanel, list]] = [
             (sidebar, controls[k:k + SIDEBAR_PIECE])
             for k in range(0, len(controls), SIDEBAR_PIECE)]
@@ -590,7 +594,12 @@ class _ServedPage:
 
     def _run(self) -> None:
         try:
-            page = self._build()
+            # the session's own document for Panel while it builds: in a thread, Panel's
+            # ``state.curdoc`` otherwise falls back to Bokeh's process-wide one, which is
+            # whatever document the loop is in at that moment (another tab's, or None: a build
+            # then raised in Panel's theme lookup, 1 tab in 30 under benchmarks/load.py)
+            with set_curdoc(self.doc):
+                page = self._build()
         except Exception as exc:  # a bug: say so in the tab, not only in the log
             log.exception("pairflow: building a page failed")
             text = html.escape(f"The page could not be built: {type(exc).__name__}: {exc}")
@@ -602,7 +611,10 @@ class _ServedPage:
         if gone:  # the tab closed while its page was built
             page.stop()
             return
-        self.doc.add_next_tick_callback(lambda: self._attach(page))
+        doc = self.doc
+        # onto the loop, then into the server's line of pieces: the page's frame is one too
+        doc.add_next_tick_callback(lambda: pieces.submit(
+            doc, doc.add_next_tick_callback, lambda: self._attach(page)))
 
     def _attach(self, page: ExplorerPage) -> None:
         if self._gone or not session_connected(self.doc):  # stop() has the page (or will)
