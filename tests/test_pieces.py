@@ -13,6 +13,14 @@ from pairflow.app.explorer.pieces import PieceGate
 PIECE_S = 0.03  # a piece holds the loop this long (a real one: 55-290 ms)
 
 
+class _LoopDoc:
+    """A tab's document as the line uses it: its callbacks run on the loop's next turn."""
+
+    def __init__(self, name):
+        self.name = name
+        self.add_next_tick_callback = asyncio.get_running_loop().call_soon
+
+
 async def _open_tabs(submit, tabs=3, per_tab=4):
     """``tabs`` tabs each put ``per_tab`` pieces in as ExplorerPage.start does (each piece
     queues the next) while a ticker stands for everything else on the loop; returns the order
@@ -28,18 +36,18 @@ async def _open_tabs(submit, tabs=3, per_tab=4):
             ticks += 1
             await asyncio.sleep(0.001)
 
-    def piece(tab, i):
-        ran.append((tab, i, ticks))
+    def piece(doc, i):
+        ran.append((doc.name, i, ticks))
         time.sleep(PIECE_S)
         if i + 1 < per_tab:
-            submit(tab, loop.call_soon, lambda: piece(tab, i + 1))
+            submit(doc, lambda: piece(doc, i + 1))
         elif len(ran) == tabs * per_tab:
             finished.set()
 
     tick_task = loop.create_task(ticker())
     await asyncio.sleep(0.005)
-    for tab in "ABC"[:tabs]:
-        submit(tab, loop.call_soon, lambda tab=tab: piece(tab, 0))
+    for doc in [_LoopDoc(name) for name in "ABC"[:tabs]]:
+        submit(doc, lambda doc=doc: piece(doc, 0))
     await asyncio.wait_for(finished.wait(), 30)
     await tick_task
     return ran
@@ -58,8 +66,8 @@ def test_tabs_pieces_run_one_at_a_time_in_turn_with_the_loop_free_between():
 def test_pieces_chained_on_the_next_tick_run_back_to_back_must_fail_twin():
     """What ExplorerPage did before the line: each tab scheduled its own next piece, so the
     pieces of tabs opening together ran in one turn of the loop with nothing between them."""
-    def chained(tab, schedule, piece):
-        schedule(piece)
+    def chained(doc, piece):
+        doc.add_next_tick_callback(piece)
 
     ran = asyncio.run(_open_tabs(chained))
     assert len(ran) == 12
@@ -69,28 +77,29 @@ def test_pieces_chained_on_the_next_tick_run_back_to_back_must_fail_twin():
 def test_the_rest_is_as_long_as_the_piece_only_while_another_tab_waits():
     gate = PieceGate(rest_min_s=0.02, rest_per_piece=1.0)
     a, b = object(), object()
-    gate._line.append((a, None, None))
+    gate._line.append((a, None))
     assert gate.rest(a, 0.2) == 0.02  # only a's own next piece waits: a tab opening alone
-    gate._line.append((b, None, None))
+    gate._line.append((b, None))
     assert gate.rest(a, 0.2) == 0.2
     assert gate.rest(a, 0.001) == 0.02
 
 
 def test_a_piece_that_never_runs_or_cannot_be_scheduled_does_not_hold_the_line():
     async def scenario():
-        loop = asyncio.get_running_loop()
         gate = PieceGate(timeout_s=0.2)
         ran = []
 
-        def gone(_run):  # a destroyed session's document drops its callbacks
-            return None
+        class Gone:  # a destroyed session's document drops its callbacks
+            def add_next_tick_callback(self, _run):
+                return None
 
-        def broken(_run):
-            raise RuntimeError("document already closed")
+        class Broken:
+            def add_next_tick_callback(self, _run):
+                raise RuntimeError("document already closed")
 
-        gate.submit("x", gone, lambda: ran.append("x"))
-        gate.submit("y", broken, lambda: ran.append("y"))
-        gate.submit("z", loop.call_soon, lambda: ran.append("z"))
+        gate.submit(Gone(), lambda: ran.append("x"))
+        gate.submit(Broken(), lambda: ran.append("y"))
+        gate.submit(_LoopDoc("z"), lambda: ran.append("z"))
         for _ in range(100):
             if ran:
                 break
@@ -103,7 +112,7 @@ def test_a_piece_that_never_runs_or_cannot_be_scheduled_does_not_hold_the_line()
 def test_one_line_per_event_loop():
     async def scenario():
         done = asyncio.Event()
-        pieces.submit("t", asyncio.get_running_loop().call_soon, done.set)
+        pieces.submit(_LoopDoc("t"), done.set)
         await asyncio.wait_for(done.wait(), 5)
         return pieces._GATES[asyncio.get_running_loop()]
 
@@ -177,21 +186,20 @@ def test_a_bare_thread_does_not_see_the_sessions_document_must_fail_twin():
     assert seen == [False]
 
 
-def test_a_build_that_raises_reports_in_its_tab_and_the_builder_goes_on():
+def test_a_build_that_raises_reports_in_its_tab(monkeypatch):
     import panel as pn
 
     from pairflow.app.explorer import page as page_module
 
     def broken():
-        raise RuntimeError("no page today")
+        raise RuntimeError("no page <today>")
 
-    bad, good = _FakeDoc(), _FakeDoc()
-    page_module._ServedPage(pn.Column(pn.pane.HTML("")), bad, broken).start()
-
-    class Built:
-        def stop(self):
-            pass
-
-    page_module._ServedPage(pn.Column(), good, Built).start()
-    _wait(lambda: bad.callbacks and good.callbacks)
-    assert len(bad.callbacks) == 1 and len(good.callbacks) == 1
+    monkeypatch.setattr(page_module, "in_document", lambda doc, fn: fn())
+    doc, shell = _FakeDoc(), pn.Column(pn.pane.HTML(""))
+    page_module._ServedPage(shell, doc, broken).start()
+    _wait(lambda: doc.callbacks)
+    assert len(doc.callbacks) == 1
+    doc.callbacks[0]()  # what the loop runs: the message, as plain text, and no page
+    assert shell[0].object == ("<b>The page could not be built: RuntimeError: "
+                               "no page &lt;today&gt;</b>")
+    assert len(shell) == 1

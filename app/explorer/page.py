@@ -44,9 +44,10 @@ from .worker import Worker
 log = logging.getLogger(__name__)
 
 SIDEBAR_PIECE = 7
-"""Controls of the sidebar put in the document per tick of the event loop, served
-(``ExplorerPage.start``): seven cost 55-110 ms of the loop on an idle core, the first piece (with
-the page's frame) up to 250 ms, against 190-290 ms for a card of figures."""
+"""Controls of the sidebar put in the document per piece, served (``ExplorerPage.start``): seven
+cost 55-110 ms of the loop on an idle core, against 190-290 ms for a card of figures (measured
+when the first piece also carried the page's frame: up to 250 ms; the frame is now a piece of
+its own)."""
 
 _SCENE_PARAMS = ("kind", "unbounded", "W", "Ca", "dx0", "nu", "n_particles", "shape",
                  "accuracy", "t_end")
@@ -133,14 +134,14 @@ class ExplorerPage:
         if self.doc is None or not self._queued:
             self._start_worker()
             return
-        pieces.submit(self.doc, self.doc.add_next_tick_callback, lambda: self._add_queued(0))
+        pieces.submit(self.doc, lambda: self._add_queued(0))
 
     def _add_queued(self, i: int) -> None:
         """Put the page's ``i``-th queued piece (a few sidebar controls, or one card of the main
         column) in, then queue the next in the server's line of pieces (:mod:`.pieces`: one
         piece at a time for all tabs, the loop free between two), and start the worker after
         the last: one callback that built the whole page stalled the loop (``/liveness``, other
-        tabs' frames) for 0.6-0.9 s per new tab. A piece costs 60-250 ms of the loop on an idle
+        tabs' frames) for 0.6-0.9 s per new tab. A piece costs 55-290 ms of the loop on an idle
         core: its Bokeh models, the patch that sends them, and a walk of Bokeh's over the whole
         document's models (``Document.models.recompute``, up to 150 ms by itself once most of
         the page is in), so fewer, larger pieces would not cost less in all."""
@@ -150,7 +151,7 @@ class ExplorerPage:
         container, objects = self._queued[i]
         in_document(doc, lambda: container.extend(objects))
         if i + 1 < len(self._queued):
-            pieces.submit(doc, doc.add_next_tick_callback, lambda: self._add_queued(i + 1))
+            pieces.submit(doc, lambda: self._add_queued(i + 1))
         else:
             self._start_worker()
 
@@ -597,7 +598,7 @@ class _ServedPage:
             # the session's own document for Panel while it builds: in a thread, Panel's
             # ``state.curdoc`` otherwise falls back to Bokeh's process-wide one, which is
             # whatever document the loop is in at that moment (another tab's, or None: a build
-            # then raised in Panel's theme lookup, 1 tab in 30 under benchmarks/load.py)
+            # then raised in Panel's theme lookup, once in 2 of 4 runs of benchmarks/load.py)
             with set_curdoc(self.doc):
                 page = self._build()
         except Exception as exc:  # a bug: say so in the tab, not only in the log
@@ -613,8 +614,7 @@ class _ServedPage:
             return
         doc = self.doc
         # onto the loop, then into the server's line of pieces: the page's frame is one too
-        doc.add_next_tick_callback(lambda: pieces.submit(
-            doc, doc.add_next_tick_callback, lambda: self._attach(page)))
+        doc.add_next_tick_callback(lambda: pieces.submit(doc, lambda: self._attach(page)))
 
     def _attach(self, page: ExplorerPage) -> None:
         if self._gone or not session_connected(self.doc):  # stop() has the page (or will)

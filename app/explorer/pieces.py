@@ -4,8 +4,8 @@ free between two pieces.
 A served page goes into its document in pieces (:meth:`~app.explorer.page.ExplorerPage.start`),
 each 55-290 ms of the event loop. When each tab chained its own next piece on the next tick,
 k tabs opening at once put k pieces in every turn of the loop, and ``/liveness``, the running
-tabs' frames and every click waited behind all of them: up to 5.5 s with 30 tabs
-(``benchmarks/results/load_ed8c79a.json``), against 1.4 s through this line (``load.json``).
+tabs' frames and every click waited behind all of them: up to 7.7 s with 30 tabs
+(``benchmarks/results/load_ed8c79a.json``), against 1.2 s through this line (``load.json``).
 
 :func:`submit` queues the pieces of all tabs in one first-come-first-served line per event loop,
 runs one, and only then the next, after a rest (:data:`REST_MIN_S`, or as long as the piece took
@@ -20,6 +20,7 @@ import time
 import weakref
 from collections import deque
 from collections.abc import Callable
+from typing import Any
 
 __all__ = ["submit", "PieceGate", "REST_MIN_S", "REST_PER_PIECE", "PIECE_TIMEOUT_S"]
 
@@ -39,13 +40,10 @@ PIECE_TIMEOUT_S = 5.0
 """Seconds the line waits for a piece it has scheduled to run. A document whose session is
 destroyed drops its callbacks, and a piece that never runs must not hold up every later tab."""
 
-Schedule = Callable[[Callable[[], None]], object]
-
-
 class PieceGate:
-    """One line of pieces on one event loop (:func:`submit` keeps one per loop). ``owner``
-    names whose piece it is (a tab's document): the rest is longer only when the next piece in
-    line is another owner's."""
+    """One line of pieces on one event loop (:func:`submit` keeps one per loop). Each piece
+    belongs to a tab's document: the rest is longer only when a piece of another document is
+    waiting."""
 
     def __init__(self, rest_min_s: float = REST_MIN_S, rest_per_piece: float = REST_PER_PIECE,
                  timeout_s: float = PIECE_TIMEOUT_S):
@@ -53,14 +51,13 @@ class PieceGate:
             raise ValueError(f"PieceGate: rest_min_s = {rest_min_s!r} and rest_per_piece = "
                              f"{rest_per_piece!r} must be ≥ 0 and timeout_s = {timeout_s!r} > 0")
         self.rest_min_s, self.rest_per_piece, self.timeout_s = rest_min_s, rest_per_piece, timeout_s
-        self._line: deque[tuple[object, Schedule, Callable[[], None]]] = deque()
+        self._line: deque[tuple[Any, Callable[[], None]]] = deque()
         self._driver: asyncio.Task | None = None
 
-    def submit(self, owner: object, schedule: Schedule, piece: Callable[[], None]) -> None:
-        """Queue ``piece``; in its turn ``schedule(run)`` puts it on the loop (a Bokeh document's
-        ``add_next_tick_callback``, which runs it with the document locked). Call it on the
-        loop."""
-        self._line.append((owner, schedule, piece))
+    def submit(self, doc: Any, piece: Callable[[], None]) -> None:
+        """Queue ``piece``; in its turn ``doc.add_next_tick_callback`` runs it (with the
+        document locked). Call it on the loop."""
+        self._line.append((doc, piece))
         if self._driver is None or self._driver.done():
             self._driver = asyncio.get_running_loop().create_task(self._drive())
 
@@ -73,7 +70,7 @@ class PieceGate:
     async def _run_line(self) -> None:
         loop = asyncio.get_running_loop()
         while self._line:
-            owner, schedule, piece = self._line.popleft()
+            doc, piece = self._line.popleft()
             done: asyncio.Future[float] = loop.create_future()
 
             def run(piece=piece, done=done) -> None:
@@ -85,7 +82,7 @@ class PieceGate:
                         done.set_result(time.perf_counter() - t0)
 
             try:
-                schedule(run)
+                doc.add_next_tick_callback(run)
             except Exception:  # a document already gone: its piece is moot, the line goes on
                 log.debug("pairflow: a page piece could not be scheduled", exc_info=True)
                 continue
@@ -93,11 +90,11 @@ class PieceGate:
                 took = await asyncio.wait_for(done, self.timeout_s)
             except TimeoutError:
                 took = 0.0
-            await asyncio.sleep(self.rest(owner, took))
+            await asyncio.sleep(self.rest(doc, took))
 
-    def rest(self, owner: object, took: float) -> float:
-        """Seconds to leave the loop after ``owner``'s piece of ``took`` seconds."""
-        if any(other is not owner for other, _, _ in self._line):
+    def rest(self, doc: Any, took: float) -> float:
+        """Seconds to leave the loop after a piece of ``doc``'s that took ``took`` seconds."""
+        if any(other is not doc for other, _ in self._line):
             return max(self.rest_min_s, self.rest_per_piece * took)
         return self.rest_min_s
 
@@ -106,10 +103,10 @@ _GATES: weakref.WeakKeyDictionary[asyncio.AbstractEventLoop, PieceGate] = (
     weakref.WeakKeyDictionary())
 
 
-def submit(owner: object, schedule: Schedule, piece: Callable[[], None]) -> None:
+def submit(doc: Any, piece: Callable[[], None]) -> None:
     """Queue ``piece`` in the line of the running event loop (see :class:`PieceGate.submit`)."""
     loop = asyncio.get_running_loop()
     gate = _GATES.get(loop)
     if gate is None:
         gate = _GATES[loop] = PieceGate()
-    gate.submit(owner, schedule, piece)
+    gate.submit(doc, piece)
