@@ -586,6 +586,21 @@ DUPLICATE_DX = 1e-3
 branch reached from two seeds)."""
 
 
+def _join(keep, gone, seen: list, segment_of: dict, rates: list) -> None:
+    """``diagram``'s segments ``keep`` and ``gone`` are one: a branch passed from one to the other
+    with no change of stability. ``gone``'s points go to ``keep`` (``gone`` is left empty), and
+    what pointed at ``gone`` points at ``keep``."""
+    keep.points.extend(gone.points)
+    gone.points = []
+    seen[:] = [(w, x, keep.id if k == gone.id else k) for w, x, k in seen]
+    for key, k in segment_of.items():
+        if k == gone.id:
+            segment_of[key] = keep.id
+    for r in rates:
+        if r["branch"] == gone.id:
+            r["branch"] = keep.id
+
+
 def diagram(parts: list[dict], kind: str, Ca: float, wall_time_s: float = 0.0,
             scene: dict | None = None):
     """The ``PhaseDiagram`` of ``seeded_branches`` parts of one (kind, Ca): per width a
@@ -619,7 +634,14 @@ def diagram(parts: list[dict], kind: str, Ca: float, wall_time_s: float = 0.0,
                     # the branch goes on in that segment: from the W = 6 seed, the branch
                     # followed up in W started a segment of its own after the seed's point, and
                     # the diagram's longest branch had a gap between W = 6 and 7
-                    current = branches[known] if branches[known].stable == p["stable"] else None
+                    on = branches[known] if branches[known].stable == p["stable"] else None
+                    if on is not None and current is not None and current is not on \
+                            and current.stable == on.stable:
+                        # and the segment it has come along is that one too: from the W = 11
+                        # seed, the drops' stable branch reached the W = 10.5 seed's points
+                        # after one point of its own, which stayed a branch apart
+                        _join(on, current, seen, segment_of, rates)
+                    current = on
                     continue
                 err = p["resolution"] if p["resolution"] is not None else math.inf
                 if current is None or current.stable != p["stable"]:
@@ -633,8 +655,14 @@ def diagram(parts: list[dict], kind: str, Ca: float, wall_time_s: float = 0.0,
                 rates.append({"W": p["W"], "delta_x": p["delta_x"], "pair_rate": p["pair_rate"],
                               "branch": current.id,
                               **({"shape": p["shape"]} if "shape" in p else {})})
-    for b in branches:
+    renumber: dict[int, int] = {}
+    for b in [b for b in branches if b.points]:  # the segments joined into others are empty
+        renumber[b.id] = b.id = len(renumber)
         b.points.sort()
+    branches = [b for b in branches if b.points]
+    segment_of = {key: renumber[k] for key, k in segment_of.items()}
+    for r in rates:
+        r["branch"] = renumber[r["branch"]]
     folds: list[Fold] = []
     for part in parts:
         for f in part["folds"]:

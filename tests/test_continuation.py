@@ -209,3 +209,39 @@ def test_a_branch_that_reaches_a_known_point_goes_on_in_its_segment():
     assert len(stable) == 1
     assert [w for w, _, _ in stable[0].points] == [5.0, 6.0, 7.0, 8.0]
     assert [[w for w, _, _ in b.points] for b in d.branches if not b.stable] == [[9.0]]
+
+
+@pytest.mark.parametrize("second_fold_W, folds", [(10.35502, 1), (10.358, 2)],
+                         ids=["same fold", "must-fail twin: 3e-3 apart"])
+def test_a_fold_reached_from_two_seeds_is_kept_once(second_fold_W, folds):
+    """``stationary.diagram``: the seeds at W = 10.5 and 11 both follow the drops' branch
+    through its fold (10.355 at N = 32, Ca = 0.3: the sweep test's numbers). The seed at 11
+    meets the points of the seed at 10.5 again; its fold, within 1e-3 in W and between the same
+    two segments, is the same fold and kept once. 3e-3 apart, the two are kept."""
+    def pt(branch, order, W, x, stable):
+        return {"branch": branch, "order": order, "W": W, "delta_x": x, "stable": stable,
+                "resolution": 1e-6, "pair_rate": -0.1 if stable else 0.1}
+
+    def fold(branch, after, W):
+        return {"branch": branch, "after": after, "W": W, "W_error": 4e-5, "delta_x": 3.83,
+                "delta_x_error": 1e-3, "maximum": False}
+
+    a = {"W": 10.5, "scan": [], "points": [pt("a:0", 0, 10.5, 3.356, True),
+                                           pt("a:0", 1, 10.5, 4.552, False)],
+         "folds": [fold("a:0", 0, 10.35499)]}
+    b = {"W": 11.0, "scan": [], "points": [pt("b:0", 0, 11.0, 3.048, True),
+                                           pt("b:0", 1, 10.5, 3.356, True),
+                                           pt("b:0", 2, 10.5, 4.552, False),
+                                           pt("b:0", 3, 11.0, 5.793, False)],
+         "folds": [fold("b:0", 1, second_fold_W)]}
+    d = SD.diagram([a, b], "drop", 0.3)
+    # one branch of each stability, each point once: the seed at 11's first point joins the
+    # segment of the points it then meets (it stayed a branch apart before 2026-12-24)
+    assert sorted((b.stable, [w for w, _, _ in b.points]) for b in d.branches) == [
+        (False, [10.5, 11.0]), (True, [10.5, 11.0])]
+    assert [b.id for b in d.branches] == [0, 1]
+    assert sorted(e["branch"] for e in d.eigenvalues) == [0, 0, 1, 1]
+    assert len(d.folds) == folds
+    f = d.folds[0]
+    assert f.W == 10.35499 and d.branches[f.stable_branch].stable and f.side == "above"
+    assert not d.branches[f.unstable_branch].stable
