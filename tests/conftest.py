@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import os
 import socket
+import subprocess
+import sys
 import time
 import urllib.error
 import urllib.request
@@ -120,6 +122,29 @@ BROWSER_GROUP = "browser"
 """The xdist group of every test that drives chromium: they run one after another in one
 process. Two browsers, two servers and their workers at once on a 2-core CI machine starved each
 other until pages missed their 15-30 s waits (5 failures in one CI run)."""
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """With two or more xdist workers (the README's test command), compile Numba's kernels into
+    its cache first, in the two parts of ``tests/precompile.py`` side by side, so that no worker
+    and no subprocess of a test compiles them again (on an empty cache: 757 s for the suite,
+    against 546 s with a full one). A part that fails says so here, and the tests then compile
+    on first use, as they would without it. Not for ``-n 0`` or a worker: a single test should
+    not wait for the whole set."""
+    if hasattr(config, "workerinput") or not (getattr(config.option, "numprocesses", 0) or 0) > 1:
+        return
+    here = os.path.dirname(os.path.abspath(__file__))
+    t0 = time.perf_counter()
+    procs = {part: subprocess.Popen([sys.executable, os.path.join(here, "precompile.py"), part],
+                                    stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+             for part in ("blocks", "sums")}
+    failed = []
+    for part, proc in procs.items():
+        _, err = proc.communicate()
+        if proc.returncode != 0:
+            failed.append(f"{part} (exit {proc.returncode}): {err.strip().splitlines()[-1:]}")
+    line = f"precompiled Numba's kernels in {time.perf_counter() - t0:.0f} s"
+    sys.stderr.write(line + (": failed " + "; ".join(failed) if failed else "") + "\n")
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:

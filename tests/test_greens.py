@@ -308,6 +308,9 @@ def test_low_rank_too_few_nodes_is_caught():
     W = 6.0
     ck = channel_kernel(W)
     tx, sx, regular = next(_particle_blocks(W))
+    # writable copies of the curves' read-only nodes: the jitted kernel is called directly, and
+    # read-only arrays would be a signature of its own (14-24 s of compile in this test)
+    tx, sx = np.array(tx), np.array(sx)
     pairs = np.zeros((2 * len(tx), 2 * len(sx)))
     kernels.channel_matrix(tx, sx, W, *ck.args, regular, pairs)
     coarse = np.zeros_like(pairs)

@@ -812,7 +812,9 @@ def smooth_lowrank(tx, sx, W, xb, values, x0, y0, hx, hy, p, n1t, n2t, n1s, n2s)
     KV = np.dot(K.reshape(4 * rt, rs), np.ascontiguousarray(V.T))  # (4 rt, N)
     C = np.empty((4, M, N))
     for m in range(4):
-        C[m] = np.dot(U, KV[m * rt:(m + 1) * rt])
+        # into C[m] in place: ``C[m] = np.dot(…)`` made Numba compile the error message of a
+        # slice assignment (its string formatting), 7.5 of this kernel's 21.7 s of compile
+        np.dot(U, KV[m * rt:(m + 1) * rt], C[m])
     return C
 
 
