@@ -149,8 +149,10 @@ def test_every_tour_step_loads_its_scene_its_comparison_and_its_figure():
 
 @pytest.mark.e2e
 def test_the_tour_in_the_browser(page):
-    """Every step of "The paper in six steps", in chromium: its title, its scene in the page's
-    note, its figure."""
+    """"The paper in six steps" in chromium: two steps chosen in its menu (a vesicle pair and
+    the drop pair, neither the menu's first) show their title, their scene in the page's note
+    and their figure. What every step loads (its scene, its compared runs, its figure) is checked
+    without a browser above; six steps here took 40-50 s, most of it their compared runs."""
     from explorer_browser import serve_explorer, wait_state
 
     from pairflow.app.explorer.tour import TOUR
@@ -161,7 +163,8 @@ def test_the_tour_in_the_browser(page):
         page.get_by_text("The paper in six steps").first.click()
         button = page.locator("button", has_text="Show this step").first
         button.wait_for(timeout=30_000)
-        for step in TOUR:
+        for step in (TOUR[1], TOUR[-1]):
+            assert step.compare is None  # the compared runs are the other browser test's
             page.locator("select").filter(has_text=TOUR[0].title).first.select_option(
                 label=step.title)
             button.click()

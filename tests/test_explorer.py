@@ -755,7 +755,7 @@ def test_run_to_the_steady_state_stops_at_the_stationary_distance_past_t_end():
 
 @pytest.mark.e2e
 def test_fast_forward_in_the_page_lands_where_a_headless_run_does(page):
-    """A link opens the W = 6 pair with 'Pause at t' = 100 τc; Fast-forward lands there (the
+    """A link opens the W = 6 pair with 'Pause at t' = 40 τc; Fast-forward lands there (the
     page's ΔX equal to a headless run's to 1e-6) and then draws the streamlines."""
     from explorer_browser import STATE_JS, serve_explorer, wait_state
 
@@ -763,13 +763,13 @@ def test_fast_forward_in_the_page_lands_where_a_headless_run_does(page):
     from pairflow.app.explorer.model import ACCURACY, presets
     from pairflow.solver.simulation import Simulation
 
-    scene = Scene.from_dict({**presets()["W=6"].to_dict(), **ACCURACY["draft"], "t_end": 100.0})
+    scene = Scene.from_dict({**presets()["W=6"].to_dict(), **ACCURACY["draft"], "t_end": 40.0})
     sim = Simulation(scene)
-    assert sim.advance(100.0)
+    assert sim.advance(40.0)
     with serve_explorer() as (base, _):
         t, dx = open_paused_then(page, f"{base}/{search_of(scene)}", "Fast-forward",
-                                 "reached t_end = 100 τc", 180_000)
-        assert t == pytest.approx(100.0, abs=1e-9)
+                                 "reached t_end = 40 τc", 180_000)
+        assert t == pytest.approx(40.0, abs=1e-9)
         assert dx == pytest.approx(sim.delta_x(), abs=1e-6)
         wait_state(page, "s.lines > 10", timeout=60_000)  # the field of where it arrived
         assert page.evaluate(STATE_JS)["series"] > 20

@@ -287,20 +287,21 @@ def test_command_line_sweep_serial(capsys, tmp_path):
 
 
 def test_newton_sweep_solves_the_diagram_directly(capsys, tmp_path):
-    """``--analysis newton`` on drops (N = 32, Ca = 0.3) at W = 10, 10.5, 11: seeds at the three
+    """``--analysis newton`` on drops (N = 32, Ca = 0.3) at W = 10 and 11: seeds at both
     widths, the branches followed by continuation. The diagram has the fold between W = 10 and
-    10.5 (10.355 at N = 32: test_continuation), a stable branch of short pairs and an unstable
+    11 (10.355 at N = 32: test_continuation), a stable branch of short pairs and an unstable
     one meeting there, every point's pair rate of the sign its stability says, and the fold and
-    the points in sweep.csv; a rerun reuses the three tasks."""
+    the points in sweep.csv; a rerun reuses the two tasks. (A fold that two seeds reach is kept
+    once: test_continuation's synthetic parts; with a third seed at 10.5 this test took 50 s.)"""
     from pairflow.app.cli import main
     from pairflow.solver.phase_diagram import PhaseDiagram
 
     argv = ["sweep", "--analysis", "newton", "--kind", "drop", "--Ca", "0.3", "--W",
-            "10,10.5,11", "--N", "32", "--dx-max", "8", "--scheduler", "serial", "--quiet",
+            "10,11", "--N", "32", "--dx-max", "8", "--scheduler", "serial", "--quiet",
             "--out", str(tmp_path)]
     assert main(argv) == 0
     out, _ = capsys.readouterr()
-    assert "3 tasks computed" in out
+    assert "2 tasks computed" in out
     dg = PhaseDiagram.from_json((tmp_path / sweep.diagram_name("drop", 0.3)).read_text())
     assert len(dg.folds) >= 1
     f = min(dg.folds, key=lambda f: abs(f.W - 10.355))
@@ -321,12 +322,7 @@ def test_newton_sweep_solves_the_diagram_directly(capsys, tmp_path):
         for z in lam[:-1]:  # the last may be half of a pair cut off by the count
             assert abs(z.imag) < 1e-12 or np.abs(lam - z.conjugate()).min() < 1e-8, e
     rows = read(tmp_path / "sweep.csv")
-    assert any(r["row"] == "fold" and abs(float(r["W"]) - f.W) < 1e-9 for r in rows)
-    # both seeds whose branches pass the fold give it (from W = 11, refine_fold's passes do not
-    # bracket it at N = 32 and the double zero of ΔU is solved instead), to 1e-4, and the
-    # diagram keeps it once
-    fold_rows = [float(r["W"]) for r in rows if r["row"] == "fold"]
-    assert len(fold_rows) >= 2 and max(fold_rows) - min(fold_rows) <= 1e-4
+    assert [float(r["W"]) for r in rows if r["row"] == "fold"] == [f.W]
     assert sum(abs(g.W - f.W) < 1e-3 for g in dg.folds) == 1
     # beside the diagram, every point's stationary state ("Recompute this W" continues from
     # them): the same points, under the same branches, contours of N = 32 nodes ΔX apart
@@ -342,7 +338,7 @@ def test_newton_sweep_solves_the_diagram_directly(capsys, tmp_path):
         assert c0.centroid[0] - c1.centroid[0] == pytest.approx(states.delta_x[i], abs=1e-9)
     assert sum(r["row"] == "zero" for r in rows) >= len(dg.eigenvalues)
     assert main(argv) == 0
-    assert "0 tasks computed, 3 reused" in capsys.readouterr()[0]
+    assert "0 tasks computed, 2 reused" in capsys.readouterr()[0]
 
 
 def test_newton_sweep_needs_two_finite_widths(capsys, tmp_path):
@@ -362,7 +358,7 @@ def test_sigterm_keeps_the_finished_tasks_and_the_rerun_resumes(tmp_path):
 
     out = tmp_path / "sweep"
     argv = ["sweep", "--analysis", "free", "--kind", "drop", "--Ca", "0.3", "--W", "6,7,8,9",
-            "--dx0", "5", "--t-end", "5", "--N", "32", "--tol", "1e-3", "--scheduler",
+            "--dx0", "5", "--t-end", "2", "--N", "32", "--tol", "1e-3", "--scheduler",
             "serial", "--quiet", "--out", str(out)]
     proc = subprocess.Popen([sys.executable, "-m", "pairflow", *argv], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
@@ -384,7 +380,7 @@ def test_sigterm_keeps_the_finished_tasks_and_the_rerun_resumes(tmp_path):
     assert main(argv) == 0
     assert len(read(out / "sweep.csv")) == 4
     done = [json.loads(p.read_text()) for p in (out / "tasks").glob("*.json")]
-    assert len(done) == 4 and all(d["result"]["t"] == pytest.approx(5) for d in done)
+    assert len(done) == 4 and all(d["result"]["t"] == pytest.approx(2) for d in done)
 
 
 def test_a_stop_inside_a_serial_task_stores_it_not_and_runs_nothing_more(tmp_path, monkeypatch):
