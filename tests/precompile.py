@@ -2,11 +2,12 @@
 
 On a fresh machine (CI) every xdist worker compiled the same kernels on first use, each in its
 own process, and so did every subprocess a test started before the cache held them: the suite
-took 757 s with an empty cache against 546 s with a full one (2026-12-24, this machine, both
-with two workers). The compile is 3-4 large kernels, ~45 s each in the sum, so the two parts below
-split them into two processes that run side by side, once, before the workers start: what the
-implicit step's dense blocks need, and what the explicit sums, the flow fields and the reference
-kernels need. With a full cache each part only loads them (a few seconds).
+took 757 s with an empty cache against 546 s with a full one (2026-12-24, this machine, two
+workers). Most of it is a few large kernels; the two parts below compile them once, in two
+processes side by side, before the workers start: what the implicit step's dense blocks need
+(41 s on an empty cache, most of it ``channel_matrix_fast`` and its low-rank path), and what
+the explicit sums, the flow fields and the reference kernels need (29 s). With a full cache
+each part only loads them (about 7 s, mostly imports).
 
 ``python tests/precompile.py PART`` runs one part (``PARTS``); ``--report`` adds the kernels it
 compiled and their seconds (``numba.core.event``), to keep the two parts apart when kernels
