@@ -87,7 +87,7 @@ def test_the_papers_bistable_pair_compared_in_one_view(page):
       return n;
     }"""
     with serve_explorer(max_running=3) as (base, _):
-        page.goto(f"{base}/")
+        page.goto(f"{base}/?streamlines=none")  # no streamlines: not checked, and they cost CPU
         wait_state(page, "s.series > 1", timeout=60_000)
         page.get_by_text("Compare runs").first.click()
         page.locator("button", has_text="Compare these").first.wait_for(timeout=30_000)
@@ -158,7 +158,7 @@ def test_the_tour_in_the_browser(page):
     from pairflow.app.explorer.tour import TOUR
 
     with serve_explorer(max_running=4) as (base, _):
-        page.goto(f"{base}/")
+        page.goto(f"{base}/?streamlines=none")  # no streamlines: not checked, and they cost CPU
         wait_state(page, "s.series > 1", timeout=60_000)
         page.get_by_text("The paper in six steps").first.click()
         button = page.locator("button", has_text="Show this step").first

@@ -533,9 +533,10 @@ def test_two_sessions_run_independently_and_closing_one_frees_its_worker(explore
         ctx = browser.new_context(viewport={"width": 1400, "height": 900})
         pages.append((ctx, ctx.new_page()))
     # the default scene pauses itself at t = 120 τc, which a run reaches in 15-40 s: on CI the
-    # running page had got there, and its series stopped growing, before the check below
+    # running page had got there, and its series stopped growing, before the check below; no
+    # streamlines, which this test does not look at (they took a fifth of its time)
     for _, p in pages:
-        p.goto(f"{explorer_url}?t_end=1e6")
+        p.goto(f"{explorer_url}?t_end=1e6&streamlines=none")
     for _, p in pages:
         wait_state(p, "s.series > 3", timeout=60_000)
     assert len(live_workers()) == before + 2
@@ -799,7 +800,8 @@ def test_run_to_the_steady_state_in_the_page(page):
 
     scene = Scene(kind="vesicle", W=20.0, Ca=10.0, dx0=4.0, N=64, tol=1e-3, t_end=10.0)
     with serve_explorer() as (base, _):
-        t, dx = open_paused_then(page, f"{base}/{search_of(scene)}", "Run to the steady state",
+        url = f"{base}/{search_of(scene)}&streamlines=none"  # not checked, and they cost CPU
+        t, dx = open_paused_then(page, url, "Run to the steady state",
                                  "steady at t =", 120_000)
         assert t > 30.0 and dx == pytest.approx(2.502, abs=0.015)
         assert page.errors == []

@@ -585,7 +585,7 @@ def test_phase_diagram_renders_follows_the_run_and_a_click_loads_a_point(phase_u
     page.on("requestfailed", lambda r: failed.append(r.url))
     # the session's "Recompute this W" relaxes held pairs, which FakeCurve replaces below
     monkeypatch.setattr(phase, "RECOMPUTE_METHOD", "relaxation")
-    page.goto(phase_url)
+    page.goto(f"{phase_url}?streamlines=none")  # no streamlines: not checked, and they cost CPU
     wait_state(page, "s.series > 3")  # the default scene runs (W = 15.25)
     page.get_by_text("Phase diagram", exact=True).first.click()
     wait_phase(page, "s.points === 9 && s.width > 100 && s.current.length === 1")
@@ -633,7 +633,7 @@ def test_recompute_in_the_browser_continues_from_the_shipped_diagram(shipped_url
     installed data package, in the server's scan thread) and shows the width's three
     stationary pairs, the short stable, the unstable and the long stable one, on the
     diagram."""
-    page.goto(shipped_url)
+    page.goto(f"{shipped_url}?streamlines=none")  # no streamlines: not checked, and they cost CPU
     wait_state(page, "s.series > 3")
     pause(page)  # the scan takes the tab's run slot
     page.get_by_text("Phase diagram", exact=True).first.click()
