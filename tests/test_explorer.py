@@ -756,8 +756,10 @@ def test_run_to_the_steady_state_stops_at_the_stationary_distance_past_t_end():
 
 @pytest.mark.e2e
 def test_fast_forward_in_the_page_lands_where_a_headless_run_does(page):
-    """A link opens the W = 6 pair with 'Pause at t' = 40 τc; Fast-forward lands there (the
-    page's ΔX equal to a headless run's to 1e-6) and then draws the streamlines."""
+    """A link opens the W = 6 pair with 'Pause at t' = 40 τc at 0.5 τc/s; Fast-forward, from
+    where it was paused, lands there (the page's ΔX equal to a headless run's to 1e-6) and then
+    draws the streamlines. (At full speed, on a slow hour, the run reached 40 τc before the
+    Pause landed, and Fast-forward then ran on as a plain Run.)"""
     from explorer_browser import STATE_JS, serve_explorer, wait_state
 
     from pairflow.app.explorer.links import search_of
@@ -768,8 +770,8 @@ def test_fast_forward_in_the_page_lands_where_a_headless_run_does(page):
     sim = Simulation(scene)
     assert sim.advance(40.0)
     with serve_explorer() as (base, _):
-        t, dx = open_paused_then(page, f"{base}/{search_of(scene)}", "Fast-forward",
-                                 "reached t_end = 40 τc", 180_000)
+        t, dx = open_paused_then(page, f"{base}/{search_of(scene)}&speed=0.5",
+                                 "Fast-forward", "reached t_end = 40 τc", 180_000)
         assert t == pytest.approx(40.0, abs=1e-9)
         assert dx == pytest.approx(sim.delta_x(), abs=1e-6)
         wait_state(page, "s.lines > 10", timeout=60_000)  # the field of where it arrived
@@ -777,14 +779,17 @@ def test_fast_forward_in_the_page_lands_where_a_headless_run_does(page):
         assert page.errors == []
 
 
-def open_paused_then(page, url: str, button: str, arrived: str, timeout: int):
-    """Open ``url``, pause its run once it has points, click ``button`` and wait for the status
-    text ``arrived``; -> the page's (t, ΔX) then."""
-    from explorer_browser import pause, wait_state
+def open_paused_then(page, url: str, button: str, arrived: str, timeout: int,
+                     before_end: bool = True):
+    """Open ``url``, pause its run once it has points (``before_end``: and before its t_end),
+    click ``button`` and wait for the status text ``arrived``; -> the page's (t, ΔX) then."""
+    from explorer_browser import live_workers, pause, wait_state
 
     page.goto(url)
     wait_state(page, "s.series > 1", timeout=60_000)
     pause(page)
+    at = [w.sim.state.t for w in live_workers() if w.sim is not None and w.state.reached_end]
+    assert not (before_end and at), f"the run reached its t_end before the Pause landed (t = {at})"
     page.locator("button", has_text=button).first.click()
     page.get_by_text(arrived).first.wait_for(timeout=timeout)
     return page.evaluate(NOW_JS)
@@ -802,6 +807,6 @@ def test_run_to_the_steady_state_in_the_page(page):
     with serve_explorer() as (base, _):
         url = f"{base}/{search_of(scene)}&streamlines=none"  # not checked, and they cost CPU
         t, dx = open_paused_then(page, url, "Run to the steady state",
-                                 "steady at t =", 120_000)
+                                 "steady at t =", 120_000, before_end=False)
         assert t > 30.0 and dx == pytest.approx(2.502, abs=0.015)
         assert page.errors == []

@@ -41,14 +41,17 @@ def test_a_link_reproduces_its_scene_exactly(scene):
 
 def test_the_view_travels_with_the_scene():
     model = ExplorerModel()
-    model.param.update(field="co-moving (u − U_pair)", log_time=True)
+    model.param.update(field="co-moving (u − U_pair)", log_time=True, speed="0.5 τc/s")
     scene = model.scene()
     q = query_of(scene, model)
     assert q["streamlines"] == "co-moving" and q["log_time"] == "1" and "units" not in q
+    assert q["speed"] == "0.5"
     other = ExplorerModel()
     assert apply_link(other, as_args(q))
     assert other.scene().to_dict() == scene.to_dict()
     assert (other.field, other.log_time) == (model.field, model.log_time)
+    assert other.speed == "0.5 τc/s" and other.speed_value == 0.5
+    assert "speed" not in query_of(scene, ExplorerModel())  # the default speed is not written
 
 
 @pytest.mark.parametrize("query,message", [
@@ -58,6 +61,7 @@ def test_the_view_travels_with_the_scene():
     ({"kind": "cell"}, "kind='cell'"),
     ({"streamlines": "vorticity"}, "streamlines='vorticity' is not one of"),
     ({"log_time": "maybe"}, "log_time='maybe' must be 0 or 1"),
+    ({"speed": "3"}, "speed='3' is not one of max, 10, 2, 0.5"),
     ({"n_particles": "32", "N": "4096"}, "boundary nodes"),
 ])
 def test_a_bad_link_is_refused_by_name_and_changes_nothing(query, message):

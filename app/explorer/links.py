@@ -2,10 +2,12 @@
 
 The query keys are the Scene's field names (solver.fields), for example
 ``/?kind=drop&W=13&Ca=0.3&dx0=7.75``; a link holds the fields that differ from the Scene's
-defaults (and ``kind`` always), so ``Scene.from_dict`` of its values is the scene. Three more
-keys hold the view: ``streamlines`` (induced, co-moving, total, none), ``log_time`` (0 or 1) and
-``units``. A link with no scene key keeps the explorer's default scene. Contours cannot travel
-in a link: a scene with contours is shared as its downloaded JSON.
+defaults (and ``kind`` always), so ``Scene.from_dict`` of its values is the scene. Four more
+keys hold the view: ``streamlines`` (induced, co-moving, total, none), ``log_time`` (0 or 1),
+``units`` and ``speed`` (the playback speed in τc per second, one of the menu's: 10, 2, 0.5, or
+``max``; a class's link can open at a pace a room can follow). A link with no scene key keeps
+the explorer's default scene. Contours cannot travel in a link: a scene with contours is
+shared as its downloaded JSON.
 """
 from __future__ import annotations
 
@@ -19,13 +21,14 @@ from pairflow.solver.fields import FIELDS, TABLE
 from pairflow.solver.scene import Scene, SceneError
 from pairflow.solver.units import UNIT_SYSTEMS
 
-from .model import FIELDS_SHOWN, ExplorerModel
+from .model import FIELDS_SHOWN, SPEEDS, ExplorerModel
 
 __all__ = ["LINK_FIELDS", "VIEW_KEYS", "parse_query", "query_of", "search_of", "apply_link"]
 
 LINK_FIELDS = tuple(k for k in FIELDS if TABLE[k].type != "contours")
-VIEW_KEYS = ("streamlines", "log_time", "units")
+VIEW_KEYS = ("streamlines", "log_time", "units", "speed")
 _STREAMLINES = {v or "none": k for k, v in FIELDS_SHOWN.items()}  # "induced" → its label
+_SPEEDS = {("max" if math.isinf(v) else f"{v:g}"): k for k, v in SPEEDS.items()}  # "0.5" → label
 _NONE_WORDS = ("none", "null", "auto", "adaptive")
 _INF_WORDS = ("inf", "+inf", "infinity", "unbounded")
 
@@ -105,6 +108,11 @@ def _view_value(key: str, text: str) -> dict:
         if text.lower() not in flags:
             raise SceneError(f"the link's log_time={text!r} must be 0 or 1")
         return {"log_time": flags[text.lower()]}
+    if key == "speed":
+        if text.strip().lower() not in _SPEEDS:
+            raise SceneError(f"the link's speed={text!r} is not one of {', '.join(_SPEEDS)} "
+                             "(τc per second)")
+        return {"speed": _SPEEDS[text.strip().lower()]}
     if text not in UNIT_SYSTEMS:
         raise SceneError(f"the link's units={text!r} is not one of {', '.join(UNIT_SYSTEMS)}")
     return {"units": text}
@@ -130,6 +138,8 @@ def query_of(scene: Scene, model: ExplorerModel | None = None) -> dict[str, str]
             out["log_time"] = "1" if model.log_time else "0"
         if model.units != p.units.default:
             out["units"] = model.units
+        if model.speed != p.speed.default:
+            out["speed"] = next(k for k, v in _SPEEDS.items() if v == model.speed)
     return out
 
 

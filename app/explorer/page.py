@@ -122,7 +122,7 @@ class ExplorerPage:
         self.model.param.watch(lambda e: self.worker.set_speed(self.model.speed_value), ["speed"])
         self.model.param.watch(self._field_changed, ["field"])
         self.model.param.watch(self._log_time_changed, ["log_time"])
-        self.model.param.watch(self._update_link, ["field", "log_time", "units"])
+        self.model.param.watch(self._update_link, ["field", "log_time", "units", "speed"])
         self._autorun = autorun
 
     def start(self) -> None:
