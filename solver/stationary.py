@@ -583,7 +583,19 @@ def seeded_branches(kind: str, W: float, Ca: float, N: int, widths, *, dx_min: f
 
 DUPLICATE_DX = 1e-3
 """ΔX (R) within which two parts' points at the same width are the same stationary pair (a
-branch reached from two seeds)."""
+branch reached from two seeds). Two points of the same stability are also the same pair when
+they lie within the smaller of their resolution bars: on the far branch, where the pair rate is
+~1e-7/τc, the W = 20 seed and the branch followed up from W = 6 found ΔX = 45.298 ± 2.7 and
+45.343 ± 2.6, and the diagram drew a one-point branch beside the long one."""
+
+
+def _same_pair(p: dict, w: float, x: float, stable: bool, err: float) -> bool:
+    """``diagram``'s test: is point ``p`` the known point (W ``w``, ΔX ``x``) (``DUPLICATE_DX``)?"""
+    if w != p["W"]:
+        return False
+    dx = abs(x - p["delta_x"])
+    bar = min(err, p["resolution"] if p["resolution"] is not None else math.inf)
+    return dx < DUPLICATE_DX or (stable == p["stable"] and math.isfinite(bar) and dx < bar)
 
 
 def _join(keep, gone, seen: list, segment_of: dict, rates: list) -> None:
@@ -592,7 +604,7 @@ def _join(keep, gone, seen: list, segment_of: dict, rates: list) -> None:
     what pointed at ``gone`` points at ``keep``."""
     keep.points.extend(gone.points)
     gone.points = []
-    seen[:] = [(w, x, keep.id if k == gone.id else k) for w, x, k in seen]
+    seen[:] = [(w, x, keep.id if k == gone.id else k, st, e) for w, x, k, st, e in seen]
     for key, k in segment_of.items():
         if k == gone.id:
             segment_of[key] = keep.id
@@ -607,13 +619,14 @@ def diagram(parts: list[dict], kind: str, Ca: float, wall_time_s: float = 0.0,
     ``WidthScan`` of its stationary pairs (the seed widths with their held Newton scans as
     samples), branches of one stability each (the followed branches cut where the pair rate
     changes sign: at their folds), the folds, and every point's pair rate in ``eigenvalues``.
-    A point another part (or branch) found already (same width, ΔX within ``DUPLICATE_DX``) is
-    left out, and the branch goes on in the segment that holds it."""
+    A point another part (or branch) found already (same width, ΔX within ``DUPLICATE_DX``, or
+    of the same stability within the smaller of the two resolution bars) is left out, and the
+    branch goes on in the segment that holds it."""
     from .branches import Branch, Sample, WidthScan, Zero, width_order
     from .folds import Fold
     from .phase_diagram import PhaseDiagram
 
-    seen: list[tuple[float, float, int]] = []  # W, ΔX, the segment holding it
+    seen: list[tuple[float, float, int, bool, float]] = []  # W, ΔX, its segment, stable, bar
     branches: list[Branch] = []
     segment_of: dict[tuple[str, int], int] = {}
     zeros: dict[float, list] = {}
@@ -627,8 +640,7 @@ def diagram(parts: list[dict], kind: str, Ca: float, wall_time_s: float = 0.0,
             for p in sorted(pts, key=lambda r: r["order"]):
                 if p["stable"] is None:
                     continue
-                known = next((k for w, x, k in seen
-                              if w == p["W"] and abs(x - p["delta_x"]) < DUPLICATE_DX), None)
+                known = next((k for w, x, k, st, e in seen if _same_pair(p, w, x, st, e)), None)
                 if known is not None:  # its fold may still be this part's to refine
                     segment_of[(bid, p["order"])] = known
                     # the branch goes on in that segment: from the W = 6 seed, the branch
@@ -648,7 +660,7 @@ def diagram(parts: list[dict], kind: str, Ca: float, wall_time_s: float = 0.0,
                     current = Branch(len(branches), p["stable"], [])
                     branches.append(current)
                 current.points.append((p["W"], p["delta_x"], err))
-                seen.append((p["W"], p["delta_x"], current.id))
+                seen.append((p["W"], p["delta_x"], current.id, p["stable"], err))
                 segment_of[(bid, p["order"])] = current.id
                 zeros.setdefault(p["W"], []).append(
                     Zero(p["delta_x"], err, p["stable"], p["pair_rate"]))

@@ -149,6 +149,22 @@ def _nyquist(N: int) -> np.ndarray | None:
     return (-1.0) ** np.arange(N) / math.sqrt(N)
 
 
+def _parity(image: np.ndarray, d: np.ndarray) -> float:
+    """+1 if ``d``'s mirror ``image`` is d, −1 if it is −d (to round-off: the Fourier modes'
+    cosines at nodes k and N − k differ in the last bits), 0 otherwise."""
+    tol = 1e-12 * float(np.abs(d).max())
+    if float(np.abs(image - d).max()) <= tol:
+        return 1.0
+    if float(np.abs(image + d).max()) <= tol:
+        return -1.0
+    return 0.0
+
+
+def _reversed_nodes(v: np.ndarray) -> np.ndarray:
+    """Node k's value to node N − k (node 0 stays): the mirror's relabelling."""
+    return v[(-np.arange(len(v))) % len(v)]
+
+
 def _pinned(rows: np.ndarray, pin: np.ndarray) -> np.ndarray:
     """``rows`` with their Nyquist part replaced by that of ``pin`` (even N)."""
     q = _nyquist(len(rows))
@@ -192,7 +208,8 @@ class SteadyProblem:
     default (None) takes it in a channel when every starting contour is symmetric
     (``MIRROR_TOL``) with N even; in free space the blocks are cheap and it gains nothing.
     ``True`` with asymmetric contours raises ``ValueError``. ``jacobian`` (and so the shape
-    spectra, whose modes need not be symmetric) always uses the full equations.
+    spectra, whose modes need not be symmetric) is always of the full equations, the mirror
+    halving the work of its differences.
     """
 
     def __init__(self, kind, curves: list[Curve], W, Ca: float, *, held: bool = False,
@@ -261,8 +278,43 @@ class SteadyProblem:
             y[L.x(p)] = (0.5 * (X + mirror.mirror_image(X))).ravel()
             if L.m[p]:
                 sig = y[L.sigma(p)]
-                y[L.sigma(p)] = 0.5 * (sig + sig[(-np.arange(len(sig))) % len(sig)])
+                y[L.sigma(p)] = 0.5 * (sig + _reversed_nodes(sig))
         return y
+
+    def mirror_unknowns(self, y: np.ndarray) -> np.ndarray:
+        """The mirror image of the unknowns ``y``: node k's position to node N − k's with x2
+        negated, the tensions likewise (unsigned); π, μ and the frame velocities unchanged."""
+        L = self.layout
+        out = y.copy()
+        for p in range(L.n):
+            X = y[L.x(p)].reshape(-1, 2)
+            out[L.x(p)] = mirror.mirror_image(X).ravel()
+            if L.m[p]:
+                out[L.sigma(p)] = _reversed_nodes(y[L.sigma(p)])
+        return out
+
+    def mirror_rows(self, F: np.ndarray) -> np.ndarray:
+        """The residual's rows of the mirror image: ``F(mirror_unknowns(y)) =
+        mirror_rows(F(y))`` (checked to round-off in the tests). Node k's normal, spacing and
+        inextensibility rows go to node N − k, except that the normal rows' Nyquist part, pinned
+        to x2's (``_pinned``), changes sign, and so does the origin row (node 0's tangential
+        displacement: μ's row for vesicles, spacing row 0 for drops); area and centroid rows
+        are unchanged."""
+        L = self.layout
+        out = F.copy()
+        for p in range(L.n):
+            normal = _reversed_nodes(F[L.normal_rows(p)])
+            q = _nyquist(L.N[p])
+            if q is not None:
+                normal = normal - 2.0 * (q @ normal) * q
+            out[L.normal_rows(p)] = normal
+            out[L.spacing_rows(p)] = _reversed_nodes(F[L.spacing_rows(p)])
+            if L.m[p]:
+                out[L.sigma(p)] = _reversed_nodes(F[L.sigma(p)])
+                out[L.mu(p)] = -F[L.mu(p)]
+            else:
+                out[L.spacing_rows(p).start] = -F[L.spacing_rows(p).start]
+        return out
 
     def _full(self) -> SteadyProblem:
         """This problem without the mirror: the full equations."""
@@ -483,15 +535,29 @@ class SteadyProblem:
         L = self.layout
         return np.concatenate([np.arange(L.x(p).start, L.x(p).stop) for p in range(L.n)])
 
-    def jacobian(self, y: np.ndarray, F: np.ndarray | None = None, parts=None) -> np.ndarray:
+    def jacobian(self, y: np.ndarray, F: np.ndarray | None = None, parts=None, *,
+                 use_mirror: bool = True) -> np.ndarray:
         """The full Jacobian. The position columns by central differences along each
         particle's Fourier modes ``cos kθ``, ``sin kθ`` of each component, with steps
         ``FD_STEP_SHAPE/(1 + k²)`` (a mode's curvature grows as k², so its quadratic term stays
         ~FD_STEP_SHAPE² of its linear one), mapped back to the nodes; the columns of the
         unknowns the residual is linear in (σ, π, μ, U) from ``preconditioner``, which has
-        them exactly. Always of the full equations (``mirror`` or not)."""
+        them exactly. Always of the full equations (``mirror`` or not).
+
+        With ``mirror`` (``y`` is symmetrised first) the symmetry halves the work, to the same
+        differences: each Fourier direction d is symmetric or antisymmetric. A symmetric one's
+        two states y ± d are symmetric, and the mirror's cheaper residual evaluates them; an
+        antisymmetric one's second state is the mirror image of its first, so
+        F(y − d) = ``mirror_rows``(F(y + d)) and one full evaluation does. ``use_mirror=False``
+        differences every direction twice in the full equations: the reference path."""
         if self.mirror:
-            return self._full().jacobian(self._symmetric(y))
+            return self._full()._differenced(self._symmetric(y), None, None,
+                                             self if use_mirror else None)
+        return self._differenced(y, F, parts, None)
+
+    def _differenced(self, y: np.ndarray, F, parts, mirrored: SteadyProblem | None):
+        """``jacobian`` of the full equations (``mirrored``: this problem's mirror-symmetric
+        twin, with ``y`` symmetric)."""
         if F is None or parts is None:
             F, parts = self.residual(y, with_parts=True)
         J = self.preconditioner(y, parts)
@@ -505,7 +571,15 @@ class SteadyProblem:
                     h = FD_STEP_SHAPE / (1.0 + k[m] ** 2)
                     d = np.zeros_like(y)
                     d[cols] = h * T[:, m]
-                    JT[:, m] = (self.residual(y + d) - self.residual(y - d)) / (2.0 * h)
+                    parity = 0.0 if mirrored is None else _parity(self.mirror_unknowns(d), d)
+                    if mirrored is not None and parity > 0.0:
+                        JT[:, m] = (mirrored.residual(y + d)
+                                    - mirrored.residual(y - d)) / (2.0 * h)
+                    elif parity < 0.0:  # y − d is the mirror image of y + d
+                        Fp = self.residual(y + d)
+                        JT[:, m] = (Fp - self.mirror_rows(Fp)) / (2.0 * h)
+                    else:
+                        JT[:, m] = (self.residual(y + d) - self.residual(y - d)) / (2.0 * h)
                 J[:, cols] = JT @ T.T  # T is orthogonal
         return J
 

@@ -211,6 +211,32 @@ def test_a_branch_that_reaches_a_known_point_goes_on_in_its_segment():
     assert [[w for w, _, _ in b.points] for b in d.branches if not b.stable] == [[9.0]]
 
 
+@pytest.mark.parametrize("bar, branches", [(2.6, 1), (0.01, 2)],
+                         ids=["within their bars", "must-fail twin: bars of 0.01"])
+def test_two_seeds_points_within_their_bars_are_one_pair(bar, branches):
+    """``stationary.diagram``: the W = 20 seed and the branch followed up from W = 6 reach the
+    far stable pair at W = 20 as ΔX = 45.298 and 45.343, each with a resolution bar of ~2.6 R
+    (the pair rate there is ~1e-7/τc: the static Ca = 10 diagram's numbers). Within the smaller
+    bar they are one pair, and the branch goes on through it: one stable branch, not a
+    one-point branch beside the long one. With bars of 0.01 R the two are kept apart."""
+    def pt(branch, order, W, x):
+        return {"branch": branch, "order": order, "W": W, "delta_x": x, "stable": True,
+                "resolution": bar, "pair_rate": -1e-7}
+
+    seed20 = {"W": 20.0, "scan": [], "folds": [], "points": [pt("W20:1", 0, 20.0, 45.2983)]}
+    seed6 = {"W": 6.0, "scan": [], "folds": [], "points": [
+        pt("W6:1", 0, 18.0, 40.0606), pt("W6:1", 1, 19.0, 42.7434),
+        pt("W6:1", 2, 20.0, 45.3429)]}
+    d = SD.diagram([seed20, seed6], "vesicle", 10.0)
+    assert len(d.branches) == branches
+    assert sum(len(b.points) for b in d.branches) == 2 + branches  # 3: the pair kept once
+    assert sorted(b.id for b in d.branches) == list(range(branches))
+    assert all(b.stable for b in d.branches)
+    if branches == 1:
+        assert [w for w, _, _ in d.branches[0].points] == [18.0, 19.0, 20.0]
+        assert d.branches[0].points[-1][1] == 45.2983  # the point found first stays
+
+
 @pytest.mark.parametrize("second_fold_W, folds", [(10.35502, 1), (10.358, 2)],
                          ids=["same fold", "must-fail twin: 3e-3 apart"])
 def test_a_fold_reached_from_two_seeds_is_kept_once(second_fold_W, folds):

@@ -534,9 +534,10 @@ def test_two_sessions_run_independently_and_closing_one_frees_its_worker(explore
         pages.append((ctx, ctx.new_page()))
     # the default scene pauses itself at t = 120 τc, which a run reaches in 15-40 s: on CI the
     # running page had got there, and its series stopped growing, before the check below; no
-    # streamlines, which this test does not look at (they took a fifth of its time)
+    # streamlines, which this test does not look at (they took a fifth of its time); at 2 τc/s,
+    # a frame at a time as at full speed, without two runs taking both cores from the others
     for _, p in pages:
-        p.goto(f"{explorer_url}?t_end=1e6&streamlines=none")
+        p.goto(f"{explorer_url}?t_end=1e6&streamlines=none&speed=2")
     for _, p in pages:
         wait_state(p, "s.series > 3", timeout=60_000)
     assert len(live_workers()) == before + 2

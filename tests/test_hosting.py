@@ -78,11 +78,12 @@ def test_step_waits_for_the_slot_that_another_tab_holds(browser):
             tabs.append((ctx, ctx.new_page()))
         a, b = tabs[0][1], tabs[1][1]
         # A runs in the only slot, and far past the default 120 τc: reaching its end would
-        # pause it and free the slot under B's waiting Step (it did on a loaded machine); with
-        # no streamlines, which this test does not look at (they took a quarter of its time)
-        a.goto(f"{base}/?t_end=100000&streamlines=none")
+        # pause it and free the slot under B's waiting Step (it did on a loaded machine); at
+        # 2 τc/s, which holds the slot as well as full speed does without taking a core from
+        # the other tests; with no streamlines, which this test does not look at
+        a.goto(f"{base}/?t_end=100000&streamlines=none&speed=2")
         wait_state(a, "s.series > 3", timeout=60_000)
-        b.goto(f"{base}/")
+        b.goto(f"{base}/?streamlines=none")
         b.get_by_text("number 1 in line").first.wait_for(timeout=30_000)  # B's autorun waits
         click(b, "Pause")
         b.get_by_text("paused", exact=True).first.wait_for(timeout=30_000)
@@ -105,7 +106,7 @@ def test_a_lost_connection_covers_the_page_and_frees_the_slot(page):
         return create_app()
 
     with serve_explorer(factory, max_running=1) as (base, _):
-        page.goto(f"{base}/?streamlines=none")  # no streamlines: not checked, and they cost CPU
+        page.goto(f"{base}/?streamlines=none&speed=2")  # neither is checked; both cost CPU
         wait_state(page, "s.series > 3", timeout=60_000)
         assert SLOTS.running == 1
         doc = docs[-1]
@@ -127,7 +128,7 @@ def test_a_lost_connection_covers_the_page_and_frees_the_slot(page):
 
 def test_an_oversized_upload_is_refused_in_the_page_and_the_tab_stays_connected(page, tmp_path):
     with serve_explorer() as (base, _):
-        page.goto(f"{base}/?streamlines=none")  # no streamlines: not checked, and they cost CPU
+        page.goto(f"{base}/?streamlines=none&speed=2")  # neither is checked; both cost CPU
         wait_state(page, "s.series > 3", timeout=60_000)
         big = tmp_path / "big.json"
         big.write_text(json.dumps({"W": 8.0, "padding": "x" * (MAX_UPLOAD_BYTES + 10)}))
@@ -144,7 +145,7 @@ def test_an_oversized_upload_is_refused_in_the_page_and_the_tab_stays_connected(
 
 def test_bad_values_get_the_pages_message_as_plain_text(page, tmp_path):
     with serve_explorer() as (base, _):
-        page.goto(f"{base}/?streamlines=none")  # no streamlines: not checked, and they cost CPU
+        page.goto(f"{base}/?streamlines=none&speed=2")  # neither is checked; both cost CPU
         wait_state(page, "s.series > 3", timeout=60_000)
         box = page.locator("text=Channel width W").locator("xpath=..").locator("input").first
         box.fill("1e308")

@@ -258,3 +258,69 @@ def test_the_mirror_is_refused_for_asymmetric_contours_and_off_by_default_there(
         SteadyProblem("vesicle", curves, 6.0, 10.0, held=True, mirror=True)
     # free space: the blocks are cheap, the default keeps the full matrix
     assert not SteadyProblem("vesicle", list(pr.refs), None, 10.0, held=True).mirror
+
+
+def _mirror_problems():
+    """A held vesicle pair (the scene's ellipses) and a drop, both mirror-symmetric, N = 16:
+    the identities hold at any N and any symmetric point, and the differences cost ~N³."""
+    curves = Scene(kind="vesicle", W=6.0, Ca=10.0, N=16, dx0=6.0).initial_curves()
+    pair = SteadyProblem("vesicle", curves, 6.0, 10.0, held=True)
+    return {"vesicle pair": pair, "drop": _drop_problem(N=16)}
+
+
+def _plain_reversal(pr: SteadyProblem, F: np.ndarray) -> np.ndarray:
+    """Node k's rows to node N − k's, every sign kept: what ``mirror_rows`` would be without
+    the Nyquist pins and the origin row."""
+    L, out = pr.layout, F.copy()
+    for p in range(L.n):
+        rows = [L.normal_rows(p), L.spacing_rows(p)] + ([L.sigma(p)] if L.m[p] else [])
+        for r in rows:
+            out[r] = steady._reversed_nodes(F[r])
+    return out
+
+
+@pytest.mark.parametrize("flips", [True, False], ids=["mirror_rows", "plain reversal twin"])
+def test_the_residual_of_a_mirror_image_is_the_mirror_image_of_the_residual(flips):
+    """``mirror_rows`` (F(M y) = M_F F(y), for any y, not only symmetric ones) is what the
+    Jacobian's halved differences rest on. The twin: the node reversal alone, without the sign
+    of the Nyquist pins and of the origin row, misses by far more than round-off."""
+    rng = np.random.default_rng(1)
+    for name, pr in _mirror_problems().items():
+        full = pr._full()
+        y = full.initial_guess()
+        z = y + 1e-3 * rng.standard_normal(y.size) * full.scale
+        F, G = full.residual(z), full.residual(full.mirror_unknowns(z))
+        image = full.mirror_rows(F) if flips else _plain_reversal(full, F)
+        miss = float(np.abs(G - image).max())
+        print(f"{name}: |F(My) − image| = {miss:.1e} of {np.abs(F).max():.1e}")
+        if flips:
+            assert miss < 1e-12 * (1.0 + np.abs(F).max()), name
+        else:
+            assert miss > 1e-6, name
+
+
+def test_the_mirror_halved_jacobian_is_the_reference_one(monkeypatch):
+    """At a symmetric point the Jacobian built with the mirror (symmetric directions by the
+    mirror's residual, antisymmetric ones by one evaluation and its image) is the one that
+    differences every direction twice in the full equations, to the differences' own
+    round-off; the full equations were evaluated a quarter as often (an antisymmetric
+    direction once, a symmetric one twice by the mirror's cheaper residual)."""
+    calls = {True: 0, False: 0}
+    residual = SteadyProblem.residual
+
+    def counted(self, y, with_parts=False):
+        calls[self.mirror] += 1
+        return residual(self, y, with_parts)
+    for name, pr in _mirror_problems().items():
+        assert pr.mirror, name
+        y = pr.initial_guess()
+        monkeypatch.setattr(SteadyProblem, "residual", counted)
+        ref = pr.jacobian(y, use_mirror=False)
+        n_ref, calls[False], calls[True] = calls[False], 0, 0
+        fast = pr.jacobian(y)
+        monkeypatch.setattr(SteadyProblem, "residual", residual)
+        print(f"{name}: |J − J_ref| = {np.abs(fast - ref).max():.1e} of {np.abs(ref).max():.1e}; "
+              f"full evaluations {n_ref} → {calls[False]} (+ {calls[True]} mirrored)")
+        assert np.abs(fast - ref).max() <= 1e-7 * np.abs(ref).max(), name
+        assert calls[False] <= 0.55 * n_ref and calls[True] > 0, name
+        calls[False], calls[True] = 0, 0
