@@ -5,9 +5,9 @@ side by side at the same stationary pairs.
     python benchmarks/spectra.py [--out benchmarks/results/spectra.json]
 
 For each case: a held pair relaxed by the stepper, solved by Newton (``steady.stationary_point``),
-then ``SteadyProblem.jacobian`` both ways (medians of ``--repeats``), their largest difference,
-and the leading resolved shape eigenvalues of each (``steady.shape_spectrum``'s pencil). Written
-to the JSON file with the peak memory.
+then ``SteadyProblem.jacobian`` both ways (medians of ``--repeats``) and their largest
+difference, and ``steady.shape_spectrum`` both ways (one run each: Jacobian and QZ) with its
+leading resolved eigenvalues. Written to the JSON file with the peak memory.
 """
 from __future__ import annotations
 
@@ -19,12 +19,10 @@ import time
 from pathlib import Path
 
 import numpy as np
-import scipy.linalg
 
-from pairflow.solver import steady
+from pairflow.solver import stationary, steady
 from pairflow.solver.scene import Scene
 from pairflow.solver.simulation import Simulation
-from pairflow.solver.steady import SteadyProblem
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -42,30 +40,17 @@ def held_state(fields: dict):
     sim = Simulation(Scene(**fields, scheme="bdf2", tol=1e-5, dt_max=1.0))
     if not sim.advance(10.0):
         raise RuntimeError(f"{fields}: {sim.stopped}")
-    st = sim.state
-    held = SteadyProblem(fields["kind"], st.curves, fields["W"], fields["Ca"], held=True,
-                         sigmas=st.multipliers, area=list(sim.area0),
-                         perimeter=list(sim.perimeter0))
+    held = stationary.held_problem(sim)
     state = held.solve()
     if not state.converged:
         raise RuntimeError(f"{fields}: the held solve did not converge ({state.residual:.1e})")
     return held, state
 
 
-def leading(problem: SteadyProblem, state, J: np.ndarray, count: int = 6) -> np.ndarray:
-    """The ``count`` leading finite eigenvalues of ``J v = λ B v`` (B as ``shape_spectrum``)."""
-    about = steady.problem_about(problem, state, True)
-    B = np.zeros_like(J)
-    L = about.layout
-    for p, c in enumerate(about.refs):
-        Bp = steady._dot_rows(c.normal) / about.V
-        q = steady._nyquist(c.N)
-        if q is not None:
-            Bp = Bp - np.outer(q, q @ Bp)
-        B[L.normal_rows(p), L.x(p)] = Bp
-    lam = scipy.linalg.eigvals(J, B)
-    lam = lam[np.isfinite(lam) & (np.abs(lam) < 1e8)]
-    return lam[np.argsort(-lam.real)][:count]
+def leading(spectrum, count: int = 6) -> np.ndarray:
+    """The ``count`` leading resolved eigenvalues of ``shape_spectrum``'s ``(λ, weight)``."""
+    lam, weight = spectrum
+    return lam[weight <= steady.GRID_WEIGHT][:count]
 
 
 def timed(fn, repeats: int):
@@ -89,8 +74,10 @@ def main(argv=None):
         y = about.unknowns_at(state)
         t_ref, J_ref = timed(lambda: about.jacobian(y, use_mirror=False), args.repeats)
         t_fast, J_fast = timed(lambda: about.jacobian(y), args.repeats)
-        t_spec, _ = timed(lambda: steady.shape_spectrum(problem, state), 1)
-        lam_ref, lam_fast = leading(problem, state, J_ref), leading(problem, state, J_fast)
+        t_spec_ref, spec_ref = timed(
+            lambda: steady.shape_spectrum(problem, state, use_mirror=False), 1)
+        t_spec, spec = timed(lambda: steady.shape_spectrum(problem, state), 1)
+        lam_ref, lam_fast = leading(spec_ref), leading(spec)
         row = {
             "case": name, "mirror": about.mirror, "unknowns": int(y.size),
             "jacobian_reference_s": t_ref, "jacobian_mirror_s": t_fast,
@@ -101,12 +88,13 @@ def main(argv=None):
             # each leading eigenvalue against the nearest of the reference's (a conjugate
             # pair's order is arbitrary)
             "eigenvalue_difference": float(max(np.abs(lam_ref - z).min() for z in lam_fast)),
-            "shape_spectrum_s": t_spec,
+            "shape_spectrum_reference_s": t_spec_ref, "shape_spectrum_mirror_s": t_spec,
         }
         rows.append(row)
         print(f"{name}: jacobian {t_ref:.2f} s → {t_fast:.2f} s ({row['speedup']:.2f}×), "
               f"|ΔJ| {row['max_abs_difference']:.1e} of {row['max_abs_entry']:.1e}, "
-              f"|Δλ| {row['eigenvalue_difference']:.1e}; shape_spectrum {t_spec:.2f} s; "
+              f"|Δλ| {row['eigenvalue_difference']:.1e}; shape_spectrum {t_spec_ref:.2f} → "
+              f"{t_spec:.2f} s; "
               f"λ₀ = {lam_fast[0]:.4f}", flush=True)
     result = {"cases": rows, "repeats": args.repeats, "machine": platform.machine(),
               "peak_rss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}

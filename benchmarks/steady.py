@@ -348,7 +348,7 @@ def _relaxation(workers: int) -> dict:
     r = PD.run_part("ca10", PD.PARTS["ca10"], work, workers)
     d = r["summary"]["diagram_objects"][0]
     zeros = [{"W": s.W, "delta_x": z.delta_x, "error": z.error, "stable": z.stable,
-              "slope": z.slope} for s in d.scans for z in s.zeros]
+              "slope": z.slope, "slope_error": z.slope_error} for s in d.scans for z in s.zeros]
     return {"wall_s": r["wall_s"], "computed": r["computed"], "reused": r["reused"],
             "zeros": zeros, "folds": [f.to_dict() for f in d.folds]}
 
@@ -378,13 +378,21 @@ def compare(points: list[dict], zeros: list[dict]) -> list[dict]:
         bar = p["error"] if p.get("error") is not None else 0.0
         rate_ratio = (p["pair_rate"] / z["slope"] if z["slope"] and math.isfinite(z["slope"])
                       else None)
+        slope_error = z.get("slope_error")
+        # the pair rate against the scan's slope: within 5 %, or within what the settling of
+        # the slope's two samples allows, when that is more
+        rate_within = (rate_ratio is not None and (
+            abs(rate_ratio - 1.0) <= 0.05
+            or (slope_error is not None and math.isfinite(slope_error)
+                and abs(p["pair_rate"] - z["slope"]) <= slope_error)))
         out.append({"W": z["W"], "stable": z["stable"], "relaxation": z["delta_x"],
                     "relaxation_error": z["error"], "newton": p["delta_x"],
                     "newton_resolution": p["resolution"], "newton_N96_error": p.get("error"),
                     "difference": diff,
                     "within": abs(diff) <= z["error"] + max(bar, p["resolution"] or math.inf),
                     "pair_rate": p["pair_rate"], "relaxation_slope": z["slope"],
-                    "rate_ratio": rate_ratio})
+                    "relaxation_slope_error": slope_error, "rate_ratio": rate_ratio,
+                    "rate_within_5pct_or_bar": rate_within})
     return out
 
 
@@ -397,6 +405,8 @@ def _summarise(out: dict) -> None:
         "relaxation_zeros": len(c), "matched": len(matched),
         "within_error_bars": sum(bool(x["within"]) for x in matched),
         "rate_ratio_within_5pct": sum(abs(r - 1.0) <= 0.05 for r in ratios),
+        "rate_within_5pct_or_slope_bar": sum(bool(x.get("rate_within_5pct_or_bar"))
+                                            for x in matched),
         "rate_ratios": len(ratios),
         # unmatched zeros with a Newton point of the other stability nearby: a disagreement
         "stability_disagrees": sum(
@@ -480,7 +490,8 @@ def main(argv=None):
         for p in out["points"]:
             p["stable"] = SD.stability(p["pair_rate"])
         zeros = [{"W": c["W"], "delta_x": c["relaxation"], "error": c["relaxation_error"],
-                  "stable": c["stable"], "slope": c["relaxation_slope"]}
+                  "stable": c["stable"], "slope": c["relaxation_slope"],
+                  "slope_error": c.get("relaxation_slope_error")}
                  for c in out["comparison"]]
         out["comparison"] = compare(out["points"], zeros)
         _summarise(out)

@@ -98,16 +98,25 @@ class Zero:
     """A stationary interdistance of one scan: ``delta_x`` ± ``error`` (R), ``stable``, and
     ``slope`` = dΔU/dΔX there (1/τc; < 0 where stable): ``1/|slope|`` is the time a pair takes
     to relax back to it. Far out in strong confinement zeros exist where |slope| ~ 1e-7 /τc —
-    stationary points, but ones no pair would reach in any run."""
+    stationary points, but ones no pair would reach in any run. ``slope_error``: what the
+    settling errors of the two samples it is the difference quotient of allow it (their sum
+    over their distance; the quotient's own truncation, a secant for a derivative, is not in
+    it)."""
 
     delta_x: float
     error: float
     stable: bool
     slope: float = math.nan
+    slope_error: float = math.nan
 
     def to_dict(self) -> dict:
         return {"delta_x": self.delta_x, "error": _num(self.error), "stable": bool(self.stable),
-                "slope": _num(self.slope)}
+                "slope": _num(self.slope), "slope_error": _num(self.slope_error)}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> Zero:
+        return cls(float(d["delta_x"]), _inf(d["error"]), bool(d["stable"]), _nan(d.get("slope")),
+                   _nan(d.get("slope_error")))
 
 
 @dataclass
@@ -135,8 +144,7 @@ class WidthScan:
         return cls(d["kind"], float(d["Ca"]), _w_in(d["W"]),
                    [Sample(**{**s, "error": _inf(s["error"]),
                               "area_err": _nan(s.get("area_err"))}) for s in d["samples"]],
-                   [Zero(**{**z, "error": _inf(z["error"]), "slope": _nan(z.get("slope"))})
-                    for z in d["zeros"]], float(d["wall_s"]), d.get("stopped"),
+                   [Zero.from_dict(z) for z in d["zeros"]], float(d["wall_s"]), d.get("stopped"),
                    d.get("scene", {}))
 
 
@@ -286,8 +294,11 @@ def _zero_with_settling(p: StationaryPoint, f: HeldCurve, slope: float) -> Zero:
         if abs(b.delta_u - a.delta_u) <= a.error + b.error or (quotient < 0) != p.stable:
             a, b = max(below, key=lambda h: h.delta_x), min(above, key=lambda h: h.delta_x)
     settle = max(a.error, b.error) / slope if slope > 0 else math.inf
-    local = (b.delta_u - a.delta_u) / (b.delta_x - a.delta_x) if b.delta_x != a.delta_x else -0.0
-    return Zero(p.delta_x, float(max(p.error, settle)), p.stable, float(local))
+    span = abs(b.delta_x - a.delta_x)
+    local = (b.delta_u - a.delta_u) / (b.delta_x - a.delta_x) if span else -0.0
+    local_error = (a.error + b.error) / span if span else math.inf
+    return Zero(p.delta_x, float(max(p.error, settle)), p.stable, float(local),
+                float(local_error))
 
 
 # --- continuation ---------------------------------------------------------------------------

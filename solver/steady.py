@@ -932,16 +932,18 @@ def _grid_weight(v: np.ndarray, sizes) -> float:
     return hi / max(float(np.sum(np.abs(v) ** 2)), 1e-300)
 
 
-def shape_spectrum(problem: SteadyProblem, state: SteadyState) -> tuple[np.ndarray, np.ndarray]:
+def shape_spectrum(problem: SteadyProblem, state: SteadyState, *,
+                   use_mirror: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """Eigenvalues (largest real part first) and the grid weight (``_grid_weight``) of each
     eigenvector of the dynamics linearised at ``state`` with every particle's x1 centroid held
     (for a pair: ΔX held): ``J v = λ B v`` with ``J`` the Jacobian of the held steady equations
     and ``B`` the normal displacement ``n·δX`` on the normal rows (whose rate they give, over V)
     and zero on every algebraic row (spacing, inextensibility, area, the labels' origin, the
-    frames, the Nyquist pins): the finite eigenvalues of the pencil (QZ)."""
+    frames, the Nyquist pins): the finite eigenvalues of the pencil (QZ). ``use_mirror``: as
+    ``SteadyProblem.jacobian``'s (False: the reference differences)."""
     about = problem_about(problem, state, True)
     L = about.layout
-    J = about.jacobian(about.unknowns_at(state))
+    J = about.jacobian(about.unknowns_at(state), use_mirror=use_mirror)
     B = np.zeros_like(J)
     for p, c in enumerate(about.refs):
         rows = L.normal_rows(p)

@@ -212,8 +212,7 @@ def run_task(spec: dict, should_stop: ShouldStop = None) -> dict:
         result = branches.scan_width(scene, **kw, should_stop=should_stop).to_dict()
     elif spec["task"] == "fold":
         # the bracket's pair of zeros at W_pair (two: unpacking checks it)
-        z0, z1 = (branches.Zero(**{**z, "slope": branches._nan(z.get("slope"))})
-                  for z in spec["zeros"])
+        z0, z1 = (branches.Zero.from_dict(z) for z in spec["zeros"])
         # branch ids are the sweep's to give (``_with_branch_ids``): -1 until then
         bracket = folds.FoldBracket(spec["W_pair"], spec["W_none"], (z0, z1), -1, -1)
         result = folds.locate_fold(scene, bracket, **spec.get("scan", {})).to_dict()

@@ -197,6 +197,21 @@ def test_a_zeros_slope_comes_from_the_samples_that_bracket_it():
     assert not z.stable and z.slope > 0  # unstable: ΔU grows through the zero
     assert z.slope == pytest.approx((1.258e-03 + 1.229e-03) / (10.038 - 10.026))
     assert z.error == pytest.approx(7.3e-04 / z.slope)
+    # the quotient's bar: the two samples' settling errors over their distance, 60 % of it
+    # here (unsettled samples 0.012 R apart)
+    assert z.slope_error == pytest.approx((7.3e-04 + 7.0e-04) / (10.038 - 10.026))
+    assert 0.5 < z.slope_error / z.slope < 0.7
+    again = branches.Zero.from_dict(z.to_dict())
+    assert again == z
+
+
+def test_settled_samples_give_a_slope_bar_far_below_the_slope():
+    """The twin of the bar above: settled samples (errors 1e-9) 0.01 R apart give a bar of
+    2e-7 against a slope of 0.2."""
+    samples = [(x, 0.2 * (x - 10.03), 1e-9) for x in (10.0, 10.026, 10.036, 10.07)]
+    z = _zero_of(samples, 10.03)
+    assert z.slope == pytest.approx(0.2)
+    assert z.slope_error == pytest.approx(2e-9 / 0.01) and z.slope_error < 1e-5 * z.slope
 
 
 def test_must_fail_twin_without_a_sample_above_the_two_nearest_give_the_wrong_sign():
