@@ -1,6 +1,6 @@
 """Load test of the explorer as a lab hosts it: many browser sessions on one ``pairflow serve``.
 
-    python benchmarks/load.py [--sessions 30] [--minutes 5] [--max-running 2]
+    python benchmarks/load.py [--sessions 30] [--minutes 5] [--max-running 2] [--rounds 1]
                               [--out benchmarks/results/load.json]
 
 Starts ``python -m pairflow serve --max-running 2`` (the README's server, a subprocess, so that its
@@ -12,7 +12,8 @@ reads the server's RSS and thread count from ``/proc``. After the last tab close
 the sessions to expire and records threads and RSS against the baseline taken before the first
 tab. Server errors are the server log's ERROR lines and tracebacks. Writes the JSON (keys
 ``sessions``, ``server_errors``, ``liveness_max_s``, ``rss_mb``, ``threads``, ``first_frame_s``,
-``after_close``) and a PNG of RSS and threads over time beside it.
+``after_close``; with ``--rounds``, ``rounds``: each round's RSS and threads after its
+settling) and a PNG of RSS and threads over time beside it.
 
 The browser runs on the same 2 cores as the server, at a lower priority (``--browser-nice 15``):
 a lab's users have their browsers on their own machines. The first-frame times still include
@@ -201,9 +202,10 @@ async def drive(args, url: str, live: str, pid: int, files: dict[str, Path], log
                 chromium: str) -> None:
     from playwright.async_api import async_playwright
 
-    rng = random.Random(args.seed)
-    t_start = time.monotonic()
-    deadline = t_start + 60.0 * args.minutes
+    rng = random.Random(args.seed + len(log["rounds"]))
+    t_round = time.monotonic()
+    t_start = log.setdefault("t_origin", t_round)  # the time series run on across rounds
+    deadline = t_round + 60.0 * args.minutes
     stop = asyncio.Event()
     sample = asyncio.create_task(sampler(pid, live, t_start, stop, log))
     async with async_playwright() as pw:
@@ -215,12 +217,15 @@ async def drive(args, url: str, live: str, pid: int, files: dict[str, Path], log
             await asyncio.sleep(30.0 / args.sessions)
         await asyncio.gather(*users)
         await browser.close()
-    log["closed_at_s"] = round(time.monotonic() - t_start, 2)
+    closed = round(time.monotonic() - t_start, 2)
     # the sessions expire (60 s without a connection, checked every 15 s), then their memory
     # is trimmed: the sampler keeps recording meanwhile
     await asyncio.sleep(args.settle)
     stop.set()
     await sample
+    rss, threads = proc_status(pid)
+    log["rounds"].append({"closed_at_s": closed, "rss_mb": round(rss, 1), "threads": threads,
+                          "peak_rss_mb": max(p[1] for p in log["rss_mb"])})
 
 
 def plot(out: Path, log: dict) -> None:
@@ -238,7 +243,8 @@ def plot(out: Path, log: dict) -> None:
     f.add_layout(LinearAxis(y_range_name="threads", axis_label="threads"), "right")
     f.line(t, threads, color="#b03a2e", line_width=2, y_range_name="threads",
            legend_label="threads")
-    f.add_layout(Span(location=log["closed_at_s"], dimension="height", line_dash="dashed"))
+    for r in log["rounds"]:
+        f.add_layout(Span(location=r["closed_at_s"], dimension="height", line_dash="dashed"))
     f.legend.location = "top_left"
     save_page(f, "pairflow load", out.with_suffix(".html"), out.with_suffix(".png"), 920, 400)
 
@@ -252,6 +258,9 @@ def main(argv=None) -> int:
                     help="seconds to wait after the last tab (sessions expire after 60 s "
                     "without a connection, checked every 15 s)")
     ap.add_argument("--seed", type=int, default=15)
+    ap.add_argument("--rounds", type=int, default=1,
+                    help="run the load this many times on the same server, each followed by "
+                         "--settle: whether the RSS after close grows from round to round")
     ap.add_argument("--browser-nice", type=int, default=15,
                     help="nice value of the browser (0: as the server); its 30 pages otherwise "
                     "take the cores a lab's server has to itself, the users' browsers running on "
@@ -276,9 +285,12 @@ def main(argv=None) -> int:
         log: dict = {"baseline": {"threads": threads0, "rss_mb": round(rss0, 1)},
                      "first_frame_s": [], "file_input_s": [], "opened": 0, "actions": {},
                      "user_failures": [],
-                     "page_errors": [], "rss_mb": [], "threads": [], "liveness_s": []}
+                     "page_errors": [], "rss_mb": [], "threads": [], "liveness_s": [],
+                     "rounds": []}
         chromium = niced_chromium(work, args.browser_nice) if args.browser_nice else CHROMIUM
-        asyncio.run(drive(args, f"{base}/", f"{base}/liveness", proc.pid, files, log, chromium))
+        for _ in range(args.rounds):
+            asyncio.run(drive(args, f"{base}/", f"{base}/liveness", proc.pid, files, log,
+                              chromium))
         rss1, threads1 = proc_status(proc.pid)
     finally:
         proc.terminate()
@@ -317,7 +329,8 @@ def main(argv=None) -> int:
         "after_close": {"threads": threads1, "rss_mb": round(rss1, 1),
                         "baseline_threads": log["baseline"]["threads"],
                         "baseline_rss_mb": log["baseline"]["rss_mb"],
-                        "closed_at_s": log["closed_at_s"]},
+                        "closed_at_s": log["rounds"][-1]["closed_at_s"]},
+        "rounds": log["rounds"],
         "machine": {"cpus": os.cpu_count(), "load_before": os.getloadavg(),
                     "browser_nice": args.browser_nice},
         "command": " ".join(["python", "benchmarks/load.py", *(argv or sys.argv[1:])]),
