@@ -590,7 +590,9 @@ they lie within the smaller of their resolution bars: on the far branch, where t
 
 
 def _same_pair(p: dict, w: float, x: float, stable: bool, err: float) -> bool:
-    """``diagram``'s test: is point ``p`` the known point (W ``w``, ΔX ``x``) (``DUPLICATE_DX``)?"""
+    """``diagram``'s test: is point ``p`` the known point at W ``w``, ΔX ``x`` (``stable``,
+    resolution bar ``err``)? The same width, and ΔX within ``DUPLICATE_DX``, or one stability
+    and ΔX within the smaller of the two bars."""
     if w != p["W"]:
         return False
     dx = abs(x - p["delta_x"])
