@@ -101,56 +101,74 @@ def sum_throughput(quick):
 
 def block_throughput(quick):
     """Dense blocks K(x_i, y_j) (what implicit solves need), per pair: free space vs the channel
-    pair by pair vs the precontracted table path (``lowrank_tol=0``) vs the default, which takes
-    the low-rank path where ``lowrank_plan`` finds it cheaper. Two block shapes: a vesicle's 128
-    nodes against a neighbour's 128 (issue 13's measure), and the 33 × 64 blocks of a mirror-
-    reduced N = 64 step (the upper half's targets against a whole neighbour). Errors are against
-    the pairwise path, max over the block. BLAS on one thread: the low-rank path's products would
-    otherwise use both cores."""
+    pair by pair vs the precontracted table path (``lowrank_tol=0``) vs the table paths' default
+    (``channel_matrix_fast``: the low-rank path where ``lowrank_plan`` finds it cheaper) vs the
+    solver's default (``GreensFunction.matrix``: the Papkovich–Fadle modes where the two sets are
+    apart along the channel and that is cheaper, else the table paths). Two block shapes: a
+    vesicle's 128 nodes against a neighbour's 128 (issue 13's measure), and the 33 × 64 blocks of
+    a mirror-reduced N = 64 step (the upper half's targets against a whole neighbour). Two
+    distances: centres 3.5 R apart (the tips 0.1 R apart across the channel, their x1 ranges
+    overlapping by 0.01 R: near contact, no mode series) and 5 R apart (1.5 R between the tips,
+    near the W = 2 pair's stationary distance). Errors are against the pairwise path, max over the
+    block. BLAS on one thread: the products would otherwise use both cores."""
     rows = []
     with one_blas_thread():
-        for N, half in ((128, False), (64, True)):
-            for W in (2.0, 6.0, 20.0):
-                a = vesicle(N)
-                b = a.translated((3.5, 0.1))
-                tx = np.ascontiguousarray(a.nodes[a.nodes[:, 1] >= 0]) if half else a.nodes
-                sx = b.nodes
-                ck = channel_kernel(W)
-                t = ck.table
-                plan = kernels.lowrank_plan(tx, sx, W, ck.xb, t.hx, t.hy, t.order,
-                                            kernels.LOWRANK_TOL)
-                out = np.zeros((2 * len(tx), 2 * len(sx)))
-                pairs = np.zeros_like(out)
-                kernels.channel_matrix(tx, sx, W, *ck.args, False, pairs)
-                t_free = median_time(lambda: kernels.free_matrix(tx, sx, out), 7)
-                t_pair = median_time(lambda: kernels.channel_matrix(tx, sx, W, *ck.args, False,
-                                                                    out), 3)
-                t_pre = median_time(lambda: kernels.channel_matrix_fast(
-                    tx, sx, W, *ck.args, False, out, 0.0), 7)
-                err_pre = float(np.abs(out - pairs).max())
-                t_fast = median_time(lambda: kernels.channel_matrix_fast(
-                    tx, sx, W, *ck.args, False, out), 7)
-                err_fast = float(np.abs(out - pairs).max())
-                n = len(tx) * len(sx)
-                lowrank = bool(plan[0] > 0 and plan[4] < plan[5])
-                rows.append({"W": W, "targets": len(tx), "sources": len(sx),
-                             "free_ns_per_pair": 1e9 * t_free / n,
-                             "channel_pairs_ns_per_pair": 1e9 * t_pair / n,
-                             "precontracted_ns_per_pair": 1e9 * t_pre / n,
-                             "channel_fast_ns_per_pair": 1e9 * t_fast / n,
-                             "path": "low rank" if lowrank else "precontracted",
-                             "chebyshev_nodes": [int(v) for v in plan[:4]],
-                             "ratio_fast_over_free": t_fast / t_free,
-                             "ratio_precontracted_over_free": t_pre / t_free,
-                             "speedup_fast_over_precontracted": t_pre / t_fast,
-                             "max_error_fast_vs_pairs": err_fast,
-                             "max_error_precontracted_vs_pairs": err_pre})
-                print(f"  {len(tx):3d} x {len(sx):3d}, W = {W:4.0f}: free {1e9 * t_free / n:.1f} "
-                      f"ns/pair; channel pairwise {1e9 * t_pair / n:.0f}, precontracted "
-                      f"{1e9 * t_pre / n:.0f} ({t_pre / t_free:.1f}x free), default "
-                      f"{1e9 * t_fast / n:.0f} ({t_fast / t_free:.1f}x free, {rows[-1]['path']} "
-                      f"{tuple(plan[:4]) if lowrank else ''}, error {err_fast:.1e})")
+        for dx in (3.5, 5.0):
+            for N, half in ((128, False), (64, True)):
+                for W in (2.0, 6.0, 20.0):
+                    rows.append(_block_row(W, N, half, dx))
     return rows
+
+
+def _block_row(W, N, half, dx):
+    a = vesicle(N)
+    b = a.translated((dx, 0.1))
+    tx = np.ascontiguousarray(a.nodes[a.nodes[:, 1] >= 0]) if half else a.nodes
+    sx = b.nodes
+    ck = channel_kernel(W)
+    t = ck.table
+    plan = kernels.lowrank_plan(tx, sx, W, ck.xb, t.hx, t.hy, t.order, kernels.LOWRANK_TOL)
+    green = P.GreensFunction(W)
+    n_modes = green._modes_for(tx, sx, ck)
+    out = np.zeros((2 * len(tx), 2 * len(sx)))
+    pairs = np.zeros_like(out)
+    kernels.channel_matrix(tx, sx, W, *ck.args, False, pairs)
+    t_free = median_time(lambda: kernels.free_matrix(tx, sx, out), 7)
+    t_pair = median_time(lambda: kernels.channel_matrix(tx, sx, W, *ck.args, False, out), 3)
+    t_pre = median_time(lambda: kernels.channel_matrix_fast(tx, sx, W, *ck.args, False, out,
+                                                            0.0), 7)
+    err_pre = float(np.abs(out - pairs).max())
+    t_table = median_time(lambda: kernels.channel_matrix_fast(tx, sx, W, *ck.args, False, out),
+                          7)
+    err_table = float(np.abs(out - pairs).max())
+    t_fast = median_time(lambda: green.matrix(tx, sx), 7)
+    err_fast = float(np.abs(green.matrix(tx, sx) - pairs).max())
+    n = len(tx) * len(sx)
+    lowrank = bool(plan[0] > 0 and plan[4] < plan[5])
+    table_path = "low rank" if lowrank else "precontracted"
+    row = {"W": W, "centre_distance": dx, "targets": len(tx), "sources": len(sx),
+           "free_ns_per_pair": 1e9 * t_free / n,
+           "channel_pairs_ns_per_pair": 1e9 * t_pair / n,
+           "precontracted_ns_per_pair": 1e9 * t_pre / n,
+           "table_default_ns_per_pair": 1e9 * t_table / n,
+           "channel_fast_ns_per_pair": 1e9 * t_fast / n,
+           "path": "modes" if n_modes else table_path, "modes": n_modes,
+           "table_path": table_path,
+           "chebyshev_nodes": [int(v) for v in plan[:4]],
+           "ratio_fast_over_free": t_fast / t_free,
+           "ratio_table_default_over_free": t_table / t_free,
+           "ratio_precontracted_over_free": t_pre / t_free,
+           "speedup_fast_over_table_default": t_table / t_fast,
+           "max_error_fast_vs_pairs": err_fast,
+           "max_error_table_default_vs_pairs": err_table,
+           "max_error_precontracted_vs_pairs": err_pre}
+    print(f"  {len(tx):3d} x {len(sx):3d}, W = {W:4.0f}, centres {dx} apart: free "
+          f"{1e9 * t_free / n:.1f} ns/pair; pairwise {1e9 * t_pair / n:.0f}, precontracted "
+          f"{1e9 * t_pre / n:.0f}, table default {1e9 * t_table / n:.0f} "
+          f"({t_table / t_free:.1f}x free, {table_path}), default {1e9 * t_fast / n:.0f} "
+          f"({t_fast / t_free:.1f}x free, {row['path']}"
+          f"{f' {n_modes}' if n_modes else ''}, error {err_fast:.1e})")
+    return row
 
 
 def table_tradeoff(quick):
@@ -324,12 +342,20 @@ def main(argv=None):
         "throughput": tp,
         "sum_throughput": ss,
         "block_throughput": bt,
-        # issue 13's measure: channel dense block (the default path) over free space, per pair,
-        # 128 x 128; and the same for the 33 x 64 blocks of a mirror-reduced N = 64 step
+        # issue 13's measure: channel dense block (the solver's default path) over free space,
+        # per pair, 128 x 128 at near contact (centres 3.5 apart); the same for the 33 x 64
+        # blocks of a mirror-reduced N = 64 step; and both with the centres 5 apart
         "dense_block_ratio_vs_free": {f"{r['W']:g}": r["ratio_fast_over_free"] for r in bt
-                                      if r["targets"] == 128},
-        "dense_block_ratio_vs_free_step_blocks": {f"{r['W']:g}": r["ratio_fast_over_free"]
-                                                  for r in bt if r["targets"] != 128},
+                                      if r["targets"] == 128 and r["centre_distance"] == 3.5},
+        "dense_block_ratio_vs_free_step_blocks": {
+            f"{r['W']:g}": r["ratio_fast_over_free"] for r in bt
+            if r["targets"] != 128 and r["centre_distance"] == 3.5},
+        "dense_block_ratio_vs_free_apart": {
+            f"{r['W']:g}": r["ratio_fast_over_free"] for r in bt
+            if r["targets"] == 128 and r["centre_distance"] == 5.0},
+        "dense_block_ratio_vs_free_step_blocks_apart": {
+            f"{r['W']:g}": r["ratio_fast_over_free"] for r in bt
+            if r["targets"] != 128 and r["centre_distance"] == 5.0},
         "train_scaling": tr,
         "table_tradeoff": tt,
         "self_quadrature": sq,

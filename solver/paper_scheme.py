@@ -293,7 +293,19 @@ def paper_velocities(node_sets, forces, geometries, greens: GreensFunction, Ca: 
     rows = _mirror_rows(sizes) if mirror else slice(None)
     T = np.ascontiguousarray(X[rows])
     if method == "matrix":
-        u = (greens.matrix(T, X) @ w.ravel()).reshape(-1, 2)
+        # block by block (a particle's rows against a particle's nodes), so that blocks between
+        # particles apart along the channel take the mode series as the implicit step's do
+        starts = np.concatenate([[0], np.cumsum(sizes)])
+        row_starts = np.concatenate([[0], np.cumsum([n_rows(n) if mirror else n
+                                                     for n in sizes])])
+        u = np.zeros_like(T)
+        for a in range(len(sizes)):
+            Ta = np.ascontiguousarray(T[row_starts[a]:row_starts[a + 1]])
+            for b in range(len(sizes)):
+                Xb = X[starts[b]:starts[b + 1]]
+                wb = w[starts[b]:starts[b + 1]]
+                u[row_starts[a]:row_starts[a + 1]] += (greens.matrix(Ta, Xb)
+                                                       @ wb.ravel()).reshape(-1, 2)
     else:
         u = np.zeros_like(T)
         greens.sum(T, X, w, u)

@@ -31,7 +31,7 @@ from functools import lru_cache
 import numpy as np
 
 from .curve import Curve, fourier_resample
-from .greens import DEFAULT_TOL, channel_kernel, is_unbounded, kernels
+from .greens import DEFAULT_TOL, channel_kernel, is_unbounded, kernels, modes
 
 __all__ = ["GreensFunction", "kress_log_weights", "self_matrix", "interaction_matrix",
            "reciprocal_matrix",
@@ -46,6 +46,10 @@ of the kernel's singularity as ``d/|X′|``, which curves with strong high modes
 violate by a factor up to ~2 (measured: 3e-5 instead of 1e-8 without it)."""
 MAX_UPSAMPLE = 256
 """Largest upsampling factor: accuracy holds down to ``d ≈ 2β·ds/MAX_UPSAMPLE`` (~0.02 ds)."""
+TABLE_NS_PER_UNIT = 1.3
+"""Time of the table paths of dense blocks per unit of ``kernels.lowrank_plan``'s cost estimate:
+1.0–1.8 ns measured here over blocks of 17 × 32 to 128 × 128 nodes at W = 2, 6 and 20 (one
+thread), to compare them with ``greens.modes.cost_ns``."""
 _DISTANCE_REFINE = 16  # distances to a curve are measured on its 16× upsampled nodes
 
 
@@ -57,9 +61,14 @@ class GreensFunction:
     W: float | None = None
     tol: float = DEFAULT_TOL
     lowrank_tol: float = kernels.LOWRANK_TOL
-    """Error target of the low-rank smooth part in dense blocks (``kernels.channel_matrix_fast``);
-    0 keeps the precontracted table path, which is reciprocal to round-off (the low-rank one to
-    ~1e-9: a block and the reciprocal of its transpose interpolate over different boxes)."""
+    """Error target of the separable paths of dense blocks: the low-rank smooth part
+    (``kernels.channel_matrix_fast``) and, for point sets apart along the channel, the
+    Papkovich–Fadle modes (``greens.modes``). 0 keeps the precontracted table path, which is
+    reciprocal to round-off (the separable ones to ~1e-9: a block and the reciprocal of its
+    transpose are truncated differently)."""
+    use_modes: bool = True
+    """Whether dense blocks between point sets apart along the channel may use the mode series
+    (``greens.modes``) where it is cheaper; False keeps the table paths, to compare the two."""
 
     def __post_init__(self):
         if is_unbounded(self.W):
@@ -114,9 +123,30 @@ class GreensFunction:
             if not regular_only:
                 kernels.free_matrix(targets, sources, out)
             return out
-        kernels.channel_matrix_fast(targets, sources, ck.W, *ck.args, regular_only, out,
-                                    self.lowrank_tol)
+        n = self._modes_for(targets, sources, ck)
+        if n:
+            modes.modes_matrix(targets, sources, ck.W, n, *modes.mode_table().args,
+                               regular_only, out)
+        else:
+            kernels.channel_matrix_fast(targets, sources, ck.W, *ck.args, regular_only, out,
+                                        self.lowrank_tol)
         return out
+
+    def _modes_for(self, targets, sources, ck) -> int:
+        """Modes for the block by ``greens.modes`` if the two point sets are apart along the
+        channel and that is cheaper than the table paths (``kernels.lowrank_plan``'s estimate),
+        else 0. ``lowrank_tol`` is the truncation target (0: never)."""
+        if (not self.use_modes or self.lowrank_tol <= 0.0 or len(targets) == 0
+                or len(sources) == 0):
+            return 0
+        n = modes.mode_count(abs(modes.separation(targets, sources)) / ck.W, self.lowrank_tol)
+        if n == 0:
+            return 0
+        t = ck.table
+        plan = kernels.lowrank_plan(targets, sources, ck.W, ck.xb, t.hx, t.hy, t.order,
+                                    self.lowrank_tol)
+        table_ns = TABLE_NS_PER_UNIT * min(plan[4], plan[5])
+        return n if modes.cost_ns(len(targets), len(sources), n) < table_ns else 0
 
 
 def _grid_nodes(pts, ck) -> float:

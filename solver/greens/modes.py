@@ -1,0 +1,285 @@
+"""The channel Green's function as a sum of Papkovich–Fadle modes, for blocks of separated points.
+
+For ``X = x1 − y1 > 0`` in the unit channel (walls at ``x2 = ±1/2``), closing the Fourier
+integral of docs/channel_green.md §4 in ``Im k > 0`` gives (§5)
+
+    G_ij(X, x2, s) = i Σ_n Res_n[R̂_ij] e^{i k_n X}
+                   = Σ_n 2 Re[ i a_{n,i}(x2) b_{n,j}(s) e^{i k_n X} ],
+
+the second sum over the poles with ``Re k_n > 0`` (those at ``−k̄_n`` give the complex
+conjugates). The poles are the zeros of ``Δ_e = ½(sinh k + k)`` (ψ even in x2) and
+``Δ_o = ½(sinh k − k)`` (odd). At a pole the 2×2 wall problem of §2 is singular, so its
+residue has rank one: a mode shape of the target's height times a coefficient of the source's,
+
+    a_{n,1} = Φ_n′(x2),  a_{n,2} = −i k_n Φ_n(x2),  Φ_n = v0 cosh(k x2) + v1 x2 sinh(k x2) (even),
+                                                 Φ_n = v0 sinh(k x2) + v1 x2 cosh(k x2) (odd),
+    b_{n,j}(s) = (D_{j,0}(s) + t D_{j,1}(s)) / Δ′(k_n)   (times i for the x2-force, ψ = iφ),
+
+with ``(v0, v1)`` the first column of the adjugate of the wall matrix and ``t`` the ratio of its
+second column to its first, and ``D_j`` the wall data of §2 (the ``(P, Q)`` of the pole's parity).
+This is the full ``G`` (images and Stokeslet included): the series converges like
+``e^{−Im k_n X}``, ``Im k_n ≈ 2πn ∓ π/2``, fast when the points are apart along the channel and not
+at all at ``X = 0``. In width ``W`` the full ``G`` is scale-free, ``G_W(x, y) = G_1(x/W, y/W)``
+(the ``ln W`` of ``R_W`` cancels that of ``G0``).
+
+A dense block between two point sets whose x1 ranges do not overlap is then a sum of rank-one
+terms, separable in target and source: one matrix product of rank ``2n`` (``modes_matrix``)
+instead of a table interpolation per pair. ``series`` is the pure-NumPy reference; both are
+checked against ``channel_green_reference`` in tests/test_modes.py.
+"""
+from __future__ import annotations
+
+import cmath
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+from numba import njit
+
+from .kernels import _JIT, _one_signature, stokeslet
+
+H = 0.5  # half-width of the unit channel
+MODES_MAX = 128
+"""Most modes (both parities) a block may use: ``Im k`` up to ~200, enough for 1e-9 at a gap of
+~0.1 W along the channel; past ~60 modes the table paths are cheaper anyway (``cost_ns``)."""
+POINT_MODE_NS = 250.0
+PAIR_NS = 10.0
+PAIR_MODE_NS = 0.35
+"""``cost_ns``'s model of ``modes_matrix``: a least-squares fit (relative) to its times here, one
+thread, blocks of 17 × 32 to 256 × 256 points and 4 to 100 modes, within 35 %: two complex
+exponentials, a division and the mode algebra per point and mode (most of the time in the blocks
+of a step), the output's writes per pair, and the product's ``8n`` multiply-adds per pair."""
+_AMPLITUDE_GRID = 41  # heights per side on which each mode's amplitude is bounded
+
+
+def _pole(m: int, parity: int) -> complex:
+    """The m-th zero (m ≥ 1) in the first quadrant of ``sinh z + z`` (parity +1) or
+    ``sinh z − z`` (−1), by Newton from the asymptote ``z ≈ ln(2 Im z) + i(2πm ∓ π/2)``."""
+    im = 2.0 * math.pi * m - parity * 0.5 * math.pi
+    z = complex(math.log(2.0 * im), im)
+    for _ in range(60):
+        dz = (cmath.sinh(z) + parity * z) / (cmath.cosh(z) + parity)
+        z -= dz
+        if abs(dz) <= 1e-15 * abs(z):
+            return z
+    raise RuntimeError(f"Newton did not converge on pole {m} of parity {parity}")  # not seen
+
+
+@dataclass(frozen=True)
+class ModeTable:
+    """The first ``MODES_MAX`` modes, ordered by decay rate ``Im k`` (parities interleaved)."""
+
+    k: np.ndarray          # complex poles
+    parity: np.ndarray     # +1 even, −1 odd (float, for Numba)
+    v0: np.ndarray         # mode shape coefficients (complex)
+    v1: np.ndarray
+    t: np.ndarray          # adjugate's column ratio (complex)
+    dD: np.ndarray         # Δ′(k_n) (complex)
+    amplitude: np.ndarray  # max over heights and components of |2 a_{n,i} b_{n,j}|
+
+    @property
+    def args(self):
+        return self.k, self.parity, self.v0, self.v1, self.t, self.dD
+
+
+def _mode_constants(k: complex, parity: int):
+    ch, sh = cmath.cosh(k * H), cmath.sinh(k * H)
+    if parity > 0:  # ψ = A cosh kx + B x sinh kx: rows ψ(h), ψ'(h)
+        m12, m21, m22 = H * sh, k * sh, sh + k * H * ch
+        dD = H * cmath.cosh(2 * k * H) + H
+    else:           # ψ = C sinh kx + D x cosh kx
+        m12, m21, m22 = H * ch, k * ch, ch + k * H * sh
+        dD = H * cmath.cosh(2 * k * H) - H
+    # the adjugate [[m22, −m12], [−m21, m11]] is v wᵀ at the pole: v its first column, w = (1, t)
+    return m22, -m21, -m12 / m22, dD
+
+
+def _shapes(k, parity, v0, v1, x2):
+    """``(a_1, a_2)`` of one mode at heights ``x2`` (NumPy)."""
+    kx = k * x2
+    c, s = np.cosh(kx), np.sinh(kx)
+    if parity > 0:
+        phi, dphi = v0 * c + v1 * x2 * s, v0 * k * s + v1 * (s + kx * c)
+    else:
+        phi, dphi = v0 * s + v1 * x2 * c, v0 * k * c + v1 * (c + kx * s)
+    return dphi, -1j * k * phi
+
+
+def _coefficients(k, parity, t, dD, s):
+    """``(b_1, b_2)`` of one mode at source heights ``s`` (NumPy): the wall data of
+    docs/channel_green.md §2 with κ → k, split by parity, through the adjugate's row."""
+    a, b = H - s, H + s
+    ea, eb = np.exp(-k * a), np.exp(-k * b)
+    pi = math.pi
+    out = []
+    for Pp, Pm, Qp, Qm in ((-pi * a * ea / k, pi * b * eb / k, -pi * ea * (1 / k - a),
+                            -pi * eb * (1 / k - b)),
+                           (-pi * ea * (1 / k + a) / k, -pi * eb * (1 / k + b) / k, pi * a * ea,
+                            -pi * b * eb)):
+        if parity > 0:
+            d0, d1 = 0.5 * (Pp + Pm), 0.5 * (Qp - Qm)
+        else:
+            d0, d1 = 0.5 * (Pp - Pm), 0.5 * (Qp + Qm)
+        out.append((d0 + t * d1) / dD)
+    return out[0], 1j * out[1]
+
+
+@lru_cache(maxsize=1)
+def mode_table() -> ModeTable:
+    """The modes of the unit channel (computed once: a few ms)."""
+    half = MODES_MAX // 2 + 1
+    poles = sorted([(_pole(m, p), p) for m in range(1, half + 1) for p in (1, -1)],
+                   key=lambda zp: zp[0].imag)[:MODES_MAX]
+    h = np.linspace(-H, H, _AMPLITUDE_GRID)
+    names = ("k", "parity", "v0", "v1", "t", "dD", "amplitude")
+    cols: dict[str, list] = {name: [] for name in names}
+    for k, p in poles:
+        v0, v1, t, dD = _mode_constants(k, p)
+        a = _shapes(k, p, v0, v1, h)
+        b = _coefficients(k, p, t, dD, h)
+        amp = max(float(np.abs(np.outer(ai, bj)).max()) for ai in a for bj in b)
+        for name, v in zip(cols, (k, float(p), v0, v1, t, dD, 2.0 * amp), strict=True):
+            cols[name].append(v)
+    return ModeTable(*(np.array(cols[n], dtype=complex if n in ("k", "v0", "v1", "t", "dD")
+                                else float) for n in cols))
+
+
+def mode_count(gap: float, tol: float) -> int:
+    """Modes needed for ``|error| ≤ tol`` (in the units of G) when every pair is at least ``gap``
+    apart along the unit channel: the smallest n whose tail, bounded mode by mode by the
+    amplitudes and ``e^{−Im k·gap}`` (and past the table by a geometric series with the
+    asymptotic spacing π), is below ``tol``. 0 if ``MODES_MAX`` modes do not reach it."""
+    if not (gap > 0.0) or not (tol > 0.0):
+        return 0
+    m = mode_table()
+    terms = m.amplitude * np.exp(-m.k.imag * gap)
+    r = math.exp(-math.pi * gap)
+    beyond = 2.0 * terms[-1] * r / (1.0 - r)  # 2: the amplitudes grow slowly with n
+    tail = np.append(np.cumsum(terms[::-1])[::-1], 0.0) + beyond  # tail[n]: error of n modes
+    ok = np.nonzero(tail <= tol)[0]
+    return int(ok[0]) if len(ok) else 0
+
+
+def cost_ns(M: int, N: int, n: int) -> float:
+    """Estimated time of ``modes_matrix`` for an ``M × N`` block with ``n`` modes."""
+    return M * N * (PAIR_NS + PAIR_MODE_NS * n) + POINT_MODE_NS * (M + N) * n
+
+
+def series(X, x2, s, n: int) -> np.ndarray:
+    """Reference: ``G`` of the unit channel at ``X > 0`` from its first ``n`` modes, summed mode by
+    mode in NumPy, shape ``(len(X), 2, 2)``."""
+    X, x2, s = (np.asarray(v, dtype=float) for v in (X, x2, s))
+    if np.any(X <= 0):
+        raise ValueError(f"the mode series holds for X > 0 only; got min X = {X.min():g}")
+    m = mode_table()
+    if not 0 <= n <= len(m.k):
+        raise ValueError(f"n = {n} modes: expected 0..{len(m.k)}")
+    G = np.zeros(X.shape + (2, 2))
+    for k, p, v0, v1, t, dD in zip(*(a[:n] for a in m.args), strict=True):
+        a = _shapes(k, p, v0, v1, x2)
+        b = _coefficients(k, p, t, dD, s)
+        e = 2j * np.exp(1j * k * X)
+        for i in range(2):
+            for j in range(2):
+                G[..., i, j] += np.real(a[i] * b[j] * e)
+    return G
+
+
+def separation(tx: np.ndarray, sx: np.ndarray) -> float:
+    """The gap along the channel between two point sets (positive: targets to the right), or 0
+    if their x1 ranges overlap."""
+    lo, hi = tx[:, 0].min() - sx[:, 0].max(), sx[:, 0].min() - tx[:, 0].max()
+    return float(lo) if lo > 0 else (-float(hi) if hi > 0 else 0.0)
+
+
+@njit(**_JIT)
+def modes_matrix(tx, sx, W, n, k, parity, v0, v1, t, dD, regular_only, out):
+    """``out[2i+a, 2j+b] = G_ab(tx_i, sx_j)`` (``R_ab`` if ``regular_only``) from the first ``n``
+    modes, for targets all on one side of the sources along the channel (the caller checks; the
+    side is read from the first pair). Targets and sources each get their ``2n`` real rank-one
+    factors, then one matrix product of rank ``2n``; for X < 0 the mirror ``x1 → −x1`` flips the
+    12 and 21 components. The phases are taken from the middle of the gap, so that both
+    ``e^{ik x1}`` and ``e^{−ik y1}`` decay (from an origin far away one would overflow)."""
+    M, N = tx.shape[0], sx.shape[0]
+    inv = 1.0 / W
+    sg = 1.0 if tx[0, 0] > sx[0, 0] else -1.0
+    # the middle of the gap between the sets along the channel
+    if sg > 0:
+        mid = 0.5 * (tx[:, 0].min() + sx[:, 0].max())
+    else:
+        mid = 0.5 * (tx[:, 0].max() + sx[:, 0].min())
+    U = np.empty((2 * M, 2 * n))
+    V = np.empty((2 * n, 2 * N))
+    # per mode: 1/k, π/Δ′, e^{−k} (then e^{−k b} = e^{−k}/e^{−k a}: a + b = 1)
+    ik = np.empty(n, np.complex128)
+    pdD = np.empty(n, np.complex128)
+    ek = np.empty(n, np.complex128)
+    for m in range(n):
+        ik[m] = 1.0 / k[m]
+        pdD[m] = math.pi / dD[m]
+        ek[m] = cmath.exp(-k[m])
+    for i in range(M):
+        x1 = sg * (tx[i, 0] - mid) * inv  # ≥ 0
+        x2 = tx[i, 1] * inv
+        for m in range(n):
+            kk = k[m]
+            e1 = 1j * cmath.exp(1j * kk * x1)
+            e2 = cmath.exp(kk * x2)
+            e2i = 1.0 / e2
+            fc = e1 * (e2 + e2i)  # 2i e^{ik x1} cosh(k x2)
+            fs = e1 * (e2 - e2i)  # 2i e^{ik x1} sinh(k x2)
+            kx = kk * x2
+            if parity[m] > 0:
+                phi = v0[m] * fc + v1[m] * x2 * fs
+                dphi = v0[m] * kk * fs + v1[m] * (fs + kx * fc)
+            else:
+                phi = v0[m] * fs + v1[m] * x2 * fc
+                dphi = v0[m] * kk * fc + v1[m] * (fc + kx * fs)
+            a1 = sg * dphi
+            a2 = -1j * kk * phi
+            U[2 * i, m] = a1.real
+            U[2 * i, n + m] = -a1.imag
+            U[2 * i + 1, m] = a2.real
+            U[2 * i + 1, n + m] = -a2.imag
+    for j in range(N):
+        y1 = sg * (sx[j, 0] - mid) * inv  # ≤ 0
+        s2 = sx[j, 1] * inv
+        a = H - s2
+        b = H + s2
+        for m in range(n):
+            kk = k[m]
+            ki = ik[m]
+            g = pdD[m] * cmath.exp(-1j * kk * y1)
+            ea0 = cmath.exp(-kk * a)
+            ea = g * ea0  # π e^{−k a − i k y1} / Δ′
+            eb = g * (ek[m] / ea0)
+            # wall data P+, P−, Q+, Q− (over π) of the x1-force, then of the x2-force (φ)
+            p1, p2 = -a * ea * ki, b * eb * ki
+            q1, q2 = -ea * (ki - a), -eb * (ki - b)
+            r1, r2 = -ea * (ki + a) * ki, -eb * (ki + b) * ki
+            u1, u2 = a * ea, -b * eb
+            if parity[m] > 0:
+                d10, d11 = 0.5 * (p1 + p2), 0.5 * (q1 - q2)
+                d20, d21 = 0.5 * (r1 + r2), 0.5 * (u1 - u2)
+            else:
+                d10, d11 = 0.5 * (p1 - p2), 0.5 * (q1 + q2)
+                d20, d21 = 0.5 * (r1 - r2), 0.5 * (u1 + u2)
+            b1 = sg * (d10 + t[m] * d11)
+            b2 = 1j * (d20 + t[m] * d21)
+            V[m, 2 * j] = b1.real
+            V[n + m, 2 * j] = b1.imag
+            V[m, 2 * j + 1] = b2.real
+            V[n + m, 2 * j + 1] = b2.imag
+    np.dot(U, V, out)
+    if regular_only:
+        for i in range(M):
+            for j in range(N):
+                g11, g12, g22 = stokeslet(tx[i, 0] - sx[j, 0], tx[i, 1] - sx[j, 1])
+                out[2 * i, 2 * j] -= g11
+                out[2 * i, 2 * j + 1] -= g12
+                out[2 * i + 1, 2 * j] -= g12
+                out[2 * i + 1, 2 * j + 1] -= g22
+
+
+modes_matrix = _one_signature(modes_matrix)
