@@ -37,6 +37,22 @@ def median_time(fn, repeats=5):
     return float(np.median(ts))
 
 
+def alternated(fns, base, rounds):
+    """Each function timed once per round, in turn, each right after an untimed call of its own
+    (so each is timed with warm caches, as ``median_time`` times it): the median time of each,
+    and the median over rounds of its time over ``base``'s in the same round."""
+    ts = {k: [] for k in fns}
+    for _ in range(rounds):
+        for k, fn in fns.items():
+            fn()
+            t0 = time.perf_counter()
+            fn()
+            ts[k].append(time.perf_counter() - t0)
+    b = np.array(ts[base])
+    return ({k: float(np.median(v)) for k, v in ts.items()},
+            {k: float(np.median(np.array(v) / b)) for k, v in ts.items()})
+
+
 def random_pairs(rng, W, M, margin=1e-3):
     lo, hi = -W / 2 + margin * W, W / 2 - margin * W
     x = np.c_[rng.uniform(-2 * W, 2 * W, M), rng.uniform(lo, hi, M)]
@@ -133,16 +149,21 @@ def _block_row(W, N, half, dx):
     out = np.zeros((2 * len(tx), 2 * len(sx)))
     pairs = np.zeros_like(out)
     kernels.channel_matrix(tx, sx, W, *ck.args, False, pairs)
-    t_free = median_time(lambda: kernels.free_matrix(tx, sx, out), 7)
     t_pair = median_time(lambda: kernels.channel_matrix(tx, sx, W, *ck.args, False, out), 3)
-    t_pre = median_time(lambda: kernels.channel_matrix_fast(tx, sx, W, *ck.args, False, out,
-                                                            0.0), 7)
+    kernels.channel_matrix_fast(tx, sx, W, *ck.args, False, out, 0.0)
     err_pre = float(np.abs(out - pairs).max())
-    t_table = median_time(lambda: kernels.channel_matrix_fast(tx, sx, W, *ck.args, False, out),
-                          7)
+    kernels.channel_matrix_fast(tx, sx, W, *ck.args, False, out)
     err_table = float(np.abs(out - pairs).max())
-    t_fast = median_time(lambda: green.matrix(tx, sx), 7)
     err_fast = float(np.abs(green.matrix(tx, sx) - pairs).max())
+    # the other paths timed in turn with the free-space block, round by round: the ratios are
+    # medians of each round's ratio, which the load of a shared host moves far less than it
+    # moves the absolute times (the free-space block ran at 16-50 ns per pair in one run)
+    times, ratios = alternated({
+        "free": lambda: kernels.free_matrix(tx, sx, out),
+        "pre": lambda: kernels.channel_matrix_fast(tx, sx, W, *ck.args, False, out, 0.0),
+        "table": lambda: kernels.channel_matrix_fast(tx, sx, W, *ck.args, False, out),
+        "fast": lambda: green.matrix(tx, sx)}, "free", 9)
+    t_free, t_pre, t_table, t_fast = (times[k] for k in ("free", "pre", "table", "fast"))
     n = len(tx) * len(sx)
     lowrank = bool(plan[0] > 0 and plan[4] < plan[5])
     table_path = "low rank" if lowrank else "precontracted"
@@ -155,20 +176,61 @@ def _block_row(W, N, half, dx):
            "path": "modes" if n_modes else table_path, "modes": n_modes,
            "table_path": table_path,
            "chebyshev_nodes": [int(v) for v in plan[:4]],
-           "ratio_fast_over_free": t_fast / t_free,
-           "ratio_table_default_over_free": t_table / t_free,
-           "ratio_precontracted_over_free": t_pre / t_free,
-           "speedup_fast_over_table_default": t_table / t_fast,
+           "ratio_fast_over_free": ratios["fast"],
+           "ratio_table_default_over_free": ratios["table"],
+           "ratio_precontracted_over_free": ratios["pre"],
+           "speedup_fast_over_table_default": ratios["table"] / ratios["fast"],
            "max_error_fast_vs_pairs": err_fast,
            "max_error_table_default_vs_pairs": err_table,
            "max_error_precontracted_vs_pairs": err_pre}
     print(f"  {len(tx):3d} x {len(sx):3d}, W = {W:4.0f}, centres {dx} apart: free "
           f"{1e9 * t_free / n:.1f} ns/pair; pairwise {1e9 * t_pair / n:.0f}, precontracted "
           f"{1e9 * t_pre / n:.0f}, table default {1e9 * t_table / n:.0f} "
-          f"({t_table / t_free:.1f}x free, {table_path}), default {1e9 * t_fast / n:.0f} "
-          f"({t_fast / t_free:.1f}x free, {row['path']}"
+          f"({ratios['table']:.1f}x free, {table_path}), default {1e9 * t_fast / n:.0f} "
+          f"({ratios['fast']:.1f}x free, {row['path']}"
           f"{f' {n_modes}' if n_modes else ''}, error {err_fast:.1e})")
     return row
+
+
+def steps_with_modes(quick):
+    """What the mode blocks give a step: a vesicle pair (N = 64, Ca = 10, the Scene's defaults)
+    at W = 2, 6 and 20 from ΔX = 4 and 5, stepped with and without them (``use_modes``), the two
+    runs alternating step by step from the same state; and how far apart the two runs' ΔX end
+    (the blocks differ by ≤ 1e-9)."""
+    import dataclasses
+
+    from pairflow.solver.scene import Scene
+    from pairflow.solver.simulation import Simulation
+
+    rows = []
+    steps = 4 if quick else 12
+    with one_blas_thread():
+        for W in (2.0, 6.0, 20.0):
+            for dx in (4.0, 5.0):
+                sims = {}
+                for use in (True, False):
+                    sim = Simulation(Scene(W=W, N=64, dx0=dx, Ca=10.0))
+                    sim.greens = dataclasses.replace(sim.greens, use_modes=use)
+                    sim.step()  # compile, warm
+                    sims[use] = sim
+                ts = {True: [], False: []}
+                for _ in range(steps):
+                    for use, sim in sims.items():
+                        t0 = time.perf_counter()
+                        sim.step()
+                        ts[use].append(time.perf_counter() - t0)
+                st = {use: sim.state for use, sim in sims.items()}
+                gaps = [s.curves[1].centroid[0] - s.curves[0].centroid[0] for s in st.values()]
+                ddx = abs(float(gaps[0] - gaps[1]))
+                on, off = (float(np.median(ts[u])) for u in (True, False))
+                ratio = float(np.median(np.array(ts[False]) / np.array(ts[True])))
+                rows.append({"W": W, "dx0": dx, "steps": steps, "step_ms_modes": 1e3 * on,
+                             "step_ms_table_only": 1e3 * off, "speedup": ratio,
+                             "delta_x_difference": ddx, "t": float(st[True].t)})
+                print(f"  W = {W:4.0f}, ΔX0 = {dx}: a step {1e3 * off:.1f} ms -> "
+                      f"{1e3 * on:.1f} ms with the mode blocks ({ratio:.2f}x); the runs' ΔX "
+                      f"differ by {ddx:.1e} after {steps + 1} steps")
+    return rows
 
 
 def table_tradeoff(quick):
@@ -330,6 +392,8 @@ def main(argv=None):
     ss = sum_throughput(args.quick)
     print("dense blocks (targets x sources):")
     bt = block_throughput(args.quick)
+    print("steps of a pair with and without the mode blocks:")
+    sm = steps_with_modes(args.quick)
     print("remainder table: error against the Fourier reference vs cost:")
     tt = table_tradeoff(args.quick)
     print("self quadrature (vesicle ellipse, W = 6, smooth density):")
@@ -356,6 +420,7 @@ def main(argv=None):
         "dense_block_ratio_vs_free_step_blocks_apart": {
             f"{r['W']:g}": r["ratio_fast_over_free"] for r in bt
             if r["targets"] != 128 and r["centre_distance"] == 5.0},
+        "steps_with_modes": sm,
         "train_scaling": tr,
         "table_tradeoff": tt,
         "self_quadrature": sq,

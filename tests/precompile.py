@@ -5,7 +5,8 @@ own process, and so did every subprocess a test started before the cache held th
 took 757 s with an empty cache against 546 s with a full one (2026-12-24, this machine, two
 workers). Most of it is a few large kernels; the two parts below compile them once, in two
 processes side by side, before the workers start: what the implicit step's dense blocks need
-(41 s on an empty cache, most of it ``channel_matrix_fast`` and its low-rank path), and what
+(41 s on an empty cache, most of it ``channel_matrix_fast`` and its low-rank path; 53 s with
+the mode blocks, 7 s of it theirs), and what
 the explicit sums, the flow fields and the reference kernels need (29 s). With a full cache
 each part only loads them (about 7 s, mostly imports).
 
@@ -23,11 +24,14 @@ import numpy as np
 
 def blocks() -> None:
     """One semi-implicit step of a channel pair: the dense blocks (``channel_matrix_fast``, its
-    low-rank and precontracted paths, ``free_self_matrix``, ``free_matrix``)."""
+    low-rank and precontracted paths, the mode blocks, ``free_self_matrix``, ``free_matrix``)."""
+    from pairflow.solver.greens import modes
     from pairflow.solver.scene import Scene
     from pairflow.solver.simulation import Simulation
 
     Simulation(Scene(W=6.0, N=32, dx0=5.0, tol=1e-3)).step()
+    t, s = np.c_[np.zeros(3), np.linspace(-1, 1, 3)], np.c_[np.full(4, 3.0), np.linspace(-1, 1, 4)]
+    modes.modes_matrix(t, s, 3.0, 4, *modes.mode_table().args, False, np.zeros((6, 8)))
 
 
 def sums() -> None:

@@ -77,6 +77,7 @@ class ModeTable:
     t: np.ndarray          # adjugate's column ratio (complex)
     dD: np.ndarray         # Δ′(k_n) (complex)
     amplitude: np.ndarray  # max over heights and components of |2 a_{n,i} b_{n,j}|
+    rate: np.ndarray       # Im k_n: each mode's decay rate along the unit channel
 
     @property
     def args(self):
@@ -141,24 +142,39 @@ def mode_table() -> ModeTable:
         amp = max(float(np.abs(np.outer(ai, bj)).max()) for ai in a for bj in b)
         for name, v in zip(cols, (k, float(p), v0, v1, t, dD, 2.0 * amp), strict=True):
             cols[name].append(v)
-    return ModeTable(*(np.array(cols[n], dtype=complex if n in ("k", "v0", "v1", "t", "dD")
-                                else float) for n in cols))
+    arrays = [np.array(cols[n], dtype=complex if n in ("k", "v0", "v1", "t", "dD") else float)
+              for n in names]
+    ks, par, v0s, v1s, ts, dDs, amps = arrays
+    return ModeTable(k=ks, parity=par, v0=v0s, v1=v1s, t=ts, dD=dDs, amplitude=amps,
+                     rate=np.ascontiguousarray(ks.imag))
 
 
 def mode_count(gap: float, tol: float) -> int:
     """Modes needed for ``|error| ≤ tol`` (in the units of G) when every pair is at least ``gap``
     apart along the unit channel: the smallest n whose tail, bounded mode by mode by the
     amplitudes and ``e^{−Im k·gap}`` (and past the table by a geometric series with the
-    asymptotic spacing π), is below ``tol``. 0 if ``MODES_MAX`` modes do not reach it."""
+    asymptotic spacing π, doubled: the amplitudes grow slowly with n), is below ``tol``. 0 if
+    ``MODES_MAX`` modes do not reach it, and 0 if none is needed (``|G| < tol`` everywhere: the
+    table paths drop such pairs at no cost)."""
     if not (gap > 0.0) or not (tol > 0.0):
         return 0
     m = mode_table()
-    terms = m.amplitude * np.exp(-m.k.imag * gap)
+    return int(_count(m.amplitude, m.rate, gap, tol))
+
+
+@njit(**_JIT)
+def _count(amplitude, rate, gap, tol):
+    K = amplitude.shape[0]
     r = math.exp(-math.pi * gap)
-    beyond = 2.0 * terms[-1] * r / (1.0 - r)  # 2: the amplitudes grow slowly with n
-    tail = np.append(np.cumsum(terms[::-1])[::-1], 0.0) + beyond  # tail[n]: error of n modes
-    ok = np.nonzero(tail <= tol)[0]
-    return int(ok[0]) if len(ok) else 0
+    tail = 2.0 * amplitude[K - 1] * math.exp(-rate[K - 1] * gap) * r / (1.0 - r)
+    if tail > tol:
+        return 0
+    for n in range(K - 1, -1, -1):
+        grown = tail + amplitude[n] * math.exp(-rate[n] * gap)
+        if grown > tol:
+            return n + 1
+        tail = grown
+    return 0
 
 
 def cost_ns(M: int, N: int, n: int) -> float:
@@ -186,11 +202,23 @@ def series(X, x2, s, n: int) -> np.ndarray:
     return G
 
 
-def separation(tx: np.ndarray, sx: np.ndarray) -> float:
-    """The gap along the channel between two point sets (positive: targets to the right), or 0
-    if their x1 ranges overlap."""
-    lo, hi = tx[:, 0].min() - sx[:, 0].max(), sx[:, 0].min() - tx[:, 0].max()
-    return float(lo) if lo > 0 else (-float(hi) if hi > 0 else 0.0)
+@njit(**_JIT)
+def separation(tx, sx):
+    """The gap along the channel between two point sets (positive: targets to the right, negative:
+    to the left), or 0 if their x1 ranges overlap."""
+    tlo = thi = tx[0, 0]
+    for i in range(1, tx.shape[0]):
+        tlo = min(tlo, tx[i, 0])
+        thi = max(thi, tx[i, 0])
+    slo = shi = sx[0, 0]
+    for j in range(1, sx.shape[0]):
+        slo = min(slo, sx[j, 0])
+        shi = max(shi, sx[j, 0])
+    if tlo > shi:
+        return tlo - shi
+    if slo > thi:
+        return thi - slo
+    return 0.0
 
 
 @njit(**_JIT)
