@@ -145,7 +145,7 @@ def _block_row(W, N, half, dx):
     t = ck.table
     plan = kernels.lowrank_plan(tx, sx, W, ck.xb, t.hx, t.hy, t.order, kernels.LOWRANK_TOL)
     green = P.GreensFunction(W)
-    n_modes = green._modes_for(tx, sx, ck)
+    n_modes = green.modes_for(tx, sx)
     out = np.zeros((2 * len(tx), 2 * len(sx)))
     pairs = np.zeros_like(out)
     kernels.channel_matrix(tx, sx, W, *ck.args, False, pairs)

@@ -251,6 +251,28 @@ def _mirror_rows(sizes) -> np.ndarray:
                            for s, n in zip(starts, sizes, strict=True)])
 
 
+def _matrix_velocities(greens: GreensFunction, T, X, w, sizes, mirror: bool) -> np.ndarray:
+    """``K(T, X) @ w`` by dense blocks: one block for all particles, or one per pair of particles
+    where some pair between different particles takes the mode series (particles apart along a
+    channel, ``GreensFunction.matrix``). One block is cheaper otherwise (W = 6, ΔX = 4: 3.6 ms
+    against 5.7 for four; at W = 2, ΔX = 5, 15.7 against 8.7 with the modes), and the scheme gets
+    the cheaper of the two."""
+    starts = np.concatenate([[0], np.cumsum(sizes)])
+    row_starts = np.concatenate([[0], np.cumsum([n_rows(n) if mirror else n for n in sizes])])
+    parts = [(np.ascontiguousarray(T[row_starts[a]:row_starts[a + 1]]),
+              X[starts[a]:starts[a + 1]]) for a in range(len(sizes))]
+    if not any(greens.modes_for(Ta, Xb) for a, (Ta, _) in enumerate(parts)
+               for b, (_, Xb) in enumerate(parts) if a != b):
+        return (greens.matrix(T, X) @ w.ravel()).reshape(-1, 2)
+    u = np.zeros_like(T)
+    for a, (Ta, _) in enumerate(parts):
+        for b, (_, Xb) in enumerate(parts):
+            wb = w[starts[b]:starts[b + 1]]
+            u[row_starts[a]:row_starts[a + 1]] += (greens.matrix(Ta, Xb)
+                                                   @ wb.ravel()).reshape(-1, 2)
+    return u
+
+
 def _mirror_expand(u_half: np.ndarray, sizes) -> list[np.ndarray]:
     """Each particle's (N, 2) velocities from those at its nodes ``0 … N/2``, by the position
     map of the mirror reduction (``mirror.position_map``): node ``N − k`` moves as node ``k``
@@ -293,19 +315,7 @@ def paper_velocities(node_sets, forces, geometries, greens: GreensFunction, Ca: 
     rows = _mirror_rows(sizes) if mirror else slice(None)
     T = np.ascontiguousarray(X[rows])
     if method == "matrix":
-        # block by block (a particle's rows against a particle's nodes), so that blocks between
-        # particles apart along the channel take the mode series as the implicit step's do
-        starts = np.concatenate([[0], np.cumsum(sizes)])
-        row_starts = np.concatenate([[0], np.cumsum([n_rows(n) if mirror else n
-                                                     for n in sizes])])
-        u = np.zeros_like(T)
-        for a in range(len(sizes)):
-            Ta = np.ascontiguousarray(T[row_starts[a]:row_starts[a + 1]])
-            for b in range(len(sizes)):
-                Xb = X[starts[b]:starts[b + 1]]
-                wb = w[starts[b]:starts[b + 1]]
-                u[row_starts[a]:row_starts[a + 1]] += (greens.matrix(Ta, Xb)
-                                                       @ wb.ravel()).reshape(-1, 2)
+        u = _matrix_velocities(greens, T, X, w, sizes, mirror)
     else:
         u = np.zeros_like(T)
         greens.sum(T, X, w, u)

@@ -123,7 +123,7 @@ class GreensFunction:
             if not regular_only:
                 kernels.free_matrix(targets, sources, out)
             return out
-        n = self._modes_for(targets, sources, ck)
+        n = self.modes_for(targets, sources)
         if n:
             modes.modes_matrix(targets, sources, ck.W, n, *modes.mode_table().args,
                                regular_only, out)
@@ -132,11 +132,12 @@ class GreensFunction:
                                         self.lowrank_tol)
         return out
 
-    def _modes_for(self, targets, sources, ck) -> int:
+    def modes_for(self, targets, sources) -> int:
         """Modes for the block by ``greens.modes`` if the two point sets are apart along the
         channel and that is cheaper than the table paths (``kernels.lowrank_plan``'s estimate),
-        else 0. ``lowrank_tol`` is the truncation target (0: never)."""
-        if (not self.use_modes or self.lowrank_tol <= 0.0 or len(targets) == 0
+        else 0 (also in unbounded flow). ``lowrank_tol`` is the truncation target (0: never)."""
+        ck = self.channel
+        if (ck is None or not self.use_modes or self.lowrank_tol <= 0.0 or len(targets) == 0
                 or len(sources) == 0):
             return 0
         n = modes.mode_count(abs(modes.separation(targets, sources)) / ck.W, self.lowrank_tol)

@@ -86,13 +86,12 @@ def test_the_block_kernel_is_the_table_path_on_either_side(W, side, regular_only
 
 def test_the_solver_takes_the_modes_only_for_blocks_apart_along_the_channel():
     g = GreensFunction(2.0)
-    ck = g.channel
     a = Curve.ellipse_with_reduced_area(0.65, 64)
     near, apart = a.translated((3.5, 0.1)), a.translated((5.0, 0.1))
-    assert g._modes_for(a.nodes, near.nodes, ck) == 0          # x1 ranges overlap
-    assert g._modes_for(a.nodes, apart.nodes, ck) > 0
-    assert GreensFunction(2.0, use_modes=False)._modes_for(a.nodes, apart.nodes, ck) == 0
-    assert GreensFunction(2.0, lowrank_tol=0.0)._modes_for(a.nodes, apart.nodes, ck) == 0
+    assert g.modes_for(a.nodes, near.nodes) == 0          # x1 ranges overlap
+    assert g.modes_for(a.nodes, apart.nodes) > 0
+    assert GreensFunction(2.0, use_modes=False).modes_for(a.nodes, apart.nodes) == 0
+    assert GreensFunction(2.0, lowrank_tol=0.0).modes_for(a.nodes, apart.nodes) == 0
     table_only = GreensFunction(2.0, use_modes=False).matrix(a.nodes, apart.nodes)
     assert np.abs(g.matrix(a.nodes, apart.nodes) - table_only).max() < 2e-9
 
@@ -102,8 +101,8 @@ def test_a_w2_pair_moves_the_same_with_and_without_the_modes():
     for use in (True, False):
         sim = Simulation(Scene(W=2.0, N=64, dx0=5.0, Ca=10.0, tol=1e-3))
         sim.greens = dataclasses.replace(sim.greens, use_modes=use)
-        assert (sim.greens._modes_for(sim.state.curves[0].nodes, sim.state.curves[1].nodes,
-                                     sim.greens.channel) > 0) == use
+        assert (sim.greens.modes_for(sim.state.curves[0].nodes, sim.state.curves[1].nodes)
+                > 0) == use
         for _ in range(3):
             sim.step()
         runs.append(np.concatenate([c.nodes.ravel() for c in sim.state.curves]))
