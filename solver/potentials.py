@@ -50,6 +50,17 @@ TABLE_NS_PER_UNIT = 1.3
 """Time of the table paths of dense blocks per unit of ``kernels.lowrank_plan``'s cost estimate:
 1.0–1.8 ns measured here over blocks of 17 × 32 to 128 × 128 nodes at W = 2, 6 and 20 (one
 thread), to compare them with ``greens.modes.cost_ns``."""
+SPLIT_GAPS = (0.1, 0.2, 0.3, 0.5)
+"""Gaps along the channel (in W) at which ``GreensFunction.matrix`` tries to split a block of
+nearly touching particles into mode blocks and a table block (``_split``): from 0.1 W (~75
+modes) to 0.5 W (~15); the cheapest by the cost estimates is taken if it beats one block by
+``SPLIT_MARGIN``."""
+_SPLIT_GAPS = np.array(SPLIT_GAPS)
+SPLIT_MARGIN = 0.7
+"""A split must be estimated this much cheaper than one block: three blocks, their copies and
+the scatter cost more than the estimates count, and the estimates err by up to 35 %
+(``greens.modes.cost_ns``). At 0.7 no split was slower than one block in the scratch runs of
+W = 2, 3, 6 and 20 (a W = 6 split estimated just below one block ran 1.4× slower)."""
 _DISTANCE_REFINE = 16  # distances to a curve are measured on its 16× upsampled nodes
 
 
@@ -123,13 +134,15 @@ class GreensFunction:
             if not regular_only:
                 kernels.free_matrix(targets, sources, out)
             return out
-        n = self.modes_for(targets, sources)
-        if n:
-            modes.modes_matrix(targets, sources, ck.W, n, *modes.mode_table().args,
-                               regular_only, out)
-        else:
-            kernels.channel_matrix_fast(targets, sources, ck.W, *ck.args, regular_only, out,
-                                        self.lowrank_tol)
+        blocks = self._split(targets, sources, ck)
+        if blocks is None:
+            self._block(targets, sources, self.modes_for(targets, sources), regular_only, out)
+            return out
+        for ti, si, n in blocks:
+            sub = np.empty((2 * len(ti), 2 * len(si)))
+            self._block(np.ascontiguousarray(targets[ti]), np.ascontiguousarray(sources[si]),
+                        n, regular_only, sub)
+            out[np.ix_(_rows(ti), _rows(si))] = sub
         return out
 
     def modes_for(self, targets, sources) -> int:
@@ -143,11 +156,59 @@ class GreensFunction:
         n = modes.mode_count(abs(modes.separation(targets, sources)) / ck.W, self.lowrank_tol)
         if n == 0:
             return 0
+        cheaper = modes.cost_ns(len(targets), len(sources), n) < self._table_ns(targets,
+                                                                               sources, ck)
+        return n if cheaper else 0
+
+    def _block(self, targets, sources, n, regular_only, out):
+        """One dense block into ``out``: by ``n`` modes, or by the table paths if ``n = 0``."""
+        ck = self.channel
+        if n:
+            modes.modes_matrix(targets, sources, ck.W, n, *modes.mode_table().args,
+                               regular_only, out)
+        else:
+            kernels.channel_matrix_fast(targets, sources, ck.W, *ck.args, regular_only, out,
+                                        self.lowrank_tol)
+
+    def _table_ns(self, targets, sources, ck) -> float:
         t = ck.table
         plan = kernels.lowrank_plan(targets, sources, ck.W, ck.xb, t.hx, t.hy, t.order,
                                     self.lowrank_tol)
-        table_ns = TABLE_NS_PER_UNIT * min(plan[4], plan[5])
-        return n if modes.cost_ns(len(targets), len(sources), n) < table_ns else 0
+        return TABLE_NS_PER_UNIT * min(plan[4], plan[5])
+
+    def _split(self, targets, sources, ck):
+        """For point sets whose ranges along the channel overlap a little (two particles nearly
+        touching tip to tip), three blocks ``(target indices, source indices, modes)`` if
+        ``greens.modes.split_plan`` finds that cheaper than one block, else None: the targets
+        at least ``g`` (one of ``SPLIT_GAPS``, in W) short of every source, against all
+        sources, by the modes; the other targets against the sources at least ``g`` beyond
+        them, by the modes; the rest by the table paths (``modes = 0``). A self block never
+        splits (no target is short of every source)."""
+        if (not self.use_modes or self.lowrank_tol <= 0.0 or len(targets) < 2
+                or len(sources) < 2 or modes.separation(targets, sources) != 0.0):
+            return None
+        m, t = modes.mode_table(), ck.table
+        gi, n1, n2 = modes.split_plan(targets, sources, ck.W, ck.xb, t.hx, t.hy, t.order,
+                                      self.lowrank_tol, m.amplitude, m.rate, _SPLIT_GAPS,
+                                      SPLIT_MARGIN, TABLE_NS_PER_UNIT)
+        if gi < 0:
+            return None
+        side = -1.0 if targets[:, 0].mean() > sources[:, 0].mean() else 1.0
+        a, b = side * targets[:, 0], side * sources[:, 0]
+        g = SPLIT_GAPS[gi] * ck.W
+        far = a <= b.min() - g
+        near = np.nonzero(~far)[0]
+        s_far = b >= a[near].max() + g
+        blocks = [(np.nonzero(far)[0], np.arange(len(b)), n1)]
+        if n2:
+            blocks.append((near, np.nonzero(s_far)[0], n2))
+        blocks.append((near, np.nonzero(~s_far)[0], 0))
+        return blocks
+
+
+def _rows(idx: np.ndarray) -> np.ndarray:
+    """The interleaved matrix rows (or columns) ``2i, 2i + 1`` of points ``idx``."""
+    return np.stack([2 * idx, 2 * idx + 1], axis=1).ravel()
 
 
 def _grid_nodes(pts, ck) -> float:

@@ -107,3 +107,28 @@ def test_a_w2_pair_moves_the_same_with_and_without_the_modes():
             sim.step()
         runs.append(np.concatenate([c.nodes.ravel() for c in sim.state.curves]))
     assert np.abs(runs[0] - runs[1]).max() < 1e-9
+
+
+@pytest.mark.parametrize("side", [1.0, -1.0])
+@pytest.mark.parametrize("regular_only", [False, True])
+def test_nearly_touching_particles_split_into_mode_blocks_and_a_table_block(side, regular_only):
+    """Tips 0.1 R apart, x1 ranges overlapping by 0.01 R: no series for the whole block, but most
+    of its targets are well short of every source."""
+    g = GreensFunction(2.0)
+    ck = g.channel
+    a = Curve.ellipse_with_reduced_area(0.65, 128)
+    b = a.translated((side * 3.5, 0.1))
+    assert modes.separation(a.nodes, b.nodes) == 0.0
+    blocks = g._split(a.nodes, b.nodes, ck)
+    assert blocks is not None and [n > 0 for _, _, n in blocks] == [True, True, False]
+    # the blocks cover every pair once
+    cover = np.zeros((len(a.nodes), len(b.nodes)), int)
+    for ti, si, _ in blocks:
+        cover[np.ix_(ti, si)] += 1
+    assert np.all(cover == 1)
+    ref = np.zeros((2 * len(a.nodes), 2 * len(b.nodes)))
+    kernels.channel_matrix(a.nodes, b.nodes, 2.0, *ck.args, regular_only, ref)
+    assert np.abs(g.matrix(a.nodes, b.nodes, regular_only) - ref).max() < 1e-9
+    # no split for a self block, nor without the modes
+    assert g._split(a.nodes, a.nodes, ck) is None
+    assert GreensFunction(2.0, use_modes=False)._split(a.nodes, b.nodes, ck) is None

@@ -37,7 +37,7 @@ from functools import lru_cache
 import numpy as np
 from numba import njit
 
-from .kernels import _JIT, _one_signature, stokeslet
+from .kernels import _JIT, _one_signature, lowrank_plan, stokeslet
 
 H = 0.5  # half-width of the unit channel
 MODES_MAX = 128
@@ -177,9 +177,83 @@ def _count(amplitude, rate, gap, tol):
     return 0
 
 
-def cost_ns(M: int, N: int, n: int) -> float:
+@njit(**_JIT)
+def cost_ns(M, N, n):
     """Estimated time of ``modes_matrix`` for an ``M × N`` block with ``n`` modes."""
     return M * N * (PAIR_NS + PAIR_MODE_NS * n) + POINT_MODE_NS * (M + N) * n
+
+
+@njit(**_JIT)
+def split_plan(tx, sx, W, xb, hx, hy, p, tol, amplitude, rate, gaps, margin, table_ns_per_unit):
+    """For point sets whose ranges along the channel overlap a little (two particles nearly
+    touching tip to tip), the cheapest split into the targets at least ``g`` short of every
+    source (against all sources, by ``n1`` modes), the other targets against the sources at least
+    ``g`` beyond them (``n2`` modes; 0 if there are none) and the rest (the table paths), over the
+    gaps ``g`` (in W) of ``gaps``: ``(index of g, n1, n2)``, or ``(-1, 0, 0)`` if no split is
+    estimated ``margin`` times cheaper than one block by the table paths
+    (``kernels.lowrank_plan``'s estimate × ``table_ns_per_unit``). Targets "short of" the
+    sources means on the side away from them: the sets are oriented by their means."""
+    M, N = tx.shape[0], sx.shape[0]
+    side = 1.0
+    if tx[:, 0].mean() > sx[:, 0].mean():
+        side = -1.0
+    plan = lowrank_plan(tx, sx, W, xb, hx, hy, p, tol)
+    best = table_ns_per_unit * min(plan[4], plan[5])
+    bmin = np.inf
+    for j in range(N):
+        bmin = min(bmin, side * sx[j, 0])
+    choice, c1, c2 = -1, 0, 0
+    for gi in range(gaps.shape[0]):
+        g = gaps[gi] * W
+        n_far = 0
+        far_max = -np.inf
+        near_max = -np.inf
+        for i in range(M):
+            a = side * tx[i, 0]
+            if a <= bmin - g:
+                n_far += 1
+                far_max = max(far_max, a)
+            else:
+                near_max = max(near_max, a)
+        if n_far == 0 or n_far == M:
+            continue
+        n1 = _count(amplitude, rate, (bmin - far_max) / W, tol)
+        cost = cost_ns(n_far, N, n1)
+        if n1 == 0 or cost >= margin * best:
+            continue
+        ns_far = 0
+        sfar_min = np.inf
+        for j in range(N):
+            b = side * sx[j, 0]
+            if b >= near_max + g:
+                ns_far += 1
+                sfar_min = min(sfar_min, b)
+        n2 = 0
+        if ns_far > 0:
+            n2 = _count(amplitude, rate, (sfar_min - near_max) / W, tol)
+            if n2 == 0:
+                continue
+            cost += cost_ns(M - n_far, ns_far, n2)
+        if cost >= margin * best or ns_far == N:
+            continue
+        tn = np.empty((M - n_far, 2))
+        k = 0
+        for i in range(M):
+            if side * tx[i, 0] > bmin - g:
+                tn[k] = tx[i]
+                k += 1
+        sn = np.empty((N - ns_far, 2))
+        k = 0
+        for j in range(N):
+            if side * sx[j, 0] < near_max + g:
+                sn[k] = sx[j]
+                k += 1
+        plan = lowrank_plan(tn, sn, W, xb, hx, hy, p, tol)
+        cost += table_ns_per_unit * min(plan[4], plan[5])
+        if cost < margin * best:
+            best = cost / margin
+            choice, c1, c2 = gi, n1, n2
+    return choice, c1, c2
 
 
 def series(X, x2, s, n: int) -> np.ndarray:
