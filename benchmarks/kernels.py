@@ -146,6 +146,7 @@ def _block_row(W, N, half, dx):
     plan = kernels.lowrank_plan(tx, sx, W, ck.xb, t.hx, t.hy, t.order, kernels.LOWRANK_TOL)
     green = P.GreensFunction(W)
     n_modes = green.modes_for(tx, sx)
+    split = green._split(tx, sx, ck)
     out = np.zeros((2 * len(tx), 2 * len(sx)))
     pairs = np.zeros_like(out)
     kernels.channel_matrix(tx, sx, W, *ck.args, False, pairs)
@@ -173,7 +174,10 @@ def _block_row(W, N, half, dx):
            "precontracted_ns_per_pair": 1e9 * t_pre / n,
            "table_default_ns_per_pair": 1e9 * t_table / n,
            "channel_fast_ns_per_pair": 1e9 * t_fast / n,
-           "path": "modes" if n_modes else table_path, "modes": n_modes,
+           "path": ("modes" if n_modes else
+                    "split: modes, modes, table" if split else table_path),
+           "modes": n_modes or ([n for _, _, n in split] if split else 0),
+           "split_blocks": [[len(t), len(s), n] for t, s, n in split] if split else None,
            "table_path": table_path,
            "chebyshev_nodes": [int(v) for v in plan[:4]],
            "ratio_fast_over_free": ratios["fast"],
@@ -183,12 +187,13 @@ def _block_row(W, N, half, dx):
            "max_error_fast_vs_pairs": err_fast,
            "max_error_table_default_vs_pairs": err_table,
            "max_error_precontracted_vs_pairs": err_pre}
+    used = f" {row['modes']}" if row["modes"] else ""
     print(f"  {len(tx):3d} x {len(sx):3d}, W = {W:4.0f}, centres {dx} apart: free "
           f"{1e9 * t_free / n:.1f} ns/pair; pairwise {1e9 * t_pair / n:.0f}, precontracted "
           f"{1e9 * t_pre / n:.0f}, table default {1e9 * t_table / n:.0f} "
           f"({ratios['table']:.1f}x free, {table_path}), default {1e9 * t_fast / n:.0f} "
           f"({ratios['fast']:.1f}x free, {row['path']}"
-          f"{f' {n_modes}' if n_modes else ''}, error {err_fast:.1e})")
+          f"{used}, error {err_fast:.1e})")
     return row
 
 
