@@ -50,12 +50,11 @@ TABLE_NS_PER_UNIT = 1.3
 """Time of the table paths of dense blocks per unit of ``kernels.lowrank_plan``'s cost estimate:
 1.0–1.8 ns measured here over blocks of 17 × 32 to 128 × 128 nodes at W = 2, 6 and 20 (one
 thread), to compare them with ``greens.modes.cost_ns``."""
-SPLIT_GAPS = (0.1, 0.2, 0.3, 0.5)
+SPLIT_GAPS = np.array([0.1, 0.2, 0.3, 0.5])
 """Gaps along the channel (in W) at which ``GreensFunction.matrix`` tries to split a block of
 nearly touching particles into mode blocks and a table block (``_split``): from 0.1 W (~75
 modes) to 0.5 W (~15); the cheapest by the cost estimates is taken if it beats one block by
 ``SPLIT_MARGIN``."""
-_SPLIT_GAPS = np.array(SPLIT_GAPS)
 SPLIT_MARGIN = 0.7
 """A split must be estimated this much cheaper than one block: three blocks, their copies and
 the scatter cost more than the estimates count, and the estimates err by up to 35 %
@@ -188,18 +187,15 @@ class GreensFunction:
                 or len(sources) < 2 or modes.separation(targets, sources) != 0.0):
             return None
         m, t = modes.mode_table(), ck.table
+        t_far = np.zeros(len(targets), bool)
+        s_far = np.zeros(len(sources), bool)
         gi, n1, n2 = modes.split_plan(targets, sources, ck.W, ck.xb, t.hx, t.hy, t.order,
-                                      self.lowrank_tol, m.amplitude, m.rate, _SPLIT_GAPS,
-                                      SPLIT_MARGIN, TABLE_NS_PER_UNIT)
+                                      self.lowrank_tol, m.amplitude, m.rate, SPLIT_GAPS,
+                                      SPLIT_MARGIN, TABLE_NS_PER_UNIT, t_far, s_far)
         if gi < 0:
             return None
-        side = -1.0 if targets[:, 0].mean() > sources[:, 0].mean() else 1.0
-        a, b = side * targets[:, 0], side * sources[:, 0]
-        g = SPLIT_GAPS[gi] * ck.W
-        far = a <= b.min() - g
-        near = np.nonzero(~far)[0]
-        s_far = b >= a[near].max() + g
-        blocks = [(np.nonzero(far)[0], np.arange(len(b)), n1)]
+        near = np.nonzero(~t_far)[0]
+        blocks = [(np.nonzero(t_far)[0], np.arange(len(sources)), n1)]
         if n2:
             blocks.append((near, np.nonzero(s_far)[0], n2))
         blocks.append((near, np.nonzero(~s_far)[0], 0))

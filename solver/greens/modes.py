@@ -37,9 +37,9 @@ from functools import lru_cache
 import numpy as np
 from numba import njit
 
+from .fourier import H
 from .kernels import _JIT, _one_signature, lowrank_plan, stokeslet
 
-H = 0.5  # half-width of the unit channel
 MODES_MAX = 128
 """Most modes (both parities) a block may use: ``Im k`` up to ~200, enough for 1e-9 at a gap of
 ~0.1 W along the channel; past ~60 modes the table paths are cheaper anyway (``cost_ns``)."""
@@ -184,12 +184,14 @@ def cost_ns(M, N, n):
 
 
 @njit(**_JIT)
-def split_plan(tx, sx, W, xb, hx, hy, p, tol, amplitude, rate, gaps, margin, table_ns_per_unit):
+def split_plan(tx, sx, W, xb, hx, hy, p, tol, amplitude, rate, gaps, margin, table_ns_per_unit,
+               t_far, s_far):
     """For point sets whose ranges along the channel overlap a little (two particles nearly
     touching tip to tip), the cheapest split into the targets at least ``g`` short of every
     source (against all sources, by ``n1`` modes), the other targets against the sources at least
     ``g`` beyond them (``n2`` modes; 0 if there are none) and the rest (the table paths), over the
-    gaps ``g`` (in W) of ``gaps``: ``(index of g, n1, n2)``, or ``(-1, 0, 0)`` if no split is
+    gaps ``g`` (in W) of ``gaps``: ``(index of g, n1, n2)``, with the chosen split's far targets
+    and far sources marked True in ``t_far`` and ``s_far``; or ``(-1, 0, 0)`` if no split is
     estimated ``margin`` times cheaper than one block by the table paths
     (``kernels.lowrank_plan``'s estimate × ``table_ns_per_unit``). Targets "short of" the
     sources means on the side away from them: the sets are oriented by their means."""
@@ -202,6 +204,8 @@ def split_plan(tx, sx, W, xb, hx, hy, p, tol, amplitude, rate, gaps, margin, tab
     bmin = np.inf
     for j in range(N):
         bmin = min(bmin, side * sx[j, 0])
+    tf = np.empty(M, np.bool_)
+    sf = np.empty(N, np.bool_)
     choice, c1, c2 = -1, 0, 0
     for gi in range(gaps.shape[0]):
         g = gaps[gi] * W
@@ -210,7 +214,8 @@ def split_plan(tx, sx, W, xb, hx, hy, p, tol, amplitude, rate, gaps, margin, tab
         near_max = -np.inf
         for i in range(M):
             a = side * tx[i, 0]
-            if a <= bmin - g:
+            tf[i] = a <= bmin - g
+            if tf[i]:
                 n_far += 1
                 far_max = max(far_max, a)
             else:
@@ -225,7 +230,8 @@ def split_plan(tx, sx, W, xb, hx, hy, p, tol, amplitude, rate, gaps, margin, tab
         sfar_min = np.inf
         for j in range(N):
             b = side * sx[j, 0]
-            if b >= near_max + g:
+            sf[j] = b >= near_max + g
+            if sf[j]:
                 ns_far += 1
                 sfar_min = min(sfar_min, b)
         n2 = 0
@@ -239,13 +245,13 @@ def split_plan(tx, sx, W, xb, hx, hy, p, tol, amplitude, rate, gaps, margin, tab
         tn = np.empty((M - n_far, 2))
         k = 0
         for i in range(M):
-            if side * tx[i, 0] > bmin - g:
+            if not tf[i]:
                 tn[k] = tx[i]
                 k += 1
         sn = np.empty((N - ns_far, 2))
         k = 0
         for j in range(N):
-            if side * sx[j, 0] < near_max + g:
+            if not sf[j]:
                 sn[k] = sx[j]
                 k += 1
         plan = lowrank_plan(tn, sn, W, xb, hx, hy, p, tol)
@@ -253,6 +259,8 @@ def split_plan(tx, sx, W, xb, hx, hy, p, tol, amplitude, rate, gaps, margin, tab
         if cost < margin * best:
             best = cost / margin
             choice, c1, c2 = gi, n1, n2
+            t_far[:] = tf
+            s_far[:] = sf
     return choice, c1, c2
 
 
