@@ -170,12 +170,30 @@ def _point(pr: SteadyProblem, y: np.ndarray, history) -> BranchPoint:
     return BranchPoint(float(pr.W or math.inf), st.delta_x, st, pr, y)
 
 
-def _correct(point: BranchPoint, tangent, ds: float):
+def _guess(point: BranchPoint, other: BranchPoint | None, ds: float, tangent, y: np.ndarray):
+    """The predictor's unknowns a step ``ds`` along ``tangent`` from ``point``: on the secant
+    through ``point`` and ``other`` (shapes, tensions, multipliers and frame speed all
+    extrapolated, or interpolated when ``other`` lies ahead), else ``y`` (``point``'s own with
+    particle 1 moved rigidly). From the rigid guess, whose tensions and shapes are those of the
+    last point, the Ca = 10 correctors spent 2–5 damped Newton steps before converging
+    quadratically (profiled: the inextensibility rows held the residual's maximum)."""
+    if other is None or other.y.shape != point.y.shape:
+        return y
+    d = (other.W - point.W, other.delta_x - point.delta_x)
+    n = math.hypot(*d)
+    if n == 0.0:
+        return y
+    s = math.copysign(ds / n, d[0] * tangent[0] + d[1] * tangent[1])
+    return point.y + s * (other.y - point.y)
+
+
+def _correct(point: BranchPoint, tangent, ds: float, other: BranchPoint | None = None):
     """One predictor–corrector step from ``point``: the new point (or None) and the corrector's
-    iterations."""
+    iterations. ``other``: the point whose secant with ``point`` is ``tangent`` (``_guess``)."""
     Wp = point.W + ds * tangent[0]
     Xp = point.delta_x + ds * tangent[1]
     base, y = _start_from(point, Xp, Wp)
+    y = _guess(point, other, ds, tangent, y)
     system = ArclengthSystem(base, tangent, (Wp, Xp))
     z, history, ok, _ = steady.newton(system, np.append(y, Wp), steady.RESIDUAL_TOL,
                                       CORRECTOR_ITERATIONS)
@@ -184,52 +202,73 @@ def _correct(point: BranchPoint, tangent, ds: float):
     return _point(base.with_width(float(z[-1])), z[:-1], history), len(history)
 
 
+WIDTH_ACCEPT = 1e-5
+"""Largest miss of W (R) ``solve_at_width`` accepts from tries that no longer close in. A
+corrector's residual of 1e-9 leaves W at ~1e-8 where the pair mode is resolved and at 1e-7 to
+1e-5 on the far branch (pair rates ~1e-7/τc); there the secant tries wandered about W instead of
+hitting 1e-8, and the diagram lost points (W = 13.5 and 18 at Ca = 10). On those branches
+|dΔX/dW| ≤ 4, so such a point's ΔX is off by ≤ 4e-5 R, below the bars of its branch (≥ 0.2 R);
+the diagram's points carry their offset (``W_offset``)."""
+
+
 def solve_at_width(point: BranchPoint, tangent, W: float, tol: float = 1e-8,
-                   max_tries: int = 6) -> BranchPoint | None:
-    """The branch's point at exactly width ``W``: a corrector from ``point`` along ``tangent``
-    with the step that reaches ``W`` on the tangent, then, until the corrected width is ``W`` to
-    ``tol`` (the correctors' residual of 1e-9 leaves W uncertain at ~1e-9), correctors from the
-    last try along the secant through the last two. The first misses ``W`` by the branch's bend
-    over the step; each next one starts that much closer, along a direction closer to the local
-    tangent. (Tries all from ``point``, with the step found by the secant method, each took a
-    whole corrector; the secant from ``point`` to the last try, 5.4 correctors a width in the
-    W = 6 seed's part, converged only linearly. A corrector on the
+                   max_tries: int = 6, other: BranchPoint | None = None,
+                   accept: float = WIDTH_ACCEPT) -> BranchPoint | None:
+    """The branch's point at width ``W``: a corrector from ``point`` along ``tangent`` with the
+    step that reaches ``W`` on the tangent, then, until the corrected width is ``W`` to ``tol``,
+    correctors from the last try along the secant through the last two, each guessed on that
+    secant (``_guess``; the first on the secant to ``other`` if given). The first misses ``W``
+    by the branch's bend over the step; each next one starts that much closer, along a direction
+    closer to the local tangent. When a try misses by no less than the best so far, W is at the
+    correctors' noise: the best try is returned if it misses by ≤ ``accept``
+    (``WIDTH_ACCEPT``), else None. (Tries all from ``point``, with the step found by the secant
+    method, each took a whole corrector; the secant from ``point`` to the last try, 5.4
+    correctors a width in the W = 6 seed's part, converged only linearly. A corrector on the
     hyperplane W = const, ΔX free, crawled: the pair mode is soft, the system near-singular,
     and GMRES took hundreds of iterations: docs/steady.md, "Continuation".)"""
-    base, t = point, tangent
+    base, t, best = point, tangent, None
     for _ in range(max_tries):
         if abs(t[0]) < 1e-12:
-            return None
-        new, _ = _correct(base, t, (W - base.W) / t[0])
+            break
+        new, _ = _correct(base, t, (W - base.W) / t[0], other)
         if new is None:
-            return None
-        if abs(new.W - W) <= tol:
+            break
+        miss = abs(new.W - W)
+        if miss <= tol:
             return new
+        if best is not None and miss >= abs(best.W - W):
+            break
+        best = new
         d = (new.W - base.W, new.delta_x - base.delta_x)
         n = math.hypot(*d)
         if n > 1e-7:  # two tries closer than that: their secant is round-off; keep the last
             t = (d[0] / n, d[1] / n)
+            other = base
         base = new
-    return None
+    return best if best is not None and abs(best.W - W) <= accept else None
+
+
+def _chord(a: BranchPoint, b: BranchPoint) -> tuple[float, float]:
+    d = (b.W - a.W, b.delta_x - a.delta_x)
+    n = math.hypot(*d)
+    return (d[0] / n, d[1] / n)
 
 
 def at_width_between(b: BranchPoint, new: BranchPoint, tangent, W: float, depth: int = 3):
-    """``solve_at_width`` for a width between two consecutive branch points: from ``b``, else
-    from ``new`` looking back, else from a point corrected halfway (``depth`` times)."""
-    p = solve_at_width(b, tangent, W)
+    """``solve_at_width`` for a width between two consecutive branch points: from ``b`` along
+    their chord, guessed between them, else from ``new`` looking back with ``new``'s own shapes,
+    else from a point corrected halfway (``depth`` times). ``tangent``: the branch's direction
+    at ``b``, for the halfway point."""
+    p = solve_at_width(b, _chord(b, new), W, other=new)
     if p is not None:
         return p
-    back = (b.W - new.W, b.delta_x - new.delta_x)
-    nb = math.hypot(*back)
-    p = solve_at_width(new, (back[0] / nb, back[1] / nb), W)
+    p = solve_at_width(new, _chord(new, b), W)
     if p is not None or depth == 0:
         return p
     mid, _ = _correct(b, tangent, 0.5 * math.hypot(new.W - b.W, new.delta_x - b.delta_x))
     if mid is None:
         return None
-    t = (mid.W - b.W, mid.delta_x - b.delta_x)
-    nt = math.hypot(*t)
-    t = (t[0] / nt, t[1] / nt)
+    t = _chord(b, mid)
     if min(b.W, mid.W) < W <= max(b.W, mid.W):
         return at_width_between(b, mid, t, W, depth - 1)
     return at_width_between(mid, new, t, W, depth - 1)
@@ -293,7 +332,7 @@ def follow_branch(start: BranchPoint, direction: float, W_min: float, W_max: flo
         dW, dX = b.W - a.W, b.delta_x - a.delta_x
         norm = math.hypot(dW, dX)
         tangent = (dW / norm, dX / norm)
-        new, iterations = _correct(b, tangent, ds)
+        new, iterations = _correct(b, tangent, ds, a)
         if new is None:
             ds *= 0.5
             if ds < STEP_MIN:
@@ -353,16 +392,14 @@ def _pass(start: BranchPoint, tangent, step: float, past: int, max_steps: int, s
     the turn sought: in an S-shaped wiggle a maximum and a minimum of W lie a few steps apart,
     and the farthest |W − W_start| of a pass can be either; a pass that first goes over the
     other turn goes on to this one."""
-    pts, p = [start], start
+    pts, p, prev = [start], start, None
     for _ in range(max_steps):
-        new, _ = _correct(p, tangent, step)
+        new, _ = _correct(p, tangent, step, prev)
         if new is None:
             break
-        t = (new.W - p.W, new.delta_x - p.delta_x)
-        n = math.hypot(*t)
-        tangent = (t[0] / n, t[1] / n)
+        tangent = _chord(p, new)
         pts.append(new)
-        p = new
+        p, prev = new, p
         far = sign * (np.array([q.W for q in pts]) - pts[0].W)
         k = int(np.argmax(far))
         if k > 0 and len(pts) - 1 - k >= past:  # k = 0: W went the other way first

@@ -545,7 +545,7 @@ def seeded_branches(kind: str, W: float, Ca: float, N: int, widths, *, dx_min: f
             p = {"W": float(w), "delta_x": q.delta_x, "pair_rate": rate,
                  "stable": stability(rate), "residual": q.state.residual,
                  "resolution": resolution(q.problem, rate),
-                 "branch": f"{name}:{b}", "order": k}
+                 "branch": f"{name}:{b}", "order": k, "W_offset": q.W - float(w)}
             if spectra:
                 try:
                     shapes, grid = shape_modes(q.problem, q.state)

@@ -72,6 +72,57 @@ def test_natural_continuation_stops_at_the_fold_must_fail_twin(unstable_start):
     assert p.delta_x > 3.8 and math.isfinite(p.delta_x)  # still on the unstable branch
 
 
+@pytest.fixture(scope="module")
+def vesicle_start():
+    """The unstable stationary vesicle pair at W = 6, Ca = 10 (ΔX* ≈ 8.6 at N = 64), N = 32, from
+    a pair relaxed 3 τc into parachutes at ΔX = 8.6."""
+    from pairflow.solver.scene import Scene
+    from pairflow.solver.simulation import Simulation
+
+    sim = Simulation(Scene(kind="vesicle", W=6.0, Ca=10.0, N=32, dx0=8.6, scheme="bdf2",
+                           tol=1e-5, dt_max=1.0))
+    assert sim.advance(3.0)
+    s = sim.state
+    held = steady.SteadyProblem("vesicle", s.curves, 6.0, 10.0, held=True, sigmas=s.multipliers,
+                                area=list(sim.area0), perimeter=list(sim.perimeter0))
+    st, free, _ = steady.stationary_point(held)
+    assert st.converged
+    return C.start_point(free, st)
+
+
+def test_the_secant_guess_starts_the_corrector_closer_than_the_rigid_move(vesicle_start):
+    """Two branch points of the vesicle pair a step apart; the next predictor guessed on their
+    secant (shapes, tensions, multipliers extrapolated: ``continuation._guess``) lies several
+    times closer to the corrected point than the rigid guess (the last point's shapes and
+    tensions, particle 1 moved), and its corrector converges in fewer Newton iterations to the
+    same point. (Its residual is not smaller: here 6e-2 against 3e-2 in the 2-norm. The rigid
+    guess's residual is small but sits in the inextensibility rows, where at N = 64 the damped
+    Newton steps stalled for 2–5 iterations.) The twin is the rigid guess itself."""
+    gW, gX = C.du_gradient(vesicle_start)
+    n = math.hypot(gW, gX)
+    t = (gX / n, -gW / n) if gX < 0 else (-gX / n, gW / n)  # W decreasing
+    b, _ = C._correct(vesicle_start, t, 0.3)
+    t = C._chord(vesicle_start, b)
+    ds = 0.3
+    Wp, Xp = b.W + ds * t[0], b.delta_x + ds * t[1]
+    base, rigid = C._start_from(b, Xp, Wp)
+    guess = C._guess(b, vesicle_start, ds, t, rigid)
+    system = C.ArclengthSystem(base, t, (Wp, Xp))
+    r_rigid = np.linalg.norm(system.residual(np.append(rigid, Wp)))
+    r_guess = np.linalg.norm(system.residual(np.append(guess, Wp)))
+    with_secant, its_secant = C._correct(b, t, ds, vesicle_start)
+    with_rigid, its_rigid = C._correct(b, t, ds)
+    e_rigid = np.abs(rigid - with_rigid.y).max()
+    e_guess = np.abs(guess - with_rigid.y).max()
+    print(f"initial residual {r_guess:.1e} (secant) against {r_rigid:.1e} (rigid), distance to "
+          f"the solution {e_guess:.1e} against {e_rigid:.1e}; residual evaluations "
+          f"{its_secant} against {its_rigid}")
+    assert e_guess < 0.25 * e_rigid
+    assert its_secant < its_rigid
+    assert abs(with_secant.W - with_rigid.W) < 1e-7
+    assert abs(with_secant.delta_x - with_rigid.delta_x) < 1e-6
+
+
 def test_a_growing_antisymmetric_mode_grows_in_the_unconstrained_stepper():
     """At W = 3, Ca = 10 the mirror-symmetric stationary vesicle pair (ΔX* ≈ 5.84, where held
     relaxations, which enforce the symmetry, converge) has a resolved mirror-antisymmetric mode
@@ -123,7 +174,8 @@ def test_the_fold_passes_take_the_turn_they_are_asked_for_on_an_s_shaped_wiggle(
     def point(x):
         return SimpleNamespace(W=x**3 / 3 - x**2 / 2, delta_x=x)
 
-    monkeypatch.setattr(C, "_correct", lambda p, t, ds: (point(round(p.delta_x + 0.1, 10)), 2))
+    monkeypatch.setattr(C, "_correct",
+                        lambda p, t, ds, other=None: (point(round(p.delta_x + 0.1, 10)), 2))
     start = point(-0.3)
     down, turned_down = C._pass(start, (0.0, 1.0), 0.1, 3, 40, -1.0)
     up, turned_up = C._pass(start, (0.0, 1.0), 0.1, 3, 40, +1.0)
@@ -149,8 +201,35 @@ def _stand_in_branch(monkeypatch, W_of_x, step=0.1):
 
     monkeypatch.setattr(C, "du_gradient", lambda p: (0.0, 1.0))  # tangent along ΔX
     monkeypatch.setattr(C, "contour_gap", lambda curves: 1.0)  # never in contact
-    monkeypatch.setattr(C, "_correct", lambda p, t, ds: (point(round(p.delta_x + step, 10)), 2))
+    monkeypatch.setattr(C, "_correct",
+                        lambda p, t, ds, other=None: (point(round(p.delta_x + step, 10)), 2))
     return point
+
+
+def test_a_width_the_correctors_cannot_resolve_is_taken_at_their_best_try(monkeypatch):
+    """On the far branch a corrector's W carries noise of ~1e-7 to 1e-5 (ΔU there is at the
+    residual's resolution), and tries aimed at W = 18 wandered about it instead of hitting it to
+    1e-8. Here the stand-in correctors land on a straight branch with W noise of ±3e-7: the
+    tries stop when they no longer close in, and the best is returned (3e-7 off, within
+    ``WIDTH_ACCEPT``). The twin, asked for the old 1e-8 with no acceptance, gets None; without
+    the noise the tries hit W to 1e-8."""
+    from types import SimpleNamespace
+
+    noise = iter([3e-7, -3e-7, 3e-7, -3e-7, 3e-7, -3e-7] * 4)
+
+    def correct(p, t, ds, other=None):
+        W = p.W + ds * t[0]
+        return SimpleNamespace(W=W + next(noise), delta_x=p.delta_x + ds * t[1]), 2
+
+    monkeypatch.setattr(C, "_correct", correct)
+    start = SimpleNamespace(W=17.5, delta_x=38.0)
+    t = (0.343, 0.939)
+    got = C.solve_at_width(start, t, 18.0)
+    assert got is not None and abs(got.W - 18.0) == pytest.approx(3e-7)
+    assert C.solve_at_width(start, t, 18.0, accept=0.0) is None
+    noise = iter([0.0] * 10)
+    exact = C.solve_at_width(start, t, 18.0)
+    assert exact is not None and abs(exact.W - 18.0) <= 1e-8
 
 
 def test_a_branch_that_wanders_in_w_below_its_resolution_has_no_fold(monkeypatch):
