@@ -45,14 +45,19 @@ WIDTHS = [2, 2.5, 3, 3.5, 4, 5, 6, 7, 8, 9, 10, 11, 11.5, 12, 12.5, 13, 13.5, 14
           18, 19, 20]
 ENDS = {"low": dict(W=2.0, dx_min=3.5, dx_max=12.0, dx_start=6.0, directions=(+1.0,)),
         "high": dict(W=20.0, dx_min=2.4, dx_max=50.0, dx_start=10.0, directions=(-1.0,)),
-        "mid": dict(W=6.0, dx_min=3.0, dx_max=20.0, dx_start=8.0, directions=(-1.0, +1.0))}
+        "mid-": dict(W=6.0, dx_min=3.0, dx_max=20.0, dx_start=8.0, directions=(-1.0,)),
+        "mid+": dict(W=6.0, dx_min=3.0, dx_max=20.0, dx_start=8.0, directions=(+1.0,))}
 """Seed widths: the two ends, each followed inwards, and W = 6, followed both ways (the
 stable branch seeded at W = 2 turns down to contact near W = 3.6, and the one through W = 6
-reaches W = 2 separately: docs/steady.md, "The diagram")."""
-SCHEDULE = ("mid", "low", "high")
-"""The parts in the order the two processes take them, longest first: "mid" took 94 s, "low"
-60 and "high" 39 (this stop). In ``ENDS``'s order the W = 6 part went last, after "high" in the
-same process, and the diagram took 132 s instead of the ~100 of the longest part."""
+reaches W = 2 separately: docs/steady.md, "The diagram"). W = 6 is two parts, one per
+direction, as ``pairflow sweep --analysis newton`` makes them (``sweep.newton_specs``): each
+scans its seeds again (~12 s), and the two processes share the work more evenly."""
+SCHEDULE = ("low", "high", "mid-", "mid+")
+"""The parts in the order the two processes take them (2026-12-25, with the secant predictor:
+"low" 86–100 s, "high" 69–80, "mid-" 54–65, "mid+" 45–53). The process that ran "high" is free
+first and takes "mid-", the other "mid+" after "low": ~130 s each. With W = 6 as one part
+(both ways, 93–120 s) the other process ran "low" and "high" one after the other, 169 s, the
+diagram's wall time; in the order ("low", "high", "mid+", "mid-"), 143–165 s."""
 CHECK_W = (3.0, 13.0, 20.0)
 
 
@@ -536,6 +541,8 @@ def main(argv=None):
         out["comparison"] = compare(out["points"], rel["zeros"])
         out["speedup_vs_relaxation"] = rel["wall_s"] / wall
     out["peak_rss_MB"] = max(e["peak_rss_MB"] for e in ends)
+    # the largest miss of a point's width that continuation.solve_at_width accepted
+    out["W_offset_max"] = max((abs(p.get("W_offset", 0.0)) for p in out["points"]), default=0.0)
     if "comparison" in out:
         _summarise(out)
     if args.out.exists():  # the fold lines and static/'s diagrams are their own runs: kept

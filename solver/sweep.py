@@ -130,11 +130,11 @@ def newton_specs(base: dict, kinds, Cas, Ws, dx_max: float | None = None) -> lis
     """The ``steady`` tasks of a Newton sweep: per (kind, Ca) the narrowest width (its branches
     followed up in W), the widest (followed down) and, with more than two widths, the one
     nearest their geometric mean (followed both ways: a branch that exists only inside the range
-    at one end, as the W ≥ 4 branch at Ca = 10, is seeded there). Each seed scans ΔX from
-    ``branches.SCAN_DX_MIN`` to ``dx_max`` (default max(10, 2.4 W)); every point gets its
-    shape eigenvalues (``spectra``: in the task's key, so a stored task without them is not
-    reused) and keeps its contours (``keep_states``: the diagram's ``.states.npz``, from which
-    the explorer's "Recompute this W" continues)."""
+    at one end, as the W ≥ 4 branch at Ca = 10, is seeded there; one task per direction). Each
+    seed scans ΔX from ``branches.SCAN_DX_MIN`` to ``dx_max`` (default max(10, 2.4 W)); every
+    point gets its shape eigenvalues (``spectra``: in the task's key, so a stored task without
+    them is not reused) and keeps its contours (``keep_states``: the diagram's ``.states.npz``,
+    from which the explorer's "Recompute this W" continues)."""
     from .branches import SCAN_DX_MIN
     from .scene import Scene
 
@@ -142,21 +142,25 @@ def newton_specs(base: dict, kinds, Cas, Ws, dx_max: float | None = None) -> lis
     if any(is_unbounded(w) for w in Ws) or len(Ws) < 2:
         raise ValueError(f"--analysis newton follows branches in W: it needs two or more finite "
                          f"widths, got --W {','.join(f'{w:g}' for w in Ws)}")
-    seeds: dict[float, tuple[float, ...]] = {Ws[0]: (1.0,), Ws[-1]: (-1.0,)}
+    seeds: list[tuple[float, float, str | None]] = [(Ws[0], 1.0, None), (Ws[-1], -1.0, None)]
     if len(Ws) > 2:
+        # the middle seed is two tasks, one per direction: each scans its seeds again (~12 s at
+        # Ca = 10), and two workers then share a diagram's work evenly (one task both ways was
+        # the longest, and the other worker ran the two ends one after the other)
         mid = min(Ws[1:-1], key=lambda w: abs(math.log(w / math.sqrt(Ws[0] * Ws[-1]))))
-        seeds[mid] = (-1.0, 1.0)
+        seeds += [(mid, -1.0, f"W{mid:g}-"), (mid, 1.0, f"W{mid:g}+")]
     specs = []
     for kind in kinds:
         for Ca in Cas:
-            for W, directions in seeds.items():
+            for W, direction, label in seeds:
                 top = float(dx_max) if dx_max is not None else max(10.0, 2.4 * W)
                 start = min(top, 4.0 + 0.5 * W)  # the seed's relaxation, its first shapes
                 scene = Scene.from_dict({**base, "kind": kind, "Ca": Ca, "W": W, "dx0": start})
                 specs.append({"task": "steady", "scene": scene.to_dict(), "widths": Ws,
                               "seed": {"dx_min": SCAN_DX_MIN, "dx_max": top, "dx_start": start,
-                                       "directions": list(directions), "spectra": True,
-                                       "keep_states": True}})
+                                       "directions": [direction], "spectra": True,
+                                       "keep_states": True,
+                                       **({"label": label} if label else {})}})
     return specs
 
 
