@@ -53,11 +53,12 @@ reaches W = 2 separately: docs/steady.md, "The diagram"). W = 6 is two parts, on
 direction, as ``pairflow sweep --analysis newton`` makes them (``sweep.newton_specs``): each
 scans its seeds again (~12 s), and the two processes share the work more evenly."""
 SCHEDULE = ("low", "high", "mid-", "mid+")
-"""The parts in the order the two processes take them (2026-12-25, with the secant predictor:
-"low" 86–100 s, "high" 69–80, "mid-" 54–65, "mid+" 45–53). The process that ran "high" is free
-first and takes "mid-", the other "mid+" after "low": ~130 s each. With W = 6 as one part
-(both ways, 93–120 s) the other process ran "low" and "high" one after the other, 169 s, the
-diagram's wall time; in the order ("low", "high", "mid+", "mid-"), 143–165 s."""
+"""The parts in the order the two processes take them (2026-12-25, with the secant predictor,
+over four runs: "low" 86–100 s, "high" 69–80, "mid-" 54–72, "mid+" 45–53). The process that ran
+"high" is free first and takes "mid-", the other "mid+" after "low": 142.7 and 141.8 s in
+``steady.json``. With W = 6 as one part (both ways, 120 s) the other process ran "low" and
+"high" one after the other, 169 s, the diagram's wall time; in the order ("low", "high", "mid+",
+"mid-"), 143–165 s."""
 CHECK_W = (3.0, 13.0, 20.0)
 
 

@@ -329,9 +329,7 @@ def follow_branch(start: BranchPoint, direction: float, W_min: float, W_max: flo
         else 0.0  # which way W last moved by more than FOLD_DW_MIN (0: not yet)
     while len(out.points) < max_points:
         a, b = out.points[-2], out.points[-1]
-        dW, dX = b.W - a.W, b.delta_x - a.delta_x
-        norm = math.hypot(dW, dX)
-        tangent = (dW / norm, dX / norm)
+        tangent = _chord(a, b)
         new, iterations = _correct(b, tangent, ds, a)
         if new is None:
             ds *= 0.5

@@ -242,19 +242,7 @@ def split_plan(tx, sx, W, xb, hx, hy, p, tol, amplitude, rate, gaps, margin, tab
             cost += cost_ns(M - n_far, ns_far, n2)
         if cost >= margin * best or ns_far == N:
             continue
-        tn = np.empty((M - n_far, 2))
-        k = 0
-        for i in range(M):
-            if not tf[i]:
-                tn[k] = tx[i]
-                k += 1
-        sn = np.empty((N - ns_far, 2))
-        k = 0
-        for j in range(N):
-            if not sf[j]:
-                sn[k] = sx[j]
-                k += 1
-        plan = lowrank_plan(tn, sn, W, xb, hx, hy, p, tol)
+        plan = lowrank_plan(tx[~tf], sx[~sf], W, xb, hx, hy, p, tol)
         cost += table_ns_per_unit * min(plan[4], plan[5])
         if cost < margin * best:
             best = cost / margin
