@@ -963,17 +963,31 @@ def shape_spectrum(problem: SteadyProblem, state: SteadyState, *,
     return lam, weight
 
 
+PAIR_TOL = 1e-10
+"""Residual of the held solves behind ``pair_rate``, ten times below ``RESIDUAL_TOL``. A pair
+held ``PAIR_DX`` away from the stationary state it starts from can meet ``RESIDUAL_TOL`` before
+any Newton step; its ΔU is then the start's, not the held pair's. On the far branches, where
+the ΔU difference 2·PAIR_DX·|rate| is ~4e-9, that was the rate: at W = 16, Ca = 10
+(ΔX* = 34.18, N = 64) both held solves started at 9.6e-10 and the rate came out −3.4e-7/τc; at
+1e-10 one Newton step lands at 4e-12 and h = 0.02, 0.05, 0.1 and 0.2 give −7.82e-8 to
+−7.86e-8 (at W = 19: −9.2e-8 against −3.79e-8). Below 1e-10 nothing changes (1e-11 gives the
+same digits, 1e-12 takes up to 12 steps at the floor of ~4e-12)."""
+
+
 def pair_rate(problem: SteadyProblem, state: SteadyState, h: float = PAIR_DX,
-              should_stop: ShouldStop = None) -> float:
+              should_stop: ShouldStop = None, tol: float = PAIR_TOL) -> float:
     """The pair mode's rate dΔU/dΔX (1/τc) at the stationary pair ``state``: held solves at
-    ΔX ± ``h`` from its shapes, central difference (negative: stable, a larger ΔX closes up
-    again). Raises ``RuntimeError`` if a held solve does not converge (``Cancelled`` if
-    ``should_stop()`` says so, as ``SteadyProblem.solve``)."""
+    ΔX ± ``h`` from its shapes to residual ``tol`` (``PAIR_TOL``; where the solve stalls above it,
+    at least one Newton step and ``RESIDUAL_TOL``), central difference (negative: stable, a
+    larger ΔX closes up again). Raises ``RuntimeError`` if a held solve does not
+    converge (``Cancelled`` if ``should_stop()`` says so, as ``SteadyProblem.solve``)."""
     du = []
     for sgn in (1.0, -1.0):
         held = problem_about(problem, state, True, shift=-sgn * h)  # ΔX = c0 − c1
-        st = held.solve(should_stop=should_stop)
-        if not st.converged:
+        st = held.solve(tol=tol, should_stop=should_stop)
+        # where the solves' floor lies above ``tol`` (2.7e-10 at W = 7, ΔX = 10.04), a solve
+        # that took a step and met RESIDUAL_TOL has its own ΔU
+        if not (st.converged or (len(st.history) > 1 and st.residual <= RESIDUAL_TOL)):
             raise RuntimeError(f"held solve at ΔX = {st.delta_x:.4f} did not converge "
                                f"(residual {st.residual:.2e})")
         du.append(st.delta_u)

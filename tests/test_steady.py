@@ -324,3 +324,25 @@ def test_the_mirror_halved_jacobian_is_the_reference_one(monkeypatch):
         assert np.abs(fast - ref).max() <= 1e-7 * np.abs(ref).max(), name
         assert calls[False] <= 0.55 * n_ref and calls[True] > 0, name
         calls[False], calls[True] = 0, 0
+
+
+def test_the_pair_rate_of_a_far_pair_comes_from_its_held_solves_not_their_start():
+    """On the far branch at W = 16, Ca = 10 (ΔX* ≈ 34.2, N = 64) the pair rate is ~7e-8/τc, and
+    ΔU changes by ~3e-9 over ±``PAIR_DX``: a pair held that far from the stationary state it
+    starts from meets ``RESIDUAL_TOL`` before any Newton step. Solved to ``PAIR_TOL``, the rate
+    does not depend on the step (``PAIR_DX`` and 5× it agree to 1 %); the must-fail twin, held
+    solves to ``RESIDUAL_TOL``, takes no step at ``PAIR_DX`` and is 4× off (measured −3.2e-7
+    against −7.5e-8)."""
+    from pairflow.solver import stationary as SD
+
+    seeds, _ = SD.seed_width("vesicle", 16.0, 10.0, 64, 32.0, 36.5, dx_start=34.0)
+    assert len(seeds) == 1
+    p = seeds[0].point
+    wide = steady.pair_rate(p.problem, p.state, h=5 * steady.PAIR_DX)
+    rate = steady.pair_rate(p.problem, p.state)
+    twin = steady.pair_rate(p.problem, p.state, tol=steady.RESIDUAL_TOL)
+    print(f"ΔX* = {p.delta_x:.3f}: rate {rate:.3e} (h = {steady.PAIR_DX}), {wide:.3e} (5 h), "
+          f"{twin:.3e} (h, held solves to RESIDUAL_TOL)")
+    assert -1e-6 < wide < 0.0
+    assert rate == pytest.approx(wide, rel=0.01)
+    assert abs(twin / wide - 1.0) > 0.5
