@@ -239,11 +239,9 @@ def solve_at_width(point: BranchPoint, tangent, W: float, tol: float = 1e-8,
         if best is not None and miss >= abs(best.W - W):
             break
         best = new
-        d = (new.W - base.W, new.delta_x - base.delta_x)
-        n = math.hypot(*d)
-        if n > 1e-7:  # two tries closer than that: their secant is round-off; keep the last
-            t = (d[0] / n, d[1] / n)
-            other = base
+        # two tries closer than 1e-7: their secant is round-off; keep the last direction
+        if math.hypot(new.W - base.W, new.delta_x - base.delta_x) > 1e-7:
+            t, other = _chord(base, new), base
         base = new
     return best if best is not None and abs(best.W - W) <= accept else None
 
