@@ -14,7 +14,10 @@ Parts, all timed:
 - ``convergence``: the points at W = 3, 13 and 20 again at N = 96 (the error bar of ΔX*),
   ``checks_wall_s``;
 - ``spectra``: the resolved shape eigenvalues at every point (``steady.shape_modes``),
-  ``spectra_wall_s``.
+  ``spectra_wall_s``;
+- ``--rate-check`` (its own run, on an existing ``steady.json``, ~26 min): every pair rate
+  against the slope of held relaxations at ΔX* ± δ and ± δ/2 settled to 1 % of it
+  (``_rate_check``), where the scan's slopes are not resolved to 5 %; ``rate_check``.
 
 Writes ``benchmarks/results/steady.json``.
 """
@@ -402,6 +405,146 @@ def compare(points: list[dict], zeros: list[dict]) -> list[dict]:
     return out
 
 
+RATE_CHECK_DX = (0.05, 1.0)
+"""Half-step δ (R) of the rate check's held samples: 0.05 where the pair rate is resolved
+(|rate| ≥ ``RATE_CHECK_FAR``), 1 R on the far branch, where ΔU changes by only ~rate · 2δ
+~ 6e-8 R/τc over ±1 R. A difference quotient over ±δ is biased by ~c δ² (ΔU(ΔX) bends): at
+δ = 1 R the far branch's were 7–19 % off the rate (W = 12 to 20), at δ = 0.05 those at W = 2
+1.4 %; where that is more than ``RATE_CHECK_BEND``, the check extrapolates the quotients over
+±δ and ±δ/2 (Richardson), which leaves O(δ⁴): 0.01–0.2 % in the Newton solves' quotients."""
+RATE_CHECK_FAR = 1e-5
+"""|pair rate| (1/τc) below which a point is on the far branch (``RATE_CHECK_DX``)."""
+RATE_CHECK_NOISE = 0.01
+"""Settling error of each held relaxation of the check, relative to |rate|·δ/2: the
+extrapolated quotient's noise is then ≤ ~3 % of the rate."""
+RATE_CHECK_T_MAX = 1000.0
+"""Longest held relaxation of a rate-check sample (τc). Samples on the far branch at W ≥ 18
+had not settled to ~4e-10 R/τc in 600 τc (one at W = 18 had, in 230)."""
+
+
+RATE_CHECK_BEND = 0.01
+"""Largest bias of the plain quotient over ±δ, relative to the rate, that the check takes it
+with: beyond (the held Newton solves' plain quotient against the pair rate says), it takes the
+extrapolated one, whose noise is ~2.5× larger."""
+
+
+def _quotients(samples) -> tuple[float, float]:
+    """The difference quotients of ``(ΔX, ΔU)`` samples at ΔX* − δ, − δ/2, + δ/2, + δ: the one
+    over ±δ and the Richardson extrapolation ``(4 q(δ/2) − q(δ))/3``."""
+    (x0, u0), (x1, u1), (x2, u2), (x3, u3) = samples
+    q_full = (u3 - u0) / (x3 - x0)
+    return q_full, (4.0 * (u2 - u1) / (x2 - x1) - q_full) / 3.0
+
+
+def rate_verdict(c: dict) -> dict:
+    """The check's fields from its samples (``_rate_check``'s ``relaxation``: ΔX, ΔU, settling
+    error, t, settled; ``newton``: ΔX, ΔU, the fifth at ΔX*): the plain quotient over ±δ where
+    Newton's bends from the rate by ≤ ``RATE_CHECK_BEND``, else the extrapolated one, each with
+    the bar its samples' settling errors give; relative to the rate, ``methods_difference``
+    (relaxation against Newton, same estimator), ``bend`` (Newton's against the rate) and
+    ``newton_dU`` (Newton's ΔU at ΔX* over |rate|·δ: ~0 if the held solves are on the point's
+    own branch)."""
+    rate, d = c["pair_rate"], c["dx"]
+    rel, new = c["relaxation"], c["newton"]
+    q_full, q_rich = _quotients([(r[0], r[1]) for r in rel])
+    qn_full, qn_rich = _quotients([(r[0], r[1]) for r in new[:4]])
+    e = [r[2] for r in rel]
+    plain = abs(qn_full / rate - 1.0) <= RATE_CHECK_BEND
+    q, qn = (q_full, qn_full) if plain else (q_rich, qn_rich)
+    err = ((e[0] + e[3]) / (2.0 * d) if plain
+           else (4.0 * (e[1] + e[2]) / d + (e[0] + e[3]) / (2.0 * d)) / 3.0)
+    return {"estimator": "central" if plain else "richardson",
+            "relaxation_quotient": q, "relaxation_quotient_error": err, "newton_quotient": qn,
+            "rate_ratio": rate / q if q else None,
+            "within_5pct": bool(q and abs(rate / q - 1.0) <= 0.05),
+            "resolved": bool(q and err <= 0.05 * abs(q)),
+            "settled": all(r[4] for r in rel),
+            "methods_difference": (q - qn) / abs(rate), "bend": (qn - rate) / abs(rate),
+            "newton_dU": new[4][1] / abs(rate * d)}
+
+
+def _rate_check(p: dict) -> dict:
+    """The held-relaxation check of one point's pair rate: held relaxations of the scan's own
+    scene (``phase_diagram``'s ``ca10``: the defaults, the ``implicit`` scheme at tol 1e-4) at
+    ΔX* − δ, − δ/2, + δ/2 and + δ (``RATE_CHECK_DX``; the first from a cold start, each next from
+    the last), each settled to ``RATE_CHECK_NOISE``·|rate|·δ/2 with no relative tolerance (the
+    scan's 1 % of ΔU is what left its slopes unresolved near a zero), and their extrapolated
+    difference quotient (``_quotients``) against the pair rate. Beside it the held Newton solves
+    at the same four ΔX, from the first relaxation's shapes; relative to the rate,
+    ``methods_difference`` is the relaxation's quotient against Newton's, ``bend`` Newton's
+    against the rate, and ``newton_dU`` Newton's ΔU at ΔX* (0 if the held solves are on the
+    point's own branch). A close pair that a cold start cannot place (the scene's ellipses
+    overlap below ΔX ≈ 3.75) is reported as failed."""
+    from pairflow.solver.analysis import hold_pair
+    from pairflow.solver.scene import Scene
+    t0 = time.perf_counter()
+    rate, x = p["pair_rate"], p["delta_x"]
+    d = RATE_CHECK_DX[0] if abs(rate) >= RATE_CHECK_FAR else RATE_CHECK_DX[1]
+    tol = RATE_CHECK_NOISE * abs(rate) * 0.5 * d
+    scene = Scene(kind=KIND, W=p["W"], Ca=CA, N=N)
+    out: dict = {"W": p["W"], "delta_x": x, "pair_rate": rate, "dx": d, "tol": tol}
+    offsets = (-d, -0.5 * d, 0.5 * d, d)
+    try:
+        runs: list = []
+        for off in offsets:
+            runs.append(hold_pair(scene, x + off, t_min=5.0, t_max=RATE_CHECK_T_MAX, tol=tol,
+                                  rtol=0.0, start=runs[-1] if runs else None))
+        held = SD.held_problem(runs[0].simulation)
+        first = steady.held_solve(held)
+        newton = []
+        for off in (*offsets, 0.0):
+            base = steady.problem_about(held, first, True)
+            newton.append(steady.held_solve(*base.moved(-(x + off - first.delta_x),
+                                                        base.unknowns_at(first))))
+    except (RuntimeError, ValueError) as e:  # a solver stop is a RuntimeError
+        return {**out, "failed": str(e), "wall_s": time.perf_counter() - t0}
+    out.update(relaxation=[[h.delta_x, h.delta_u, h.error, h.t, h.settled] for h in runs],
+               newton=[[s.delta_x, s.delta_u] for s in newton])
+    return {**out, **rate_verdict(out), "wall_s": time.perf_counter() - t0}
+
+
+def rate_check(points: list[dict], workers: int, comparison: list[dict]) -> dict:
+    """``_rate_check`` of every point, on ``workers`` processes (the far branch's first: its
+    relaxations are the longest), with the counts (``_rate_counts``)."""
+    order = sorted(points, key=lambda p: abs(p["pair_rate"]))
+    t0 = time.perf_counter()
+    with mp.get_context("fork").Pool(workers) as pool:
+        checks = pool.map(_rate_check, order, chunksize=1)
+    return {"wall_s": time.perf_counter() - t0, "points": checks,
+            **_rate_counts(checks, comparison)}
+
+
+def _rate_counts(checks: list[dict], comparison: list[dict]) -> dict:
+    """The check's counts, and for the points matched to a held-scan zero (``comparison``) how
+    many rates agree within 5 % with a held-relaxation slope resolved to 5 %: the scan's
+    (``relaxation_slope_error`` ≤ 5 %) or the check's (``resolved``). Each comparison entry gets
+    the check's ``check_ratio`` and ``check_resolved``."""
+    done = [c for c in checks if "failed" not in c]
+    agree = 0
+    for x in comparison:
+        if x["newton"] is None:
+            continue
+        c = next((c for c in done if c["W"] == x["W"] and abs(c["delta_x"] - x["newton"]) < 1e-9),
+                 None)
+        x["check_ratio"] = c["rate_ratio"] if c else None
+        x["check_resolved"] = bool(c and c["resolved"] and abs(c["newton_dU"]) <= 1e-2)
+        slope, err = x["relaxation_slope"], x.get("relaxation_slope_error")
+        scan = bool(x["rate_ratio"] is not None and abs(x["rate_ratio"] - 1.0) <= 0.05
+                    and err is not None and err <= 0.05 * abs(slope))
+        agree += scan or (x["check_resolved"] and abs(c["rate_ratio"] - 1.0) <= 0.05)
+    same = [c for c in done if abs(c["newton_dU"]) <= 1e-2]  # on the point's own branch
+    return {"matched_within_5pct_resolved": agree,
+            "matched": sum(x["newton"] is not None for x in comparison),
+            "checked": len(done), "failed": len(checks) - len(done),
+            "other_state": len(done) - len(same),
+            "resolved": sum(c["resolved"] for c in same),
+            "resolved_within_5pct": sum(c["resolved"] and c["within_5pct"] for c in same),
+            "settled": sum(c["settled"] for c in done),
+            "methods_difference_max_resolved": max(
+                (abs(c["methods_difference"]) for c in same if c["resolved"]), default=None),
+            "bend_max": max((abs(c["bend"]) for c in done), default=None)}
+
+
 def _summarise(out: dict) -> None:
     """Counts of the comparison, and the pair-rate ratios, in the JSON."""
     c = out["comparison"]
@@ -444,8 +587,11 @@ def main(argv=None):
                          "(STATIC_PARTS), copy them there and attach the fold lines of --out")
     ap.add_argument("--static-parts", default=",".join(STATIC_PARTS))
     ap.add_argument("--reprocess", action="store_true",
-                    help="recompute the comparison and the fold choice of an existing --out "
-                         "(no solves)")
+                    help="recompute the comparison, the fold choice and the rate check's "
+                         "verdicts of an existing --out (no solves)")
+    ap.add_argument("--rate-check", action="store_true",
+                    help="check every pair rate of an existing --out against held "
+                         "relaxations at ΔX* ± δ and ± δ/2 (only that)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "steady.json")
     args = ap.parse_args(argv)
@@ -476,6 +622,15 @@ def main(argv=None):
                          indent=1))
         print("fold lines written into", attach_static(out))
         return
+    if args.rate_check:
+        out = json.loads(args.out.read_text())
+        rated = [p for p in out["points"] if p.get("pair_rate") is not None
+                 and math.isfinite(p["pair_rate"])]
+        out["rate_check"] = rate_check(rated, args.workers, out.get("comparison", []))
+        args.out.write_text(json.dumps(out, indent=1, default=float))
+        print(json.dumps({k: v for k, v in out["rate_check"].items() if k != "points"},
+                         indent=1))
+        return
     if args.static:
         out = json.loads(args.out.read_text())
         parts = [p.strip() for p in args.static_parts.split(",") if p.strip()]
@@ -501,6 +656,13 @@ def main(argv=None):
                  for c in out["comparison"]]
         out["comparison"] = compare(out["points"], zeros)
         _summarise(out)
+        if "rate_check" in out:
+            rc = out["rate_check"]
+            for c in rc["points"]:
+                if "failed" not in c:
+                    c.update(rate_verdict(c))
+            out["rate_check"] = {"wall_s": rc["wall_s"], "points": rc["points"],
+                                 **_rate_counts(rc["points"], out["comparison"])}
         args.out.write_text(json.dumps(out, indent=1, default=float))
         return
     t0 = time.perf_counter()

@@ -211,11 +211,23 @@ hitting 1e-8, and the diagram lost points (W = 13.5 and 18 at Ca = 10). On those
 the diagram's points carry their offset (``W_offset``)."""
 
 
-def solve_at_width(point: BranchPoint, tangent, W: float, tol: float = 1e-8,
+WIDTH_TOL = 1e-8
+"""Miss of W (R) at which ``solve_at_width`` stops trying, whatever the branch's slope."""
+WIDTH_TOL_DX = 1e-6
+"""Error of ΔX (R) that a miss of W implies, ``|miss · dΔX/dW|`` along the last chord, at which
+``solve_at_width`` stops trying: 10× below the smallest N-convergence bar of the Ca = 10
+diagram (1.1e-5 R, W = 3). The tries close in quadratically (misses of ~1e-3, 1e-5, 1e-8 R, then
+the correctors' noise), and those below ~1e-5 only moved the point along its own branch, by less
+than this."""
+
+
+def solve_at_width(point: BranchPoint, tangent, W: float, tol: float = WIDTH_TOL,
                    max_tries: int = 6, other: BranchPoint | None = None,
-                   accept: float = WIDTH_ACCEPT) -> BranchPoint | None:
+                   accept: float = WIDTH_ACCEPT,
+                   tol_dx: float = WIDTH_TOL_DX) -> BranchPoint | None:
     """The branch's point at width ``W``: a corrector from ``point`` along ``tangent`` with the
-    step that reaches ``W`` on the tangent, then, until the corrected width is ``W`` to ``tol``,
+    step that reaches ``W`` on the tangent, then, until the corrected width is ``W`` to ``tol``
+    or the ΔX the miss implies along the last chord is below ``tol_dx`` (``WIDTH_TOL_DX``),
     correctors from the last try along the secant through the last two, each guessed on that
     secant (``_guess``; the first on the secant to ``other`` if given). The first misses ``W``
     by the branch's bend over the step; each next one starts that much closer, along a direction
@@ -236,12 +248,16 @@ def solve_at_width(point: BranchPoint, tangent, W: float, tol: float = 1e-8,
         miss = abs(new.W - W)
         if miss <= tol:
             return new
+        # two tries closer than 1e-7: their secant is round-off; keep the last direction
+        moved = math.hypot(new.W - base.W, new.delta_x - base.delta_x) > 1e-7
+        chord = _chord(base, new) if moved else t
+        if miss <= accept and miss * abs(chord[1]) <= tol_dx * abs(chord[0]):
+            return new
         if best is not None and miss >= abs(best.W - W):
             break
         best = new
-        # two tries closer than 1e-7: their secant is round-off; keep the last direction
-        if math.hypot(new.W - base.W, new.delta_x - base.delta_x) > 1e-7:
-            t, other = _chord(base, new), base
+        if moved:
+            t, other = chord, base
         base = new
     return best if best is not None and abs(best.W - W) <= accept else None
 
@@ -380,6 +396,8 @@ class FoldPoint:
     W_error: float
     points: list[BranchPoint]
     delta_x_error: float = math.nan
+    coarse: list[BranchPoint] = field(default_factory=list)
+    """The coarse pass that bracketed the turn (``refine_fold``'s ``after`` for the next one)."""
 
 
 def _pass(start: BranchPoint, tangent, step: float, past: int, max_steps: int, sign: float):
@@ -433,21 +451,36 @@ def _fit_turn(pts: list[BranchPoint], half: int, sign: float) -> FoldPoint | Non
     return FoldPoint(Wv, float(x0 + xv), abs(W3 - Wv), pts, abs(x3 - xv))
 
 
-def refine_fold(branch: FollowedBranch, fold: int, step: float = FOLD_STEP) -> FoldPoint | None:
+def refine_fold(branch: FollowedBranch, fold: int, step: float = FOLD_STEP,
+                after: list[BranchPoint] | None = None) -> FoldPoint | None:
     """The turning point of ``branch`` near its point ``fold`` (an index of ``branch.folds``):
     a pass with an eighth of the coarse step brackets the extreme of W; unless its points fit
     to ``COARSE_FOLD_ERROR`` (``_fit_turn``), a second one through it with arclength steps of
     ``step``, and the fit on the 13 points around the extreme. None if W does not turn (a wiggle
-    of the coarse steps, not a fold)."""
+    of the coarse steps, not a fold).
+
+    ``after``: the coarse pass of the turn just before this one on the branch (``coarse`` of its
+    ``FoldPoint``), which ends a few points past that turn. The pass then goes on from its last
+    point instead of from the coarse point before this turn, which lies before the other turn
+    too: in the S-shaped wiggle of the Ca = 10 diagram near W = 3.6 the second pass went over
+    the first turn again, 5 of its 13 correctors (4.5 s of the W = 2 part's 80). If ``after``'s
+    points no longer move towards this turn at their end (it lay within them), the pass is made
+    as without."""
     a, b = branch.points[fold - 1], branch.points[fold]
     dW, dX = b.W - a.W, b.delta_x - a.delta_x
     norm = math.hypot(dW, dX)
     sign = 1.0 if dW > 0 else -1.0  # the turn after a rise in W is a maximum
-    coarse, turned = _pass(a, (dW / norm, dX / norm), norm / 8.0, 3, 24, sign)
+    turned = False
+    if after is not None and len(after) >= 2 and sign * (after[-1].W - after[-2].W) > 0:
+        coarse, turned = _pass(after[-1], _chord(after[-2], after[-1]), norm / 8.0, 3, 24,
+                               sign)
+    if not turned:
+        coarse, turned = _pass(a, (dW / norm, dX / norm), norm / 8.0, 3, 24, sign)
     if not turned:
         return None
     rough = _fit_turn(coarse, 3, sign)
     if rough is not None and rough.W_error <= COARSE_FOLD_ERROR:
+        rough.coarse = coarse
         return rough
     k = int(np.argmax(sign * (np.array([q.W for q in coarse]) - coarse[0].W)))
     s0 = coarse[max(0, k - 2)]
@@ -455,6 +488,7 @@ def refine_fold(branch: FollowedBranch, fold: int, step: float = FOLD_STEP) -> F
     t = (s1.W - s0.W, s1.delta_x - s0.delta_x)
     n = math.hypot(*t)
     pts, turned = _pass(s0, (t[0] / n, t[1] / n), step, 6, 200, sign)
-    if not turned:
-        return None
-    return _fit_turn(pts, 6, sign)
+    fine = _fit_turn(pts, 6, sign) if turned else None
+    if fine is not None:
+        fine.coarse = coarse
+    return fine

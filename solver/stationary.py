@@ -556,8 +556,10 @@ def seeded_branches(kind: str, W: float, Ca: float, N: int, widths, *, dx_min: f
             if keep_states:
                 p["state"] = _pack(q)
             points.append(p)
+        last: tuple[int, list] = (-2, [])  # the fold refined before, and its coarse pass
         for k in br.folds:
-            f = C.refine_fold(br, k)
+            f = C.refine_fold(br, k, after=last[1] if last[0] == k - 1 else None)
+            last = (k, f.coarse if f is not None else [])
             if f is None:
                 f = _double_zero(br.points[k])
                 if f is None:

@@ -981,17 +981,22 @@ def pair_rate(problem: SteadyProblem, state: SteadyState, h: float = PAIR_DX,
     at least one Newton step and ``RESIDUAL_TOL``), central difference (negative: stable, a
     larger ΔX closes up again). Raises ``RuntimeError`` if a held solve does not
     converge (``Cancelled`` if ``should_stop()`` says so, as ``SteadyProblem.solve``)."""
-    du = []
-    for sgn in (1.0, -1.0):
-        held = problem_about(problem, state, True, shift=-sgn * h)  # ΔX = c0 − c1
-        st = held.solve(tol=tol, should_stop=should_stop)
-        # where the solves' floor lies above ``tol`` (2.7e-10 at W = 7, ΔX = 10.04), a solve
-        # that took a step and met RESIDUAL_TOL has its own ΔU
-        if not (st.converged or (len(st.history) > 1 and st.residual <= RESIDUAL_TOL)):
-            raise RuntimeError(f"held solve at ΔX = {st.delta_x:.4f} did not converge "
-                               f"(residual {st.residual:.2e})")
-        du.append(st.delta_u)
+    du = [held_solve(problem_about(problem, state, True, shift=-sgn * h),  # ΔX = c0 − c1
+                     None, tol, should_stop).delta_u for sgn in (1.0, -1.0)]
     return (du[0] - du[1]) / (2.0 * h)
+
+
+def held_solve(held: SteadyProblem, y: np.ndarray | None = None, tol: float = PAIR_TOL,
+               should_stop: ShouldStop = None) -> SteadyState:
+    """``held.solve(y)`` to residual ``tol`` (``PAIR_TOL``) for a ΔU to difference; where the
+    solve stalls above it, one that took at least one Newton step and met ``RESIDUAL_TOL``
+    (the solves' floor was 2.7e-10 at W = 7, ΔX = 10.04, Ca = 10). Raises ``RuntimeError``
+    otherwise."""
+    st = held.solve(y, tol=tol, should_stop=should_stop)
+    if not (st.converged or (len(st.history) > 1 and st.residual <= RESIDUAL_TOL)):
+        raise RuntimeError(f"held solve at ΔX = {st.delta_x:.4f} did not converge "
+                           f"(residual {st.residual:.2e})")
+    return st
 
 
 GRID_WEIGHT = 0.5

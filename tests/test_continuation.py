@@ -191,6 +191,45 @@ def test_the_fold_passes_take_the_turn_they_are_asked_for_on_an_s_shaped_wiggle(
     assert abs(top.W) <= 2 * top.W_error + 1e-9 and abs(top.delta_x) < 0.05
 
 
+def test_the_second_turn_of_a_wiggle_is_refined_from_where_the_first_pass_ended(monkeypatch):
+    """On the same wiggle, W(ΔX) = x³/3 − x²/2 followed by coarse points x = −0.8, −0.05, 0.7,
+    1.45, 2.2 (a maximum near x = −0.05, a minimum near 0.7: adjacent folds), the minimum's
+    pass continues from the end of the maximum's coarse pass (``after``) and finds the same
+    minimum, to its error, for fewer correctors than the twin, whose pass starts at the
+    coarse point before the maximum and crosses it again. Given a pass that already ended past
+    the minimum (W rising at its end), the pass is made as without it."""
+    from types import SimpleNamespace
+
+    calls = []
+
+    def point(x):
+        return SimpleNamespace(W=x**3 / 3 - x**2 / 2, delta_x=x)
+
+    def correct(p, t, ds, other=None):
+        calls.append(ds)
+        return point(p.delta_x + ds * t[1]), 2
+
+    monkeypatch.setattr(C, "_correct", correct)
+    br = C.FollowedBranch([point(x) for x in (-0.8, -0.05, 0.7, 1.45, 2.2)], folds=[1, 2])
+    top = C.refine_fold(br, 1)
+    assert top is not None and abs(top.delta_x) < 0.05 and top.coarse
+    calls.clear()
+    bottom = C.refine_fold(br, 2, after=top.coarse)
+    continued = len(calls)
+    calls.clear()
+    twin = C.refine_fold(br, 2)
+    fresh = len(calls)
+    assert bottom is not None and twin is not None
+    print(f"minimum {bottom.W:.6f} ± {bottom.W_error:.1e} in {continued} correctors; "
+          f"twin {twin.W:.6f} ± {twin.W_error:.1e} in {fresh}")
+    for f in (bottom, twin):
+        assert abs(f.W + 1.0 / 6.0) <= 2 * f.W_error + 1e-9 and abs(f.delta_x - 1.0) < 0.05
+    assert continued < fresh
+    calls.clear()
+    late = C.refine_fold(br, 2, after=[point(1.3), point(1.4)])  # past the minimum already
+    assert late is not None and abs(late.W - twin.W) <= 1e-12 and len(calls) == fresh
+
+
 def _stand_in_branch(monkeypatch, W_of_x, step=0.1):
     """``follow_branch`` on a branch W(ΔX) given by ``W_of_x``, its correctors stand-ins that
     step ΔX by ``step``."""
@@ -212,7 +251,8 @@ def test_a_width_the_correctors_cannot_resolve_is_taken_at_their_best_try(monkey
     1e-8. Here the stand-in correctors land on a straight branch with W noise of ±3e-7: the
     tries stop when they no longer close in, and the best is returned (3e-7 off, within
     ``WIDTH_ACCEPT``). The twin, asked for the old 1e-8 with no acceptance, gets None; without
-    the noise the tries hit W to 1e-8."""
+    the noise the tries hit W to 1e-8. (``tol_dx = 0``: the ΔX that 3e-7 implies here, 8e-7,
+    is within ``WIDTH_TOL_DX``, and the first try would be taken for that.)"""
     from types import SimpleNamespace
 
     noise = iter([3e-7, -3e-7, 3e-7, -3e-7, 3e-7, -3e-7] * 4)
@@ -224,12 +264,44 @@ def test_a_width_the_correctors_cannot_resolve_is_taken_at_their_best_try(monkey
     monkeypatch.setattr(C, "_correct", correct)
     start = SimpleNamespace(W=17.5, delta_x=38.0)
     t = (0.343, 0.939)
-    got = C.solve_at_width(start, t, 18.0)
+    got = C.solve_at_width(start, t, 18.0, tol_dx=0.0)
     assert got is not None and abs(got.W - 18.0) == pytest.approx(3e-7)
     assert C.solve_at_width(start, t, 18.0, accept=0.0) is None
     noise = iter([0.0] * 10)
-    exact = C.solve_at_width(start, t, 18.0)
+    exact = C.solve_at_width(start, t, 18.0, tol_dx=0.0)
     assert exact is not None and abs(exact.W - 18.0) <= 1e-8
+
+
+@pytest.mark.parametrize("slope, tries", [(2.0, 2), (100.0, 3)])
+def test_a_width_is_hit_to_the_error_of_delta_x_its_miss_implies(monkeypatch, slope, tries):
+    """The tries aimed at a width close in quadratically (misses of ~1e-3, then 1e-5 to 1e-7,
+    then 1e-9 R in the diagram), and the last ones moved a point along its own branch by less
+    than any bar. Stand-in correctors on a straight branch ΔX = 2 (or 100) · W miss by 1e-3,
+    2e-7 and 1e-9: at slope 2 the second try's ΔX is within ``WIDTH_TOL_DX`` (4e-7) and is
+    taken; at slope 100 the same miss of W is 2e-5 in ΔX, and the third try is made. The twin,
+    ``tol_dx = 0``, makes the third try at either slope (the width's 1e-8 alone)."""
+    from types import SimpleNamespace
+
+    def run(tol_dx):
+        misses = iter([1e-3, -2e-7, 1e-9])
+        calls = []
+
+        def correct(p, t, ds, other=None):
+            calls.append(ds)
+            W = 18.0 + next(misses)
+            return SimpleNamespace(W=W, delta_x=slope * W), 2
+
+        monkeypatch.setattr(C, "_correct", correct)
+        start = SimpleNamespace(W=17.5, delta_x=slope * 17.5)
+        n = math.hypot(1.0, slope)
+        got = C.solve_at_width(start, (1.0 / n, slope / n), 18.0, tol_dx=tol_dx)
+        return got, len(calls)
+
+    got, n = run(C.WIDTH_TOL_DX)
+    assert n == tries and got is not None
+    assert abs(got.W - 18.0) * slope <= C.WIDTH_TOL_DX
+    got0, n0 = run(0.0)
+    assert n0 == 3 and abs(got0.W - 18.0) <= 1e-8
 
 
 def test_a_branch_that_wanders_in_w_below_its_resolution_has_no_fold(monkeypatch):
