@@ -7,6 +7,7 @@
 from __future__ import annotations
 
 import argparse
+import gc
 from collections.abc import Sequence
 
 from pairflow.app import run_cli, sweep_cli
@@ -113,6 +114,9 @@ def serve(hosting, show: bool = False) -> None:
     SLOTS.configure(hosting.max_running)
     LIMITS.configure(hosting.max_nodes)
     warm_up()  # load the compiled kernels now, not in the first visitor's session
+    # start-up's objects (modules, kernels, Bokeh and Panel models: most of the heap) leave the
+    # collector's generations: every full collection, which stops all threads, skips them
+    gc.freeze()
     loop = IOLoop.current()
     quiet_closed_connections(loop.asyncio_loop)  # type: ignore[attr-defined]
     pn.serve({"/": create_app}, show=show, loop=loop, **hosting.serve_kwargs())

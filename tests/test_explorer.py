@@ -603,6 +603,33 @@ def test_ended_sessions_trim_the_heap_once_per_burst(monkeypatch):
     hosting._trim_now()  # the real one: gc and glibc's malloc_trim, raising nothing
 
 
+def test_a_trim_collects_garbage_only_when_no_page_is_open(monkeypatch):
+    """A full collection holds the GIL: with 30 tabs open it stopped the event loop and every
+    worker for 0.25-1.33 s, and 11 of the load test's 28 such collections were the trims' own.
+    So a trim while a page is open only trims the heap; once the last page
+    has stopped, it collects first. Its twin is the trim before, which collected always."""
+    import gc
+
+    from pairflow.app.explorer import hosting
+
+    collected: list[float] = []
+    monkeypatch.setattr(gc, "collect", lambda *a: collected.append(time.monotonic()) or 0)
+    monkeypatch.setattr(hosting, "TRIM_INTERVAL", 0.05)
+    with hosting._trim_lock:  # a trim that earlier tests' sessions scheduled
+        if hosting._trim_due is not None:
+            hosting._trim_due.cancel()
+        hosting._trim_due = None
+    monkeypatch.setattr(hosting, "_open_pages", 0)
+    hosting.page_opened()
+    hosting.page_opened()
+    hosting.release_memory()  # one of two pages stops: its trim leaves the collector alone
+    time.sleep(0.4)
+    assert hosting._trim_due is None and collected == []
+    hosting.release_memory()  # the last one
+    time.sleep(0.4)
+    assert hosting._trim_due is None and len(collected) == 1
+
+
 def test_the_initial_relaxation_is_faded_and_the_pairs_du_sets_the_axis():
     """ΔU(ΔX): points before ``relaxation_time(Ca)`` go to the faded line, later ones to the
     pair's, which alone then scales the axis; the split follows a change of units, and a reset

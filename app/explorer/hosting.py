@@ -38,7 +38,7 @@ from tornado.web import HTTPError, RequestHandler
 from .limits import MAX_TAB_NODES
 
 __all__ = ["Hosting", "LOOPBACK", "MAX_MESSAGE_BYTES", "MAX_UPLOAD_BYTES", "HostingError",
-           "SESSION_LIFETIME_MS", "quiet_closed_connections", "release_memory"]
+           "SESSION_LIFETIME_MS", "quiet_closed_connections", "release_memory", "page_opened"]
 
 LOOPBACK = frozenset({"localhost", "127.0.0.1", "::1"})
 MAX_UPLOAD_BYTES = 2_000_000
@@ -235,13 +235,30 @@ TRIM_INTERVAL = 5.0
 """Seconds between two heap trims (:func:`release_memory`): a burst of closing tabs trims once."""
 _trim_lock = threading.Lock()
 _trim_due: threading.Timer | None = None  # the trim that will run, if one is scheduled
+_open_pages = 0  # explorer pages built and not yet stopped (page_opened, release_memory)
+
+
+def page_opened() -> None:
+    """Count a new explorer page (:func:`release_memory` counts it out when it stops)."""
+    global _open_pages
+    with _trim_lock:
+        _open_pages += 1
 
 
 def _trim_now() -> None:
+    """The trim: glibc's ``malloc_trim``, and before it a full garbage collection if no page is
+    open. A full collection holds the GIL, and with 30 tabs open it took 0.25–1.33 s, during
+    which the event loop (``/liveness``, every tab's frames) and the workers stood still
+    (benchmarks/load.py with the collector's callbacks timed, 2026-12-25: 11 of the 28 full
+    collections over 0.2 s were the trims', a trim up to 1.8 s). With tabs open
+    the collector's own runs take the closed sessions' cycles; once none is open the explicit
+    collection costs nobody, and the RSS after close needs it."""
     global _trim_due
     with _trim_lock:
         _trim_due = None
-    gc.collect()
+        idle = _open_pages == 0
+    if idle:
+        gc.collect()
     name = ctypes.util.find_library("c")
     if name is None:
         return
@@ -257,9 +274,10 @@ def release_memory() -> None:
     (once for a burst), in a thread of its own. glibc keeps freed memory in the arena of the
     thread that used it (each session's worker had one). Measured (benchmarks/load.py, 6
     sessions, 90 s after the last tab): 383 MB without the trim, 326 MB with it (baseline
-    239)."""
-    global _trim_due
+    239). Called when a page stops: it is counted out of :func:`page_opened`'s pages."""
+    global _trim_due, _open_pages
     with _trim_lock:
+        _open_pages = max(0, _open_pages - 1)
         if _trim_due is not None:
             return
         _trim_due = threading.Timer(TRIM_INTERVAL, _trim_now)

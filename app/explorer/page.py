@@ -29,7 +29,7 @@ from . import pieces
 from .compare import COMPARE_PRESETS, Comparison
 from .connection import in_document, session_connected, watch_connection
 from .frames import Frame
-from .hosting import release_memory
+from .hosting import page_opened, release_memory
 from .links import apply_link, search_of
 from .model import ACCURACY, ExplorerModel
 from .pacing import FramePacer
@@ -124,6 +124,7 @@ class ExplorerPage:
         self.model.param.watch(self._log_time_changed, ["log_time"])
         self.model.param.watch(self._update_link, ["field", "log_time", "units", "speed"])
         self._autorun = autorun
+        page_opened()  # stop() counts it out (hosting: no full collection while pages are open)
 
     def start(self) -> None:
         """Start the worker (and the default run, with ``autorun``). Served, this runs once the
