@@ -463,9 +463,9 @@ def refine_fold(branch: FollowedBranch, fold: int, step: float = FOLD_STEP,
     ``FoldPoint``), which ends a few points past that turn. The pass then goes on from its last
     point instead of from the coarse point before this turn, which lies before the other turn
     too: in the S-shaped wiggle of the Ca = 10 diagram near W = 3.6 the second pass went over
-    the first turn again, 5 of its 13 correctors (4.5 s of the W = 2 part's 80). If ``after``'s
-    points no longer move towards this turn at their end (it lay within them), the pass is made
-    as without."""
+    the first turn again, 5 of its 12 correctors (400 of the W = 2 part's 8470 residuals). If
+    ``after``'s points no longer move towards this turn at their end (it lay within them), the
+    pass is made as without."""
     a, b = branch.points[fold - 1], branch.points[fold]
     dW, dX = b.W - a.W, b.delta_x - a.delta_x
     norm = math.hypot(dW, dX)
