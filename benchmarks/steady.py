@@ -415,8 +415,8 @@ RATE_CHECK_DX = (0.05, 1.0)
 RATE_CHECK_FAR = 1e-5
 """|pair rate| (1/τc) below which a point is on the far branch (``RATE_CHECK_DX``)."""
 RATE_CHECK_NOISE = 0.01
-"""Settling error of each held relaxation of the check, relative to |rate|·δ/2: the
-extrapolated quotient's noise is then ≤ ~3 % of the rate."""
+"""Settling error of each held relaxation of the check, relative to |rate|·δ/2: the central
+quotient's bar is then ≤ 0.5 % of the rate, the extrapolated one's ≤ 1.5 %."""
 RATE_CHECK_T_MAX = 1000.0
 """Longest held relaxation of a rate-check sample (τc). Samples on the far branch at W ≥ 18
 had not settled to ~4e-10 R/τc in 600 τc (one at W = 18 had, in 230)."""
@@ -425,7 +425,11 @@ had not settled to ~4e-10 R/τc in 600 τc (one at W = 18 had, in 230)."""
 RATE_CHECK_BEND = 0.01
 """Largest bias of the plain quotient over ±δ, relative to the rate, that the check takes it
 with: beyond (the held Newton solves' plain quotient against the pair rate says), it takes the
-extrapolated one, whose noise is ~2.5× larger."""
+extrapolated one, whose bar is 3× larger for the same settling errors."""
+OTHER_STATE_DU = 1e-2
+"""|ΔU| of the check's held Newton solve at ΔX*, over |rate|·δ, beyond which its held states are
+not the point's own (~0 on its branch; 1 to 7 on the second stable branch at W ≤ 3.5, where the
+relaxations from a cold start settle elsewhere): such a check says nothing of the rate."""
 
 
 def _quotients(samples) -> tuple[float, float]:
@@ -491,11 +495,10 @@ def _rate_check(p: dict) -> dict:
                                   rtol=0.0, start=runs[-1] if runs else None))
         held = SD.held_problem(runs[0].simulation)
         first = steady.held_solve(held)
-        newton = []
-        for off in (*offsets, 0.0):
-            base = steady.problem_about(held, first, True)
-            newton.append(steady.held_solve(*base.moved(-(x + off - first.delta_x),
-                                                        base.unknowns_at(first))))
+        base = steady.problem_about(held, first, True)
+        y = base.unknowns_at(first)
+        newton = [steady.held_solve(*base.moved(-(x + off - first.delta_x), y))
+                  for off in (*offsets, 0.0)]
     except (RuntimeError, ValueError) as e:  # a solver stop is a RuntimeError
         return {**out, "failed": str(e), "wall_s": time.perf_counter() - t0}
     out.update(relaxation=[[h.delta_x, h.delta_u, h.error, h.t, h.settled] for h in runs],
@@ -527,12 +530,12 @@ def _rate_counts(checks: list[dict], comparison: list[dict]) -> dict:
         c = next((c for c in done if c["W"] == x["W"] and abs(c["delta_x"] - x["newton"]) < 1e-9),
                  None)
         x["check_ratio"] = c["rate_ratio"] if c else None
-        x["check_resolved"] = bool(c and c["resolved"] and abs(c["newton_dU"]) <= 1e-2)
+        x["check_resolved"] = bool(c and c["resolved"] and abs(c["newton_dU"]) <= OTHER_STATE_DU)
         slope, err = x["relaxation_slope"], x.get("relaxation_slope_error")
         scan = bool(x["rate_ratio"] is not None and abs(x["rate_ratio"] - 1.0) <= 0.05
                     and err is not None and err <= 0.05 * abs(slope))
         agree += scan or (x["check_resolved"] and abs(c["rate_ratio"] - 1.0) <= 0.05)
-    same = [c for c in done if abs(c["newton_dU"]) <= 1e-2]  # on the point's own branch
+    same = [c for c in done if abs(c["newton_dU"]) <= OTHER_STATE_DU]
     return {"matched_within_5pct_resolved": agree,
             "matched": sum(x["newton"] is not None for x in comparison),
             "checked": len(done), "failed": len(checks) - len(done),

@@ -478,17 +478,12 @@ def refine_fold(branch: FollowedBranch, fold: int, step: float = FOLD_STEP,
         coarse, turned = _pass(a, (dW / norm, dX / norm), norm / 8.0, 3, 24, sign)
     if not turned:
         return None
-    rough = _fit_turn(coarse, 3, sign)
-    if rough is not None and rough.W_error <= COARSE_FOLD_ERROR:
-        rough.coarse = coarse
-        return rough
-    k = int(np.argmax(sign * (np.array([q.W for q in coarse]) - coarse[0].W)))
-    s0 = coarse[max(0, k - 2)]
-    s1 = coarse[max(0, k - 2) + 1]
-    t = (s1.W - s0.W, s1.delta_x - s0.delta_x)
-    n = math.hypot(*t)
-    pts, turned = _pass(s0, (t[0] / n, t[1] / n), step, 6, 200, sign)
-    fine = _fit_turn(pts, 6, sign) if turned else None
-    if fine is not None:
-        fine.coarse = coarse
-    return fine
+    fit = _fit_turn(coarse, 3, sign)
+    if fit is None or fit.W_error > COARSE_FOLD_ERROR:
+        k = int(np.argmax(sign * (np.array([q.W for q in coarse]) - coarse[0].W)))
+        s0, s1 = coarse[max(0, k - 2)], coarse[max(0, k - 2) + 1]
+        pts, turned = _pass(s0, _chord(s0, s1), step, 6, 200, sign)
+        fit = _fit_turn(pts, 6, sign) if turned else None
+    if fit is not None:
+        fit.coarse = coarse
+    return fit
