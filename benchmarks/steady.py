@@ -15,9 +15,10 @@ Parts, all timed:
   ``checks_wall_s``;
 - ``spectra``: the resolved shape eigenvalues at every point (``steady.shape_modes``),
   ``spectra_wall_s``;
-- ``--rate-check`` (its own run, on an existing ``steady.json``, ~26 min): every pair rate
-  against the slope of held relaxations at ΔX* ± δ and ± δ/2 settled to 1 % of it
-  (``_rate_check``), where the scan's slopes are not resolved to 5 %; ``rate_check``.
+- ``--rate-check`` (its own run, on an existing ``steady.json``, ~5 min): every pair rate
+  against the slope of held relaxations at ΔX* ± δ and ± δ/2 (BDF2, tol 1e-6) settled to 1 %
+  of it (``_rate_check``), where the scan's slopes are not resolved to 5 %, from the point's
+  own shapes where a cold start settles on another held state; ``rate_check``.
 
 Writes ``benchmarks/results/steady.json``.
 """
@@ -90,11 +91,18 @@ def _held_problem(p: dict, n_nodes: int) -> steady.SteadyProblem:
 
 
 def _convergence(p: dict) -> dict:
-    """The point again at 1.5 N: ΔX* by the held secant from the resampled N = 64 state."""
+    """The point again at 1.5 N: ΔX* by the held secant from the resampled N = 64 state, its held
+    solves and its ΔU criterion at ``steady.PAIR_TOL``, and its last sample (ΔX, ΔU) moved to
+    ΔU = 0 along the N = 64 pair rate: ΔX − ΔU/rate. At ``RESIDUAL_TOL`` the first 1.5 N solve on
+    the far branch (ΔU changes by ~3e-8 per R there) already met the secant's criterion, so it
+    took no step and reported a difference of 0 to 1e-13; the criterion alone still leaves
+    ~2e-3 R at W = 20, which the last step along the rate takes up."""
     t0 = time.perf_counter()
-    st, _, _ = steady.stationary_point(_held_problem(p, 3 * N // 2))
-    return {"W": p["W"], "N64": p["delta_x"], "N96": st.delta_x,
-            "difference": st.delta_x - p["delta_x"], "converged": st.converged,
+    st, _, samples = steady.stationary_point(_held_problem(p, 3 * N // 2), tol=steady.PAIR_TOL)
+    x, u = samples[-1]
+    n96 = x - u / p["pair_rate"]
+    return {"W": p["W"], "N64": p["delta_x"], "N96": n96, "difference": n96 - p["delta_x"],
+            "last_du": u, "secant_solves": len(samples), "converged": st.converged,
             "wall_s": time.perf_counter() - t0}
 
 
@@ -422,14 +430,23 @@ RATE_CHECK_T_MAX = 1000.0
 had not settled to ~4e-10 R/τc in 600 τc (one at W = 18 had, in 230)."""
 
 
+RATE_CHECK_SCHEME = {"scheme": "bdf2", "tol": 1e-6}
+"""The time scheme of the rate check's held relaxations: BDF2 at a step tolerance of 1e-6, not
+the scan's step doubling at 1e-4. At W = 3, ΔX* = 5.840 (2026-12-25) step doubling's samples
+took 196 to 1000 τc to settle to 1 % of |rate|·δ/2 (one never did) and gave 1.066 of the rate
+in 78 s, against 1.020 on the same day's first machine: the error of its adaptive steps changes
+from sample to sample by more than the settling bar, so the quotient's bar was not its error.
+BDF2 at 1e-6 settled in 10 to 23 τc and gave 0.995 in 10 s."""
 RATE_CHECK_BEND = 0.01
 """Largest bias of the plain quotient over ±δ, relative to the rate, that the check takes it
 with: beyond (the held Newton solves' plain quotient against the pair rate says), it takes the
 extrapolated one, whose bar is 3× larger for the same settling errors."""
-OTHER_STATE_DU = 1e-2
+OTHER_STATE_DU = 0.5
 """|ΔU| of the check's held Newton solve at ΔX*, over |rate|·δ, beyond which its held states are
-not the point's own (~0 on its branch; 1 to 7 on the second stable branch at W ≤ 3.5, where the
-relaxations from a cold start settle elsewhere): such a check says nothing of the rate."""
+not the point's own: 0.95 to 7.3 on the second stable branch at W ≤ 3.5, where the relaxations
+from a cold start settle elsewhere (such a check says nothing of the rate). On the point's own
+branch it is ~0, or the point's own miss over δ: 0.044 at the far W = 20 estimate ΔX* = 45.298,
+which is 0.045 R off the zero that the other estimate (45.343) and N = 96 find."""
 
 
 def _quotients(samples) -> tuple[float, float]:
@@ -467,9 +484,9 @@ def rate_verdict(c: dict) -> dict:
             "newton_dU": new[4][1] / abs(rate * d)}
 
 
-def _rate_check(p: dict) -> dict:
-    """The held-relaxation check of one point's pair rate: held relaxations of the scan's own
-    scene (``phase_diagram``'s ``ca10``: the defaults, the ``implicit`` scheme at tol 1e-4) at
+def _rate_check(p: dict, contours: list | None = None) -> dict:
+    """The held-relaxation check of one point's pair rate: held relaxations of the scan's
+    scene (``phase_diagram``'s ``ca10``) with BDF2 at tol 1e-6 (``RATE_CHECK_SCHEME``) at
     ΔX* − δ, − δ/2, + δ/2 and + δ (``RATE_CHECK_DX``; the first from a cold start, each next from
     the last), each settled to ``RATE_CHECK_NOISE``·|rate|·δ/2 with no relative tolerance (the
     scan's 1 % of ΔU is what left its slopes unresolved near a zero), and their extrapolated
@@ -485,8 +502,10 @@ def _rate_check(p: dict) -> dict:
     rate, x = p["pair_rate"], p["delta_x"]
     d = RATE_CHECK_DX[0] if abs(rate) >= RATE_CHECK_FAR else RATE_CHECK_DX[1]
     tol = RATE_CHECK_NOISE * abs(rate) * 0.5 * d
-    scene = Scene(kind=KIND, W=p["W"], Ca=CA, N=N)
-    out: dict = {"W": p["W"], "delta_x": x, "pair_rate": rate, "dx": d, "tol": tol}
+    shapes = {} if contours is None else {"shape": "contour", "contours": contours}
+    scene = Scene(kind=KIND, W=p["W"], Ca=CA, N=N, **RATE_CHECK_SCHEME, **shapes)
+    out: dict = {"W": p["W"], "delta_x": x, "pair_rate": rate, "dx": d, "tol": tol,
+                 **RATE_CHECK_SCHEME}
     offsets = (-d, -0.5 * d, 0.5 * d, d)
     try:
         runs: list = []
@@ -508,13 +527,56 @@ def _rate_check(p: dict) -> dict:
 
 def rate_check(points: list[dict], workers: int, comparison: list[dict]) -> dict:
     """``_rate_check`` of every point, on ``workers`` processes (the far branch's first: its
-    relaxations are the longest), with the counts (``_rate_counts``)."""
+    relaxations are the longest), with the counts (``_rate_counts``). Where the cold start's
+    relaxations settle on another held state (``newton_dU`` beyond ``OTHER_STATE_DU``), or
+    where it cannot be placed (a close pair's ellipses overlap), the check is run again from the
+    point's own shapes (``_warm_checks``): ``start`` says which, and a warm check keeps the cold
+    one's verdict under ``cold``."""
     order = sorted(points, key=lambda p: abs(p["pair_rate"]))
     t0 = time.perf_counter()
     with mp.get_context("fork").Pool(workers) as pool:
         checks = pool.map(_rate_check, order, chunksize=1)
+    checks = [{**c, "start": "cold"} for c in checks]
+    other = [i for i, c in enumerate(checks)
+             if "failed" in c or abs(c["newton_dU"]) > OTHER_STATE_DU]
+    if other:
+        for i, c in zip(other, _warm_checks([order[i] for i in other], workers), strict=True):
+            if c is not None:
+                cold = checks[i]
+                checks[i] = {**c, "start": "warm", "cold": {
+                    k: cold[k] for k in ("rate_ratio", "newton_dU", "resolved", "settled",
+                                         "failed") if k in cold}}
     return {"wall_s": time.perf_counter() - t0, "points": checks,
             **_rate_counts(checks, comparison)}
+
+
+WARM_MATCH_DX = 1e-3
+"""Largest ΔX* difference (R) between a ``steady.json`` point and the recomputed diagram's point
+whose shapes its warm check starts from (the same code gives the same points on one machine;
+on another they moved by up to 1e-3 R on the far branch, 2026-12-25)."""
+
+
+def _warm_checks(points: list[dict], workers: int) -> list[dict | None]:
+    """``_rate_check`` of ``points`` from their own shapes: the diagram's four parts are run
+    again for their states (the ``steady.json`` points keep none), and each point's contours,
+    in their own frames, start its held relaxations. None where no recomputed point is within
+    ``WARM_MATCH_DX``."""
+    with mp.get_context("fork").Pool(workers) as pool:
+        ends = pool.map(_end, SCHEDULE)
+    states = [q for e in ends for q in e["points"]]
+    args = []
+    for p in points:
+        q = min((q for q in states if q["W"] == p["W"]),
+                key=lambda q: abs(q["delta_x"] - p["delta_x"]), default=None)
+        if q is None or abs(q["delta_x"] - p["delta_x"]) > WARM_MATCH_DX:
+            args.append(None)
+            continue
+        curves = [np.asarray(c) for c in q["state"]["curves"]]
+        args.append((p, [c - Curve(c).centroid for c in curves]))
+    todo = [a for a in args if a is not None]
+    with mp.get_context("fork").Pool(workers) as pool:
+        done = iter(pool.starmap(_rate_check, todo, chunksize=1))
+    return [None if a is None else next(done) for a in args]
 
 
 def _rate_counts(checks: list[dict], comparison: list[dict]) -> dict:
@@ -539,6 +601,7 @@ def _rate_counts(checks: list[dict], comparison: list[dict]) -> dict:
     return {"matched_within_5pct_resolved": agree,
             "matched": sum(x["newton"] is not None for x in comparison),
             "checked": len(done), "failed": len(checks) - len(done),
+            "warm": sum(c.get("start") == "warm" for c in done),
             "other_state": len(done) - len(same),
             "resolved": sum(c["resolved"] for c in same),
             "resolved_within_5pct": sum(c["resolved"] and c["within_5pct"] for c in same),
