@@ -9,6 +9,9 @@ interrupted part; a part's wall time is only a measurement when all its tasks we
 that run, which the JSON says under ``computed`` / ``reused``):
 
 - ``ca10``: vesicles (ν = 0.65), Ca = 10, 24 widths from 2 to 20 (denser near the fold);
+- ``ca10_bdf2``: the same with ``--scheme bdf2 --tol 1e-5`` (issue 13's step: at that tol it
+  holds ΔU more accurately than step doubling at 1e-4, docs/stepper.md), side by side with
+  ``ca10`` in one run (``ca10_schemes``: both wall times, their ratio, the zeros compared);
 - ``ca100``: the same at Ca = 100, N = 96 (at N = 64 the strong flow's area errors reach 1e-2;
   fewer widths: each costs ~5× more);
 - ``drops``: drops at Ca = 0.3, widths 3 to 20 (a drop of radius 1 does not fit W < 3);
@@ -38,6 +41,7 @@ ROOT = Path(__file__).resolve().parents[1]
 CA10_W = "2,2.5,3,3.5,4,5,6,7,8,9,10,11,11.5,12,12.5,13,13.5,14,15,16,17,18,19,20"
 PARTS = {
     "ca10": dict(kind="vesicle", Ca="10", W=CA10_W),
+    "ca10_bdf2": dict(kind="vesicle", Ca="10", W=CA10_W, scheme="bdf2", tol="1e-5"),
     "ca100": dict(kind="vesicle", Ca="100", W="2,3,4,6,8,10,11,12,13,14,16,18,20", N=96),
     "drops": dict(kind="drop", Ca="0.3", W="3,4,5,6,8,10,11,12,13,14,16,18,20"),
     "ca_path": dict(kind="vesicle", Ca="5,10,25,50,100", W="13"),
@@ -45,6 +49,7 @@ PARTS = {
 }
 QUICK = {
     "ca10": dict(kind="vesicle", Ca="10", W="12,13"),
+    "ca10_bdf2": dict(kind="vesicle", Ca="10", W="12,13", scheme="bdf2", tol="1e-5"),
     "ca100": dict(kind="vesicle", Ca="100", W="13"),
     "drops": dict(kind="drop", Ca="0.3", W="13"),
     "ca_path": dict(kind="vesicle", Ca="10,25", W="13"),
@@ -76,14 +81,15 @@ def paper_rows() -> list[dict]:
 
 
 def run_part(name: str, spec: dict, work: Path, workers: int) -> dict:
-    """``pairflow sweep --kind K --Ca C --W WS [--N N] [--no-folds] --out WORK/name`` (the same
-    parsing and code path as the command line)."""
+    """``pairflow sweep --kind K --Ca C --W WS [--N N] [--scheme S] [--tol T] [--no-folds] --out
+    WORK/name`` (the same parsing and code path as the command line)."""
     from pairflow.app.cli import build_parser
 
     argv = ["sweep", "--kind", spec["kind"], "--Ca", spec["Ca"], "--W", spec["W"],
             "--out", str(work / name), "--workers", str(workers)]
-    if "N" in spec:
-        argv += ["--N", str(spec["N"])]
+    for option in ("N", "scheme", "tol"):
+        if option in spec:
+            argv += [f"--{option}", str(spec[option])]
     if name in ("ca_path", "convergence"):
         argv += ["--no-folds"]
     print("pairflow " + " ".join(argv), flush=True)
@@ -98,6 +104,26 @@ def run_part(name: str, spec: dict, work: Path, workers: int) -> dict:
             "reused": n - summary["computed"] - len(summary["failures"]),
             "failures": [f"{s['task']} W={s['scene']['W']} Ca={s['scene']['Ca']}: {e}"
                          for s, e in summary["failures"]]}
+
+
+def compare_schemes(sd: dict, bdf2: dict) -> dict:
+    """The Ca = 10 diagram by step doubling (``ca10``) against BDF2 (``ca10_bdf2``): wall times,
+    their ratio, and each step-doubling zero against the BDF2 zero of the same width and
+    stability nearest to it, the difference over the larger of their two bars."""
+    a = [p for d in sd["diagrams"] for p in d["points"]]
+    b = [p for d in bdf2["diagrams"] for p in d["points"]]
+    zeros = []
+    for p in a:
+        q = nearest(b, p["W"], p["delta_x"], p["stable"])
+        if q is not None:
+            zeros.append({"W": p["W"], "stable": p["stable"], "implicit": p["delta_x"],
+                          "bdf2": q["delta_x"], "difference": q["delta_x"] - p["delta_x"],
+                          "bars": abs(q["delta_x"] - p["delta_x"]) / max(p["error"], q["error"])})
+    return {"implicit_tol_1e-4_wall_s": sd["wall_s"], "bdf2_tol_1e-5_wall_s": bdf2["wall_s"],
+            "speedup": sd["wall_s"] / bdf2["wall_s"],
+            "measured_side_by_side": sd["reused"] == 0 and bdf2["reused"] == 0,
+            "zeros_implicit": len(a), "zeros_bdf2": len(b), "matched": len(zeros),
+            "within_bars": sum(z["bars"] <= 1.0 for z in zeros), "zeros": zeros}
 
 
 def nearest(points, W, near, stable=True):
@@ -164,6 +190,8 @@ def main(argv=None):
                 out["comparison"].append({"what": fold.what, "source": fold.source,
                                           "paper": paper_value(fold), "ours": f["W"],
                                           "error": f["W_error"], "delta_x": f["delta_x"]})
+    if "ca10" in out["parts"] and "ca10_bdf2" in out["parts"]:
+        out["ca10_schemes"] = compare_schemes(out["parts"]["ca10"], out["parts"]["ca10_bdf2"])
     if "convergence" in out["parts"] and "ca10" in out["parts"]:
         hi = [p for d in out["parts"]["convergence"]["diagrams"] for p in d["points"]]
         lo = [p for d in out["parts"]["ca10"]["diagrams"] for p in d["points"]]

@@ -54,7 +54,7 @@ __all__ = ["CSV_COLUMNS", "TASK_VERSION", "task_key", "TaskStore", "parse_values
            "run_task", "fold_specs", "diagram_name", "table_rows", "write_table", "sweep",
            "make_client", "run_sweep"]
 
-CSV_COLUMNS = ("row", "kind", "Ca", "W", "nu", "N", "tol", "delta_x", "delta_u", "error",
+CSV_COLUMNS = ("row", "kind", "Ca", "W", "nu", "N", "scheme", "tol", "delta_x", "delta_u", "error",
                "stable", "slope", "branch", "t", "settled", "stopped", "task", "wall_s", "scene")
 """The tidy table's columns: ``row`` is sample | zero | fold | free; ``scene`` is the scene JSON
 (its ``dx0`` the row's ΔX) that reproduces the row."""
@@ -166,18 +166,20 @@ def newton_specs(base: dict, kinds, Cas, Ws, dx_max: float | None = None) -> lis
 
 def grid_specs(kind: str = "vesicle", Ca: str = "10", W: str = "2:20:1", *,
                analysis: str = "held", N: int = 64, tol: float = 1e-4, nu: float = 0.65,
-               dx_max: float | None = None, dx0: str = "4,10", t_end: float = 200.0
-               ) -> list[dict]:
+               dx_max: float | None = None, dx0: str = "4,10", t_end: float = 200.0,
+               scheme: str = "implicit") -> list[dict]:
     """The tasks of a grid given as ``pairflow sweep`` takes it: ``kind`` comma-separated,
     ``Ca``, ``W`` and ``dx0`` as :func:`parse_values` reads them; ``analysis`` held (scans,
-    ``dx_max``) or free (runs from each ``dx0`` to ``t_end``). ValueError / SceneError if
-    invalid (the message names the option and the value)."""
+    ``dx_max``) or free (runs from each ``dx0`` to ``t_end``); ``scheme``, ``tol``, ``N`` and
+    ``nu`` go into every task's scene (the time scheme of held and free runs: step doubling,
+    ``implicit``, or ``bdf2``). ValueError / SceneError if invalid (the message names the
+    option and the value)."""
     kinds = [k.strip() for k in str(kind).split(",") if k.strip()]
     if not kinds:
         raise ValueError(f"--kind {kind!r} gives no particle kind")
     Cas = parse_values(Ca, "Ca")
     Ws = parse_values(W, "W")
-    base = {"kind": kinds[0], "N": N, "tol": tol, "nu": nu}
+    base = {"kind": kinds[0], "N": N, "tol": tol, "nu": nu, "scheme": scheme}
     if analysis == "held":
         return held_specs(base, kinds, Cas, Ws, dx_max)
     if analysis == "free":
@@ -187,7 +189,8 @@ def grid_specs(kind: str = "vesicle", Ca: str = "10", W: str = "2:20:1", *,
     raise ValueError(f"--analysis {analysis!r}: expected held, newton or free")
 
 
-GRID_OPTIONS = ("kind", "Ca", "W", "analysis", "N", "tol", "nu", "dx_max", "dx0", "t_end")
+GRID_OPTIONS = ("kind", "Ca", "W", "analysis", "N", "tol", "nu", "dx_max", "dx0", "t_end",
+                "scheme")
 """The parameters of :func:`grid_specs`, the attributes :func:`specs_from_args` reads."""
 
 
@@ -339,7 +342,8 @@ def _scene_json(scene: dict, dx: float | None) -> str:
 def _row(kind, scene, **values) -> dict:
     W = scene["W"]
     row = {c: "" for c in CSV_COLUMNS}
-    row.update(kind=kind, Ca=scene["Ca"], W=W, nu=scene["nu"], N=scene["N"], tol=scene["tol"])
+    row.update(kind=kind, Ca=scene["Ca"], W=W, nu=scene["nu"], N=scene["N"],
+               scheme=scene["scheme"], tol=scene["tol"])
     row.update({k: ("" if v is None else v) for k, v in values.items()})
     row["scene"] = _scene_json(scene, values.get("delta_x"))
     return row

@@ -270,6 +270,25 @@ def test_the_grid_from_options_or_from_python():
         "vesicle,drop", "10", "6,8", analysis="free", dx0="5", t_end=0.3, N=32, tol=1e-3)
 
 
+def test_the_time_scheme_reaches_every_tasks_scene(capsys):
+    """``--scheme bdf2`` puts BDF2 in every task's scene, so a held sweep relaxes its pairs with
+    it, and its tasks are stored apart from the step-doubling ones (another task key); the
+    default is the Scene's step doubling, and an unknown scheme is refused by name."""
+    from pairflow.app.cli import build_parser, main
+    from pairflow.solver.taskstore import task_key
+
+    args = ["sweep", "--W", "6,8", "--out", "x"]
+    default = sweep.specs_from_args(build_parser().parse_args(args))
+    bdf2 = sweep.specs_from_args(build_parser().parse_args([*args, "--scheme", "bdf2"]))
+    assert [s["scene"]["scheme"] for s in default] == ["implicit"] * 2 == [
+        s["scene"]["scheme"] for s in sweep.grid_specs(W="6,8")]
+    assert [s["scene"]["scheme"] for s in bdf2] == ["bdf2"] * 2
+    assert not {task_key(s) for s in default} & {task_key(s) for s in bdf2}
+    with pytest.raises(SystemExit) as exc:
+        main([*args, "--scheme", "rk4"])
+    assert exc.value.code == 2 and "'rk4'" in capsys.readouterr().err
+
+
 def test_command_line_sweep_serial(capsys, tmp_path):
     from pairflow.app.cli import main
 
@@ -283,7 +302,8 @@ def test_command_line_sweep_serial(capsys, tmp_path):
     assert main([*argv, "--quiet"]) == 0
     out, err = capsys.readouterr()
     assert "0 tasks computed, 1 reused" in out and err == ""
-    assert len(read(tmp_path / "sweep.csv")) == 1
+    rows = read(tmp_path / "sweep.csv")
+    assert len(rows) == 1 and rows[0]["scheme"] == "implicit" and rows[0]["tol"] == "0.001"
 
 
 def test_newton_sweep_solves_the_diagram_directly(capsys, tmp_path):
