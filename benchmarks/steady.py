@@ -433,10 +433,10 @@ had not settled to ~4e-10 R/τc in 600 τc (one at W = 18 had, in 230)."""
 RATE_CHECK_SCHEME = {"scheme": "bdf2", "tol": 1e-6}
 """The time scheme of the rate check's held relaxations: BDF2 at a step tolerance of 1e-6, not
 the scan's step doubling at 1e-4. At W = 3, ΔX* = 5.840 (2026-12-25) step doubling's samples
-took 196 to 1000 τc to settle to 1 % of |rate|·δ/2 (one never did) and gave 1.066 of the rate
-in 78 s, against 1.020 on the same day's first machine: the error of its adaptive steps changes
-from sample to sample by more than the settling bar, so the quotient's bar was not its error.
-BDF2 at 1e-6 settled in 10 to 23 τc and gave 0.995 in 10 s."""
+took 196 to 1000 τc to settle to 1 % of |rate|·δ/2 (one never did) and a slope of 0.938 of the
+rate in 78 s, against 0.980 on the same day's first machine: the error of its adaptive steps
+changes from sample to sample by more than the settling bar, so the quotient's bar was not its
+error. BDF2 at 1e-6 settled in 10 to 23 τc and gave 1.005 in 10 s."""
 RATE_CHECK_BEND = 0.01
 """Largest bias of the plain quotient over ±δ, relative to the rate, that the check takes it
 with: beyond (the held Newton solves' plain quotient against the pair rate says), it takes the
