@@ -52,6 +52,8 @@ def add_sweep_subparser(sub, kinds: tuple[str, ...]) -> argparse.ArgumentParser:
     a = p.add_argument_group("accuracy (held analysis: see solver.branches)")
     a.add_argument("--N", type=int, default=64, help="nodes per particle (default 64)")
     a.add_argument("--tol", type=float, default=1e-4, help="step tolerance (default 1e-4)")
+    # solver.fields.SCHEMES without the paper's explicit baseline (held runs at its Δt would
+    # take hours), spelled out so that parsing imports no solver module
     a.add_argument("--scheme", choices=("implicit", "bdf2"), default="implicit",
                    help="time scheme of the held and free runs: step doubling (implicit, the "
                         "default) or BDF2 (take --tol 1e-5 with it: README, 'The diagrams')")

@@ -119,7 +119,9 @@ def compare_schemes(sd: dict, bdf2: dict) -> dict:
             zeros.append({"W": p["W"], "stable": p["stable"], "implicit": p["delta_x"],
                           "bdf2": q["delta_x"], "difference": q["delta_x"] - p["delta_x"],
                           "bars": abs(q["delta_x"] - p["delta_x"]) / max(p["error"], q["error"])})
-    return {"implicit_tol_1e-4_wall_s": sd["wall_s"], "bdf2_tol_1e-5_wall_s": bdf2["wall_s"],
+    return {"schemes": [{k: part["spec"].get(k, v) for k, v in
+                         (("scheme", "implicit"), ("tol", "1e-4"))} | {"wall_s": part["wall_s"]}
+                        for part in (sd, bdf2)],
             "speedup": sd["wall_s"] / bdf2["wall_s"],
             "measured_side_by_side": sd["reused"] == 0 and bdf2["reused"] == 0,
             "zeros_implicit": len(a), "zeros_bdf2": len(b), "matched": len(zeros),

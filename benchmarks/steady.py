@@ -15,10 +15,10 @@ Parts, all timed:
   ``checks_wall_s``;
 - ``spectra``: the resolved shape eigenvalues at every point (``steady.shape_modes``),
   ``spectra_wall_s``;
-- ``--rate-check`` (its own run, on an existing ``steady.json``, ~5 min): every pair rate
-  against the slope of held relaxations at ΔX* ± δ and ± δ/2 (BDF2, tol 1e-6) settled to 1 %
-  of it (``_rate_check``), where the scan's slopes are not resolved to 5 %, from the point's
-  own shapes where a cold start settles on another held state; ``rate_check``.
+- ``--rate-check`` (its own run, on an existing ``steady.json``, ~5 min; a full run of this
+  benchmark drops it): every pair rate against the slope of held relaxations at ΔX* ± δ and
+  ± δ/2 (BDF2, tol 1e-6) settled to 1 % of it (``_rate_check``), from the point's own shapes
+  where a cold start cannot be placed or settles on another held state; ``rate_check``.
 
 Writes ``benchmarks/results/steady.json``.
 """
@@ -487,15 +487,16 @@ def rate_verdict(c: dict) -> dict:
 def _rate_check(p: dict, contours: list | None = None) -> dict:
     """The held-relaxation check of one point's pair rate: held relaxations of the scan's
     scene (``phase_diagram``'s ``ca10``) with BDF2 at tol 1e-6 (``RATE_CHECK_SCHEME``) at
-    ΔX* − δ, − δ/2, + δ/2 and + δ (``RATE_CHECK_DX``; the first from a cold start, each next from
-    the last), each settled to ``RATE_CHECK_NOISE``·|rate|·δ/2 with no relative tolerance (the
-    scan's 1 % of ΔU is what left its slopes unresolved near a zero), and their extrapolated
+    ΔX* − δ, − δ/2, + δ/2 and + δ (``RATE_CHECK_DX``; the first from a cold start, or from
+    ``contours``, the point's own shapes in their frames, each next from the last), each
+    settled to ``RATE_CHECK_NOISE``·|rate|·δ/2 with no relative tolerance (the scan's 1 % of ΔU
+    is what left its slopes unresolved near a zero), and their extrapolated
     difference quotient (``_quotients``) against the pair rate. Beside it the held Newton solves
     at the same four ΔX, from the first relaxation's shapes; relative to the rate,
     ``methods_difference`` is the relaxation's quotient against Newton's, ``bend`` Newton's
     against the rate, and ``newton_dU`` Newton's ΔU at ΔX* (0 if the held solves are on the
     point's own branch). A close pair that a cold start cannot place (the scene's ellipses
-    overlap below ΔX ≈ 3.75) is reported as failed."""
+    overlap below ΔX ≈ 3.75) is reported as failed (``rate_check`` then starts it warm)."""
     from pairflow.solver.analysis import hold_pair
     from pairflow.solver.scene import Scene
     t0 = time.perf_counter()
