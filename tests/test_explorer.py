@@ -295,6 +295,17 @@ def test_decimation_keeps_a_thousand_points_a_decade():
     assert len(series.drain()["t"]) == 0  # drained: the next frame starts empty
 
 
+def test_a_run_holding_still_sends_its_newest_point_once():
+    series = SeriesBuffer()
+    for t in (1.0, 2.0, 2.001, 2.002):  # the last two within DECIMATE_LOG10 of 2.0
+        series.record((t, 1.0, 0.0, 0.0, 0.0, 0.0, 0.01, 0.0, 0.0))
+    assert list(series.drain()["t"]) == [1.0, 2.0]  # running: decimated
+    assert list(series.drain(last=True)["t"]) == [2.002]  # paused: where the shapes are
+    assert len(series.drain(last=True)["t"]) == 0  # once
+    series.record((2.003, 1.0, 0.0, 0.0, 0.0, 0.0, 0.01, 0.0, 0.0))
+    assert len(series.drain()["t"]) == 0  # decimated against the point sent at the pause
+
+
 def test_mailbox_delivers_only_the_latest_and_asks_for_one_take_at_a_time():
     box: Mailbox[int] = Mailbox()
     assert box.take() is None and not box.full
@@ -491,7 +502,9 @@ def test_explorer_runs_pauses_resets_and_refuses_invalid_input(explorer_url, pag
     failed = []
     page.on("requestfailed", lambda r: failed.append(r.url))
     before = set(live_workers())
-    page.goto(explorer_url)
+    # the default scene, running on past its t_end = 120 τc: a run reaches that in 6 s on an
+    # idle machine, and on CI it had paused itself before the second wait below (stop 36)
+    page.goto(f"{explorer_url}?t_end=1e6")
     s0 = wait_state(page, "s.series > 3 && s.lines > 0 && s.particles === 2")  # autorun
     s1 = wait_state(page, f"s.series > {s0['series']}")
     assert s1["lines"] > 0
@@ -710,7 +723,7 @@ def test_fast_forward_runs_to_the_pause_time_at_full_speed_then_draws_the_field(
     """Fast-forward paces its steps at infinite speed whatever the playback speed, computes no
     streamlines on the way, stops at 'Pause at t' and then draws the fine field there. Its twin:
     a plain Run paces at the chosen 0.5 τc/s."""
-    from pairflow.app.explorer import frames
+    from pairflow.app.explorer import frames, run
     from pairflow.app.explorer.run import RunState
 
     fields, speeds = [], []
@@ -719,6 +732,9 @@ def test_fast_forward_runs_to_the_pause_time_at_full_speed_then_draws_the_field(
         fields.append((run.sim.state.t, mode)) or real(run, mode, running)))
     monkeypatch.setattr(RunState, "pace_wait",
                         lambda self, speed: speeds.append(speed) or pace(self, speed))
+    # a point every 0.1 decade: the last step is not one of them, the series must still end
+    # where the run arrived
+    monkeypatch.setattr(run, "DECIMATE_LOG10", 0.1)
     page = small_page()
     page.model.speed = "0.5 τc/s"
     page.model.t_end = 0.6
@@ -734,6 +750,7 @@ def test_fast_forward_runs_to_the_pause_time_at_full_speed_then_draws_the_field(
     assert sim.state.t == pytest.approx(0.6, abs=1e-12) and not page.worker.running
     assert speeds and set(speeds) == {math.inf}
     assert "reached t_end = 0.6" in page.status.object
+    assert page.plots.series.data["t"][-1] == pytest.approx(0.6 * page.plots.scales.T)
     on_the_way = [m for t, m in fields if t < 0.6 - 1e-9]
     assert len(on_the_way) > 2 and all(m is None for m in on_the_way)
     assert page.worker.last_field is not None  # the field of where it arrived

@@ -93,7 +93,8 @@ def build_frame(run: RunState, seq: int, field_mode: str | None,
                 defer_fine: bool = False) -> Frame:
     """The frame numbered ``seq``: it takes the points and the reset flag the run had pending
     (``defer_fine``: see the module's docstring; the run's ``field_dirty`` then stays set)."""
-    points = run.series.drain()
+    running = run.status == RunStatus.RUNNING
+    points = run.series.drain(last=not running)
     reset, run.reset_pending = run.reset_pending, False
     run.dirty = False
     sim = run.sim
@@ -103,7 +104,6 @@ def build_frame(run: RunState, seq: int, field_mode: str | None,
     st = sim.state
     nodes = np.concatenate([c.nodes for c in st.curves])
     run.window = fit_window(nodes, run.scene.W, run.window)
-    running = run.status == RunStatus.RUNNING
     if defer_fine and not running and run.field_dirty and len(points["t"]):
         field = None
     else:

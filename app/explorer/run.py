@@ -31,12 +31,16 @@ SERIES = ("t", "delta_x", "delta_u", "area_err", "perimeter_err", "nu_err", "dt"
 
 
 class SeriesBuffer:
-    """The History rows decimated in log t (:data:`DECIMATE_LOG10`) since the last frame."""
+    """The History rows decimated in log t (:data:`DECIMATE_LOG10`) since the last frame, and
+    the newest row when the run holds still (``drain(last=True)``): a paused run's series ends
+    where its shapes are (the default run's t_end = 120 τc came 6.5e-4 decades after the last
+    point kept, and its series ended at 119.82)."""
 
     def __init__(self) -> None:
         self._columns = [(n, History.COLUMNS.index(n)) for n in SERIES]
         self.pending: dict[str, list[float]] = {n: [] for n in SERIES}
         self._last_t: float | None = None
+        self._skipped: tuple | None = None  # the newest row not kept
 
     def record(self, row: tuple) -> None:
         """Keep ``row`` (a History row) if log10 t has advanced enough since the last kept one."""
@@ -45,13 +49,20 @@ class SeriesBuffer:
             return
         if self._last_t is not None and (
                 math.log10(t) - math.log10(self._last_t) < DECIMATE_LOG10):
+            self._skipped = row
             return
-        self._last_t = t
+        self._keep(row)
+
+    def _keep(self, row: tuple) -> None:
+        self._last_t, self._skipped = row[0], None
         for name, i in self._columns:
             self.pending[name].append(row[i])
 
-    def drain(self) -> dict[str, np.ndarray]:
-        """The points kept since the last drain, as arrays; the buffer starts empty again."""
+    def drain(self, last: bool = False) -> dict[str, np.ndarray]:
+        """The points kept since the last drain, as arrays (``last``: the newest row recorded
+        too, once: a run that holds still adds one point per pause); the buffer starts empty."""
+        if last and self._skipped is not None:
+            self._keep(self._skipped)
         points = {k: np.asarray(v, dtype=float) for k, v in self.pending.items()}
         self.pending = {n: [] for n in SERIES}
         return points
