@@ -139,9 +139,8 @@ class GreensFunction:
             return out
         for ti, si, n in blocks:
             sub = np.empty((2 * len(ti), 2 * len(si)))
-            self._block(np.ascontiguousarray(targets[ti]), np.ascontiguousarray(sources[si]),
-                        n, regular_only, sub)
-            out[np.ix_(_rows(ti), _rows(si))] = sub
+            self._block(targets[ti], sources[si], n, regular_only, sub)
+            kernels.scatter_block(sub, ti, si, out)
         return out
 
     def modes_for(self, targets, sources) -> int:
@@ -200,11 +199,6 @@ class GreensFunction:
             blocks.append((near, np.nonzero(s_far)[0], n2))
         blocks.append((near, np.nonzero(~s_far)[0], 0))
         return blocks
-
-
-def _rows(idx: np.ndarray) -> np.ndarray:
-    """The interleaved matrix rows (or columns) ``2i, 2i + 1`` of points ``idx``."""
-    return np.stack([2 * idx, 2 * idx + 1], axis=1).ravel()
 
 
 def _grid_nodes(pts, ck) -> float:

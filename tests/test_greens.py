@@ -368,3 +368,24 @@ def test_each_kernel_compiles_one_signature_whatever_the_arrays_it_is_given():
         kernels.min_distance(pts, pts, np.empty(len(pts)), out=np.empty(len(pts)))
     kernels.min_distance._jit(frozen, frozen, np.empty(len(frozen)))
     assert len(kernels.min_distance._jit.signatures) == 2
+
+
+@pytest.mark.parametrize("transposed", [False, True], ids=["scatter", "transposed twin"])
+def test_a_block_is_scattered_where_numpy_fancy_indexing_puts_it(transposed):
+    """``scatter_block`` against its NumPy reference ``out[np.ix_(rows, cols)] = sub`` with
+    interleaved rows; the twin swaps the two components of each source, which must show."""
+    rng = np.random.default_rng(3)
+    ti, si = np.array([4, 0, 2]), np.array([1, 5, 3, 0])
+    sub = rng.standard_normal((2 * len(ti), 2 * len(si)))
+    out = np.zeros((12, 12))
+    kernels.scatter_block(sub, ti, si, out)
+
+    def rows(idx):
+        return np.stack([2 * idx, 2 * idx + 1], axis=1).ravel()
+
+    cols = rows(si)
+    if transposed:
+        cols = cols.reshape(-1, 2)[:, ::-1].ravel()
+    ref = np.zeros_like(out)
+    ref[np.ix_(rows(ti), cols)] = sub
+    assert np.array_equal(out, ref) != transposed

@@ -317,6 +317,23 @@ def free_matrix(tx, sx, out):
             out[2 * i + 1, 2 * j + 1] = g22
 
 
+@njit(**_JIT)
+def scatter_block(sub, ti, si, out):
+    """``out[2ti_k + a, 2si_l + b] = sub[2k + a, 2l + b]``: a block of points ``ti`` against
+    points ``si`` into the matrix of all points (rows and columns interleaved). NumPy's
+    ``out[np.ix_(rows, cols)] = sub`` took 0.29 ms of a 1.9 ms split W = 2 block here, this
+    0.03 ms."""
+    for k in range(ti.shape[0]):
+        r = 2 * ti[k]
+        for c in range(2):
+            row = out[r + c]
+            src = sub[2 * k + c]
+            for m in range(si.shape[0]):
+                q = 2 * si[m]
+                row[q] = src[2 * m]
+                row[q + 1] = src[2 * m + 1]
+
+
 @njit(inline="always", **_JIT)
 def _store(out, i, j, r11, r12, r21, r22):
     """The 2×2 tensor of pair (i, j) into a matrix with interleaved rows and columns."""
@@ -876,7 +893,7 @@ def channel_matrix_fast(tx, sx, W, xa, xb, values, x0, y0, hx, hy, p, regular_on
 
 _PUBLIC = ("free_pairs", "channel_pairs", "free_sum", "channel_sum", "free_matrix",
            "channel_matrix", "channel_matrix_fast", "free_self_matrix", "min_distance",
-           "smooth_sum_grid")
+           "smooth_sum_grid", "scatter_block")
 
 
 def _one_signature(kernel):

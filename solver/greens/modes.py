@@ -291,6 +291,13 @@ def separation(tx, sx):
     return 0.0
 
 
+@njit(inline="always", **_JIT)
+def _cexp(re, im):
+    """``e^{re + i im}``."""
+    e = math.exp(re)
+    return complex(e * math.cos(im), e * math.sin(im))
+
+
 @njit(**_JIT)
 def modes_matrix(tx, sx, W, n, k, parity, v0, v1, t, dD, regular_only, out):
     """``out[2i+a, 2j+b] = G_ab(tx_i, sx_j)`` (``R_ab`` if ``regular_only``) from the first ``n``
@@ -309,24 +316,27 @@ def modes_matrix(tx, sx, W, n, k, parity, v0, v1, t, dD, regular_only, out):
         mid = 0.5 * (tx[:, 0].max() + sx[:, 0].min())
     U = np.empty((2 * M, 2 * n))
     V = np.empty((2 * n, 2 * N))
-    # per mode: 1/k, π/Δ′, e^{−k} (then e^{−k b} = e^{−k}/e^{−k a}: a + b = 1)
+    # per mode: 1/k, π/Δ′
     ik = np.empty(n, np.complex128)
     pdD = np.empty(n, np.complex128)
-    ek = np.empty(n, np.complex128)
     for m in range(n):
         ik[m] = 1.0 / k[m]
         pdD[m] = math.pi / dD[m]
-        ek[m] = cmath.exp(-k[m])
+    # the exponentials in real parts, sharing their sines and cosines (cmath.exp and a complex
+    # division took 10 % more of a W = 2 split block)
     for i in range(M):
         x1 = sg * (tx[i, 0] - mid) * inv  # ≥ 0
         x2 = tx[i, 1] * inv
         for m in range(n):
             kk = k[m]
-            e1 = 1j * cmath.exp(1j * kk * x1)
-            e2 = cmath.exp(kk * x2)
-            e2i = 1.0 / e2
-            fc = e1 * (e2 + e2i)  # 2i e^{ik x1} cosh(k x2)
-            fs = e1 * (e2 - e2i)  # 2i e^{ik x1} sinh(k x2)
+            kr, km = kk.real, kk.imag
+            ex = math.exp(-km * x1)
+            e1 = complex(-ex * math.sin(kr * x1), ex * math.cos(kr * x1))  # i e^{ik x1}
+            ep = math.exp(kr * x2)
+            em = 1.0 / ep
+            c2, s2 = math.cos(km * x2), math.sin(km * x2)
+            fc = e1 * complex((ep + em) * c2, (ep - em) * s2)  # 2i e^{ik x1} cosh(k x2)
+            fs = e1 * complex((ep - em) * c2, (ep + em) * s2)  # 2i e^{ik x1} sinh(k x2)
             kx = kk * x2
             if parity[m] > 0:
                 phi = v0[m] * fc + v1[m] * x2 * fs
@@ -347,11 +357,10 @@ def modes_matrix(tx, sx, W, n, k, parity, v0, v1, t, dD, regular_only, out):
         b = H + s2
         for m in range(n):
             kk = k[m]
+            kr, km = kk.real, kk.imag
             ki = ik[m]
-            g = pdD[m] * cmath.exp(-1j * kk * y1)
-            ea0 = cmath.exp(-kk * a)
-            ea = g * ea0  # π e^{−k a − i k y1} / Δ′
-            eb = g * (ek[m] / ea0)
+            ea = pdD[m] * _cexp(km * y1 - kr * a, -(km * a + kr * y1))  # π e^{−k a − i k y1}/Δ′
+            eb = pdD[m] * _cexp(km * y1 - kr * b, -(km * b + kr * y1))
             # wall data P+, P−, Q+, Q− (over π) of the x1-force, then of the x2-force (φ)
             p1, p2 = -a * ea * ki, b * eb * ki
             q1, q2 = -ea * (ki - a), -eb * (ki - b)
