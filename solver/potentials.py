@@ -137,10 +137,21 @@ class GreensFunction:
         if blocks is None:
             self._block(targets, sources, self.modes_for(targets, sources), regular_only, out)
             return out
-        for ti, si, n in blocks:
-            sub = np.empty((2 * len(ti), 2 * len(si)))
-            self._block(targets[ti], sources[si], n, regular_only, sub)
-            kernels.scatter_block(sub, ti, si, out)
+        (far, _, n1), *middle, (near, rest, _) = blocks
+        if middle:  # both mode blocks at once: they share the sources' factors
+            t_far = np.zeros(len(targets), bool)
+            t_far[far] = True
+            s_far = np.ones(len(sources), bool)
+            s_far[rest] = False
+            modes.split_modes_matrix(targets, sources, t_far, s_far, ck.W, n1, middle[0][2],
+                                     *modes.mode_table().args, regular_only, out)
+        else:
+            sub = np.empty((2 * len(far), 2 * len(sources)))
+            self._block(targets[far], sources, n1, regular_only, sub)
+            kernels.scatter_block(sub, far, np.arange(len(sources)), out)
+        sub = np.empty((2 * len(near), 2 * len(rest)))
+        self._block(targets[near], sources[rest], 0, regular_only, sub)
+        kernels.scatter_block(sub, near, rest, out)
         return out
 
     def modes_for(self, targets, sources) -> int:

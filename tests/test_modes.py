@@ -129,6 +129,23 @@ def test_nearly_touching_particles_split_into_mode_blocks_and_a_table_block(side
     ref = np.zeros((2 * len(a.nodes), 2 * len(b.nodes)))
     kernels.channel_matrix(a.nodes, b.nodes, 2.0, *ck.args, regular_only, ref)
     assert np.abs(g.matrix(a.nodes, b.nodes, regular_only) - ref).max() < 1e-9
+    # the two mode blocks with the second block's own phase origin and sources (what a target
+    # reaching far onto the sources' side gets) are the same
+    (far, _, n1), (_, _, n2), (near, rest, _) = blocks
+    t_far = np.isin(np.arange(len(a.nodes)), far)
+    s_far = ~np.isin(np.arange(len(b.nodes)), rest)
+    for growth_max in (modes.GROWTH_MAX, 0.0):
+        out = ref.copy()
+        out[np.ix_(_interleaved(far), np.arange(2 * len(b.nodes)))] = 0.0
+        out[np.ix_(_interleaved(near), _interleaved(np.nonzero(s_far)[0]))] = 0.0
+        modes.split_modes_matrix(a.nodes, b.nodes, t_far, s_far, 2.0, n1, n2,
+                                 *modes.mode_table().args, regular_only, out, growth_max)
+        assert np.abs(out - ref).max() < 1e-9
     # no split for a self block, nor without the modes
     assert g._split(a.nodes, a.nodes, ck) is None
     assert GreensFunction(2.0, use_modes=False)._split(a.nodes, b.nodes, ck) is None
+
+
+def _interleaved(idx):
+    """Rows ``2i, 2i + 1`` of points ``idx``."""
+    return np.stack([2 * idx, 2 * idx + 1], axis=1).ravel()

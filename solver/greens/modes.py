@@ -38,7 +38,9 @@ import numpy as np
 from numba import njit
 
 from .fourier import H
-from .kernels import _JIT, _one_signature, lowrank_plan, stokeslet
+from .kernels import _JIT, _one_signature, lowrank_plan, scatter_block, stokeslet
+
+_scatter = scatter_block._jit  # the jitted kernel: called from jitted code
 
 MODES_MAX = 128
 """Most modes (both parities) a block may use: ``Im k`` up to ~200, enough for 1e-9 at a gap of
@@ -50,6 +52,9 @@ PAIR_MODE_NS = 0.35
 thread, blocks of 17 × 32 to 256 × 256 points and 4 to 100 modes, within 35 %: two complex
 exponentials, a division and the mode algebra per point and mode (most of the time in the blocks
 of a step), the output's writes per pair, and the product's ``8n`` multiply-adds per pair."""
+GROWTH_MAX = 300.0
+"""Largest ``Im k · x1`` (``e^{300}``, far below double's ``e^{709}``) that ``split_modes_matrix``
+lets a target factor grow to on the sources' side of its phase origin."""
 _AMPLITUDE_GRID = 41  # heights per side on which each mode's amplitude is bounded
 
 
@@ -299,33 +304,15 @@ def _cexp(re, im):
 
 
 @njit(**_JIT)
-def modes_matrix(tx, sx, W, n, k, parity, v0, v1, t, dD, regular_only, out):
-    """``out[2i+a, 2j+b] = G_ab(tx_i, sx_j)`` (``R_ab`` if ``regular_only``) from the first ``n``
-    modes, for targets all on one side of the sources along the channel (the caller checks; the
-    side is read from the first pair). Targets and sources each get their ``2n`` real rank-one
-    factors, then one matrix product of rank ``2n``; for X < 0 the mirror ``x1 → −x1`` flips the
-    12 and 21 components. The phases are taken from the middle of the gap, so that both
-    ``e^{ik x1}`` and ``e^{−ik y1}`` decay (from an origin far away one would overflow)."""
-    M, N = tx.shape[0], sx.shape[0]
+def _target_factors(tx, W, n, sg, mid, k, parity, v0, v1, U):
+    """The targets' real rank-one factors of the first ``n`` modes into ``U`` (``2M × 2n``):
+    mode m's ``a_{m,i}`` of target p in columns ``2m`` (real part) and ``2m + 1`` (minus the
+    imaginary part), rows ``2p + i``; ``x1`` measured by ``sg`` from ``mid``. The exponentials
+    in real parts, sharing their sines and cosines (cmath.exp and a complex division took 10 %
+    more of a W = 2 split block)."""
     inv = 1.0 / W
-    sg = 1.0 if tx[0, 0] > sx[0, 0] else -1.0
-    # the middle of the gap between the sets along the channel
-    if sg > 0:
-        mid = 0.5 * (tx[:, 0].min() + sx[:, 0].max())
-    else:
-        mid = 0.5 * (tx[:, 0].max() + sx[:, 0].min())
-    U = np.empty((2 * M, 2 * n))
-    V = np.empty((2 * n, 2 * N))
-    # per mode: 1/k, π/Δ′
-    ik = np.empty(n, np.complex128)
-    pdD = np.empty(n, np.complex128)
-    for m in range(n):
-        ik[m] = 1.0 / k[m]
-        pdD[m] = math.pi / dD[m]
-    # the exponentials in real parts, sharing their sines and cosines (cmath.exp and a complex
-    # division took 10 % more of a W = 2 split block)
-    for i in range(M):
-        x1 = sg * (tx[i, 0] - mid) * inv  # ≥ 0
+    for i in range(tx.shape[0]):
+        x1 = sg * (tx[i, 0] - mid) * inv
         x2 = tx[i, 1] * inv
         for m in range(n):
             kk = k[m]
@@ -346,21 +333,30 @@ def modes_matrix(tx, sx, W, n, k, parity, v0, v1, t, dD, regular_only, out):
                 dphi = v0[m] * kk * fc + v1[m] * (fc + kx * fs)
             a1 = sg * dphi
             a2 = -1j * kk * phi
-            U[2 * i, m] = a1.real
-            U[2 * i, n + m] = -a1.imag
-            U[2 * i + 1, m] = a2.real
-            U[2 * i + 1, n + m] = -a2.imag
-    for j in range(N):
-        y1 = sg * (sx[j, 0] - mid) * inv  # ≤ 0
+            U[2 * i, 2 * m] = a1.real
+            U[2 * i, 2 * m + 1] = -a1.imag
+            U[2 * i + 1, 2 * m] = a2.real
+            U[2 * i + 1, 2 * m + 1] = -a2.imag
+
+
+@njit(**_JIT)
+def _source_factors(sx, W, n, sg, mid, k, parity, t, dD, V):
+    """The sources' factors ``b_{m,j}`` into ``V`` (``2n × 2N``): mode m's real part in row
+    ``2m``, its imaginary part in row ``2m + 1``, columns ``2q + j`` for source q (so that the
+    first ``n' ≤ n`` modes are the first ``2n'`` rows)."""
+    inv = 1.0 / W
+    for j in range(sx.shape[0]):
+        y1 = sg * (sx[j, 0] - mid) * inv
         s2 = sx[j, 1] * inv
         a = H - s2
         b = H + s2
         for m in range(n):
             kk = k[m]
             kr, km = kk.real, kk.imag
-            ki = ik[m]
-            ea = pdD[m] * _cexp(km * y1 - kr * a, -(km * a + kr * y1))  # π e^{−k a − i k y1}/Δ′
-            eb = pdD[m] * _cexp(km * y1 - kr * b, -(km * b + kr * y1))
+            ki = 1.0 / kk
+            pdD = math.pi / dD[m]
+            ea = pdD * _cexp(km * y1 - kr * a, -(km * a + kr * y1))  # π e^{−k a − i k y1}/Δ′
+            eb = pdD * _cexp(km * y1 - kr * b, -(km * b + kr * y1))
             # wall data P+, P−, Q+, Q− (over π) of the x1-force, then of the x2-force (φ)
             p1, p2 = -a * ea * ki, b * eb * ki
             q1, q2 = -ea * (ki - a), -eb * (ki - b)
@@ -374,19 +370,109 @@ def modes_matrix(tx, sx, W, n, k, parity, v0, v1, t, dD, regular_only, out):
                 d20, d21 = 0.5 * (r1 - r2), 0.5 * (u1 + u2)
             b1 = sg * (d10 + t[m] * d11)
             b2 = 1j * (d20 + t[m] * d21)
-            V[m, 2 * j] = b1.real
-            V[n + m, 2 * j] = b1.imag
-            V[m, 2 * j + 1] = b2.real
-            V[n + m, 2 * j + 1] = b2.imag
+            V[2 * m, 2 * j] = b1.real
+            V[2 * m + 1, 2 * j] = b1.imag
+            V[2 * m, 2 * j + 1] = b2.real
+            V[2 * m + 1, 2 * j + 1] = b2.imag
+
+
+@njit(**_JIT)
+def _minus_stokeslet(tx, sx, out):
+    """``out −= G0`` pair by pair: the regular part ``R`` from the full ``G``."""
+    for i in range(tx.shape[0]):
+        for j in range(sx.shape[0]):
+            g11, g12, g22 = stokeslet(tx[i, 0] - sx[j, 0], tx[i, 1] - sx[j, 1])
+            out[2 * i, 2 * j] -= g11
+            out[2 * i, 2 * j + 1] -= g12
+            out[2 * i + 1, 2 * j] -= g12
+            out[2 * i + 1, 2 * j + 1] -= g22
+
+
+@njit(**_JIT)
+def modes_matrix(tx, sx, W, n, k, parity, v0, v1, t, dD, regular_only, out):
+    """``out[2i+a, 2j+b] = G_ab(tx_i, sx_j)`` (``R_ab`` if ``regular_only``) from the first ``n``
+    modes, for targets all on one side of the sources along the channel (the caller checks; the
+    side is read from the first pair). Targets and sources each get their ``2n`` real rank-one
+    factors, then one matrix product of rank ``2n``; for X < 0 the mirror ``x1 → −x1`` flips the
+    12 and 21 components. The phases are taken from the middle of the gap, so that both
+    ``e^{ik x1}`` and ``e^{−ik y1}`` decay (from an origin far away one would overflow)."""
+    sg = 1.0 if tx[0, 0] > sx[0, 0] else -1.0
+    # the middle of the gap between the sets along the channel
+    if sg > 0:
+        mid = 0.5 * (tx[:, 0].min() + sx[:, 0].max())
+    else:
+        mid = 0.5 * (tx[:, 0].max() + sx[:, 0].min())
+    U = np.empty((2 * tx.shape[0], 2 * n))
+    V = np.empty((2 * n, 2 * sx.shape[0]))
+    _target_factors(tx, W, n, sg, mid, k, parity, v0, v1, U)
+    _source_factors(sx, W, n, sg, mid, k, parity, t, dD, V)
     np.dot(U, V, out)
     if regular_only:
-        for i in range(M):
-            for j in range(N):
-                g11, g12, g22 = stokeslet(tx[i, 0] - sx[j, 0], tx[i, 1] - sx[j, 1])
-                out[2 * i, 2 * j] -= g11
-                out[2 * i, 2 * j + 1] -= g12
-                out[2 * i + 1, 2 * j] -= g12
-                out[2 * i + 1, 2 * j + 1] -= g22
+        _minus_stokeslet(tx, sx, out)
+
+
+@njit(**_JIT)
+def split_modes_matrix(tx, sx, t_far, s_far, W, n1, n2, k, parity, v0, v1, t, dD,
+                       regular_only, out, growth_max=GROWTH_MAX):
+    """The two mode blocks of a split block (``split_plan``'s ``t_far``, ``s_far``, ``n1``,
+    ``n2``; ``n2 > 0``) into ``out``, the whole ``2M × 2N`` matrix: the far targets against
+    every source by ``n1`` modes, the other targets against the far sources by ``n2``. The
+    other entries of ``out`` (the table block's) are left as they are.
+
+    The sources' factors serve both blocks, from one phase origin, the middle of the first
+    block's gap: the second block's targets lie up to that half gap on the sources' side of it,
+    where ``e^{ik x1}`` grows to at most ``e^{Im k_n · g/2W}`` (``e^{170}`` for 128 modes at the
+    widest gap, 0.5 W, and targets that reach no further than that), against sources that
+    decay by more; targets that reach further (beyond :data:`GROWTH_MAX`) get the second
+    block's own origin and sources (``growth_max`` 0: always). Computing them once spared
+    the 93 far sources of a W = 2 near-contact block a second evaluation."""
+    M, N = tx.shape[0], sx.shape[0]
+    sg = 1.0 if tx[:, 0].mean() > sx[:, 0].mean() else -1.0
+    lo = np.inf
+    hi = -np.inf
+    for i in range(M):
+        if t_far[i]:
+            lo = min(lo, sg * tx[i, 0])
+    for j in range(N):
+        hi = max(hi, sg * sx[j, 0])
+    mid = sg * 0.5 * (lo + hi)
+    far = np.nonzero(t_far)[0]
+    near = np.nonzero(~t_far)[0]
+    sfar = np.nonzero(s_far)[0]
+    tf = np.ascontiguousarray(tx[far])
+    tn = np.ascontiguousarray(tx[near])
+    n = max(n1, n2)
+    V = np.empty((2 * n, 2 * N))
+    _source_factors(sx, W, n, sg, mid, k, parity, t, dD, V)
+    U = np.empty((2 * far.shape[0], 2 * n1))
+    _target_factors(tf, W, n1, sg, mid, k, parity, v0, v1, U)
+    sub = np.dot(U, V[:2 * n1])
+    if regular_only:
+        _minus_stokeslet(tf, sx, sub)
+    _scatter(sub, far, np.arange(N), out)
+    V2 = np.empty((2 * n2, 2 * sfar.shape[0]))
+    low = np.inf
+    for i in range(near.shape[0]):
+        low = min(low, sg * tn[i, 0])
+    if k[n2 - 1].imag * (sg * mid - low) / W > growth_max:
+        # targets far on the sources' side of the origin: the second block's own origin
+        hi2 = -np.inf
+        for q in range(sfar.shape[0]):
+            hi2 = max(hi2, sg * sx[sfar[q], 0])
+        mid = sg * 0.5 * (low + hi2)
+        _source_factors(np.ascontiguousarray(sx[sfar]), W, n2, sg, mid, k, parity, t, dD, V2)
+    else:
+        for r in range(2 * n2):
+            for q in range(sfar.shape[0]):
+                V2[r, 2 * q] = V[r, 2 * sfar[q]]
+                V2[r, 2 * q + 1] = V[r, 2 * sfar[q] + 1]
+    U2 = np.empty((2 * near.shape[0], 2 * n2))
+    _target_factors(tn, W, n2, sg, mid, k, parity, v0, v1, U2)
+    sub2 = np.dot(U2, V2)
+    if regular_only:
+        _minus_stokeslet(tn, np.ascontiguousarray(sx[sfar]), sub2)
+    _scatter(sub2, near, sfar, out)
 
 
 modes_matrix = _one_signature(modes_matrix)
+split_modes_matrix = _one_signature(split_modes_matrix)
