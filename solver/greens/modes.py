@@ -49,9 +49,12 @@ POINT_MODE_NS = 250.0
 PAIR_NS = 10.0
 PAIR_MODE_NS = 0.35
 """``cost_ns``'s model of ``modes_matrix``: a least-squares fit (relative) to its times here, one
-thread, blocks of 17 × 32 to 256 × 256 points and 4 to 100 modes, within 35 %: two complex
-exponentials, a division and the mode algebra per point and mode (most of the time in the blocks
-of a step), the output's writes per pair, and the product's ``8n`` multiply-adds per pair."""
+thread, blocks of 17 × 32 to 256 × 256 points and 4 to 100 modes, within 35 %: the exponentials
+and the mode algebra per point and mode (most of the time in the blocks of a step), the output's
+writes per pair, and the product's ``8n`` multiply-adds per pair. Fitted again on 2026-12-25
+(after the factors' exponentials were rewritten): 69, 0.36 and 0.35 ns, within 33 %; the table
+paths' ``potentials.TABLE_NS_PER_UNIT`` measured 0.33 instead of 1.3 the same hour. Both are
+~4× high together, and only their ratio chooses paths, so they were left as they are."""
 GROWTH_MAX = 300.0
 """Largest ``Im k · x1`` (``e^{300}``, far below double's ``e^{709}``) that ``split_modes_matrix``
 lets a target factor grow to on the sources' side of its phase origin."""
