@@ -55,9 +55,10 @@ def wait_for_liveness(url: str, timeout: float = 30.0, process=None) -> None:
 
 
 def assert_subprocess_serves(cmd: list[str], port: int, path: str = "/", cwd=None,
-                             env=None) -> None:
+                             env=None, check: Callable | None = None) -> None:
     """Start the server command ``cmd`` (listening on ``port``), wait for ``/liveness``, check
-    that ``path`` answers 200 with a Bokeh page, and stop the server whatever happened."""
+    that ``path`` answers 200 with a Bokeh page (and ``check(process)`` if given), and stop the
+    server whatever happened."""
     import subprocess
 
     url = f"http://127.0.0.1:{port}"
@@ -68,6 +69,8 @@ def assert_subprocess_serves(cmd: list[str], port: int, path: str = "/", cwd=Non
         with urllib.request.urlopen(f"{url}{path}", timeout=60) as r:
             assert r.status == 200
             assert "bokeh" in r.read().decode().lower()
+        if check is not None:
+            check(proc)
     finally:
         proc.terminate()
         try:

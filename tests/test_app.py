@@ -2,6 +2,7 @@
 a subprocess. The explorer that ``pairflow serve`` shows is tested in test_explorer.py."""
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 
@@ -112,10 +113,25 @@ def test_serve_refuses_a_bad_max_running(value, capsys):
     assert "--max-running" in capsys.readouterr().err
 
 
-def test_python_m_pairflow_serve_answers(free_port):
-    """The real command, in a subprocess: /liveness answers and / serves a Bokeh page."""
+@pytest.mark.parametrize("preset", [None, "pymalloc"], ids=["default", "PYTHONMALLOC set"])
+def test_python_m_pairflow_serve_answers(free_port, preset):
+    """The real command, in a subprocess: /liveness answers and / serves a Bokeh page, from a
+    process that runs with the C library's allocator (cli.SERVER_ALLOCATOR: on Linux it starts
+    itself again with it, in place), unless the caller chose an allocator."""
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONMALLOC"}
+    if preset:
+        env["PYTHONMALLOC"] = preset
+    expected = preset or (cli.SERVER_ALLOCATOR if sys.platform.startswith("linux") else None)
+
+    def runs_with_the_allocator(proc):
+        environ = Path(f"/proc/{proc.pid}/environ")
+        if environ.exists():  # Linux: what the process runs with now, after any exec
+            found = dict(v.split("=", 1) for v in environ.read_text().split("\0") if "=" in v)
+            assert found.get("PYTHONMALLOC") == expected
+
     assert_subprocess_serves([sys.executable, "-m", "pairflow", "serve", "--port", str(free_port),
-                              "--address", "127.0.0.1"], free_port, cwd=ROOT)
+                              "--address", "127.0.0.1"], free_port, cwd=ROOT, env=env,
+                             check=runs_with_the_allocator)
 
 
 def test_closed_connections_log_nothing_and_other_errors_still_do(caplog):
