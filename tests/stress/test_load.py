@@ -5,8 +5,8 @@
 A shorter run of ``benchmarks/load.py`` (12 sessions for 2 minutes against ``pairflow serve
 --max-running 2``; the benchmark's default is 30 sessions for 5 minutes), asserting what its
 ``load.json`` must show: no server error, no user whose page failed or timed out, and threads
-back at the baseline once every tab has closed, with RSS back within 150 MB of it (Python keeps
-some freed memory; in issue 15's measurement, six rounds of 16 tabs held at 333–340 MB).
+back at the baseline once every tab has closed, with RSS back within 60 MB of it
+(``RSS_AFTER_CLOSE_MB``).
 
 How fast ``/liveness`` answers is a speed, which this project measures in benchmarks and never
 asserts in a test: ``load.json``'s ``liveness_max_s`` and ``liveness_s`` (the README's "Under
@@ -33,6 +33,12 @@ ROOT = Path(__file__).resolve().parents[2]
 
 pytestmark = [pytest.mark.stress, pytest.mark.e2e]
 
+RSS_AFTER_CLOSE_MB = 60.0
+"""How far above its baseline the server's RSS may stay once every tab has closed. With
+Python's own allocator this run ended 89 MB over it (332 against 243 MB, 2026-12-24) and the
+bound was 150; since ``pairflow serve`` runs with the C library's (``app.cli.SERVER_ALLOCATOR``)
+the 30-session benchmark ends 26–31 MB over it."""
+
 
 def _load_benchmark():
     spec = importlib.util.spec_from_file_location("load_benchmark", ROOT / "benchmarks" / "load.py")
@@ -52,4 +58,4 @@ def test_many_sessions_open_reload_upload_and_close(tmp_path, chromium_executabl
     assert r["user_failures"] == [] and r["page_errors"] == []
     after = r["after_close"]
     assert after["threads"] <= after["baseline_threads"], after
-    assert after["rss_mb"] < after["baseline_rss_mb"] + 150.0, after
+    assert after["rss_mb"] < after["baseline_rss_mb"] + RSS_AFTER_CLOSE_MB, after
