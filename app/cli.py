@@ -116,12 +116,17 @@ def _exec_with_server_allocator() -> None:
     ``PYTHONMALLOC=SERVER_ALLOCATOR``: the allocator is chosen when the interpreter starts, so
     only a new interpreter can take it. Nothing happens if ``PYTHONMALLOC`` is set (also in the
     process this starts) or off Linux."""
-    if os.environ.get("PYTHONMALLOC") or not sys.platform.startswith("linux"):
+    if (os.environ.get("PYTHONMALLOC") or not sys.platform.startswith("linux")
+            or not sys.executable):
         return
     env = dict(os.environ, PYTHONMALLOC=SERVER_ALLOCATOR)
     sys.stdout.flush()
     sys.stderr.flush()
-    os.execve(sys.executable, [sys.executable, "-m", "pairflow", *sys.argv[1:]], env)
+    try:
+        os.execve(sys.executable, [sys.executable, "-m", "pairflow", *sys.argv[1:]], env)
+    except OSError as exc:  # serve as we are: the allocator only changes the RSS after close
+        print(f"pairflow: could not restart with PYTHONMALLOC={SERVER_ALLOCATOR} ({exc}); "
+              "serving with Python's allocator", file=sys.stderr)
 
 
 def serve(hosting, show: bool = False) -> None:

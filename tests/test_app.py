@@ -134,6 +134,25 @@ def test_python_m_pairflow_serve_answers(free_port, preset):
                              check=runs_with_the_allocator)
 
 
+def test_the_restart_with_the_allocator_runs_this_command_and_a_failed_one_serves_on(
+        monkeypatch, capsys):
+    calls = []
+    monkeypatch.delenv("PYTHONMALLOC", raising=False)
+    monkeypatch.setattr(sys, "platform", "linux")
+    monkeypatch.setattr(sys, "argv", ["/venv/bin/pairflow", "serve", "--port", "8000"])
+    monkeypatch.setattr(os, "execve", lambda path, args, env: calls.append((path, args, env)))
+    cli._exec_with_server_allocator()
+    ((path, args, env),) = calls
+    assert path == sys.executable and args[1:] == ["-m", "pairflow", "serve", "--port", "8000"]
+    assert env["PYTHONMALLOC"] == cli.SERVER_ALLOCATOR
+
+    def refused(*_):
+        raise PermissionError("no exec here")
+    monkeypatch.setattr(os, "execve", refused)
+    cli._exec_with_server_allocator()  # returns: the caller serves as it is
+    assert "could not restart with PYTHONMALLOC=malloc (no exec here)" in capsys.readouterr().err
+
+
 def test_closed_connections_log_nothing_and_other_errors_still_do(caplog):
     """What a tab closing under load makes Bokeh and Tornado log, and nothing else, is dropped:
     a message sent to a closed websocket, one received on a connection whose session detached,
