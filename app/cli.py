@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import gc
 import os
+import signal
 import sys
 from collections.abc import Sequence
 
@@ -115,7 +116,8 @@ def _exec_with_server_allocator() -> None:
     """Run this command again in place (same process, same arguments) with
     ``PYTHONMALLOC=SERVER_ALLOCATOR``: the allocator is chosen when the interpreter starts, so
     only a new interpreter can take it. Nothing happens if ``PYTHONMALLOC`` is set (also in the
-    process this starts) or off Linux."""
+    process this starts) or off Linux. Called before anything heavy is imported, which the new
+    interpreter would only import again."""
     if (os.environ.get("PYTHONMALLOC") or not sys.platform.startswith("linux")
             or not sys.executable):
         return
@@ -123,10 +125,24 @@ def _exec_with_server_allocator() -> None:
     sys.stdout.flush()
     sys.stderr.flush()
     try:
-        os.execve(sys.executable, [sys.executable, "-m", "pairflow", *sys.argv[1:]], env)
+        # the interpreter's own arguments (its flags, the script or ``-m pairflow``): the same
+        # ``sys.path`` as now (``-m`` would put the working directory first, and a ``panel.py``
+        # there would shadow Panel)
+        os.execve(sys.executable, sys.orig_argv, env)
     except OSError as exc:  # serve as we are: the allocator only changes the RSS after close
         print(f"pairflow: could not restart with PYTHONMALLOC={SERVER_ALLOCATOR} ({exc}); "
               "serving with Python's allocator", file=sys.stderr)
+
+
+def _term_as_interrupt(signum, frame) -> None:
+    """SIGTERM does what Ctrl-C does at that moment: ``pn.serve`` installs a SIGINT handler
+    that stops the loop (a KeyboardInterrupt raised here instead ended the process by SIGINT,
+    status −2)."""
+    handler = signal.getsignal(signal.SIGINT)
+    if callable(handler):
+        handler(signal.SIGINT, frame)
+    else:
+        raise KeyboardInterrupt
 
 
 def serve(hosting, show: bool = False) -> None:
@@ -151,11 +167,21 @@ def serve(hosting, show: bool = False) -> None:
     gc.freeze()
     loop = IOLoop.current()
     quiet_closed_connections(loop.asyncio_loop)  # type: ignore[attr-defined]
-    pn.serve({"/": create_app}, show=show, loop=loop, **hosting.serve_kwargs())
+    # SIGTERM (``docker stop``) stops the server as Ctrl-C does, exit status 0: as a container's
+    # PID 1 the default action would be ignored, and Docker would kill it 10 s later
+    previous = signal.signal(signal.SIGTERM, _term_as_interrupt)
+    try:
+        pn.serve({"/": create_app}, show=show, loop=loop, **hosting.serve_kwargs())
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``pairflow`` console script; returns the exit status."""
+    if argv is None and sys.argv[1:2] == ["serve"]:
+        # the command line itself (not a call from Python, the tests'), before the parser:
+        # building it imports the solver (1.5–2 s that the new interpreter would repeat)
+        _exec_with_server_allocator()
     args = build_parser().parse_args(argv)
     if args.command == "serve":
         from pairflow.app.explorer.hosting import Hosting, HostingError
@@ -168,8 +194,6 @@ def main(argv: Sequence[str] | None = None) -> int:
                               use_xheaders=args.use_xheaders)
         except HostingError as e:
             build_parser().error(str(e))
-        if argv is None:  # the command line itself, not a call from Python (the tests')
-            _exec_with_server_allocator()
         serve(hosting, args.show)
     elif args.command == "run":
         return run_cli.run(args)

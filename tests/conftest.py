@@ -55,10 +55,11 @@ def wait_for_liveness(url: str, timeout: float = 30.0, process=None) -> None:
 
 
 def assert_subprocess_serves(cmd: list[str], port: int, path: str = "/", cwd=None,
-                             env=None, check: Callable | None = None) -> None:
+                             env=None, check: Callable | None = None) -> int | str:
     """Start the server command ``cmd`` (listening on ``port``), wait for ``/liveness``, check
     that ``path`` answers 200 with a Bokeh page (and ``check(process)`` if given), and stop the
-    server whatever happened."""
+    server whatever happened (SIGTERM, then SIGKILL after 10 s); -> its exit status, or
+    ``"killed"``."""
     import subprocess
 
     url = f"http://127.0.0.1:{port}"
@@ -74,10 +75,12 @@ def assert_subprocess_serves(cmd: list[str], port: int, path: str = "/", cwd=Non
     finally:
         proc.terminate()
         try:
-            proc.wait(timeout=10)
+            status: int | str = proc.wait(timeout=10)
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait()
+            status = "killed"
+    return status
 
 
 @pytest.fixture

@@ -32,7 +32,7 @@ def blocks() -> None:
     Simulation(Scene(W=6.0, N=32, dx0=5.0, tol=1e-3)).step()
     t, s = np.c_[np.zeros(3), np.linspace(-1, 1, 3)], np.c_[np.full(4, 3.0), np.linspace(-1, 1, 4)]
     modes.modes_matrix(t, s, 3.0, 4, *modes.mode_table().args, False, np.zeros((6, 8)))
-    s[0, 0] = -0.5  # a near-contact split: one target short of every source, one source beyond
+    s[0, 0] = -0.5  # only to compile the split kernel: any masks do
     modes.split_modes_matrix(t, s, np.array([True, False, False]),
                              np.array([True, False, False, False]), 3.0, 4, 4,
                              *modes.mode_table().args, False, np.zeros((6, 8)))

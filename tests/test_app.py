@@ -129,9 +129,11 @@ def test_python_m_pairflow_serve_answers(free_port, preset):
             found = dict(v.split("=", 1) for v in environ.read_text().split("\0") if "=" in v)
             assert found.get("PYTHONMALLOC") == expected
 
-    assert_subprocess_serves([sys.executable, "-m", "pairflow", "serve", "--port", str(free_port),
-                              "--address", "127.0.0.1"], free_port, cwd=ROOT, env=env,
-                             check=runs_with_the_allocator)
+    # stopped by SIGTERM (what ``docker stop`` sends), which it handles like Ctrl-C: status 0,
+    # where the default action would give -15 (and be ignored as a container's PID 1)
+    assert assert_subprocess_serves([sys.executable, "-m", "pairflow", "serve", "--port",
+                                     str(free_port), "--address", "127.0.0.1"], free_port,
+                                    cwd=ROOT, env=env, check=runs_with_the_allocator) == 0
 
 
 def test_the_restart_with_the_allocator_runs_this_command_and_a_failed_one_serves_on(
@@ -139,12 +141,17 @@ def test_the_restart_with_the_allocator_runs_this_command_and_a_failed_one_serve
     calls = []
     monkeypatch.delenv("PYTHONMALLOC", raising=False)
     monkeypatch.setattr(sys, "platform", "linux")
-    monkeypatch.setattr(sys, "argv", ["/venv/bin/pairflow", "serve", "--port", "8000"])
+    argv = [sys.executable, "-X", "faulthandler", "/venv/bin/pairflow", "serve", "--port", "8000"]
+    monkeypatch.setattr(sys, "orig_argv", argv)
     monkeypatch.setattr(os, "execve", lambda path, args, env: calls.append((path, args, env)))
     cli._exec_with_server_allocator()
     ((path, args, env),) = calls
-    assert path == sys.executable and args[1:] == ["-m", "pairflow", "serve", "--port", "8000"]
+    assert path == sys.executable and args == argv  # its flags and script kept
     assert env["PYTHONMALLOC"] == cli.SERVER_ALLOCATOR
+    monkeypatch.setenv("PYTHONMALLOC", "debug")
+    cli._exec_with_server_allocator()
+    assert len(calls) == 1  # the caller's choice: no restart
+    monkeypatch.delenv("PYTHONMALLOC")
 
     def refused(*_):
         raise PermissionError("no exec here")

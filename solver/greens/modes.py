@@ -43,7 +43,7 @@ from .kernels import _JIT, _one_signature, lowrank_plan, scatter_block, stokesle
 _scatter = scatter_block._jit  # the jitted kernel: called from jitted code
 
 MODES_MAX = 128
-"""Most modes (both parities) a block may use: ``Im k`` up to ~200, enough for 1e-9 at a gap of
+"""Most modes (both parities) a block may use: ``Im k`` up to ~400, enough for 1e-9 at a gap of
 ~0.1 W along the channel; past ~60 modes the table paths are cheaper anyway (``cost_ns``)."""
 POINT_MODE_NS = 250.0
 PAIR_NS = 10.0
@@ -52,9 +52,11 @@ PAIR_MODE_NS = 0.35
 thread, blocks of 17 × 32 to 256 × 256 points and 4 to 100 modes, within 35 %: the exponentials
 and the mode algebra per point and mode (most of the time in the blocks of a step), the output's
 writes per pair, and the product's ``8n`` multiply-adds per pair. Fitted again on 2026-12-25
-(after the factors' exponentials were rewritten): 69, 0.36 and 0.35 ns, within 33 %; the table
-paths' ``potentials.TABLE_NS_PER_UNIT`` measured 0.33 instead of 1.3 the same hour. Both are
-~4× high together, and only their ratio chooses paths, so they were left as they are."""
+(after the factors' exponentials were rewritten): ``POINT_MODE_NS`` 69, ``PAIR_NS`` 0.36 and
+``PAIR_MODE_NS`` 0.35 ns, within 33 %; the table paths' ``potentials.TABLE_NS_PER_UNIT``
+measured 0.33 instead of 1.3 the same hour. The block estimates come out 3–5× high, the table
+paths' 4× (the point term dominates the blocks of a step), and only their ratio chooses paths,
+so they were left as they are."""
 GROWTH_MAX = 300.0
 """Largest ``Im k · x1`` (``e^{300}``, far below double's ``e^{709}``) that ``split_modes_matrix``
 lets a target factor grow to on the sources' side of its phase origin."""
@@ -423,12 +425,15 @@ def split_modes_matrix(tx, sx, t_far, s_far, W, n1, n2, k, parity, v0, v1, t, dD
     other entries of ``out`` (the table block's) are left as they are.
 
     The sources' factors serve both blocks, from one phase origin, the middle of the first
-    block's gap: the second block's targets lie up to that half gap on the sources' side of it,
-    where ``e^{ik x1}`` grows to at most ``e^{Im k_n · g/2W}`` (``e^{170}`` for 128 modes at the
-    widest gap, 0.5 W, and targets that reach no further than that), against sources that
-    decay by more; targets that reach further (beyond :data:`GROWTH_MAX`) get the second
-    block's own origin and sources (``growth_max`` 0: always). Computing them once spared
-    the 93 far sources of a W = 2 near-contact block a second evaluation."""
+    block's gap: the second block's targets lie on the sources' side of it, by half that gap
+    plus as far as they overlap the sources, where ``e^{ik x1}`` grows by ``e^{Im k_n · d/W}``
+    over that distance ``d`` (``e^{11}`` for the 22 modes of W = 2 vesicles whose centres are
+    3.5 R apart, ``e^{18}`` at 3.3 R), against sources that decay by more. Where that
+    exponent passes :data:`GROWTH_MAX` (double precision overflows at ``e^{709}``: ``Im k``
+    reaches 404 at 128 modes) the second block takes its own origin and sources
+    (``growth_max`` 0: always).
+    Computing the factors once spared the 93 far sources of a W = 2 near-contact block a
+    second evaluation."""
     M, N = tx.shape[0], sx.shape[0]
     sg = 1.0 if tx[:, 0].mean() > sx[:, 0].mean() else -1.0
     lo = np.inf
