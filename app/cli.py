@@ -180,7 +180,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``pairflow`` console script; returns the exit status."""
     if argv is None and sys.argv[1:2] == ["serve"]:
         # the command line itself (not a call from Python, the tests'), before the parser:
-        # building it imports the solver (1.5–2 s that the new interpreter would repeat)
+        # building it imports the solver (`pairflow serve --help` took 3.2–3.4 s, importing this
+        # module 0.1 s), which the new interpreter would repeat: restarting after it made the
+        # first /liveness 1.2–2.3 s later than a server started with PYTHONMALLOC set
         _exec_with_server_allocator()
     args = build_parser().parse_args(argv)
     if args.command == "serve":

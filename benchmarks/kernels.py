@@ -146,7 +146,8 @@ def _block_row(W, N, half, dx):
     plan = kernels.lowrank_plan(tx, sx, W, ck.xb, t.hx, t.hy, t.order, kernels.LOWRANK_TOL)
     green = P.GreensFunction(W)
     n_modes = green.modes_for(tx, sx)
-    split = green._split(tx, sx, ck)
+    plan_split = green._split(tx, sx, ck)
+    split = plan_split.blocks if plan_split is not None else None
     out = np.zeros((2 * len(tx), 2 * len(sx)))
     pairs = np.zeros_like(out)
     kernels.channel_matrix(tx, sx, W, *ck.args, False, pairs)

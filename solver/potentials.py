@@ -27,6 +27,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import NamedTuple
 
 import numpy as np
 
@@ -133,22 +134,14 @@ class GreensFunction:
             if not regular_only:
                 kernels.free_matrix(targets, sources, out)
             return out
-        blocks = self._split(targets, sources, ck)
-        if blocks is None:
+        split = self._split(targets, sources, ck)
+        if split is None:
             self._block(targets, sources, self.modes_for(targets, sources), regular_only, out)
             return out
-        (far, _, n1), *middle, (near, rest, _) = blocks
-        if middle:  # both mode blocks at once: they share the sources' factors
-            t_far = np.zeros(len(targets), bool)
-            t_far[far] = True
-            s_far = np.ones(len(sources), bool)
-            s_far[rest] = False
-            modes.split_modes_matrix(targets, sources, t_far, s_far, ck.W, n1, middle[0][2],
-                                     *modes.mode_table().args, regular_only, out)
-        else:
-            sub = np.empty((2 * len(far), 2 * len(sources)))
-            self._block(targets[far], sources, n1, regular_only, sub)
-            kernels.scatter_block(sub, far, np.arange(len(sources)), out)
+        # the mode blocks in one kernel (they share the sources' factors), then the table block
+        modes.split_modes_matrix(targets, sources, split.t_far, split.s_far, ck.W, split.n1,
+                                 split.n2, *modes.mode_table().args, regular_only, out)
+        near, rest = np.nonzero(~split.t_far)[0], np.nonzero(~split.s_far)[0]
         sub = np.empty((2 * len(near), 2 * len(rest)))
         self._block(targets[near], sources[rest], 0, regular_only, sub)
         kernels.scatter_block(sub, near, rest, out)
@@ -185,14 +178,11 @@ class GreensFunction:
                                     self.lowrank_tol)
         return TABLE_NS_PER_UNIT * min(plan[4], plan[5])
 
-    def _split(self, targets, sources, ck):
+    def _split(self, targets, sources, ck) -> Split | None:
         """For point sets whose ranges along the channel overlap a little (two particles nearly
-        touching tip to tip), three blocks ``(target indices, source indices, modes)`` if
-        ``greens.modes.split_plan`` finds that cheaper than one block, else None: the targets
-        at least ``g`` (one of ``SPLIT_GAPS``, in W) short of every source, against all
-        sources, by the modes; the other targets against the sources at least ``g`` beyond
-        them, by the modes; the rest by the table paths (``modes = 0``). A self block never
-        splits (no target is short of every source)."""
+        touching tip to tip), the :class:`Split` that ``greens.modes.split_plan`` finds cheaper
+        than one block, else None. A self block never splits (no target is short of every
+        source)."""
         if (not self.use_modes or self.lowrank_tol <= 0.0 or len(targets) < 2
                 or len(sources) < 2 or modes.separation(targets, sources) != 0.0):
             return None
@@ -202,14 +192,28 @@ class GreensFunction:
         gi, n1, n2 = modes.split_plan(targets, sources, ck.W, ck.xb, t.hx, t.hy, t.order,
                                       self.lowrank_tol, m.amplitude, m.rate, SPLIT_GAPS,
                                       SPLIT_MARGIN, TABLE_NS_PER_UNIT, t_far, s_far)
-        if gi < 0:
-            return None
-        near = np.nonzero(~t_far)[0]
-        blocks = [(np.nonzero(t_far)[0], np.arange(len(sources)), n1)]
-        if n2:
-            blocks.append((near, np.nonzero(s_far)[0], n2))
-        blocks.append((near, np.nonzero(~s_far)[0], 0))
-        return blocks
+        return None if gi < 0 else Split(t_far, s_far, int(n1), int(n2))
+
+
+class Split(NamedTuple):
+    """A dense block split by ``greens.modes.split_plan``: the targets at least ``g`` (one of
+    ``SPLIT_GAPS``, in W) short of every source (``t_far``) against all sources by ``n1`` modes;
+    the other targets against the sources at least ``g`` beyond them (``s_far``) by ``n2``
+    (0: there are none); the rest by the table paths."""
+
+    t_far: np.ndarray
+    s_far: np.ndarray
+    n1: int
+    n2: int
+
+    @property
+    def blocks(self) -> list[tuple[np.ndarray, np.ndarray, int]]:
+        """``(target indices, source indices, modes)`` of each block, the table's last (0)."""
+        far, near = np.nonzero(self.t_far)[0], np.nonzero(~self.t_far)[0]
+        out = [(far, np.arange(len(self.s_far)), self.n1)]
+        if self.n2:
+            out.append((near, np.nonzero(self.s_far)[0], self.n2))
+        return out + [(near, np.nonzero(~self.s_far)[0], 0)]
 
 
 def _grid_nodes(pts, ck) -> float:

@@ -10,6 +10,7 @@ import urllib.error
 import urllib.request
 from collections.abc import Callable, Iterator
 
+import numpy as np
 import pytest
 
 CHROMIUM = "/usr/bin/chromium"
@@ -81,6 +82,12 @@ def assert_subprocess_serves(cmd: list[str], port: int, path: str = "/", cwd=Non
             proc.wait()
             status = "killed"
     return status
+
+
+def interleaved(idx):
+    """The rows (or columns) ``2i, 2i + 1`` of points ``idx`` in a matrix whose rows and
+    columns interleave the two components (the dense blocks' layout)."""
+    return np.stack([2 * np.asarray(idx), 2 * np.asarray(idx) + 1], axis=1).ravel()
 
 
 @pytest.fixture

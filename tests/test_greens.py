@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import interleaved
 
 from pairflow.solver.greens import (
     DEFAULT_TOL,
@@ -379,13 +380,9 @@ def test_a_block_is_scattered_where_numpy_fancy_indexing_puts_it(transposed):
     sub = rng.standard_normal((2 * len(ti), 2 * len(si)))
     out = np.zeros((12, 12))
     kernels.scatter_block(sub, ti, si, out)
-
-    def rows(idx):
-        return np.stack([2 * idx, 2 * idx + 1], axis=1).ravel()
-
-    cols = rows(si)
+    cols = interleaved(si)
     if transposed:
         cols = cols.reshape(-1, 2)[:, ::-1].ravel()
     ref = np.zeros_like(out)
-    ref[np.ix_(rows(ti), cols)] = sub
+    ref[np.ix_(interleaved(ti), cols)] = sub
     assert np.array_equal(out, ref) != transposed

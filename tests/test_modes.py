@@ -7,6 +7,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from conftest import interleaved
 
 from pairflow.solver.curve import Curve
 from pairflow.solver.greens import channel_green_reference, channel_kernel, kernels, modes, table
@@ -119,8 +120,10 @@ def test_nearly_touching_particles_split_into_mode_blocks_and_a_table_block(side
     a = Curve.ellipse_with_reduced_area(0.65, 128)
     b = a.translated((side * 3.5, 0.1))
     assert modes.separation(a.nodes, b.nodes) == 0.0
-    blocks = g._split(a.nodes, b.nodes, ck)
-    assert blocks is not None and [n > 0 for _, _, n in blocks] == [True, True, False]
+    split = g._split(a.nodes, b.nodes, ck)
+    assert split is not None
+    blocks = split.blocks
+    assert [n > 0 for _, _, n in blocks] == [True, True, False]
     # the blocks cover every pair once
     cover = np.zeros((len(a.nodes), len(b.nodes)), int)
     for ti, si, _ in blocks:
@@ -131,21 +134,15 @@ def test_nearly_touching_particles_split_into_mode_blocks_and_a_table_block(side
     assert np.abs(g.matrix(a.nodes, b.nodes, regular_only) - ref).max() < 1e-9
     # the two mode blocks with the second block's own phase origin and sources (what a target
     # reaching far onto the sources' side gets) are the same
-    (far, _, n1), (_, _, n2), (near, rest, _) = blocks
-    t_far = np.isin(np.arange(len(a.nodes)), far)
-    s_far = ~np.isin(np.arange(len(b.nodes)), rest)
-    for growth_max in (modes.GROWTH_MAX, 0.0):
+    # and without the second mode block (n2 = 0: its pairs stay as they are)
+    for growth_max, n2 in ((modes.GROWTH_MAX, split.n2), (0.0, split.n2), (modes.GROWTH_MAX, 0)):
         out = ref.copy()
-        out[np.ix_(_interleaved(far), np.arange(2 * len(b.nodes)))] = 0.0
-        out[np.ix_(_interleaved(near), _interleaved(np.nonzero(s_far)[0]))] = 0.0
-        modes.split_modes_matrix(a.nodes, b.nodes, t_far, s_far, 2.0, n1, n2,
-                                 *modes.mode_table().args, regular_only, out, growth_max)
+        for ti, si, _ in blocks[:2] if n2 else blocks[:1]:
+            out[np.ix_(interleaved(ti), interleaved(si))] = 0.0
+        modes.split_modes_matrix(a.nodes, b.nodes, split.t_far, split.s_far, 2.0, split.n1,
+                                 n2, *modes.mode_table().args, regular_only, out, growth_max)
         assert np.abs(out - ref).max() < 1e-9
     # no split for a self block, nor without the modes
     assert g._split(a.nodes, a.nodes, ck) is None
     assert GreensFunction(2.0, use_modes=False)._split(a.nodes, b.nodes, ck) is None
 
-
-def _interleaved(idx):
-    """Rows ``2i, 2i + 1`` of points ``idx``."""
-    return np.stack([2 * idx, 2 * idx + 1], axis=1).ravel()

@@ -419,9 +419,9 @@ def modes_matrix(tx, sx, W, n, k, parity, v0, v1, t, dD, regular_only, out):
 @njit(**_JIT)
 def split_modes_matrix(tx, sx, t_far, s_far, W, n1, n2, k, parity, v0, v1, t, dD,
                        regular_only, out, growth_max=GROWTH_MAX):
-    """The two mode blocks of a split block (``split_plan``'s ``t_far``, ``s_far``, ``n1``,
-    ``n2``; ``n2 > 0``) into ``out``, the whole ``2M × 2N`` matrix: the far targets against
-    every source by ``n1`` modes, the other targets against the far sources by ``n2``. The
+    """The mode blocks of a split block (``split_plan``'s ``t_far``, ``s_far``, ``n1``,
+    ``n2``) into ``out``, the whole ``2M × 2N`` matrix: the far targets against every source by
+    ``n1`` modes, the other targets against the far sources by ``n2`` (none if ``n2 = 0``). The
     other entries of ``out`` (the table block's) are left as they are.
 
     The sources' factors serve both blocks, from one phase origin, the middle of the first
@@ -458,6 +458,8 @@ def split_modes_matrix(tx, sx, t_far, s_far, W, n1, n2, k, parity, v0, v1, t, dD
     if regular_only:
         _minus_stokeslet(tf, sx, sub)
     _scatter(sub, far, np.arange(N), out)
+    if n2 == 0:
+        return
     V2 = np.empty((2 * n2, 2 * sfar.shape[0]))
     low = np.inf
     for i in range(near.shape[0]):
