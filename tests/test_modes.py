@@ -146,3 +146,30 @@ def test_nearly_touching_particles_split_into_mode_blocks_and_a_table_block(side
     assert g._split(a.nodes, a.nodes, ck) is None
     assert GreensFunction(2.0, use_modes=False)._split(a.nodes, b.nodes, ck) is None
 
+
+
+def test_the_vectorisable_sincos_and_exp_are_the_c_librarys_to_an_ulp():
+    """``elementary.sincos`` and ``exp`` (the mode factors' functions) against NumPy's over the
+    factors' range of arguments and beyond, and ``exp``'s ends; the twin reduces by π/2 in one
+    double (no tail), which is off by ~1e-12 at |x| = 1e4 and must miss the bound."""
+    from pairflow.solver.greens import elementary
+
+    rng = np.random.default_rng(3)
+    x = np.concatenate([rng.uniform(-h, h, 20000) for h in (1.0, 10.0, 300.0, 1e4)]
+                       + [np.arange(-64, 65) * np.pi / 4])
+    s, c = np.empty_like(x), np.empty_like(x)
+    elementary.sincos_array(x, s, c)
+    assert np.abs(s - np.sin(x)).max() <= 4.5e-16
+    assert np.abs(c - np.cos(x)).max() <= 4.5e-16
+    n = np.floor(x * elementary.TWO_OVER_PI + 0.5)
+    r_naive = x - n * (np.pi / 2)  # the twin's reduction
+    assert np.abs(np.where(n % 2 == 0, np.sin(r_naive) * (1 - 2 * ((n // 2) % 2)), 0.0)
+                  - np.where(n % 2 == 0, np.sin(x), 0.0)).max() > 1e-13
+    y = np.concatenate([rng.uniform(-h, h, 20000) for h in (1.0, 50.0, 700.0)])
+    e = np.empty_like(y)
+    elementary.exp_array(y, e)
+    assert np.abs(e / np.exp(y) - 1.0).max() <= 4.5e-16
+    ends = np.array([-1e3, elementary.EXP_LO - 1e-9, elementary.EXP_HI + 1e-9, 1e3, np.nan])
+    out = np.empty_like(ends)
+    elementary.exp_array(ends, out)
+    assert out[0] == out[1] == 0.0 and out[2] == out[3] == np.inf and np.isnan(out[4])

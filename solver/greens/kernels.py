@@ -558,12 +558,16 @@ def _matrix_fast(tx, sx, W, xa, xb, values, x0, y0, hx, hy, p, regular_only, out
         k_hi, _ = _stencil(amax - x0, hx, nx, p)
         k_hi += p
         for k in range(k_lo, k_hi):
+            # through row views: indexed as flat[k, a0 + a, e0 + e], the loops did not
+            # vectorise (10.3 against 3.8 us per target of a W = 2 near-contact block)
+            Tk = T[k]
             for e in range(ne):
-                T[k, e] = 0.0
+                Tk[e] = 0.0
             for a in range(p):
                 w = wa[a]
+                row = flat[k, a0 + a, e0:e0 + ne]
                 for e in range(ne):
-                    T[k, e] += w * flat[k, a0 + a, e0 + e]
+                    Tk[e] += w * row[e]
         for j in range(N):
             X = (tx[i, 0] - sx[j, 0]) * inv
             r11 = r12 = r21 = r22 = 0.0
@@ -580,8 +584,9 @@ def _matrix_fast(tx, sx, W, xa, xb, values, x0, y0, hx, hy, p, regular_only, out
                     acc[e] = 0.0
                 for m in range(p):
                     wm = wx[m]
+                    row = T[k0 + m, base:base + 4 * p]
                     for e in range(4 * p):
-                        acc[e] += wm * T[k0 + m, base + e]
+                        acc[e] += wm * row[e]
                 f0 = 0.0
                 f1 = 0.0
                 f2 = 0.0
@@ -795,10 +800,12 @@ def smooth_lowrank(tx, sx, W, xb, values, x0, y0, hx, hy, p, n1t, n2t, n1s, n2s)
     Pf = P.reshape(nr, na, nq)
     for k in range(nr):
         for b in range(n2t):
+            Qkb = Q[k, b]  # row views vectorise (``_matrix_fast``)
             for r in range(p):
                 w = wa[b, r]
+                row = Pf[k, ia[b] - amin + r]
                 for e in range(nq):
-                    Q[k, b, e] += w * Pf[k, ia[b] - amin + r, e]
+                    Qkb[e] += w * row[e]
     # K at the node pairs, in the layout of the products: K[c, a·n2t + b, e·n2s + d]
     rt = n1t * n2t
     rs = n1s * n2s
@@ -814,8 +821,10 @@ def smooth_lowrank(tx, sx, W, xb, values, x0, y0, hx, hy, p, n1t, n2t, n1s, n2s)
             for m in range(p):
                 w = wx[a, e, m]
                 for b in range(n2t):
+                    accb = acc[b]
+                    row = Q[k0 + m, b]
                     for f in range(nq):
-                        acc[b, f] += w * Q[k0 + m, b, f]
+                        accb[f] += w * row[f]
             for b in range(n2t):
                 for d in range(n2s):
                     K[0, a * n2t + b, e * n2s + d] = acc[b, 4 * d]

@@ -37,6 +37,7 @@ from functools import lru_cache
 import numpy as np
 from numba import njit
 
+from .elementary import exp, sincos
 from .fourier import H
 from .kernels import _JIT, _one_signature, lowrank_plan, scatter_block, stokeslet
 
@@ -301,84 +302,128 @@ def separation(tx, sx):
     return 0.0
 
 
-@njit(inline="always", **_JIT)
-def _cexp(re, im):
-    """``e^{re + i im}``."""
-    e = math.exp(re)
-    return complex(e * math.cos(im), e * math.sin(im))
-
-
 @njit(**_JIT)
 def _target_factors(tx, W, n, sg, mid, k, parity, v0, v1, U):
     """The targets' real rank-one factors of the first ``n`` modes into ``U`` (``2M × 2n``):
     mode m's ``a_{m,i}`` of target p in columns ``2m`` (real part) and ``2m + 1`` (minus the
-    imaginary part), rows ``2p + i``; ``x1`` measured by ``sg`` from ``mid``. The exponentials
-    in real parts, sharing their sines and cosines (cmath.exp and a complex division took 10 %
-    more of a W = 2 split block)."""
+    imaginary part), rows ``2p + i``; ``x1`` measured by ``sg`` from ``mid``.
+
+    Written for the vectoriser: mode by mode, the inner loop runs over the targets in real
+    arithmetic, with ``elementary.exp`` and ``sincos`` and the parity as a blend, into
+    contiguous rows that are then copied into ``U``. Point by point, with the modes inner (22 at
+    W = 2: too short a loop to vectorise), complex numbers and the C library's functions, the 93
+    far targets of a W = 2 near-contact block took 95 us; this takes 26 (same digits to 3e-16)."""
     inv = 1.0 / W
-    for i in range(tx.shape[0]):
-        x1 = sg * (tx[i, 0] - mid) * inv
-        x2 = tx[i, 1] * inv
-        for m in range(n):
-            kk = k[m]
-            kr, km = kk.real, kk.imag
-            ex = math.exp(-km * x1)
-            e1 = complex(-ex * math.sin(kr * x1), ex * math.cos(kr * x1))  # i e^{ik x1}
-            ep = math.exp(kr * x2)
+    M = tx.shape[0]
+    x1 = np.empty(M)
+    x2 = np.empty(M)
+    for i in range(M):
+        x1[i] = sg * (tx[i, 0] - mid) * inv
+        x2[i] = tx[i, 1] * inv
+    buf = np.empty((4, M))
+    f0, f1, f2, f3 = buf[0], buf[1], buf[2], buf[3]
+    for m in range(n):
+        kr, km = k[m].real, k[m].imag
+        v0r, v0i, v1r, v1i = v0[m].real, v0[m].imag, v1[m].real, v1[m].imag
+        ev = 1.0 if parity[m] > 0 else 0.0
+        od = 1.0 - ev
+        for i in range(M):
+            y1 = x1[i]
+            y2 = x2[i]
+            ex = exp(-km * y1)
+            s1, c1 = sincos(kr * y1)
+            e1r, e1i = -ex * s1, ex * c1  # i e^{ik x1}
+            ep = exp(kr * y2)
             em = 1.0 / ep
-            c2, s2 = math.cos(km * x2), math.sin(km * x2)
-            fc = e1 * complex((ep + em) * c2, (ep - em) * s2)  # 2i e^{ik x1} cosh(k x2)
-            fs = e1 * complex((ep - em) * c2, (ep + em) * s2)  # 2i e^{ik x1} sinh(k x2)
-            kx = kk * x2
-            if parity[m] > 0:
-                phi = v0[m] * fc + v1[m] * x2 * fs
-                dphi = v0[m] * kk * fs + v1[m] * (fs + kx * fc)
-            else:
-                phi = v0[m] * fs + v1[m] * x2 * fc
-                dphi = v0[m] * kk * fc + v1[m] * (fc + kx * fs)
-            a1 = sg * dphi
-            a2 = -1j * kk * phi
-            U[2 * i, 2 * m] = a1.real
-            U[2 * i, 2 * m + 1] = -a1.imag
-            U[2 * i + 1, 2 * m] = a2.real
-            U[2 * i + 1, 2 * m + 1] = -a2.imag
+            s2, c2 = sincos(km * y2)
+            chr_, chi = (ep + em) * c2, (ep - em) * s2  # 2 cosh(k x2)
+            shr, shi = (ep - em) * c2, (ep + em) * s2  # 2 sinh(k x2)
+            fcr, fci = e1r * chr_ - e1i * chi, e1r * chi + e1i * chr_  # 2i e^{ik x1} cosh
+            fsr, fsi = e1r * shr - e1i * shi, e1r * shi + e1i * shr  # 2i e^{ik x1} sinh
+            # even: Φ = v0 fc + v1 x2 fs, odd: Φ = v0 fs + v1 x2 fc (A, B below)
+            ar, ai = ev * fcr + od * fsr, ev * fci + od * fsi
+            br, bi = ev * fsr + od * fcr, ev * fsi + od * fci
+            wr, wi = v1r * br - v1i * bi, v1r * bi + v1i * br
+            phr = v0r * ar - v0i * ai + y2 * wr
+            phi = v0r * ai + v0i * ar + y2 * wi
+            # Φ′ = v0 k B + v1 (B + k x2 A)
+            kbr, kbi = kr * br - km * bi, kr * bi + km * br
+            tr = br + y2 * (kr * ar - km * ai)
+            ti = bi + y2 * (kr * ai + km * ar)
+            dr = v0r * kbr - v0i * kbi + v1r * tr - v1i * ti
+            di = v0r * kbi + v0i * kbr + v1r * ti + v1i * tr
+            f0[i] = sg * dr  # a1 = sg Φ′
+            f1[i] = -sg * di
+            f2[i] = kr * phi + km * phr  # a2 = −i k Φ
+            f3[i] = kr * phr - km * phi
+        for i in range(M):
+            U[2 * i, 2 * m] = f0[i]
+            U[2 * i, 2 * m + 1] = f1[i]
+            U[2 * i + 1, 2 * m] = f2[i]
+            U[2 * i + 1, 2 * m + 1] = f3[i]
 
 
 @njit(**_JIT)
 def _source_factors(sx, W, n, sg, mid, k, parity, t, dD, V):
     """The sources' factors ``b_{m,j}`` into ``V`` (``2n × 2N``): mode m's real part in row
     ``2m``, its imaginary part in row ``2m + 1``, columns ``2q + j`` for source q (so that the
-    first ``n' ≤ n`` modes are the first ``2n'`` rows)."""
+    first ``n' ≤ n`` modes are the first ``2n'`` rows). Vectorised as ``_target_factors`` is
+    (the parity as a sign): 147 → 36 us for the 128 sources of a W = 2 near-contact block."""
     inv = 1.0 / W
-    for j in range(sx.shape[0]):
-        y1 = sg * (sx[j, 0] - mid) * inv
-        s2 = sx[j, 1] * inv
-        a = H - s2
-        b = H + s2
-        for m in range(n):
-            kk = k[m]
-            kr, km = kk.real, kk.imag
-            ki = 1.0 / kk
-            pdD = math.pi / dD[m]
-            ea = pdD * _cexp(km * y1 - kr * a, -(km * a + kr * y1))  # π e^{−k a − i k y1}/Δ′
-            eb = pdD * _cexp(km * y1 - kr * b, -(km * b + kr * y1))
+    N = sx.shape[0]
+    y1s = np.empty(N)
+    aa = np.empty(N)
+    bb = np.empty(N)
+    for j in range(N):
+        y1s[j] = sg * (sx[j, 0] - mid) * inv
+        aa[j] = H - sx[j, 1] * inv
+        bb[j] = H + sx[j, 1] * inv
+    buf = np.empty((4, N))
+    g0, g1, g2, g3 = buf[0], buf[1], buf[2], buf[3]
+    for m in range(n):
+        kr, km = k[m].real, k[m].imag
+        sm = 1.0 if parity[m] > 0 else -1.0
+        kinv = 1.0 / k[m]
+        kir, kii = kinv.real, kinv.imag
+        q = math.pi / dD[m]
+        qr, qi = q.real, q.imag
+        tr, ti = t[m].real, t[m].imag
+        for j in range(N):
+            y1 = y1s[j]
+            a = aa[j]
+            b = bb[j]
+            # ea, eb = π e^{−k a − i k y1}/Δ′ and the same at b
+            Ea = exp(km * y1 - kr * a)
+            sa, ca = sincos(-(km * a + kr * y1))
+            Eb = exp(km * y1 - kr * b)
+            sb, cb = sincos(-(km * b + kr * y1))
+            ear, eai = Ea * (qr * ca - qi * sa), Ea * (qr * sa + qi * ca)
+            ebr, ebi = Eb * (qr * cb - qi * sb), Eb * (qr * sb + qi * cb)
+            eakr, eaki = ear * kir - eai * kii, ear * kii + eai * kir  # ea / k
+            ebkr, ebki = ebr * kir - ebi * kii, ebr * kii + ebi * kir
             # wall data P+, P−, Q+, Q− (over π) of the x1-force, then of the x2-force (φ)
-            p1, p2 = -a * ea * ki, b * eb * ki
-            q1, q2 = -ea * (ki - a), -eb * (ki - b)
-            r1, r2 = -ea * (ki + a) * ki, -eb * (ki + b) * ki
-            u1, u2 = a * ea, -b * eb
-            if parity[m] > 0:
-                d10, d11 = 0.5 * (p1 + p2), 0.5 * (q1 - q2)
-                d20, d21 = 0.5 * (r1 + r2), 0.5 * (u1 - u2)
-            else:
-                d10, d11 = 0.5 * (p1 - p2), 0.5 * (q1 + q2)
-                d20, d21 = 0.5 * (r1 - r2), 0.5 * (u1 + u2)
-            b1 = sg * (d10 + t[m] * d11)
-            b2 = 1j * (d20 + t[m] * d21)
-            V[2 * m, 2 * j] = b1.real
-            V[2 * m + 1, 2 * j] = b1.imag
-            V[2 * m, 2 * j + 1] = b2.real
-            V[2 * m + 1, 2 * j + 1] = b2.imag
+            p1r, p1i = -a * eakr, -a * eaki
+            p2r, p2i = b * ebkr, b * ebki
+            q1r, q1i = a * ear - eakr, a * eai - eaki  # −ea (1/k − a)
+            q2r, q2i = b * ebr - ebkr, b * ebi - ebki
+            h1r, h1i = eakr + a * ear, eaki + a * eai  # ea (1/k + a)
+            h2r, h2i = ebkr + b * ebr, ebki + b * ebi
+            r1r, r1i = -(h1r * kir - h1i * kii), -(h1r * kii + h1i * kir)
+            r2r, r2i = -(h2r * kir - h2i * kii), -(h2r * kii + h2i * kir)
+            # even: halves of P+ + P−, Q+ − Q−; odd: P+ − P−, Q+ + Q− (sm = ±1, exact)
+            d10r, d10i = 0.5 * (p1r + sm * p2r), 0.5 * (p1i + sm * p2i)
+            d11r, d11i = 0.5 * (q1r - sm * q2r), 0.5 * (q1i - sm * q2i)
+            d20r, d20i = 0.5 * (r1r + sm * r2r), 0.5 * (r1i + sm * r2i)
+            d21r, d21i = 0.5 * (a * ear + sm * b * ebr), 0.5 * (a * eai + sm * b * ebi)
+            g0[j] = sg * (d10r + tr * d11r - ti * d11i)  # b1 = sg (D0 + t D1)
+            g1[j] = sg * (d10i + tr * d11i + ti * d11r)
+            g2[j] = -(d20i + tr * d21i + ti * d21r)  # b2 = i (D0 + t D1)
+            g3[j] = d20r + tr * d21r - ti * d21i
+        for j in range(N):
+            V[2 * m, 2 * j] = g0[j]
+            V[2 * m + 1, 2 * j] = g1[j]
+            V[2 * m, 2 * j + 1] = g2[j]
+            V[2 * m + 1, 2 * j + 1] = g3[j]
 
 
 @njit(**_JIT)
