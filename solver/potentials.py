@@ -47,10 +47,6 @@ of the kernel's singularity as ``d/|X′|``, which curves with strong high modes
 violate by a factor up to ~2 (measured: 3e-5 instead of 1e-8 without it)."""
 MAX_UPSAMPLE = 256
 """Largest upsampling factor: accuracy holds down to ``d ≈ 2β·ds/MAX_UPSAMPLE`` (~0.02 ds)."""
-TABLE_NS_PER_UNIT = 1.3
-"""Time of the table paths of dense blocks per unit of ``kernels.lowrank_plan``'s cost estimate:
-1.0–1.8 ns measured here over blocks of 17 × 32 to 128 × 128 nodes at W = 2, 6 and 20 (one
-thread), to compare them with ``greens.modes.cost_ns``."""
 SPLIT_GAPS = np.array([0.1, 0.2, 0.3, 0.5])
 """Gaps along the channel (in W) at which ``GreensFunction.matrix`` tries to split a block of
 nearly touching particles into mode blocks and a table block (``_split``): from 0.1 W (~75
@@ -176,7 +172,7 @@ class GreensFunction:
         t = ck.table
         plan = kernels.lowrank_plan(targets, sources, ck.W, ck.xb, t.hx, t.hy, t.order,
                                     self.lowrank_tol)
-        return TABLE_NS_PER_UNIT * min(plan[4], plan[5])
+        return min(plan[4], plan[5])
 
     def _split(self, targets, sources, ck) -> Split | None:
         """For point sets whose ranges along the channel overlap a little (two particles nearly
@@ -191,7 +187,7 @@ class GreensFunction:
         s_far = np.zeros(len(sources), bool)
         gi, n1, n2 = modes.split_plan(targets, sources, ck.W, ck.xb, t.hx, t.hy, t.order,
                                       self.lowrank_tol, m.amplitude, m.rate, SPLIT_GAPS,
-                                      SPLIT_MARGIN, TABLE_NS_PER_UNIT, t_far, s_far)
+                                      SPLIT_MARGIN, t_far, s_far)
         return None if gi < 0 else Split(t_far, s_far, int(n1), int(n2))
 
 

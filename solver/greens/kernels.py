@@ -624,12 +624,27 @@ fits of the measured block errors gave C ≈ 20–35 at W = 6 and ≈ 50 at W = 
 With it the block errors are ≤ 1.2e-9 against the pairwise path from W = 2 to 20 (scratch runs;
 ``benchmarks/kernels.py``'s ``block_throughput`` reports them), against the 1e-8 the fast path is
 held to; C = 200 gave ≤ 4e-10 and blocks 20–30 % dearer at W = 6."""
-LOWRANK_SPEED = 3.0
-"""Weight of a multiply-add in BLAS's matrix products against one in the table loops of
-``_matrix_fast``, in ``lowrank_plan``'s cost estimate. BLAS ran the 128-row products at 17–40
-Gflop/s here (one thread); the loops' rate was not measured apart, so 3 was set by trial: over
-blocks of 33 to 256 targets at W = 2 to 20 (scratch runs), the path it picks was never more than
-17 % slower than the other one, measured (W = 3, 65 × 128 self block)."""
+# The planner's time models of the two table paths (ns; one thread), linear in the counts of
+# ``plan_counts``, fitted by benchmarks/cost_models.py to the times of the 120 blocks a step
+# builds (vesicles of 32-128 nodes, W = 2-20; results/cost_models.json: the fit, its errors, and
+# how much slower than the fastest the picked path is). Only their ratios to each other and to
+# ``greens.modes.cost_ns`` choose a path. Three fits on 2026-12-25 (the fastest of 9 rounds per
+# block) gave 119-121, 0.11, 16, 0.23-0.26 and 0.054-0.057; the values below, set from an
+# earlier fit, picked a path more than 10 % slower than the fastest in 1 of the 120 blocks
+# (12 % at worst), against 3 for the fitted values (a least-squares fit of times is not a fit
+# of the choices) and 14 (2.2x at worst) for the models these replace.
+PRE_PAIR_NS = 110.0
+"""Precontracted path, per pair: the closed form, the X stencil and the ``p × 4p`` sum."""
+PRE_ROW_NS = 0.10
+"""Precontracted path, per multiply-add of its per-target contraction (rows × (s, component)
+run × p)."""
+LOWRANK_PAIR_NS = 13.0
+"""Low-rank path, per pair: the closed form and the copy of the smooth part."""
+LOWRANK_LOOP_NS = 0.20
+"""Low-rank path, per multiply-add of the loops that build the node-pair kernel and the two
+interpolation matrices."""
+LOWRANK_BLAS_NS = 0.06
+"""Low-rank path, per multiply-add of its two BLAS products."""
 _LOWRANK_MAX = 24  # nodes per variable; beyond it the block is not low rank at any useful size
 
 
@@ -694,10 +709,12 @@ def _interpolation_matrix(pts, inv, nodes1, nodes2, out):
 
 
 @njit(**_JIT)
-def lowrank_plan(tx, sx, W, xb, hx, hy, p, tol):
-    """Node counts ``(n1t, n2t, n1s, n2s)`` of the low-rank smooth part of a block, and the
-    estimated costs (multiply-adds, BLAS weighted by ``LOWRANK_SPEED``) of the low-rank and the
-    precontracted paths. ``n1t = 0`` if the block is not low rank at ``tol``."""
+def plan_counts(tx, sx, W, xb, hx, hy, p, tol):
+    """What the two table paths of a block cost, counted: ``(n1t, n2t, n1s, n2s)``, the
+    low-rank path's Chebyshev nodes (``n1t = 0`` if the block is not low rank at ``tol``), then
+    the precontracted path's multiply-adds of its per-target contraction, and the low-rank
+    path's multiply-adds in loops and in BLAS (inf if not low rank). Both paths also cost per
+    pair (``M·N``)."""
     inv = 1.0 / W
     M, N = tx.shape[0], sx.shape[0]
     t1lo, t1hi, t2lo, t2hi = _box(tx, inv)
@@ -709,21 +726,36 @@ def lowrank_plan(tx, sx, W, xb, hx, hy, p, tol):
     Xhi = t1hi - s1lo
     rows = (Xhi - Xlo) / hx + p
     ne = 4.0 * ((s2hi - s2lo) / hy + p)
-    fast = M * N * (4.0 * p * p + 4.0 * p) + M * min(rows, xb / hx + p) * ne * p
+    pre_rows = M * min(rows, xb / hx + p) * ne * p
     if dist <= 0.0 or tol <= 0.0:
-        return 0, 0, 0, 0, np.inf, fast
+        return 0, 0, 0, 0, pre_rows, np.inf, np.inf
     n1t = chebyshev_count(0.5 * (t1hi - t1lo), dist, tol)
     n2t = chebyshev_count(0.5 * (t2hi - t2lo), dist, tol)
     n1s = chebyshev_count(0.5 * (s1hi - s1lo), dist, tol)
     n2s = chebyshev_count(0.5 * (s2hi - s2lo), dist, tol)
     if max(max(n1t, n2t), max(n1s, n2s)) > _LOWRANK_MAX:
-        return 0, 0, 0, 0, np.inf, fast
+        return 0, 0, 0, 0, pre_rows, np.inf, np.inf
     rt, rs = n1t * n2t, n1s * n2s
     na = (t2hi - t2lo) / hy + p
     build = (rows * na * n2s * 4.0 * p + rows * n2t * n2s * 4.0 * p
              + n1t * n1s * n2t * n2s * 4.0 * p)
-    blas = 4.0 * rt * N * (M + rs) / LOWRANK_SPEED
-    return n1t, n2t, n1s, n2s, build + blas + 4.0 * (M * rt + N * rs), fast
+    return (n1t, n2t, n1s, n2s, pre_rows, build + 4.0 * (M * rt + N * rs),
+            4.0 * rt * N * (M + rs))
+
+
+@njit(**_JIT)
+def lowrank_plan(tx, sx, W, xb, hx, hy, p, tol):
+    """Node counts ``(n1t, n2t, n1s, n2s)`` of the low-rank smooth part of a block, and the
+    estimated times (ns, the models above over ``plan_counts``) of the low-rank and the
+    precontracted paths. ``n1t = 0`` (and an infinite low-rank time) if the block is not low
+    rank at ``tol``."""
+    n1t, n2t, n1s, n2s, pre_rows, lr_loops, lr_blas = plan_counts(tx, sx, W, xb, hx, hy, p, tol)
+    pairs = float(tx.shape[0]) * sx.shape[0]
+    fast = PRE_PAIR_NS * pairs + PRE_ROW_NS * pre_rows
+    if n1t == 0:
+        return 0, 0, 0, 0, np.inf, fast
+    lowrank = LOWRANK_PAIR_NS * pairs + LOWRANK_LOOP_NS * lr_loops + LOWRANK_BLAS_NS * lr_blas
+    return n1t, n2t, n1s, n2s, lowrank, fast
 
 
 @njit(**_JIT)

@@ -46,18 +46,14 @@ _scatter = scatter_block._jit  # the jitted kernel: called from jitted code
 MODES_MAX = 128
 """Most modes (both parities) a block may use: ``Im k`` up to ~400, enough for 1e-9 at a gap of
 ~0.1 W along the channel; past ~60 modes the table paths are cheaper anyway (``cost_ns``)."""
-POINT_MODE_NS = 250.0
-PAIR_NS = 10.0
-PAIR_MODE_NS = 0.35
-"""``cost_ns``'s model of ``modes_matrix``: a least-squares fit (relative) to its times here, one
-thread, blocks of 17 × 32 to 256 × 256 points and 4 to 100 modes, within 35 %: the exponentials
-and the mode algebra per point and mode (most of the time in the blocks of a step), the output's
-writes per pair, and the product's ``8n`` multiply-adds per pair. Fitted again on 2026-12-25
-(after the factors' exponentials were rewritten): ``POINT_MODE_NS`` 69, ``PAIR_NS`` 0.36 and
-``PAIR_MODE_NS`` 0.35 ns, within 33 %; the table paths' ``potentials.TABLE_NS_PER_UNIT``
-measured 0.33 instead of 1.3 the same hour. The block estimates come out 3–5× high, the table
-paths' 4× (the point term dominates the blocks of a step), and only their ratio chooses paths,
-so they were left as they are."""
+POINT_MODE_NS = 16.0
+PAIR_NS = 1.9
+PAIR_MODE_NS = 0.11
+"""``cost_ns``'s model of ``modes_matrix`` (ns, one thread): the factors per point and mode, the
+output's writes per pair, and the product's multiply-adds per pair and mode. Fitted by
+benchmarks/cost_models.py (results/cost_models.json) with the table paths' models
+(``kernels.PRE_PAIR_NS`` …), to which only their ratio matters: within 70 % (rms 18 %) over the
+blocks a step builds."""
 GROWTH_MAX = 300.0
 """Largest ``Im k · x1`` (``e^{300}``, far below double's ``e^{709}``) that ``split_modes_matrix``
 lets a target factor grow to on the sources' side of its phase origin."""
@@ -195,8 +191,7 @@ def cost_ns(M, N, n):
 
 
 @njit(**_JIT)
-def split_plan(tx, sx, W, xb, hx, hy, p, tol, amplitude, rate, gaps, margin, table_ns_per_unit,
-               t_far, s_far):
+def split_plan(tx, sx, W, xb, hx, hy, p, tol, amplitude, rate, gaps, margin, t_far, s_far):
     """For point sets whose ranges along the channel overlap a little (two particles nearly
     touching tip to tip), the cheapest split into the targets at least ``g`` short of every
     source (against all sources, by ``n1`` modes), the other targets against the sources at least
@@ -204,14 +199,14 @@ def split_plan(tx, sx, W, xb, hx, hy, p, tol, amplitude, rate, gaps, margin, tab
     gaps ``g`` (in W) of ``gaps``: ``(index of g, n1, n2)``, with the chosen split's far targets
     and far sources marked True in ``t_far`` and ``s_far``; or ``(-1, 0, 0)`` if no split is
     estimated ``margin`` times cheaper than one block by the table paths
-    (``kernels.lowrank_plan``'s estimate × ``table_ns_per_unit``). Targets "short of" the
+    (``kernels.lowrank_plan``'s estimate). Targets "short of" the
     sources means on the side away from them: the sets are oriented by their means."""
     M, N = tx.shape[0], sx.shape[0]
     side = 1.0
     if tx[:, 0].mean() > sx[:, 0].mean():
         side = -1.0
     plan = lowrank_plan(tx, sx, W, xb, hx, hy, p, tol)
-    best = table_ns_per_unit * min(plan[4], plan[5])
+    best = min(plan[4], plan[5])
     bmin = np.inf
     for j in range(N):
         bmin = min(bmin, side * sx[j, 0])
@@ -254,7 +249,7 @@ def split_plan(tx, sx, W, xb, hx, hy, p, tol, amplitude, rate, gaps, margin, tab
         if cost >= margin * best or ns_far == N:
             continue
         plan = lowrank_plan(tx[~tf], sx[~sf], W, xb, hx, hy, p, tol)
-        cost += table_ns_per_unit * min(plan[4], plan[5])
+        cost += min(plan[4], plan[5])
         if cost < margin * best:
             best = cost / margin
             choice, c1, c2 = gi, n1, n2
