@@ -630,9 +630,10 @@ held to; C = 200 gave ≤ 4e-10 and blocks 20–30 % dearer at W = 6."""
 # how much slower than the fastest the picked path is). Only their ratios to each other and to
 # ``greens.modes.cost_ns`` choose a path. Three fits on 2026-12-25 (the fastest of 9 rounds per
 # block) gave 119-121, 0.11, 16, 0.23-0.26 and 0.054-0.057; the values below, set from an
-# earlier fit, picked a path more than 10 % slower than the fastest in 1 of the 120 blocks
-# (12 % at worst), against 3 for the fitted values (a least-squares fit of times is not a fit
-# of the choices) and 14 (2.2x at worst) for the models these replace.
+# earlier fit, picked a path more than 10 % slower than the fastest in 1-2 of the 120 blocks
+# (12-31 % at worst: small W = 12 blocks where the low-rank and mode paths are within 1.3x),
+# against 0-3 for each run's own fit (a least-squares fit of times is not a fit of the
+# choices) and 14-17 (2.2-2.3x at worst) for the models these replace.
 PRE_PAIR_NS = 110.0
 """Precontracted path, per pair: the closed form, the X stencil and the ``p × 4p`` sum."""
 PRE_ROW_NS = 0.10
@@ -740,7 +741,7 @@ def plan_counts(tx, sx, W, xb, hx, hy, p, tol):
     build = (rows * na * n2s * 4.0 * p + rows * n2t * n2s * 4.0 * p
              + n1t * n1s * n2t * n2s * 4.0 * p)
     return (n1t, n2t, n1s, n2s, pre_rows, build + 4.0 * (M * rt + N * rs),
-            4.0 * rt * N * (M + rs))
+            4.0 * min(rt * N * (M + rs), M * rs * (rt + N)))
 
 
 @njit(**_JIT)
@@ -867,11 +868,21 @@ def smooth_lowrank(tx, sx, W, xb, values, x0, y0, hx, hy, p, n1t, n2t, n1s, n2s)
     _interpolation_matrix(tx, inv, a1, a2, U)
     V = np.empty((N, rs))
     _interpolation_matrix(sx, inv, b1, b2, V)
-    KV = np.dot(K.reshape(4 * rt, rs), np.ascontiguousarray(V.T))  # (4 rt, N)
+    Vt = np.ascontiguousarray(V.T)
     C = np.empty((4, M, N))
+    # into C[m] in place: ``C[m] = np.dot(…)`` made Numba compile the error message of a slice
+    # assignment (its string formatting), 7.5 of this kernel's 21.7 s of compile
+    if M * rs * (rt + N) < rt * N * (rs + M):
+        # (U K) Vᵀ, the cheaper order when the targets are fewer than the rank: a mirror half's
+        # 33 rows against 72 nodes, 1.6e6 multiply-adds against 2.3e6 (these products 1.15-1.3x
+        # faster, side by side)
+        UK = np.empty((M, rs))
+        for m in range(4):
+            np.dot(U, K[m], UK)
+            np.dot(UK, Vt, C[m])
+        return C
+    KV = np.dot(K.reshape(4 * rt, rs), Vt)  # (4 rt, N)
     for m in range(4):
-        # into C[m] in place: ``C[m] = np.dot(…)`` made Numba compile the error message of a
-        # slice assignment (its string formatting), 7.5 of this kernel's 21.7 s of compile
         np.dot(U, KV[m * rt:(m + 1) * rt], C[m])
     return C
 
