@@ -23,6 +23,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from kernels import alternated  # benchmarks/kernels.py
 from scipy.optimize import nnls
 
 from pairflow.solver.blas import one_blas_thread
@@ -84,14 +85,8 @@ def time_paths(tx, sx, W, rounds):
         m = modes.mode_table()
         fns["modes"] = lambda: modes.modes_matrix(tx, sx, W, n, *m.args, regular, out)
         feats["modes"] = [M * N, M * N * n, (M + N) * n]
-    ts = {k: [] for k in fns}
-    for _ in range(rounds):
-        for k, fn in fns.items():
-            fn()
-            t0 = time.perf_counter()
-            fn()
-            ts[k].append(time.perf_counter() - t0)
-    return {k: float(np.min(v)) for k, v in ts.items()}, feats, int(n)
+    times, _ = alternated(fns, "precontracted", rounds, stat=np.min)
+    return times, feats, int(n)
 
 
 def fit(rows, path):

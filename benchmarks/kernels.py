@@ -37,10 +37,11 @@ def median_time(fn, repeats=5):
     return float(np.median(ts))
 
 
-def alternated(fns, base, rounds):
+def alternated(fns, base, rounds, stat=np.median):
     """Each function timed once per round, in turn, each right after an untimed call of its own
-    (so each is timed with warm caches, as ``median_time`` times it): the median time of each,
-    and the median over rounds of its time over ``base``'s in the same round."""
+    (so each is timed with warm caches, as ``median_time`` times it): ``stat`` (the median) of
+    each one's times, and the median over rounds of its time over ``base``'s in the same
+    round."""
     ts = {k: [] for k in fns}
     for _ in range(rounds):
         for k, fn in fns.items():
@@ -49,7 +50,7 @@ def alternated(fns, base, rounds):
             fn()
             ts[k].append(time.perf_counter() - t0)
     b = np.array(ts[base])
-    return ({k: float(np.median(v)) for k, v in ts.items()},
+    return ({k: float(stat(v)) for k, v in ts.items()},
             {k: float(np.median(np.array(v) / b)) for k, v in ts.items()})
 
 
