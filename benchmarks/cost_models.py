@@ -59,31 +59,30 @@ def blocks(quick: bool):
                     yield dict(N=N, half=half, dx=dx, W=W), np.array(tx), np.array(sx)
 
 
-def time_paths(tx, sx, W, rounds):
+def time_paths(tx, sx, W, rounds, self_block):
     """Times (s) of each path available for the block, timed in turn per round (the fastest of
     the rounds: the host's load only ever adds to a time), and the features each model is
-    linear in."""
+    linear in. A self block is timed for its regular part, as the solver builds it."""
     ck = channel_kernel(W)
     t = ck.table
     args = ck.args
     M, N = len(tx), len(sx)
-    regular = dx_zero = bool(np.array_equal(tx, sx[:M]))  # a self block: its regular part
     out = np.empty((2 * M, 2 * N))
     counts = kernels.plan_counts(tx, sx, W, ck.xb, t.hx, t.hy, t.order, kernels.LOWRANK_TOL)
     n1t, n2t, n1s, n2s, pre_rows, lr_loops, lr_blas = counts
-    fns = {"precontracted": lambda: kernels.channel_matrix_fast(tx, sx, W, *args, regular, out,
+    fns = {"precontracted": lambda: kernels.channel_matrix_fast(tx, sx, W, *args, self_block, out,
                                                                 0.0)}
     feats = {"precontracted": [M * N, pre_rows]}
     if n1t > 0:
         lr = kernels._matrix_lowrank
-        fns["lowrank"] = lambda: lr(tx, sx, W, *args, regular, out, int(n1t), int(n2t),
+        fns["lowrank"] = lambda: lr(tx, sx, W, *args, self_block, out, int(n1t), int(n2t),
                                     int(n1s), int(n2s))
         feats["lowrank"] = [M * N, lr_loops, lr_blas]
     sep = abs(modes.separation(tx, sx)) / W
-    n = modes.mode_count(sep, kernels.LOWRANK_TOL) if sep > 0 and not dx_zero else 0
+    n = modes.mode_count(sep, kernels.LOWRANK_TOL) if sep > 0 and not self_block else 0
     if n:
         m = modes.mode_table()
-        fns["modes"] = lambda: modes.modes_matrix(tx, sx, W, n, *m.args, regular, out)
+        fns["modes"] = lambda: modes.modes_matrix(tx, sx, W, n, *m.args, self_block, out)
         feats["modes"] = [M * N, M * N * n, (M + N) * n]
     times, _ = alternated(fns, "precontracted", rounds, stat=np.min)
     return times, feats, int(n)
@@ -118,7 +117,7 @@ def main(argv=None):
     rows = []
     with one_blas_thread():
         for spec, tx, sx in blocks(args.quick):
-            times, feats, n = time_paths(tx, sx, spec["W"], rounds)
+            times, feats, n = time_paths(tx, sx, spec["W"], rounds, spec["dx"] == 0.0)
             rows.append(dict(spec, targets=len(tx), sources=len(sx), modes=n, times=times,
                              features=feats))
             print(f"  {len(tx):3d} x {len(sx):3d}, W = {spec['W']:4.0f}, dx = {spec['dx']}: "

@@ -150,8 +150,13 @@ def test_nearly_touching_particles_split_into_mode_blocks_and_a_table_block(side
 
 def test_the_vectorisable_sincos_and_exp_are_the_c_librarys_to_an_ulp():
     """``elementary.sincos`` and ``exp`` (the mode factors' functions) against NumPy's over the
-    factors' range of arguments and beyond, and ``exp``'s ends; the twin reduces by π/2 in one
-    double (no tail), which is off by ~1e-12 at |x| = 1e4 and must miss the bound."""
+    factors' range of arguments and beyond, and ``exp``'s ends. The twin is the same
+    ``sincos`` compiled without the tail of π/2 (one double for it): off by ~1e-12 at
+    |x| = 1e4, it must miss the bound."""
+    import types
+
+    import numba
+
     from pairflow.solver.greens import elementary
 
     rng = np.random.default_rng(3)
@@ -161,10 +166,12 @@ def test_the_vectorisable_sincos_and_exp_are_the_c_librarys_to_an_ulp():
     elementary.sincos_array(x, s, c)
     assert np.abs(s - np.sin(x)).max() <= 4.5e-16
     assert np.abs(c - np.cos(x)).max() <= 4.5e-16
-    n = np.floor(x * elementary.TWO_OVER_PI + 0.5)
-    r_naive = x - n * (np.pi / 2)  # the twin's reduction
-    assert np.abs(np.where(n % 2 == 0, np.sin(r_naive) * (1 - 2 * ((n // 2) % 2)), 0.0)
-                  - np.where(n % 2 == 0, np.sin(x), 0.0)).max() > 1e-13
+    g = dict(elementary.__dict__, PIO2_TAIL=0.0)
+    g["sincos"] = numba.njit(inline="always")(
+        types.FunctionType(elementary.sincos.py_func.__code__, g))
+    twin = numba.njit(types.FunctionType(elementary.sincos_array.py_func.__code__, g))
+    twin(x, s, c)
+    assert np.abs(s - np.sin(x)).max() > 1e-13
     y = np.concatenate([rng.uniform(-h, h, 20000) for h in (1.0, 50.0, 700.0)])
     e = np.empty_like(y)
     elementary.exp_array(y, e)

@@ -1,14 +1,14 @@
 """``exp`` and ``sincos`` as plain arithmetic, inlinable and vectorisable, for the mode factors.
 
-The Papkovich–Fadle factors (``greens.modes``) take two exponentials and two sine–cosine pairs
-per point and mode. Through the C library (``math.exp``, ``math.sin``, ``math.cos``: one call
-each, and no vector library is linked here) a sine–cosine pair cost 33 ns for arguments past ~1
-and an exponential 4–9 ns, most of a factor's time, and a loop that calls them does not
-vectorise. These two are arithmetic only, so LLVM inlines them and vectorises the loops around
-them: in a loop, 1.4–1.6 ns a sine–cosine pair and 1.3 ns an exponential, within 2.2e-16 of the
-C library's (measured on 1e5 random arguments per decade, ``|x| ≤ 1e4`` for ``sincos`` and
-``|x| ≤ 700`` for ``exp``, relative for ``exp``). Their references are NumPy's ``np.sin``,
-``np.cos`` and ``np.exp`` (tests/test_modes.py).
+The Papkovich–Fadle factors (``greens.modes``) take two exponentials and two sine–cosine pairs per
+point and mode. Through the C library (``math.exp``, ``math.sin``, ``math.cos``: one call each, and
+no vector library is linked here) a sine–cosine pair cost 16 ns for arguments below 1 and 33 ns past
+it and an exponential 4–9 ns, most of a factor's time, and a loop that calls them does not
+vectorise. These two are arithmetic only, so LLVM inlines them and vectorises the loops around them:
+in a loop, 1.4–1.6 ns a sine–cosine pair and 1.3 ns an exponential, within 2.2e-16 of the C
+library's (measured on 1e5 random arguments per decade, ``|x| ≤ 1e4`` for ``sincos`` and ``|x| ≤
+700`` for ``exp``, relative for ``exp``). Their references are NumPy's ``np.sin``, ``np.cos`` and
+``np.exp`` (tests/test_modes.py).
 
 The methods are the classical ones (Cody–Waite reduction, as in fdlibm). ``sincos``:
 ``x = n π/2 + r`` with ``π/2`` split in a 33-bit head, so that ``n · head`` is exact for
@@ -39,8 +39,10 @@ S1, S2, S3, S4, S5, S6 = _S
 C1, C2, C3, C4, C5, C6 = _C
 SINCOS_MAX = 1.0e6
 """Largest ``|x|`` the reduction is trusted for (the head's exactness holds to ~1.6e6). The mode
-factors' arguments stay below ~2000 (``Im k`` ≤ ~400 at ``MODES_MAX``, heights ≤ 1/2, and
-``modes.GROWTH_MAX`` bounds ``Im k · x1``)."""
+factors' arguments are ``Im k`` times a height or a distance to a wall (≤ 404 at ``MODES_MAX``:
+``Im k`` ≤ 403.7, both ≤ 1 in unit coordinates) plus ``Re k · x1`` (``|Re k|`` ≤ 6.7, ``x1`` the
+distance along the channel from the block's phase origin in W): below 1e4 for any block shorter
+than 1400 W."""
 LOG2E = 1.4426950408889634
 LN2_HEAD = 6.93147180369123816490e-01
 """ln 2 to 32 bits: ``n · LN2_HEAD`` is exact for the ``|n| ≤ 1022`` of a finite result."""

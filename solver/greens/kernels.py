@@ -559,7 +559,8 @@ def _matrix_fast(tx, sx, W, xa, xb, values, x0, y0, hx, hy, p, regular_only, out
         k_hi += p
         for k in range(k_lo, k_hi):
             # through row views: indexed as flat[k, a0 + a, e0 + e], the loops did not
-            # vectorise (10.3 against 3.8 us per target of a W = 2 near-contact block)
+            # vectorise (10.3 against 3.8 us per target of a W = 2 near-contact block; 128 x 128
+            # blocks at W = 2-20 2.0-3.4x faster, medians 2.3-2.6)
             Tk = T[k]
             for e in range(ne):
                 Tk[e] = 0.0
@@ -628,12 +629,13 @@ held to; C = 200 gave ≤ 4e-10 and blocks 20–30 % dearer at W = 6."""
 # ``plan_counts``, fitted by benchmarks/cost_models.py to the times of the 120 blocks a step
 # builds (vesicles of 32-128 nodes, W = 2-20; results/cost_models.json: the fit, its errors, and
 # how much slower than the fastest the picked path is). Only their ratios to each other and to
-# ``greens.modes.cost_ns`` choose a path. Three fits on 2026-12-25 (the fastest of 9 rounds per
-# block) gave 119-121, 0.11, 16, 0.23-0.26 and 0.054-0.057; the values below, set from an
-# earlier fit, picked a path more than 10 % slower than the fastest in 1-2 of the 120 blocks
-# (12-31 % at worst: small W = 12 blocks where the low-rank and mode paths are within 1.3x),
-# against 0-3 for each run's own fit (a least-squares fit of times is not a fit of the
-# choices) and 14-17 (2.2-2.3x at worst) for the models these replace.
+# ``greens.modes.cost_ns`` choose a path. Fits on 2026-12-25 (the fastest of 9 rounds per
+# block) gave 119-131, 0.10-0.15, 14-17, 0.23-0.32 and 0.054-0.080 (the host's speed moves
+# them together); the values below, set from an earlier fit, picked a path more than 10 %
+# slower than the fastest in 1-2 of the 120 blocks in four runs (31-56 % at worst: small
+# W = 12 blocks where the low-rank and mode paths are within 1.3x), against 0-3 for each run's
+# own fit (a least-squares fit of times is not a fit of the choices) and 13-17 (2.1-2.3x at
+# worst) for the models these replace.
 PRE_PAIR_NS = 110.0
 """Precontracted path, per pair: the closed form, the X stencil and the ``p × 4p`` sum."""
 PRE_ROW_NS = 0.10
@@ -874,8 +876,8 @@ def smooth_lowrank(tx, sx, W, xb, values, x0, y0, hx, hy, p, n1t, n2t, n1s, n2s)
     # assignment (its string formatting), 7.5 of this kernel's 21.7 s of compile
     if M * rs * (rt + N) < rt * N * (rs + M):
         # (U K) Vᵀ, the cheaper order when the targets are fewer than the rank: a mirror half's
-        # 33 rows against 72 nodes, 1.6e6 multiply-adds against 2.3e6 (these products 1.15-1.3x
-        # faster, side by side)
+        # 33 rows against 72 nodes, 1.6e6 multiply-adds against 2.3e6 (these products
+        # 1.17-1.34x faster, side by side)
         UK = np.empty((M, rs))
         for m in range(4):
             np.dot(U, K[m], UK)

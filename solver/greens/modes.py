@@ -52,8 +52,8 @@ PAIR_MODE_NS = 0.11
 """``cost_ns``'s model of ``modes_matrix`` (ns, one thread): the factors per point and mode, the
 output's writes per pair, and the product's multiply-adds per pair and mode. Fitted by
 benchmarks/cost_models.py (results/cost_models.json) with the table paths' models
-(``kernels.PRE_PAIR_NS`` …), to which only their ratio matters: within 70 % (rms 18 %) over the
-blocks a step builds."""
+(``kernels.PRE_PAIR_NS`` …), to which only their ratio matters: within 62–75 % (rms 17–24 %)
+over the blocks a step builds, in four runs on 2026-12-25."""
 GROWTH_MAX = 300.0
 """Largest ``Im k · x1`` (``e^{300}``, far below double's ``e^{709}``) that ``split_modes_matrix``
 lets a target factor grow to on the sources' side of its phase origin."""
@@ -504,13 +504,14 @@ def split_modes_matrix(tx, sx, t_far, s_far, W, n1, n2, k, parity, v0, v1, t, dD
     low = np.inf
     for i in range(near.shape[0]):
         low = min(low, sg * tn[i, 0])
+    sf = np.ascontiguousarray(sx[sfar])
     if k[n2 - 1].imag * (sg * mid - low) / W > growth_max:
         # targets far on the sources' side of the origin: the second block's own origin
         hi2 = -np.inf
         for q in range(sfar.shape[0]):
-            hi2 = max(hi2, sg * sx[sfar[q], 0])
+            hi2 = max(hi2, sg * sf[q, 0])
         mid = sg * 0.5 * (low + hi2)
-        _source_factors(np.ascontiguousarray(sx[sfar]), W, n2, sg, mid, k, parity, t, dD, V2)
+        _source_factors(sf, W, n2, sg, mid, k, parity, t, dD, V2)
     else:
         for r in range(2 * n2):
             for q in range(sfar.shape[0]):
@@ -520,7 +521,7 @@ def split_modes_matrix(tx, sx, t_far, s_far, W, n1, n2, k, parity, v0, v1, t, dD
     _target_factors(tn, W, n2, sg, mid, k, parity, v0, v1, U2)
     sub2 = np.dot(U2, V2)
     if regular_only:
-        _minus_stokeslet(tn, np.ascontiguousarray(sx[sfar]), sub2)
+        _minus_stokeslet(tn, sf, sub2)
     _scatter(sub2, near, sfar, out)
 
 
