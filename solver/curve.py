@@ -290,8 +290,8 @@ class Curve:
         N = nodes.shape[0]
         if N < 8:
             raise ValueError(f"a Curve needs at least 8 nodes, got N={N}")
-        bad = np.flatnonzero(~np.isfinite(nodes).all(axis=1))
-        if bad.size:
+        if not np.isfinite(nodes).all():
+            bad = np.flatnonzero(~np.isfinite(nodes).all(axis=1))
             i = int(bad[0])
             raise ValueError(
                 f"node {i} is not finite: {nodes[i].tolist()} ({bad.size} non-finite node(s))"
@@ -356,6 +356,12 @@ class Curve:
         x1, y1 = self.d1[:, 0], self.d1[:, 1]
         x2, y2 = self.d2[:, 0], self.d2[:, 1]
         return _frozen((x1 * y2 - y1 * x2) / self.speed**3)
+
+    @cached_property
+    def arclength_derivative(self) -> np.ndarray:
+        """``∂s = diag(1/|X′|)·D_θ`` (N, N) on this parametrisation: the matrix the membrane
+        operators of a frozen step all start from (four of them per particle and step)."""
+        return _frozen(differentiation_matrix(self.N) / self.speed[:, None])
 
     def d_ds(self, f: np.ndarray) -> np.ndarray:
         """Derivative along arclength of nodal values ``f`` (N,) or (N, d)."""

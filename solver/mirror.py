@@ -21,6 +21,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
+from numba import njit
 
 from .curve import Curve
 from .potentials import (
@@ -68,9 +69,25 @@ class MirrorMap:
         return cache
 
     def fold_columns(self, M: np.ndarray) -> np.ndarray:
-        """``M @ E`` for the expansion matrix ``E`` (full × reduced): two column gathers."""
+        """``M @ E`` for the expansion matrix ``E`` (full × reduced): two column gathers per
+        row, compiled (a step folds six operators; NumPy's strided column gathers took 25 µs
+        for a 128 × 128 one). The same arithmetic as :meth:`fold_columns_reference`."""
+        a, b, sa, sb = self._pairs
+        out = np.empty((M.shape[0], len(a)))
+        _fold_columns(np.ascontiguousarray(M, dtype=float), a, b, sa, sb, out)
+        return out
+
+    def fold_columns_reference(self, M: np.ndarray) -> np.ndarray:
+        """NumPy twin of :meth:`fold_columns`, for the tests."""
         a, b, sa, sb = self._pairs
         return M[:, a] * sa + M[:, b] * sb
+
+
+@njit(cache=True, nogil=True)
+def _fold_columns(M, a, b, sa, sb, out):
+    for i in range(M.shape[0]):
+        for r in range(a.shape[0]):
+            out[i, r] = M[i, a[r]] * sa[r] + M[i, b[r]] * sb[r]
 
 
 @lru_cache(maxsize=32)

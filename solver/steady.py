@@ -688,7 +688,7 @@ def _newton(system, y, tol, max_iter, jacobian, should_stop):
             break
         check(should_stop, "the Newton solve")
         if jacobian == "dense":
-            dy = scipy.linalg.solve(system.jacobian(y, F, parts), -F)
+            dy = scipy.linalg.solve(system.jacobian(y, F, parts), -F, assume_a="gen")
         else:
             P = system.preconditioner(y, parts)
             lu = scipy.linalg.lu_factor(P)

@@ -107,14 +107,20 @@ class Frozen:
     velocities and the blocks ``S_ij L_j``, ``S_ij C_j`` (velocity on particle i from particle
     j's stiff force and multipliers; only i = j when the coupling is explicit), ``D_i``, ``d_i``.
     A full and a half step from the same state share it. With ``mirror`` the blocks hold only the
-    rows of nodes 0 … N/2 (``solver.mirror``)."""
+    rows of nodes 0 … N/2 that the reduced system keeps, their columns folded (``solver.mirror``):
+    ``L_j`` and ``C_j`` are folded once per particle before the products, instead of each
+    product after (half the columns, one product per block)."""
 
     u_explicit: list[np.ndarray]
-    SL: dict
-    SC: dict
+    blocks: dict
+    """``(i, j) → [S_ij L_j | S_ij C_j]`` on the solved unknowns: the rows of particle i's kept
+    positions, the columns of particle j's kept positions then multipliers (``folds``)."""
     D: list[np.ndarray]
     d: list[np.ndarray]
     mirror: bool = False
+    folds: list = field(default_factory=list)
+    """Per particle: its kept position rows, kept multiplier rows and mirror maps
+    (``_mirror_maps``; all rows and no maps without ``mirror``)."""
     D_now: list[np.ndarray] = field(default_factory=list)
     """``D_i X_iⁿ``: where the constraint rows start from (``solve_step``, ``RESTORE_TIME``)."""
     systems: dict = field(default_factory=dict)
@@ -131,15 +137,16 @@ def freeze(state: State, kind, greens: potentials.GreensFunction, Ca: float, W,
     """
     n = len(state.curves)
     coupled = 1 < n <= IMPLICIT_COUPLING_MAX
-    fz = Frozen(explicit_velocities(state, kind, greens, Ca, W, coupled), {}, {}, [], [], mirror)
-    Ls, Cs, f0s = [], [], []
+    fz = Frozen(explicit_velocities(state, kind, greens, Ca, W, coupled), {}, [], [], mirror)
+    ops, f0s = [], []
     for c, ref, lam in zip(state.curves, state.reference_speeds, state.multipliers, strict=True):
         con = kind.constraint(c, ref)
         rows = n_rows(c.N) if mirror and con.m else con.m
         L, f0 = kind.stiff_operator(c, lam)
-        Ls.append(L)
+        fold = _mirror_maps(c, rows, mirror)
+        fz.folds.append(fold)
+        ops.append(np.hstack((_fold(membrane.per_component(L), fold[2]), _fold(con.C, fold[3]))))
         f0s.append(f0)
-        Cs.append(con.C)
         fz.D.append(con.D[:rows])
         fz.d.append(con.d[:rows])
         fz.D_now.append(fz.D[-1] @ c.nodes.ravel())
@@ -154,8 +161,7 @@ def freeze(state: State, kind, greens: potentials.GreensFunction, Ca: float, W,
                 S = coupling_block(kernels, i, j, ci, cj, greens, mirror)
             else:
                 continue
-            fz.SL[i, j] = membrane.times_per_component(S, Ls[j])
-            fz.SC[i, j] = S @ Cs[j]
+            fz.blocks[i, j] = (S[fz.folds[i][0]] if mirror else S) @ ops[j]
             if np.any(f0s[j]):
                 u = fz.u_explicit[i]
                 u[:nt] += (S @ f0s[j]).reshape(-1, 2)
@@ -194,26 +200,19 @@ def _system(state: State, fz: Frozen, group: tuple):
     cached = fz.systems.get(group)
     if cached is not None:
         return cached
-    folds = {i: _mirror_maps(state.curves[i], fz.d[i].shape[0], fz.mirror) for i in group}
+    folds = {i: fz.folds[i] for i in group}
     sizes = [len(folds[i][0]) + len(folds[i][1]) for i in group]
     off = np.concatenate([[0], np.cumsum(sizes)])
     A0 = np.zeros((off[-1], off[-1]))
     B = np.zeros((off[-1], off[-1]))
     for a, i in enumerate(group):
-        rx = folds[i][0]
-        nx = len(rx)
+        nx = len(folds[i][0])
         r0 = off[a]
         A0[r0:r0 + nx, r0:r0 + nx] = np.eye(nx)  # the folded identity keeps its rows
         A0[r0 + nx:off[a + 1], r0:r0 + nx] = _fold(fz.D[i], folds[i][2])
         for b, j in enumerate(group):
-            if (i, j) not in fz.SL:
-                continue
-            c0 = off[b]
-            mx = len(folds[j][0])
-            rows = rx if fz.mirror else slice(None)
-            B[r0:r0 + nx, c0:c0 + mx] = _fold(fz.SL[i, j][rows], folds[j][2])
-            if off[b + 1] > c0 + mx:
-                B[r0:r0 + nx, c0 + mx:off[b + 1]] = _fold(fz.SC[i, j][rows], folds[j][3])
+            if (i, j) in fz.blocks:
+                B[r0:r0 + nx, off[b]:off[b + 1]] = fz.blocks[i, j]
     fz.systems[group] = (A0, B, off, folds)
     return fz.systems[group]
 
@@ -238,7 +237,7 @@ def solve_step(state: State, fz: Frozen, dt: float, base: list | None = None,
     It solves paper Eq. (16) for the velocities, with the forces of Eq. (17) taken implicitly.
     """
     n = len(state.curves)
-    coupled = any(i != j for i, j in fz.SL)
+    coupled = any(i != j for i, j in fz.blocks)
     groups = [tuple(range(n))] if coupled else [(i,) for i in range(n)]
     curves: list = [None] * n
     mults: list = [None] * n
@@ -270,7 +269,9 @@ def solve_step(state: State, fz: Frozen, dt: float, base: list | None = None,
                 rx = folds[i][0]
                 v[off[a]:off[a] + len(rx)] = (0.5 * dt if i == 0 else -0.5 * dt) * (rx % 2 == 0)
             rhs = np.column_stack([rhs, v])
-        sol = scipy.linalg.solve(A, rhs, check_finite=False, overwrite_a=True)
+        # assume_a: SciPy ≥ 1.15 otherwise inspects the matrix for structure first (symmetric,
+        # triangular, banded), 466 against 312 µs for this 194 × 194 system; it has none
+        sol = scipy.linalg.solve(A, rhs, check_finite=False, overwrite_a=True, assume_a="gen")
         for a, i in enumerate(group):
             rx, _, px, ps = folds[i]
             nx = len(rx)

@@ -115,3 +115,24 @@ def test_expand_rows_is_the_mirror_of_the_kept_rows():
         mirror.expand_rows(H, 9, 6)
     with pytest.raises(ValueError, match="must be"):
         mirror.expand_rows(H, 10, 6)
+
+
+@pytest.mark.parametrize("N", [16, 64])
+def test_fold_columns_is_the_product_with_the_expansion_and_its_numpy_twin(N):
+    """The compiled column fold is ``M @ E`` (E the expansion matrix: column r is the full
+    symmetric vector of the r-th reduced unit vector), bit for bit its NumPy twin's arithmetic;
+    the must-fail twin: a fold that adds each mirrored column where the position map subtracts
+    it (the x2 components) misses ``M @ E``."""
+    for fold in (position_map(N), mirror.scalar_map(N)):
+        n = len(fold.keep)
+        E = np.column_stack([fold.expand(np.eye(n)[r]) for r in range(n)])
+        M = np.random.default_rng(N).standard_normal((2 * N + 3, len(fold.col)))
+        got = fold.fold_columns(M)
+        assert np.array_equal(got, fold.fold_columns_reference(M))
+        assert np.abs(got - M @ E).max() < 1e-12
+    pm = position_map(N)
+    E = np.column_stack([pm.expand(np.eye(N)[r]) for r in range(N)])
+    M = np.random.default_rng(N).standard_normal((7, 2 * N))
+    a, b, sa, sb = pm._pairs
+    unsigned = M[:, a] * np.abs(sa) + M[:, b] * np.abs(sb)
+    assert np.abs(unsigned - M @ E).max() > 0.1

@@ -118,7 +118,8 @@ def test_the_mirror_reduced_step_equals_the_full_step(kind):
     st, sc = sim.state, sim.scene
     full = S.stepper.solve_step(st, S.stepper.freeze(st, sim.kind, sim.greens, sc.Ca, sc.W), 0.02)
     fz = S.stepper.freeze(st, sim.kind, sim.greens, sc.Ca, sc.W, mirror=True)
-    assert fz.SL[0, 0].shape[0] == 2 * (32 // 2 + 1)  # only the kept nodes' rows are built
+    # only the rows the reduced system keeps are built: nodes 0 … N/2, less two y rows on the axis
+    assert fz.blocks[0, 0].shape[0] == 2 * (32 // 2 + 1) - 2
     half = S.stepper.solve_step(st, fz, 0.02)
     for a, b in zip(full.curves, half.curves, strict=True):
         assert np.abs(a.nodes - b.nodes).max() < 1e-12
