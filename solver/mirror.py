@@ -244,7 +244,13 @@ def mirror_image(x: np.ndarray) -> np.ndarray:
 def symmetrised(c: Curve) -> Curve:
     """``c`` averaged with its mirror image about x2 = 0 (node k ↔ node N − k: node 0 sits on
     the axis, as the Scene's symmetric shapes start and redistribution keeps it)."""
-    return Curve(0.5 * (c.nodes + mirror_image(c.nodes)))
+    return Curve(symmetric_part(c.nodes))
+
+
+def symmetric_part(x: np.ndarray) -> np.ndarray:
+    """The nodes of :func:`symmetrised`, as an array (the time stepper moves them before it
+    makes them a Curve)."""
+    return 0.5 * (x + mirror_image(x))
 
 
 def asymmetry(c: Curve) -> float:

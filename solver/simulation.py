@@ -18,9 +18,10 @@ import numpy as np
 from . import paper_scheme, stepper
 from .blas import one_blas_thread
 from .cancel import ShouldStop, check
+from .curve import Curve
 from .greens import is_unbounded
 from .intersections import curves_cross, self_intersects
-from .mirror import asymmetry, symmetrised
+from .mirror import asymmetry, symmetric_part
 from .particles import make_kind
 from .potentials import GreensFunction
 from .scene import SceneError
@@ -319,13 +320,15 @@ class Simulation:
     def _accept(self, new, dt: float) -> None:
         """Make ``new`` the state: symmetry, re-centred frame, history (with ΔU of paper
         Eq. (20) as the step's mean dΔX/dt)."""
-        if self.symmetric:
-            # the reduced solve is symmetric by construction; the paper's scheme is not
-            new.curves = [symmetrised(c) for c in new.curves]
         old_dx = self.delta_x()
-        # re-centre the moving frame on the particles (exact: the dynamics is x1-invariant)
+        # re-centre the moving frame on the particles (exact: the dynamics is x1-invariant), on
+        # their centroids before the symmetrisation (it moves them by round-off): one Curve per
+        # particle is built, not two
         shift = float(np.mean([c.centroid[0] for c in new.curves]))
-        new.curves = [c.translated((-shift, 0.0)) for c in new.curves]
+        # the reduced solve is symmetric by construction (up to after_step's round-off); the
+        # paper's scheme is not
+        nodes = [symmetric_part(c.nodes) if self.symmetric else c.nodes for c in new.curves]
+        new.curves = [Curve(x + [-shift, 0.0]) for x in nodes]
         new.offset = self.state.offset + shift
         self.state = new
         self._record(new, dt, (self.delta_x() - old_dx) / dt)
