@@ -96,18 +96,73 @@ def liveness_seconds(url: str) -> float:
     return time.perf_counter() - t0
 
 
+GC_PROBE = """
+import gc, os, time
+_log = open(os.environ["PAIRFLOW_GC_LOG"], "a", buffering=1)
+_start = [0.0]
+def _probe(phase, info):
+    if phase == "start":
+        _start[0] = time.monotonic()
+        return
+    pause = time.monotonic() - _start[0]
+    if info["generation"] == 2 or pause > 0.01:
+        _log.write(f"{_start[0]:.4f} {info['generation']} {pause:.4f} {info['collected']}\\n")
+gc.callbacks.append(_probe)
+"""
+"""Loaded into the server before pairflow (``start_server``'s ``gc_log``): every full collection
+and every other one over 10 ms, as (monotonic start, generation, pause s, objects collected).
+The monotonic clock is the machine's, so the pauses line up with ``liveness_s``."""
+SLOW_CALLBACK_S = 0.1
+"""With ``--diagnose``, asyncio's debug mode logs each event-loop callback that runs longer."""
+
+
 def start_server(port: int, max_running: int, log_path: Path,
-                 pythonpath: str | None = None) -> subprocess.Popen:
+                 pythonpath: str | None = None, gc_log: Path | None = None,
+                 diagnose: bool = False) -> subprocess.Popen:
     """``python -m pairflow serve`` on ``port`` (loopback) with ``--max-running``, its output
     in ``log_path``; ``pythonpath`` serves the pairflow found there instead of the installed
-    one."""
+    one; ``gc_log``: the server's collections written there (``GC_PROBE``); ``diagnose``:
+    asyncio's debug mode, which logs the event loop's slow callbacks by name."""
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     if pythonpath:
         env["PYTHONPATH"] = pythonpath
+    serve = ["serve", "--port", str(port), "--address", "127.0.0.1",
+             "--max-running", str(max_running)]
+    command = [sys.executable, "-m", "pairflow", *serve]
+    if gc_log is not None or diagnose:
+        probe = ""
+        if gc_log is not None:
+            env["PAIRFLOW_GC_LOG"] = str(gc_log)
+            probe = GC_PROBE
+        if diagnose:
+            env["PYTHONASYNCIODEBUG"] = "1"
+            probe += ("import asyncio\n_policy = asyncio.get_event_loop_policy()\n"
+                      "_new = _policy.new_event_loop\n"
+                      "def _loop():\n    loop = _new()\n"
+                      f"    loop.slow_callback_duration = {SLOW_CALLBACK_S}\n    return loop\n"
+                      "_policy.new_event_loop = _loop\n")
+        command = [sys.executable, "-c",
+                   probe + "import runpy, sys\n"
+                   f"sys.argv = ['pairflow', *{serve!r}]\n"
+                   "runpy.run_module('pairflow', run_name='__main__', alter_sys=True)\n"]
     with open(log_path, "w") as fh:
-        return subprocess.Popen([sys.executable, "-m", "pairflow", "serve", "--port", str(port),
-                                 "--address", "127.0.0.1", "--max-running", str(max_running)],
-                                stdout=fh, stderr=subprocess.STDOUT, env=env)
+        return subprocess.Popen(command, stdout=fh, stderr=subprocess.STDOUT, env=env)
+
+
+def gc_summary(path: Path, t_origin: float) -> dict:
+    """The server's collections from ``GC_PROBE``'s log: counts, the longest and total pauses,
+    and every pause over 0.1 s as ``[t (s, on liveness_s's clock), generation, pause]``."""
+    rows = []
+    if path.exists():
+        for line in path.read_text().splitlines():
+            t, gen, pause, _ = line.split()
+            rows.append((float(t) - t_origin, int(gen), float(pause)))
+    full = [r for r in rows if r[1] == 2]
+    return {"full_collections": len(full),
+            "full_pause_max_s": max((r[2] for r in full), default=None),
+            "full_pause_total_s": round(sum(r[2] for r in full), 3),
+            "pause_max_s": max((r[2] for r in rows), default=None),
+            "pauses_over_0.1s": [[round(t, 2), g, p] for t, g, p in rows if p > 0.1]}
 
 
 def wait_until_serving(proc: subprocess.Popen, base: str, log_path: Path,
@@ -267,6 +322,10 @@ def main(argv=None) -> int:
                     "their own machines")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "load.json")
     ap.add_argument("--no-plot", action="store_true")
+    ap.add_argument("--diagnose", action="store_true",
+                    help="asyncio's debug mode in the server: its log then names each event-loop "
+                    f"callback that took over {SLOW_CALLBACK_S} s (the debug mode costs some "
+                    "speed: for finding what stalls /liveness, not for the record)")
     args = ap.parse_args(argv)
 
     port = free_port()
@@ -276,7 +335,9 @@ def main(argv=None) -> int:
         files[name] = work / name
         files[name].write_text(text)
     server_log = work / "server.log"
-    proc = start_server(port, args.max_running, server_log)
+    gc_log = work / "gc.log"
+    proc = start_server(port, args.max_running, server_log, gc_log=gc_log,
+                        diagnose=args.diagnose)
     base = f"http://127.0.0.1:{port}"
     try:
         wait_until_serving(proc, base, server_log)
@@ -331,6 +392,9 @@ def main(argv=None) -> int:
                         "baseline_rss_mb": log["baseline"]["rss_mb"],
                         "closed_at_s": log["rounds"][-1]["closed_at_s"]},
         "rounds": log["rounds"],
+        "gc": gc_summary(gc_log, log["t_origin"]),
+        "slow_callbacks": [line for line in text.splitlines() if "Executing" in line][:100],
+        "diagnose": args.diagnose,
         "machine": {"cpus": os.cpu_count(), "load_before": os.getloadavg(),
                     "browser_nice": args.browser_nice},
         "command": " ".join(["python", "benchmarks/load.py", *(argv or sys.argv[1:])]),
