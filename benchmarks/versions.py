@@ -84,6 +84,8 @@ def main(argv=None):
     ap.add_argument("--after", default=None, help="git revision as 'after' (default: the "
                     "working tree)")
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--cases", type=int, nargs="+", default=list(range(len(CASES))),
+                    help="indices into CASES (default: all)")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "versions.json"))
     ap.add_argument("--measure", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
@@ -107,7 +109,7 @@ def main(argv=None):
                                tmp_path / f"{name}-numba")
             runs: dict = {}
             for rep in range(args.repeats):
-                for options in CASES:
+                for options in [CASES[i] for i in args.cases]:
                     for name, (path, cache) in trees.items():
                         r = run_in(path, cache, options)
                         runs.setdefault(json.dumps(options), {}).setdefault(name, []).append(r)
@@ -130,6 +132,11 @@ def main(argv=None):
             for k in ("tau_per_second", "tau_per_second_from_start", "wall_s"):
                 row[name][k] = statistics.median(r[k] for r in rs)
                 row[name][k + "_runs"] = [r[k] for r in rs]
+        # the best of the repeats as well as their median: the host's noise only ever slows a
+        # run down, so the fastest of several is the least disturbed one
+        for k in ("tau_per_second", "tau_per_second_from_start"):
+            row[f"speedup_{k}_best"] = (max(r[k] for r in by["after"])
+                                        / max(r[k] for r in by["before"]))
         row["speedup_cruise"] = row["after"]["tau_per_second"] / row["before"]["tau_per_second"]
         row["speedup_from_start"] = (row["after"]["tau_per_second_from_start"]
                                      / row["before"]["tau_per_second_from_start"])
@@ -138,7 +145,10 @@ def main(argv=None):
               f"{row['after']['dt_max']:g}: cruise {row['before']['tau_per_second']:.1f} → "
               f"{row['after']['tau_per_second']:.1f} τc/s ({row['speedup_cruise']:.2f}×), from "
               f"t = 0 {row['before']['tau_per_second_from_start']:.2f} → "
-              f"{row['after']['tau_per_second_from_start']:.2f} ({row['speedup_from_start']:.2f}×)")
+              f"{row['after']['tau_per_second_from_start']:.2f} "
+              f"({row['speedup_from_start']:.2f}×); "
+              f"best of the repeats {row['speedup_tau_per_second_best']:.2f}× and "
+              f"{row['speedup_tau_per_second_from_start_best']:.2f}×")
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({"before": args.before, "after": args.after or "working tree",
