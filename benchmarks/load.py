@@ -113,7 +113,8 @@ gc.callbacks.append(_probe)
 and every other one over 10 ms, as (monotonic start, generation, pause s, objects collected).
 The monotonic clock is the machine's, so the pauses line up with ``liveness_s``."""
 SLOW_CALLBACK_S = 0.1
-"""With ``--diagnose``, asyncio's debug mode logs each event-loop callback that runs longer."""
+"""With ``--diagnose``, asyncio's debug mode logs each event-loop callback that runs longer
+(asyncio's own default ``slow_callback_duration``)."""
 
 
 def start_server(port: int, max_running: int, log_path: Path,
@@ -135,12 +136,7 @@ def start_server(port: int, max_running: int, log_path: Path,
             env["PAIRFLOW_GC_LOG"] = str(gc_log)
             probe = GC_PROBE
         if diagnose:
-            env["PYTHONASYNCIODEBUG"] = "1"
-            probe += ("import asyncio\n_policy = asyncio.get_event_loop_policy()\n"
-                      "_new = _policy.new_event_loop\n"
-                      "def _loop():\n    loop = _new()\n"
-                      f"    loop.slow_callback_duration = {SLOW_CALLBACK_S}\n    return loop\n"
-                      "_policy.new_event_loop = _loop\n")
+            env["PYTHONASYNCIODEBUG"] = "1"  # its slow_callback_duration is SLOW_CALLBACK_S
         command = [sys.executable, "-c",
                    probe + "import runpy, sys\n"
                    f"sys.argv = ['pairflow', *{serve!r}]\n"
@@ -150,15 +146,23 @@ def start_server(port: int, max_running: int, log_path: Path,
 
 
 def gc_summary(path: Path, t_origin: float) -> dict:
-    """The server's collections from ``GC_PROBE``'s log: counts, the longest and total pauses,
-    and every pause over 0.1 s as ``[t (s, on liveness_s's clock), generation, pause]``."""
+    """The server's collections under load (from the first tab on) from ``GC_PROBE``'s log:
+    counts, the longest and total pauses, and every pause over 0.1 s as ``[t (s, on
+    liveness_s's clock), generation, pause]``; the start-up's (imports, kernels) apart."""
     rows = []
     if path.exists():
         for line in path.read_text().splitlines():
-            t, gen, pause, _ = line.split()
-            rows.append((float(t) - t_origin, int(gen), float(pause)))
+            try:  # the last line may be cut short by the server's termination
+                t, gen, pause, _ = line.split()
+                rows.append((float(t) - t_origin, int(gen), float(pause)))
+            except ValueError:
+                continue
+    start_up = [r for r in rows if r[0] < 0]
+    rows = [r for r in rows if r[0] >= 0]
     full = [r for r in rows if r[1] == 2]
-    return {"full_collections": len(full),
+    return {"start_up": {"collections": len(start_up),
+                         "pause_max_s": max((r[2] for r in start_up), default=None)},
+            "full_collections": len(full),
             "full_pause_max_s": max((r[2] for r in full), default=None),
             "full_pause_total_s": round(sum(r[2] for r in full), 3),
             "pause_max_s": max((r[2] for r in rows), default=None),

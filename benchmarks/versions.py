@@ -3,7 +3,7 @@ alternately in fresh processes on one core, so that a change's speed-up is measu
 inferred from runs on different days (issue 13: "measure the new and the current step side by
 side").
 
-    python benchmarks/versions.py --before a925629 [--after HEAD] [--repeats 3]
+    python benchmarks/versions.py --before a925629 [--after HEAD] [--repeats 3] [--cases 0 2]
                                   [--out benchmarks/results/versions.json]
 
 - Each revision is checked out with ``git worktree`` into a temporary folder and imported from
@@ -14,7 +14,9 @@ side").
   to 25 τc; "cruise" is t = 5 … 25, after the start-up transient.
 - Per case and revision: the medians over ``--repeats`` of τc per wall second from t = 0 and in the
   cruise, the steps, and the displacement and area errors (the same in both revisions unless a
-  change altered the numerics: the JSON shows it), and the ratios after/before.
+  change altered the numerics: the JSON shows it), and the ratios after/before, of the medians
+  and of the best runs (``speedup_*_best``: the host's noise only ever slows a run down).
+  ``--cases`` picks some of ``CASES`` by index.
 - One core each (BLAS limited to one thread), one run at a time: the other core stays idle unless
   something else runs on it, which the absolute figures would show and the ratios mostly cancel.
 """
@@ -85,7 +87,7 @@ def main(argv=None):
                     "working tree)")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--cases", type=int, nargs="+", default=list(range(len(CASES))),
-                    help="indices into CASES (default: all)")
+                    choices=range(len(CASES)), help="indices into CASES (default: all)")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "versions.json"))
     ap.add_argument("--measure", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
@@ -109,7 +111,7 @@ def main(argv=None):
                                tmp_path / f"{name}-numba")
             runs: dict = {}
             for rep in range(args.repeats):
-                for options in [CASES[i] for i in args.cases]:
+                for options in [CASES[i] for i in dict.fromkeys(args.cases)]:
                     for name, (path, cache) in trees.items():
                         r = run_in(path, cache, options)
                         runs.setdefault(json.dumps(options), {}).setdefault(name, []).append(r)

@@ -36,7 +36,8 @@ what a semi-implicit step needs:
 
 The per-component operators also come as (N×N) ``*_scalar_operator`` matrices, ``A`` with
 ``per_component(A) = A ⊗ I₂`` the interleaved form; ``times_per_component(S, A)`` multiplies by
-it without forming it (what the semi-implicit step uses).
+it without forming it (the steady solver's preconditioner, and the time step's blocks without
+the mirror; with it, the step folds ``A ⊗ I₂`` first, ``solver.stepper.freeze``).
 
 ``surface_divergence_operator`` and ``−tension_operator`` are adjoint in the arclength inner
 product ``⟨a, b⟩ = Σ a·b ds`` exactly (to round-off), since ``diag(ds)·∂s = Δθ·D`` and the
@@ -207,8 +208,8 @@ def per_component(A: np.ndarray) -> np.ndarray:
 
 def times_per_component(S: np.ndarray, A: np.ndarray) -> np.ndarray:
     """``S @ per_component(A)`` for an (R, 2N) ``S``, without forming the (2N, 2N) matrix: half
-    the flops of the dense product, none of the Kronecker product's (the semi-implicit step's
-    ``S_ij L_j`` blocks, ``solver.stepper.freeze``)."""
+    the flops of the dense product, none of the Kronecker product's (``S_ij L_j`` in
+    ``solver.steady``'s preconditioner and in the time step without the mirror)."""
     R, N = S.shape[0], A.shape[0]
     left = S.reshape(R, N, 2).transpose(0, 2, 1).reshape(2 * R, N)
     return (left @ A).reshape(R, 2, N).transpose(0, 2, 1).reshape(R, 2 * N)

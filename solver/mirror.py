@@ -12,7 +12,7 @@ nodes ``0 … N/2`` are independent: the reduced system keeps those rows (``x1``
 
 The steady solves (``solver.steady``, ``SteadyProblem(mirror=…)``) keep their full unknowns and
 take from here the full single-layer matrix of a symmetric configuration built from those rows
-(``single_layer_matrix``, ``expand_rows``); ``symmetrised`` and ``asymmetry`` are the time
+(``single_layer_matrix``, ``expand_rows``); ``symmetric_part`` and ``asymmetry`` are the time
 stepper's and the steady solves' projection and test.
 """
 from __future__ import annotations
@@ -72,9 +72,16 @@ class MirrorMap:
         """``M @ E`` for the expansion matrix ``E`` (full × reduced): two column gathers per
         row, compiled (a step folds six operators; NumPy's strided column gathers took 25 µs
         for a 128 × 128 one). The same arithmetic as :meth:`fold_columns_reference`."""
+        M = np.asarray(M, dtype=float)
+        if M.ndim != 2 or M.shape[1] != len(self.col):
+            raise ValueError(f"fold_columns: need an (R, {len(self.col)}) matrix, got shape "
+                             f"{M.shape}")
+        if not (M.flags.writeable and M.flags.c_contiguous):
+            # one compiled signature (a read-only array is a type of its own to Numba)
+            M = np.array(M, order="C")
         a, b, sa, sb = self._pairs
         out = np.empty((M.shape[0], len(a)))
-        _fold_columns(np.ascontiguousarray(M, dtype=float), a, b, sa, sb, out)
+        _fold_columns(M, a, b, sa, sb, out)
         return out
 
     def fold_columns_reference(self, M: np.ndarray) -> np.ndarray:
@@ -241,15 +248,10 @@ def mirror_image(x: np.ndarray) -> np.ndarray:
     return x[(-np.arange(len(x))) % len(x)] * [1.0, -1.0]
 
 
-def symmetrised(c: Curve) -> Curve:
-    """``c`` averaged with its mirror image about x2 = 0 (node k ↔ node N − k: node 0 sits on
-    the axis, as the Scene's symmetric shapes start and redistribution keeps it)."""
-    return Curve(symmetric_part(c.nodes))
-
-
 def symmetric_part(x: np.ndarray) -> np.ndarray:
-    """The nodes of :func:`symmetrised`, as an array (the time stepper moves them before it
-    makes them a Curve)."""
+    """The (N, 2) nodes ``x`` averaged with their mirror image about x2 = 0 (node k ↔ node
+    N − k: node 0 sits on the axis, as the Scene's symmetric shapes start and redistribution
+    keeps it)."""
     return 0.5 * (x + mirror_image(x))
 
 

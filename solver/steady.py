@@ -275,7 +275,7 @@ class SteadyProblem:
         y = y.copy()
         for p in range(L.n):
             X = y[L.x(p)].reshape(-1, 2)
-            y[L.x(p)] = (0.5 * (X + mirror.mirror_image(X))).ravel()
+            y[L.x(p)] = mirror.symmetric_part(X).ravel()
             if L.m[p]:
                 sig = y[L.sigma(p)]
                 y[L.sigma(p)] = 0.5 * (sig + _reversed_nodes(sig))

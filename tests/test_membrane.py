@@ -422,7 +422,7 @@ def test_input_validation():
 
 
 def test_per_component_product_equals_the_dense_one():
-    """``times_per_component(S, A)`` is ``S @ per_component(A)`` (the step's ``S_ij L_j``) for a
+    """``times_per_component(S, A)`` is ``S @ per_component(A)`` (the blocks ``S_ij L_j``) for a
     non-square S; the twin with the components' order swapped must differ."""
     rng = np.random.default_rng(4)
     N, R = 12, 14

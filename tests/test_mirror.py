@@ -136,3 +136,19 @@ def test_fold_columns_is_the_product_with_the_expansion_and_its_numpy_twin(N):
     a, b, sa, sb = pm._pairs
     unsigned = M[:, a] * np.abs(sa) + M[:, b] * np.abs(sb)
     assert np.abs(unsigned - M @ E).max() > 0.1
+
+
+def test_fold_columns_takes_any_layout_with_one_compiled_signature_and_refuses_a_wrong_shape():
+    """A read-only or strided matrix folds as a fresh one does, through the one signature the
+    kernel has (Numba compiles one per layout and write flag otherwise); a matrix whose columns
+    are not the map's full vector is refused by name, not read out of bounds."""
+    pm = position_map(16)
+    M = np.random.default_rng(3).standard_normal((9, 64))
+    want = pm.fold_columns_reference(M[:, ::2])
+    ro = np.array(M[:, ::2])
+    ro.flags.writeable = False
+    for variant in (M[:, ::2], ro):
+        assert np.array_equal(pm.fold_columns(variant), want)
+    assert len(mirror._fold_columns.signatures) == 1
+    with pytest.raises(ValueError, match=r"\(R, 32\) matrix, got shape \(3, 10\)"):
+        pm.fold_columns(np.ones((3, 10)))

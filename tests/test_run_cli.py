@@ -43,7 +43,7 @@ def read_history(d: Path) -> tuple[list[str], np.ndarray]:
     return lines[0].split(","), data
 
 
-def assert_same_run(a: Path, b: Path, tol: float = 1e-12):
+def assert_same_run(a: Path, b: Path, tol: float = 0.0):
     ha, hb = read_history(a)[1], read_history(b)[1]
     assert ha.shape == hb.shape
     assert np.array_equal(np.isnan(ha), np.isnan(hb))
