@@ -386,3 +386,18 @@ def test_a_block_is_scattered_where_numpy_fancy_indexing_puts_it(transposed):
     ref = np.zeros_like(out)
     ref[np.ix_(interleaved(ti), cols)] = sub
     assert np.array_equal(out, ref) != transposed
+
+
+def test_scatter_block_refuses_indices_outside_the_matrix_and_a_wrong_block():
+    """Numba checks no bounds: an index past ``out`` (or negative) would write outside it, so
+    the kernel refuses it, and a block of another shape, by name; the in-range call beside
+    them succeeds."""
+    sub, out = np.ones((4, 4)), np.zeros((8, 8))
+    kernels.scatter_block(sub, np.array([0, 3]), np.array([1, 2]), out)
+    assert out.sum() == 16.0
+    for ti, si in (([0, 4], [1, 2]), ([0, 1], [1, -1])):
+        with pytest.raises(IndexError, match="outside out"):
+            kernels.scatter_block(sub, np.array(ti), np.array(si), out)
+    with pytest.raises(ValueError, match="sub must be"):
+        kernels.scatter_block(np.ones((4, 6)), np.array([0, 1]), np.array([1, 2]), out)
+

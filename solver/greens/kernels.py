@@ -322,7 +322,16 @@ def scatter_block(sub, ti, si, out):
     """``out[2ti_k + a, 2si_l + b] = sub[2k + a, 2l + b]``: a block of points ``ti`` against
     points ``si`` into the matrix of all points (rows and columns interleaved). NumPy's
     ``out[np.ix_(rows, cols)] = sub`` took 0.29 ms of a 1.9 ms split W = 2 block here, this
-    0.03 ms."""
+    0.03 ms. Indices outside ``out`` raise IndexError (Numba checks no bounds: it would write
+    past the matrix), a ``sub`` of another shape ValueError."""
+    if sub.shape[0] != 2 * ti.shape[0] or sub.shape[1] != 2 * si.shape[0]:
+        raise ValueError("scatter_block: sub must be (2 len(ti), 2 len(si))")
+    for k in range(ti.shape[0]):
+        if ti[k] < 0 or 2 * ti[k] + 1 >= out.shape[0]:
+            raise IndexError("scatter_block: a target index lies outside out's rows")
+    for m in range(si.shape[0]):
+        if si[m] < 0 or 2 * si[m] + 1 >= out.shape[1]:
+            raise IndexError("scatter_block: a source index lies outside out's columns")
     for k in range(ti.shape[0]):
         r = 2 * ti[k]
         for c in range(2):
