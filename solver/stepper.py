@@ -138,18 +138,20 @@ def freeze(state: State, kind, greens: potentials.GreensFunction, Ca: float, W,
     n = len(state.curves)
     coupled = 1 < n <= IMPLICIT_COUPLING_MAX
     fz = Frozen(explicit_velocities(state, kind, greens, Ca, W, coupled), {}, [], [], mirror)
-    ops, f0s = [], []
+    Ls, Cs, folded, f0s = [], [], [], []
     for c, ref, lam in zip(state.curves, state.reference_speeds, state.multipliers, strict=True):
         con = kind.constraint(c, ref)
         rows = n_rows(c.N) if mirror and con.m else con.m
         L, f0 = kind.stiff_operator(c, lam)
         fold = _mirror_maps(c, rows, mirror)
         fz.folds.append(fold)
-        # with the mirror, L ⊗ I₂ and C folded onto the reduced columns first (one product per
-        # block, none folded after); without it the dense L ⊗ I₂ is half zeros, and
-        # times_per_component skips them (N = 64: 124 against 135 µs per block)
-        ops.append(np.hstack((_fold(membrane.per_component(L), fold[2]), _fold(con.C, fold[3])))
-                   if mirror else (L, con.C))
+        Ls.append(L)
+        Cs.append(con.C)
+        if mirror:
+            # L ⊗ I₂ and C folded onto the reduced columns once per particle: one product per
+            # block, none folded after it
+            folded.append(np.hstack((_fold(membrane.per_component(L), fold[2]),
+                                     _fold(con.C, fold[3]))))
         f0s.append(f0)
         fz.D.append(con.D[:rows])
         fz.d.append(con.d[:rows])
@@ -165,11 +167,10 @@ def freeze(state: State, kind, greens: potentials.GreensFunction, Ca: float, W,
                 S = coupling_block(kernels, i, j, ci, cj, greens, mirror)
             else:
                 continue
-            if mirror:
-                fz.blocks[i, j] = S[fz.folds[i][0]] @ ops[j]
-            else:
-                L, C = ops[j]
-                fz.blocks[i, j] = np.hstack((membrane.times_per_component(S, L), S @ C))
+            # without the mirror there is nothing to fold, and the dense L ⊗ I₂ is half zeros:
+            # times_per_component skips them (N = 64: 124 against 135 µs per block)
+            fz.blocks[i, j] = (S[fz.folds[i][0]] @ folded[j] if mirror else
+                               np.hstack((membrane.times_per_component(S, Ls[j]), S @ Cs[j])))
             if np.any(f0s[j]):
                 u = fz.u_explicit[i]
                 u[:nt] += (S @ f0s[j]).reshape(-1, 2)

@@ -121,8 +121,8 @@ def test_expand_rows_is_the_mirror_of_the_kept_rows():
 def test_fold_columns_is_the_product_with_the_expansion_and_its_numpy_twin(N):
     """The compiled column fold is ``M @ E`` (E the expansion matrix: column r is the full
     symmetric vector of the r-th reduced unit vector), bit for bit its NumPy twin's arithmetic;
-    the must-fail twin: a fold that adds each mirrored column where the position map subtracts
-    it (the x2 components) misses ``M @ E``."""
+    the must-fail twin: the compiled fold given signs that add each mirrored column where the
+    position map subtracts it (the x2 components) misses ``M @ E``."""
     for fold in (position_map(N), mirror.scalar_map(N)):
         n = len(fold.keep)
         E = np.column_stack([fold.expand(np.eye(n)[r]) for r in range(n)])
@@ -134,7 +134,8 @@ def test_fold_columns_is_the_product_with_the_expansion_and_its_numpy_twin(N):
     E = np.column_stack([pm.expand(np.eye(N)[r]) for r in range(N)])
     M = np.random.default_rng(N).standard_normal((7, 2 * N))
     a, b, sa, sb = pm._pairs
-    unsigned = M[:, a] * np.abs(sa) + M[:, b] * np.abs(sb)
+    unsigned = np.empty((M.shape[0], len(a)))
+    mirror._fold_columns(M, a, b, np.abs(sa), np.abs(sb), unsigned)  # the compiled loop itself
     assert np.abs(unsigned - M @ E).max() > 0.1
 
 
