@@ -21,6 +21,7 @@ def test_the_notebook_example_plays_a_run():
     nb = nbformat.read(NOTEBOOK, as_version=4)
     NotebookClient(nb, timeout=600, kernel_name="python3").execute()
     last = [o for o in nb.cells[-1].outputs if o.get("name") == "stdout"]
+    assert last, f"the last cell printed nothing: {nb.cells[-1].outputs}"
     report = json.loads(last[-1]["text"].strip().splitlines()[-1])
     assert report["kind"] == "drop" and report["W"] == 13.0
     assert report["t"] > 0.01 and report["points"] > 3  # it ran while the kernel awaited
